@@ -35,8 +35,8 @@ class Go2Description:
     joint_lower: np.ndarray          # [12] rad
     joint_upper: np.ndarray          # [12] rad
     stand_joint_pos: np.ndarray      # [12] SRDF standing pose
-    stand_base_height: float         # base z of the SRDF standing pose
-    stand_com_height: float          # COM z above the ground at the standing pose (feet touching)
+    stand_base_height: float         # base z of the SRDF standing pose (0.335 m; the feet then clear z=0 by <1 mm)
+    stand_com_height: float          # COM z above the ground z=0 at the SRDF standing pose
     stand_foot_pos_base: np.ndarray  # [4,3] foot centres in the base frame at the standing pose
     leg_names: tuple[str, ...] = LEG_NAMES
     joint_names: tuple[str, ...] = JOINT_NAMES
@@ -72,7 +72,6 @@ def go2_description() -> Go2Description:
     base = data.oMi[model.getJointId("root_joint")]
     foot_world = np.stack([data.oMf[model.getFrameId(f"{leg}_foot")].translation for leg in LEG_NAMES])
     foot_base = (foot_world - base.translation) @ base.rotation
-    ground_z = foot_world[:, 2].min() - FOOT_RADIUS
 
     hip_ids = joint_ids[0::3]
     thigh_ids = joint_ids[1::3]
@@ -95,7 +94,7 @@ def go2_description() -> Go2Description:
         joint_lower=model.lowerPositionLimit[idx_q].copy(),
         joint_upper=model.upperPositionLimit[idx_q].copy(),
         stand_joint_pos=q_stand[idx_q].copy(),
-        stand_base_height=float(q_stand[2] - ground_z),
-        stand_com_height=float(com[2] - ground_z),
+        stand_base_height=float(q_stand[2]),
+        stand_com_height=float(com[2]),
         stand_foot_pos_base=foot_base,
     )

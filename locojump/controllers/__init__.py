@@ -1,0 +1,1 @@
+"""Controllers for the Go2: leg kinematics, gait scheduling, swing legs and the centroidal QP."""

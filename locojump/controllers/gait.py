@@ -1,0 +1,205 @@
+"""Desired contact per leg: from the reference's contact schedule, or from a periodic phase clock.
+
+Both sources produce the same `LegSchedule` (contact flags, swing progress, stance and swing durations),
+which is what the swing-leg controller and the centroidal QP consume, so the controller does not care
+whether a reference is tracked.
+
+(a) With a reference, the tracker hands over a horizon of contact flags [B, H, 4]; `contact_timing_from_
+horizon` reads, statelessly, how long each leg stays in its state and how long the next state lasts.
+Swing progress also needs the time already spent in the state, which no forward horizon holds, so the thin
+`ReferenceContactSchedule` counts it.
+
+(b) Without one, `PeriodicGait` runs a phase clock in [0, 1) (CAJun's phase gait generator): each leg's
+phase is the clock plus the leg's offset; a cycle starts at touch-down, the first `duty` fraction of it is
+stance and the rest swing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import torch
+
+NUM_LEGS = 4
+
+
+class LegSchedule(NamedTuple):
+    """What the leg controllers need to know about the gait at one control step, legs FL, FR, RL, RR."""
+
+    contact: torch.Tensor          # [B,4] bool: the leg should be in stance
+    swing_progress: torch.Tensor   # [B,4] in [0,1]: fraction of the current swing done (0 for stance legs)
+    stance_duration: torch.Tensor  # [B,4] s: this stance (stance legs) or the coming one (swing legs)
+    swing_duration: torch.Tensor   # [B,4] s: this swing (swing legs) or the coming one (stance legs)
+
+
+class ContactTiming(NamedTuple):
+    """Timing read off a horizon of contact flags; times in seconds, measured from the horizon start."""
+
+    contact: torch.Tensor              # [B,4] bool: the flags now (first horizon step)
+    time_to_switch: torch.Tensor       # [B,4]: until the flag changes; the horizon length if it does not
+    switches_in_horizon: torch.Tensor  # [B,4] bool: the flag changes within the horizon
+    next_state_duration: torch.Tensor  # [B,4]: length of the state after the switch, cut at the horizon end
+    next_state_complete: torch.Tensor  # [B,4] bool: that next state also ends within the horizon
+
+
+def reference_contact(contact: torch.Tensor) -> torch.Tensor:
+    """The desired contact is the reference's [B,4] flags; checked and cast to bool, nothing else."""
+    if contact.shape[-1] != NUM_LEGS:
+        raise ValueError(f"reference contact must be [..., 4], got {tuple(contact.shape)}")
+    return contact.bool()
+
+
+def _first_true(mask: torch.Tensor, dim: int) -> torch.Tensor:
+    """Index of the first True along `dim`, the dim's size where there is none."""
+    size = mask.shape[dim]
+    index = torch.argmax(mask.to(torch.uint8), dim=dim)
+    return torch.where(mask.any(dim=dim), index, torch.full_like(index, size))
+
+
+def contact_timing_from_horizon(contact_horizon: torch.Tensor, dt: float) -> ContactTiming:
+    """Per-leg remaining time in state and length of the next state from flags [B,H,4] spaced by dt.
+
+    Flag k covers [k dt, (k+1) dt). A leg whose flag does not change within the horizon reports the
+    horizon length H dt as its time to switch (a lower bound) and a next state of length 0.
+    """
+    flags = contact_horizon.bool()
+    horizon = flags.shape[-2]
+    now = flags[..., :1, :]
+    switch_index = _first_true(flags != now, dim=-2)  # [B,4]
+    steps = torch.arange(horizon, device=flags.device).reshape(horizon, 1)
+    back_after_switch = (flags == now) & (steps >= switch_index.unsqueeze(-2))
+    return_index = _first_true(back_after_switch, dim=-2)
+    dtype = torch.get_default_dtype()
+    return ContactTiming(
+        contact=now.squeeze(-2),
+        time_to_switch=switch_index.to(dtype) * dt,
+        switches_in_horizon=switch_index < horizon,
+        next_state_duration=(return_index - switch_index).to(dtype) * dt,
+        next_state_complete=return_index < horizon,
+    )
+
+
+def progress_from_times(elapsed: torch.Tensor, remaining: torch.Tensor) -> torch.Tensor:
+    """Fraction of a state done, elapsed / (elapsed + remaining), in [0,1]; 0 when both are 0."""
+    total = elapsed + remaining
+    return torch.where(total > 0, elapsed / torch.clamp(total, min=torch.finfo(total.dtype).tiny),
+                       torch.zeros_like(total)).clamp(0.0, 1.0)
+
+
+class ReferenceContactSchedule:
+    """LegSchedule from the reference tracker's contact horizon; counts the time spent in each state.
+
+    That count is its only state: the horizon says how long the swing still lasts, the count how long it has
+    lasted, and together they give the swing progress and the full swing duration.
+    """
+
+    def __init__(self, num_envs: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32):
+        self.time_in_state = torch.zeros(num_envs, NUM_LEGS, device=device, dtype=dtype)
+        self.last_contact = torch.ones(num_envs, NUM_LEGS, device=device, dtype=torch.bool)
+
+    def reset(self, env_ids: torch.Tensor | None = None, contact: torch.Tensor | None = None) -> None:
+        """Start the given envs afresh (in stance unless `contact` [n,4] says otherwise)."""
+        ids = slice(None) if env_ids is None else env_ids
+        self.time_in_state[ids] = 0.0
+        self.last_contact[ids] = True if contact is None else contact.bool()
+
+    def update(self, contact_horizon: torch.Tensor, horizon_dt: float, control_dt: float) -> LegSchedule:
+        """Advance by one control step of `control_dt` and read the schedule from [B,H,4] flags."""
+        timing = contact_timing_from_horizon(contact_horizon, horizon_dt)
+        contact = timing.contact
+        same = contact == self.last_contact
+        self.time_in_state = torch.where(same, self.time_in_state + control_dt,
+                                         torch.zeros_like(self.time_in_state))
+        self.last_contact = contact.clone()
+        remaining = timing.time_to_switch.to(self.time_in_state.dtype)
+        next_duration = timing.next_state_duration.to(self.time_in_state.dtype)
+        current_duration = self.time_in_state + remaining
+        swing = ~contact
+        return LegSchedule(
+            contact=contact,
+            swing_progress=torch.where(swing, progress_from_times(self.time_in_state, remaining),
+                                       torch.zeros_like(remaining)),
+            stance_duration=torch.where(contact, current_duration, next_duration),
+            swing_duration=torch.where(swing, current_duration, next_duration),
+        )
+
+
+def gait_phase_step(phase: torch.Tensor, dt: float | torch.Tensor,
+                    frequency: float | torch.Tensor) -> torch.Tensor:
+    """Advance the gait clock [B] in [0,1) by dt seconds at `frequency` Hz (float or [B]), wrapping at 1."""
+    return torch.remainder(phase + dt * frequency, 1.0)
+
+
+def contact_from_phase(
+    phase: torch.Tensor,
+    offsets: torch.Tensor,
+    duty: float | torch.Tensor,
+    frequency: float | torch.Tensor,
+) -> LegSchedule:
+    """Contact and swing progress of each leg from the clock phase [B] and per-leg offsets [4].
+
+    Leg phase = phase + offset (mod 1); the leg is in stance while leg phase < duty (a float or [4]),
+    then swings, swing progress running linearly from 0 at lift-off to 1 at touch-down. Durations follow
+    from the frequency (Hz, float or [B]): stance duty/f, swing (1 - duty)/f. duty = 1 never swings.
+    """
+    offsets = torch.as_tensor(offsets, dtype=phase.dtype, device=phase.device)
+    duty = torch.as_tensor(duty, dtype=phase.dtype, device=phase.device)
+    frequency = torch.as_tensor(frequency, dtype=phase.dtype, device=phase.device)
+    leg_phase = torch.remainder(phase.unsqueeze(-1) + offsets, 1.0)
+    contact = leg_phase < duty
+    swing_fraction = 1.0 - duty
+    progress = (leg_phase - duty) / torch.clamp(swing_fraction, min=torch.finfo(phase.dtype).eps)
+    swing_progress = torch.where(contact, torch.zeros_like(leg_phase), progress.clamp(0.0, 1.0))
+    period = (1.0 / frequency).unsqueeze(-1) if frequency.dim() > 0 else 1.0 / frequency
+    shape = leg_phase.shape
+    return LegSchedule(
+        contact=contact,
+        swing_progress=swing_progress,
+        stance_duration=(duty * period).expand(shape).clone(),
+        swing_duration=(swing_fraction * period).expand(shape).clone(),
+    )
+
+
+@dataclass(frozen=True)
+class GaitParameters:
+    """A periodic gait: clock frequency (Hz), stance fraction of a cycle and per-leg phase offsets."""
+
+    name: str
+    frequency: float
+    duty: float
+    offsets: tuple[float, float, float, float]  # FL, FR, RL, RR, fractions of a cycle
+
+
+# CAJun's (and its predecessor's) gait configs: trot at 2 Hz with swing ratio 0.5, diagonal pairs half a
+# cycle apart; pronk with all legs in phase at 1 Hz, swing ratio 0.5. Stand keeps all feet down; its clock
+# runs at the trot rate so that switching to trot continues from the same phase.
+TROT = GaitParameters("trot", frequency=2.0, duty=0.5, offsets=(0.0, 0.5, 0.5, 0.0))
+PRONK = GaitParameters("pronk", frequency=1.0, duty=0.5, offsets=(0.0, 0.0, 0.0, 0.0))
+STAND = GaitParameters("stand", frequency=2.0, duty=1.0, offsets=(0.0, 0.0, 0.0, 0.0))
+GAITS = {gait.name: gait for gait in (TROT, PRONK, STAND)}
+
+
+class PeriodicGait:
+    """Phase-clock gait scheduler for the no-reference mode; the clock phase [B] is its only state."""
+
+    def __init__(self, gait: GaitParameters | str, num_envs: int, device: torch.device | str = "cpu",
+                 dtype: torch.dtype = torch.float32):
+        self.gait = GAITS[gait] if isinstance(gait, str) else gait
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.offsets = torch.tensor(self.gait.offsets, device=self.device, dtype=dtype)
+        self.phase = torch.zeros(num_envs, device=self.device, dtype=dtype)
+
+    def reset(self, env_ids: torch.Tensor | None = None, phase: float = 0.0) -> None:
+        """Put the clock of the given envs (all by default) at `phase`; 0 is touch-down of offset-0 legs."""
+        self.phase[slice(None) if env_ids is None else env_ids] = phase
+
+    def schedule(self) -> LegSchedule:
+        """The schedule at the current phase, without advancing the clock."""
+        return contact_from_phase(self.phase, self.offsets, self.gait.duty, self.gait.frequency)
+
+    def step(self, dt: float) -> LegSchedule:
+        """Advance the clock by dt seconds and return the new schedule."""
+        self.phase = gait_phase_step(self.phase, dt, self.gait.frequency)
+        return self.schedule()

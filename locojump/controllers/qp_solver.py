@@ -1,0 +1,487 @@
+"""Batched dense convex QP solver in pure torch (OSQP-style ADMM plus active-set polishing).
+
+Solves, independently for every batch element b,
+
+    minimise  1/2 x^T H x + g^T x     subject to   l <= C x <= u,
+
+with H [B,n,n], g [B,n], C [B,m,n], l and u [B,m]. Bounds may be +-inf; an equality is a row with l = u.
+
+Why this design: the controller solves thousands of small (n = 12) QPs per control step on a GPU, so the
+solver must be batched, must run under CUDA-graph capture (no host sync, no data-dependent Python
+control flow, fixed shapes) and must not depend on a C++ solver that would force a device round trip.
+
+Algorithm, per batch element, everything masked rather than branched:
+
+1. Ruiz equilibration of the KKT matrix and a cost scaling (as in OSQP), so that one set of parameters
+   works for problems in Newtons or in normalised units.
+2. ADMM (Stellato et al., "OSQP", 2020) with a per-constraint step size rho (equality rows 1e3 rho,
+   free rows 1e-6), a cached explicit inverse of (H + sigma I + C^T diag(rho) C), over-relaxation alpha,
+   periodic adaptive rho (a fixed schedule: every ``adaptive_rho_interval`` iterations rho is updated
+   where the OSQP ratio rule asks for it and all matrices are refactored), termination and
+   infeasibility tests every ``check_interval`` iterations. An element that has converged or was found
+   infeasible is frozen by ``torch.where``; the loop always runs ``max_iter`` iterations.
+3. Polishing: the active set is guessed from the ADMM duals, the equality-constrained KKT system of that
+   active set is solved (regularised LU plus iterative refinement), and the guess is refined by a few
+   primal-dual active-set passes. A candidate replaces the current answer only where it lowers the
+   KKT residual, so polishing can never make an answer worse.
+
+Non-convex input (H not positive semidefinite, tested by a Cholesky of H + tol I), non-finite input,
+primal infeasibility (l > u, or an ADMM certificate) and dual infeasibility (unbounded problems) are
+reported per element in ``QPResult.status``; x is always finite.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import torch
+from torch import Tensor
+
+__all__ = ["QPResult", "QPStatus", "kkt_residual", "kkt_residual_parts", "solve_qp"]
+
+
+class QPStatus(IntEnum):
+    """Per-element outcome of :func:`solve_qp` (stored as int64 in ``QPResult.status``)."""
+
+    SOLVED = 1
+    """Primal and dual residuals meet eps_abs / eps_rel (after polishing, if enabled)."""
+    MAX_ITER = 2
+    """The iteration budget ran out before the tolerances were met; x is the best iterate found."""
+    PRIMAL_INFEASIBLE = 3
+    """No x satisfies l <= Cx <= u (certificate found, or l > u); x is the last iterate."""
+    DUAL_INFEASIBLE = 4
+    """The problem is unbounded below; x is the last iterate."""
+    NON_CONVEX = 5
+    """H is not positive semidefinite; x is zero."""
+    INVALID_INPUT = 6
+    """NaN or inf in H, g or C, NaN in l or u, or l = +inf / u = -inf; x is zero."""
+
+
+SOLVED = QPStatus.SOLVED
+MAX_ITER = QPStatus.MAX_ITER
+PRIMAL_INFEASIBLE = QPStatus.PRIMAL_INFEASIBLE
+DUAL_INFEASIBLE = QPStatus.DUAL_INFEASIBLE
+NON_CONVEX = QPStatus.NON_CONVEX
+INVALID_INPUT = QPStatus.INVALID_INPUT
+
+_RHO_MIN = 1e-6
+_RHO_MAX = 1e6
+_RHO_EQ_FACTOR = 1e3
+_SCALING_MIN = 1e-4
+_SCALING_MAX = 1e4
+
+
+@dataclass
+class QPResult:
+    """Solution of a batch of QPs.
+
+    ``y`` is the multiplier of ``l <= Cx <= u`` with the sign convention of OSQP and proxsuite:
+    stationarity reads ``Hx + g + C^T y = 0``, ``y_i > 0`` only where row i is at its upper bound and
+    ``y_i < 0`` only where it is at its lower bound.
+    """
+
+    x: Tensor
+    """[B, n] primal solution (finite for every element, whatever its status)."""
+    status: Tensor
+    """[B] int64, values of :class:`QPStatus`."""
+    iterations: Tensor
+    """[B] int64, ADMM iterations until the element met its termination test (max_iter if never)."""
+    primal_residual: Tensor
+    """[B] ||Cx - clip(Cx, l, u)||_inf of the returned x."""
+    dual_residual: Tensor
+    """[B] ||Hx + g + C^T y||_inf of the returned (x, y)."""
+    y: Tensor
+    """[B, m] constraint multipliers (zero for inactive rows after polishing)."""
+
+
+def _mv(M: Tensor, v: Tensor) -> Tensor:
+    """Batched matrix-vector product [B,p,q] x [B,q] -> [B,p]."""
+    return torch.einsum("bij,bj->bi", M, v)
+
+
+def _inf_norm(v: Tensor) -> Tensor:
+    return v.abs().amax(dim=-1)
+
+
+def kkt_residual_parts(
+    H: Tensor, g: Tensor, C: Tensor, l: Tensor, u: Tensor, x: Tensor, y: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Stationarity, primal feasibility and complementarity residuals, each [B] (absolute, inf-norm).
+
+    * stationarity: ``||Hx + g + C^T y||_inf``
+    * primal: ``||Cx - clip(Cx, l, u)||_inf``
+    * complementarity (includes the sign of y): per row ``max(min(y+, u - Cx), min(y-, Cx - l))``
+      with ``y+ = max(y, 0)``, ``y- = max(-y, 0)``; where a bound is infinite the distance is infinite,
+      so the term is the offending multiplier itself. It is zero exactly when y vanishes off the active
+      bounds and has the right sign on them, and it does not mix the units of y and Cx the way a product
+      ``y * gap`` would.
+    """
+    Cx = _mv(C, x)
+    stat = _inf_norm(_mv(H, x) + g + _mv(C.transpose(-1, -2), y))
+    prim = _inf_norm(Cx - torch.minimum(torch.maximum(Cx, l), u))
+    y_up = y.clamp(min=0.0)
+    y_lo = (-y).clamp(min=0.0)
+    gap_u = torch.where(torch.isinf(u), torch.full_like(u, float("inf")), (u - Cx).abs())
+    gap_l = torch.where(torch.isinf(l), torch.full_like(l, float("inf")), (Cx - l).abs())
+    comp = torch.maximum(torch.minimum(y_up, gap_u), torch.minimum(y_lo, gap_l)).amax(dim=-1)
+    return stat, prim, comp
+
+
+def kkt_residual(H: Tensor, g: Tensor, C: Tensor, l: Tensor, u: Tensor, x: Tensor, y: Tensor) -> Tensor:
+    """KKT residual [B]: the max of stationarity, primal feasibility and complementarity.
+
+    See :func:`kkt_residual_parts` for the definitions. It is absolute (in the units of the problem), so
+    problems should be posed in well-scaled units when it is used as an acceptance test.
+    """
+    stat, prim, comp = kkt_residual_parts(H, g, C, l, u, x, y)
+    return torch.maximum(torch.maximum(stat, prim), comp)
+
+
+def _ruiz(H: Tensor, g: Tensor, C: Tensor, iters: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """Ruiz equilibration of [[H, C^T], [C, 0]] and a cost scaling, as OSQP does.
+
+    Returns (Hs, gs, Cs, D, E, c) with Hs = c D H D, gs = c D g, Cs = E C D. Columns or rows that are
+    entirely zero keep scale 1 (they are free rows or unused variables).
+    """
+    B, n = g.shape
+    D = torch.ones_like(g)
+    E = torch.ones(B, C.shape[1], dtype=g.dtype, device=g.device)
+    Hs, Cs = H, C
+    for _ in range(iters):
+        col = torch.maximum(Hs.abs().amax(dim=-2), Cs.abs().amax(dim=-2))
+        row = Cs.abs().amax(dim=-1)
+        dD = torch.where(col > 1e-10, col.clamp(_SCALING_MIN, _SCALING_MAX).rsqrt(), torch.ones_like(col))
+        dE = torch.where(row > 1e-10, row.clamp(_SCALING_MIN, _SCALING_MAX).rsqrt(), torch.ones_like(row))
+        Hs = dD.unsqueeze(-1) * Hs * dD.unsqueeze(-2)
+        Cs = dE.unsqueeze(-1) * Cs * dD.unsqueeze(-2)
+        D = D * dD
+        E = E * dE
+    gs = D * g
+    h_norm = Hs.abs().amax(dim=-2).mean(dim=-1)
+    c = 1.0 / torch.maximum(h_norm, _inf_norm(gs)).clamp(_SCALING_MIN, _SCALING_MAX)
+    c = torch.where(torch.maximum(h_norm, _inf_norm(gs)) > 1e-10, c, torch.ones_like(c)).unsqueeze(-1)
+    return c.unsqueeze(-1) * Hs, c * gs, Cs, D, E, c
+
+
+def _admm_operator(Hs: Tensor, Cs: Tensor, rho: Tensor, sigma: float) -> Tensor:
+    """Block operator W = [[K^-1, K^-1 C^T], [C K^-1, C K^-1 C^T]] with K = H + sigma I + C^T diag(rho) C.
+
+    One batched matrix-vector product with W gives both the ADMM x-update and C times it, which is
+    what makes an iteration a single small kernel on the GPU and a single einsum on the CPU.
+    """
+    n = Hs.shape[-1]
+    eye = torch.eye(n, dtype=Hs.dtype, device=Hs.device)
+    Ct = Cs.transpose(-1, -2)
+    K = Hs + sigma * eye + Ct @ (rho.unsqueeze(-1) * Cs)
+    L, _ = torch.linalg.cholesky_ex(K)
+    Kinv = torch.cholesky_inverse(L)
+    KCt = Kinv @ Ct
+    top = torch.cat([Kinv, KCt], dim=-1)
+    bottom = torch.cat([Cs @ Kinv, Cs @ KCt], dim=-1)
+    return torch.cat([top, bottom], dim=-2)
+
+
+def _polish_solve(
+    Hs: Tensor,
+    gs: Tensor,
+    Cs: Tensor,
+    bound: Tensor,
+    active: Tensor,
+    delta: float,
+    refine_iters: int,
+) -> tuple[Tensor, Tensor]:
+    """Solve the KKT system of a guessed active set, with fixed shapes.
+
+    Rows in ``active`` are imposed as equalities C_i x = bound_i; the multiplier of every other row is
+    forced to zero by the identity row ``-y_i = 0``, so the [n+m] system keeps its size whatever the
+    guess. The system is solved with a delta-regularised LU and ``refine_iters`` steps of iterative
+    refinement against the unregularised matrix (OSQP's polishing recipe), which copes with a
+    singular H and with dependent active rows.
+    """
+    B, n = gs.shape
+    m = Cs.shape[1]
+    a = active.to(gs.dtype)
+    Ct = Cs.transpose(-1, -2)
+    top = torch.cat([Hs, Ct * a.unsqueeze(-2)], dim=-1)
+    bottom = torch.cat([Cs * a.unsqueeze(-1), torch.diag_embed(a - 1.0)], dim=-1)
+    K = torch.cat([top, bottom], dim=-2)
+    reg = torch.cat([torch.full_like(gs, delta), -delta * a], dim=-1)
+    LU, piv, _ = torch.linalg.lu_factor_ex(K + torch.diag_embed(reg))
+    rhs = torch.cat([-gs, a * bound], dim=-1)
+    sol = torch.linalg.lu_solve(LU, piv, rhs.unsqueeze(-1)).squeeze(-1)
+    for _ in range(refine_iters):
+        res = rhs - _mv(K, sol)
+        sol = sol + torch.linalg.lu_solve(LU, piv, res.unsqueeze(-1)).squeeze(-1)
+    return sol[:, :n], sol[:, n:]
+
+
+def _guess_active(y: Tensor, Cx: Tensor, ls: Tensor, us: Tensor, eq: Tensor) -> tuple[Tensor, Tensor]:
+    """Active set from the semismooth complementarity rule: upper if y + (Cx - u) > 0, lower if
+    y + (Cx - l) < 0 (OSQP's polishing guess when Cx is the ADMM z). Equalities are always active."""
+    upper = (y + Cx - us > 0) | eq
+    lower = (y + Cx - ls < 0) & ~upper
+    active = upper | lower
+    us_f = torch.where(torch.isinf(us), torch.zeros_like(us), us)
+    ls_f = torch.where(torch.isinf(ls), torch.zeros_like(ls), ls)
+    bound = torch.where(upper, us_f, torch.where(lower, ls_f, torch.zeros_like(us)))
+    return active, bound
+
+
+def solve_qp(
+    H: Tensor,
+    g: Tensor,
+    C: Tensor,
+    l: Tensor,
+    u: Tensor,
+    *,
+    max_iter: int = 200,
+    eps_abs: float = 1e-6,
+    eps_rel: float = 1e-6,
+    eps_prim_inf: float = 1e-5,
+    eps_dual_inf: float = 1e-5,
+    rho: float = 0.1,
+    sigma: float = 1e-6,
+    alpha: float = 1.6,
+    check_interval: int = 10,
+    adaptive_rho_interval: int = 25,
+    scaling_iters: int = 10,
+    polish: bool = True,
+    polish_passes: int = 3,
+    polish_delta: float = 1e-9,
+    polish_refine_iters: int = 3,
+    x0: Tensor | None = None,
+    z0: Tensor | None = None,
+    y0: Tensor | None = None,
+) -> QPResult:
+    """Solve a batch of convex QPs ``min 1/2 x^T H x + g^T x  s.t.  l <= Cx <= u``.
+
+    All elements run exactly ``max_iter`` ADMM iterations and ``polish_passes`` polishing passes: an
+    element that meets its tolerances earlier is frozen by masking, so the call is free of host
+    synchronisation and data-dependent control flow and can be captured in a CUDA graph (the Python
+    ``if`` statements below depend only on the iteration counter and on arguments).
+
+    Args:
+        H, g, C, l, u: problem data, [B,n,n], [B,n], [B,m,n], [B,m], [B,m]; same dtype (float32 or
+            float64) and device. H is symmetrised. Use l = u for equalities and +-inf for missing bounds.
+        max_iter: fixed ADMM iteration count.
+        eps_abs, eps_rel: OSQP termination tolerances (on the unscaled problem).
+        eps_prim_inf, eps_dual_inf: tolerances of the infeasibility certificates.
+        rho, sigma, alpha: ADMM step size (initial, for inequality rows), proximal weight, relaxation.
+        check_interval: termination / infeasibility tests run every this many iterations.
+        adaptive_rho_interval: rho is adapted (and the operator refactored) every this many
+            iterations; 0 disables adaptation.
+        scaling_iters: Ruiz equilibration iterations (0 disables scaling).
+        polish, polish_passes, polish_delta, polish_refine_iters: active-set polishing.
+        x0, z0, y0: optional warm start (x [B,n]; z = Cx and y [B,m]).
+
+    Returns:
+        :class:`QPResult`.
+    """
+    if H.dim() != 3 or g.dim() != 2 or C.dim() != 3 or l.dim() != 2 or u.dim() != 2:
+        raise ValueError("solve_qp expects H [B,n,n], g [B,n], C [B,m,n], l [B,m], u [B,m]")
+    B, n = g.shape
+    if H.shape != (B, n, n) or C.shape[0] != B or C.shape[2] != n or l.shape != C.shape[:2] or l.shape != u.shape:
+        raise ValueError(
+            f"inconsistent shapes H {tuple(H.shape)}, g {tuple(g.shape)}, C {tuple(C.shape)}, "
+            f"l {tuple(l.shape)}, u {tuple(u.shape)}"
+        )
+    if not H.is_floating_point() or len({H.dtype, g.dtype, C.dtype, l.dtype, u.dtype}) != 1:
+        raise ValueError("H, g, C, l, u must share one floating dtype")
+    dtype, device = g.dtype, g.device
+    m_user = C.shape[1]
+    if m_user == 0:  # one free row keeps every tensor non-empty
+        C = torch.zeros(B, 1, n, dtype=dtype, device=device)
+        l = torch.full((B, 1), float("-inf"), dtype=dtype, device=device)
+        u = torch.full((B, 1), float("inf"), dtype=dtype, device=device)
+    m = C.shape[1]
+
+    # ---- input validation, per element (no host sync) ----
+    H = 0.5 * (H + H.transpose(-1, -2))
+    finite_data = (
+        torch.isfinite(H).flatten(1).all(dim=1)
+        & torch.isfinite(g).all(dim=1)
+        & torch.isfinite(C).flatten(1).all(dim=1)
+    )
+    bad_bounds = torch.isnan(l) | torch.isnan(u) | (l == float("inf")) | (u == float("-inf"))
+    invalid = ~finite_data | bad_bounds.any(dim=1)
+    crossed = (l > u).any(dim=1) & ~invalid
+    H = torch.where(invalid.view(B, 1, 1), torch.zeros_like(H), H)
+    g = torch.where(invalid.unsqueeze(-1), torch.zeros_like(g), g)
+    C = torch.where(invalid.view(B, 1, 1), torch.zeros_like(C), C)
+    bad_rows = invalid.unsqueeze(-1) | crossed.unsqueeze(-1)
+    l = torch.where(bad_rows, torch.full_like(l, float("-inf")), l)
+    u = torch.where(bad_rows, torch.full_like(u, float("inf")), u)
+
+    # ---- scaling ----
+    Hs, gs, Cs, D, E, c = _ruiz(H, g, C, scaling_iters)
+    ls, us = E * l, E * u
+    Cst = Cs.transpose(-1, -2)
+
+    # ---- convexity: Cholesky of Hs + tol I (Hs is equilibrated, so ||Hs|| ~ 1) ----
+    tol = 10.0 * torch.finfo(dtype).eps ** 0.5
+    eye = torch.eye(n, dtype=dtype, device=device)
+    _, info = torch.linalg.cholesky_ex(Hs + tol * (1.0 + Hs.abs().amax(dim=(-2, -1), keepdim=True)) * eye)
+    non_convex = (info != 0) & ~invalid
+    Hs = torch.where(non_convex.view(B, 1, 1), torch.zeros_like(Hs), Hs)
+
+    # ---- rho per constraint ----
+    eq = (u - l).abs() <= 1e-9 * (1.0 + u.abs())
+    eq = eq & torch.isfinite(u)
+    free = torch.isinf(l) & torch.isinf(u)
+    rho_pattern = torch.where(eq, torch.full_like(l, _RHO_EQ_FACTOR), torch.ones_like(l))
+    rho_b = torch.full((B, 1), rho, dtype=dtype, device=device)
+
+    def rho_vec(rb: Tensor) -> Tensor:
+        return torch.where(free, torch.full_like(l, _RHO_MIN), (rb * rho_pattern).clamp(_RHO_MIN, _RHO_MAX))
+
+    rv = rho_vec(rho_b)
+    W = _admm_operator(Hs, Cs, rv, sigma)
+
+    # ---- initial iterate (scaled variables: x = D xs, z = zs / E, y = E ys / c) ----
+    x = torch.zeros_like(g) if x0 is None else x0.to(dtype) / D
+    if z0 is not None:
+        z = E * z0.to(dtype)
+    else:
+        z = _mv(Cs, x)
+    z = torch.minimum(torch.maximum(z, ls), us)
+    y = torch.zeros_like(l) if y0 is None else c * y0.to(dtype) / E
+
+    done = invalid | crossed | non_convex
+    status = torch.full((B,), int(MAX_ITER), dtype=torch.int64, device=device)
+    status = torch.where(invalid, torch.full_like(status, int(INVALID_INPUT)), status)
+    status = torch.where(crossed, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
+    status = torch.where(non_convex, torch.full_like(status, int(NON_CONVEX)), status)
+    iters = torch.full((B,), max_iter, dtype=torch.int64, device=device)
+    iters = torch.where(done, torch.zeros_like(iters), iters)
+    us_fin = torch.where(torch.isinf(us), torch.zeros_like(us), us)
+    ls_fin = torch.where(torch.isinf(ls), torch.zeros_like(ls), ls)
+    u_inf, l_inf = torch.isinf(us), torch.isinf(ls)
+    inv_c = 1.0 / c
+    invD = 1.0 / D
+    invE = 1.0 / E
+
+    for k in range(max_iter):
+        v = torch.cat([sigma * x - gs, rv * z - y], dim=-1)
+        w = _mv(W, v)
+        xt, zt = w[:, :n], w[:, n:]
+        xn = alpha * xt + (1.0 - alpha) * x
+        zr = alpha * zt + (1.0 - alpha) * z
+        zn = torch.minimum(torch.maximum(zr + y / rv, ls), us)
+        yn = y + rv * (zr - zn)
+
+        last = k == max_iter - 1
+        check = (k + 1) % check_interval == 0 or last
+        adapt = adaptive_rho_interval > 0 and (k + 1) % adaptive_rho_interval == 0 and not last
+        if check or adapt:
+            Ax = _mv(Cs, xn)
+            Px = _mv(Hs, xn)
+            Aty = _mv(Cst, yn)
+            r_prim = _inf_norm((Ax - zn) * invE)
+            r_dual = _inf_norm((Px + gs + Aty) * invD) * inv_c.squeeze(-1)
+            n_prim = torch.maximum(_inf_norm(Ax * invE), _inf_norm(zn * invE))
+            n_dual = torch.maximum(
+                torch.maximum(_inf_norm(Px * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
+            ) * inv_c.squeeze(-1)
+            converged = (r_prim <= eps_abs + eps_rel * n_prim) & (r_dual <= eps_abs + eps_rel * n_dual)
+
+            # primal infeasibility certificate: C^T dy = 0, u^T dy+ + l^T dy- < 0
+            dy = yn - y
+            dy = torch.where(u_inf, dy.clamp(max=0.0), dy)
+            dy = torch.where(l_inf, dy.clamp(min=0.0), dy)
+            ndy = _inf_norm(E * dy)
+            supp = (us_fin * dy.clamp(min=0.0) + ls_fin * dy.clamp(max=0.0)).sum(dim=-1)
+            p_inf = (
+                (ndy > 1e-30)
+                & (_inf_norm(invD * _mv(Cst, dy)) <= eps_prim_inf * ndy)
+                & (supp <= -eps_prim_inf * ndy)
+            )
+            # dual infeasibility certificate: H dx = 0, g^T dx < 0, C dx in the recession cone
+            dx = xn - x
+            ndx = _inf_norm(D * dx)
+            Adx = _mv(Cs, dx) * invE
+            thr = (eps_dual_inf * ndx).unsqueeze(-1)
+            cone_ok = torch.where(
+                free,
+                torch.ones_like(free),
+                torch.where(u_inf, Adx >= -thr, torch.where(l_inf, Adx <= thr, Adx.abs() <= thr)),
+            ).all(dim=-1)
+            d_inf = (
+                (ndx > 1e-30)
+                & (_inf_norm(invD * _mv(Hs, dx)) * inv_c.squeeze(-1) <= eps_dual_inf * ndx)
+                & ((gs * dx).sum(dim=-1) * inv_c.squeeze(-1) <= -eps_dual_inf * ndx)
+                & cone_ok
+            )
+
+        run = ~done
+        run_c = run.unsqueeze(-1)
+        x = torch.where(run_c, xn, x)
+        z = torch.where(run_c, zn, z)
+        y = torch.where(run_c, yn, y)
+
+        if check:
+            new_solved = run & converged
+            new_pinf = run & ~converged & p_inf
+            new_dinf = run & ~converged & ~p_inf & d_inf
+            status = torch.where(new_solved, torch.full_like(status, int(SOLVED)), status)
+            status = torch.where(new_pinf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
+            status = torch.where(new_dinf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
+            newly = new_solved | new_pinf | new_dinf
+            iters = torch.where(newly, torch.full_like(iters, k + 1), iters)
+            done = done | newly
+        if adapt:
+            ratio = (r_prim / (n_prim + 1e-30)) / (r_dual / (n_dual + 1e-30) + 1e-30)
+            factor = ratio.clamp(1e-12, 1e12).sqrt().unsqueeze(-1)
+            new_rho = (rho_b * factor).clamp(_RHO_MIN, _RHO_MAX)
+            change = ((factor > 5.0) | (factor < 0.2)) & (~done).unsqueeze(-1)
+            rho_b = torch.where(change, new_rho, rho_b)
+            rv = rho_vec(rho_b)
+            W = _admm_operator(Hs, Cs, rv, sigma)
+
+    # ---- unscale the ADMM answer ----
+    x_best = D * x
+    y_best = E * y * inv_c
+    feasible_run = ~(invalid | crossed | non_convex) & (status != int(PRIMAL_INFEASIBLE)) & (
+        status != int(DUAL_INFEASIBLE)
+    )
+    best_res = kkt_residual(H, g, C, l, u, x_best, y_best)
+
+    if polish and polish_passes > 0:
+        Cx_s = z  # first guess from the ADMM z, then from the polished iterate
+        y_s = y
+        for _ in range(polish_passes):
+            active, bound = _guess_active(y_s, Cx_s, ls, us, eq)
+            xp_s, yp_s = _polish_solve(Hs, gs, Cs, bound, active, polish_delta, polish_refine_iters)
+            xp = D * xp_s
+            yp = E * yp_s * inv_c
+            res = kkt_residual(H, g, C, l, u, xp, yp)
+            ok = torch.isfinite(xp).all(dim=-1) & torch.isfinite(yp).all(dim=-1) & torch.isfinite(res)
+            better = ok & feasible_run & (res < best_res)
+            x_best = torch.where(better.unsqueeze(-1), xp, x_best)
+            y_best = torch.where(better.unsqueeze(-1), yp, y_best)
+            best_res = torch.where(better, res, best_res)
+            Cx_s = torch.where(ok.unsqueeze(-1), _mv(Cs, torch.nan_to_num(xp_s)), Cx_s)
+            y_s = torch.where(ok.unsqueeze(-1), torch.nan_to_num(yp_s), y_s)
+
+    # ---- final status from the returned point ----
+    # SOLVED if ADMM met its test or the returned point meets the same tolerances on all three parts.
+    stat, prim, comp = kkt_residual_parts(H, g, C, l, u, x_best, y_best)
+    Cx = _mv(C, x_best)
+    n_prim = _inf_norm(torch.where(free, torch.zeros_like(Cx), Cx))
+    n_dual = torch.maximum(
+        torch.maximum(_inf_norm(_mv(H, x_best)), _inf_norm(_mv(C.transpose(-1, -2), y_best))), _inf_norm(g)
+    )
+    tol_p = eps_abs + eps_rel * n_prim
+    tol_d = eps_abs + eps_rel * n_dual
+    meets = (prim <= tol_p) & (stat <= tol_d) & (comp <= torch.maximum(tol_p, tol_d))
+    meets = meets | (status == int(SOLVED))
+    status = torch.where(feasible_run & meets, torch.full_like(status, int(SOLVED)), status)
+    status = torch.where(feasible_run & ~meets, torch.full_like(status, int(MAX_ITER)), status)
+
+    zero_x = (invalid | non_convex).unsqueeze(-1)
+    x_out = torch.where(zero_x, torch.zeros_like(x_best), torch.nan_to_num(x_best, nan=0.0, posinf=0.0, neginf=0.0))
+    y_out = torch.where(zero_x, torch.zeros_like(y_best), torch.nan_to_num(y_best, nan=0.0, posinf=0.0, neginf=0.0))
+    stat, prim, _ = kkt_residual_parts(H, g, C, l, u, x_out, y_out)
+    if m_user == 0:
+        y_out = y_out[:, :0]
+    return QPResult(x=x_out, status=status, iterations=iters, primal_residual=prim, dual_residual=stat, y=y_out)

@@ -1,0 +1,246 @@
+"""Swing legs: Raibert foot placement, a smooth swing curve, leg IK and a joint PD, batched in torch.
+
+The pure kernels (`raibert_foothold`, `swing_trajectory`, `swing_joint_pd`) keep no state. The thin
+`SwingLegController` composes them as CAJun's Raibert swing-leg controller does: foothold -> point on the
+swing curve -> IK -> joint PD; its one piece of state is where each foot lifted off, the start of its curve.
+All positions are in the world frame unless a name says base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from locojump.assets.go2_description import FOOT_RADIUS, Go2Description
+from locojump.controllers.gait import LegSchedule
+from locojump.controllers.kinematics import Go2LegKinematics
+
+# CAJun clips the Raibert landing offset to +-0.15 m forward and +-0.08 m sideways of the hip.
+LANDING_CLIP_X = 0.15
+LANDING_CLIP_Y = 0.08
+# The velocity-error gain of Raibert's formula as motion_imitation's swing controller sets it
+# (0.01 * 3); CAJun itself uses only the v T / 2 term, i.e. a gain of 0.
+RAIBERT_VELOCITY_GAIN = 0.03
+# CAJun lifts swing feet to 0.15 m above the ground; we measure clearance from the foot centre at the
+# higher end of the swing, which on flat ground sits one foot radius above the ground.
+SWING_CLEARANCE = 0.15 - FOOT_RADIUS
+
+
+def _per_leg(value: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
+    """Broadcast a float, [B] or [B,4] quantity to [B,4] like `like[..., 0]`."""
+    value = torch.as_tensor(value, dtype=like.dtype, device=like.device)
+    target = like.shape[:-1]
+    if value.dim() == len(target) - 1 and value.dim() > 0:  # [B] -> [B,1]
+        value = value.unsqueeze(-1)
+    return value.expand(target)
+
+
+def _per_leg_vector(vector: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """Broadcast a [B,3] (whole body) or [B,4,3] (per leg) vector to [B,4,3]."""
+    return vector.unsqueeze(-2).expand_as(like) if vector.dim() == like.dim() - 1 else vector.expand_as(like)
+
+
+def raibert_foothold(
+    hip_pos_world: torch.Tensor,
+    base_vel: torch.Tensor,
+    desired_vel: torch.Tensor,
+    stance_duration: torch.Tensor | float,
+    ground_height: torch.Tensor | float = 0.0,
+    k_v: float = RAIBERT_VELOCITY_GAIN,
+    clip_x: float = LANDING_CLIP_X,
+    clip_y: float = LANDING_CLIP_Y,
+    foot_height_above_ground: float = 0.0,
+) -> torch.Tensor:
+    """Landing target [B,4,3] of each swing foot: under the hip, ahead by half the stance stride.
+
+    Raibert's rule, horizontal only: offset = v T_stance / 2 + k_v (v - v_des), so that the hip passes over
+    the foot halfway through the coming stance, the second term stepping further when the body moves faster
+    than wanted. The offset is clipped to +-clip_x, +-clip_y (world x, y, as CAJun does) and added to the
+    hip's ground projection. z is `ground_height` (float, [B] or [B,4]) plus `foot_height_above_ground`
+    (the foot radius, when the target is a foot centre, plus any landing clearance).
+
+    hip_pos_world [B,4,3]; base_vel and desired_vel world-frame [B,3] or per-leg (hip velocities, which
+    include the yaw-rate term) [B,4,3]; stance_duration float, [B] or [B,4] seconds.
+    """
+    velocity = _per_leg_vector(base_vel, hip_pos_world)[..., :2]
+    desired = _per_leg_vector(desired_vel, hip_pos_world)[..., :2]
+    stance = _per_leg(stance_duration, hip_pos_world).unsqueeze(-1)
+    offset = velocity * stance / 2 + k_v * (velocity - desired)
+    offset = torch.stack([offset[..., 0].clamp(-clip_x, clip_x), offset[..., 1].clamp(-clip_y, clip_y)], -1)
+    height = _per_leg(ground_height, hip_pos_world) + foot_height_above_ground
+    return torch.cat([hip_pos_world[..., :2] + offset, height.unsqueeze(-1)], dim=-1)
+
+
+def _smoothstep(s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """3 s^2 - 2 s^3 and its derivative: 0 -> 1 with zero slope at both ends (CAJun's cubic Bezier)."""
+    return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s)
+
+
+def swing_trajectory(
+    start: torch.Tensor,
+    target: torch.Tensor,
+    progress: torch.Tensor,
+    clearance: torch.Tensor | float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Point on the swing curve and its derivative w.r.t. progress, both [B,4,3].
+
+    xy moves from start to target along a smoothstep of the progress s in [0,1] (clamped). z rises on a
+    smoothstep from the start height to apex = max(start z, target z) + clearance over s in [0, 1/2],
+    then falls on another to the target height. Position and velocity are continuous; the vertical (and
+    horizontal) velocity is zero at lift-off, at the apex and at touch-down, and z never exceeds the apex.
+    Divide the derivative by the swing duration for a velocity in m/s.
+    """
+    s = progress.clamp(0.0, 1.0)
+    blend, dblend = _smoothstep(s)
+    xy = start[..., :2] + (target[..., :2] - start[..., :2]) * blend.unsqueeze(-1)
+    dxy = (target[..., :2] - start[..., :2]) * dblend.unsqueeze(-1)
+    z0, z1 = start[..., 2], target[..., 2]
+    apex = torch.maximum(z0, z1) + _per_leg(clearance, start)
+    rising = s < 0.5
+    u = torch.where(rising, 2.0 * s, 2.0 * s - 1.0)
+    half_blend, half_dblend = _smoothstep(u)
+    z_from = torch.where(rising, z0, apex)
+    z_to = torch.where(rising, apex, z1)
+    z = z_from + (z_to - z_from) * half_blend
+    dz = (z_to - z_from) * half_dblend * 2.0
+    return torch.cat([xy, z.unsqueeze(-1)], -1), torch.cat([dxy, dz.unsqueeze(-1)], -1)
+
+
+def swing_joint_pd(
+    q: torch.Tensor,
+    dq: torch.Tensor,
+    q_des: torch.Tensor,
+    dq_des: torch.Tensor,
+    kp: torch.Tensor | float,
+    kd: torch.Tensor | float,
+) -> torch.Tensor:
+    """Joint PD torque kp (q_des - q) + kd (dq_des - dq): positive when the joint lags its target."""
+    return kp * (q_des - q) + kd * (dq_des - dq)
+
+
+@dataclass(frozen=True)
+class SwingLegConfig:
+    """Gains and shape of the swing. Joint gains are CAJun's swing-leg PD gains."""
+
+    kp: float = 30.0                       # N m / rad
+    kd: float = 1.0                        # N m s / rad
+    clearance: float = SWING_CLEARANCE     # m above the higher end of the swing, foot centre
+    raibert_velocity_gain: float = RAIBERT_VELOCITY_GAIN
+    landing_clip_x: float = LANDING_CLIP_X
+    landing_clip_y: float = LANDING_CLIP_Y
+    landing_clearance: float = 0.0         # m the foot aims above the ground (CAJun's default is 0)
+    track_swing_velocity: bool = True      # feed the curve's joint velocity forward (else dq_des = 0)
+    jacobian_damping: float = 1e-3         # m, damping of the least-squares dq_des = J^+ v near singularity
+    clip_to_torque_limits: bool = True
+
+
+class SwingCommand(NamedTuple):
+    """Output of one SwingLegController step; joint quantities are [B,12] in JOINT_NAMES order."""
+
+    torque: torch.Tensor           # PD torque on swing legs, 0 on stance legs
+    q_des: torch.Tensor
+    dq_des: torch.Tensor
+    foot_pos_des: torch.Tensor     # [B,4,3] world, the point on the swing curve now
+    foot_target: torch.Tensor      # [B,4,3] world, the landing point
+    swing_mask: torch.Tensor       # [B,4] bool, legs the torque applies to
+
+
+def _damped_solve(jacobian: torch.Tensor, velocity: torch.Tensor, damping: float) -> torch.Tensor:
+    """dq = J^T (J J^T + damping^2 I)^-1 v per leg: J^-1 v away from singularities, bounded near them."""
+    eye = torch.eye(3, dtype=jacobian.dtype, device=jacobian.device)
+    gram = jacobian @ jacobian.transpose(-1, -2) + damping**2 * eye
+    return (jacobian.transpose(-1, -2) @ torch.linalg.solve(gram, velocity.unsqueeze(-1))).squeeze(-1)
+
+
+class SwingLegController:
+    """Foothold -> swing curve -> IK -> joint PD for the legs the schedule puts in swing."""
+
+    def __init__(self, num_envs: int, config: SwingLegConfig | None = None,
+                 description: Go2Description | None = None, device: torch.device | str = "cpu",
+                 dtype: torch.dtype = torch.float32):
+        self.config = SwingLegConfig() if config is None else config
+        self.kinematics = Go2LegKinematics(description, device=device, dtype=dtype)
+        desc = self.kinematics.description
+        self.foot_radius = float(desc.foot_radius)
+        self.torque_limits = torch.as_tensor(np.asarray(desc.torque_limits), dtype=dtype, device=device)
+        self.num_envs = num_envs
+        # where each foot lifted off (world); None until the first step or reset sets it
+        self.liftoff_pos: torch.Tensor | None = None
+
+    def reset(self, foot_pos_world: torch.Tensor, env_ids: torch.Tensor | None = None) -> None:
+        """Take the current foot positions [n,4,3] (world) as lift-off points of the given envs (all)."""
+        if env_ids is None:
+            self.liftoff_pos = foot_pos_world.clone()
+            return
+        if self.liftoff_pos is None:
+            self.liftoff_pos = torch.zeros(self.num_envs, 4, 3, dtype=foot_pos_world.dtype,
+                                           device=foot_pos_world.device)
+        self.liftoff_pos[env_ids] = foot_pos_world
+
+    def compute(
+        self,
+        base_pos: torch.Tensor,
+        base_rotation: torch.Tensor,
+        base_lin_vel: torch.Tensor,
+        base_ang_vel: torch.Tensor,
+        q: torch.Tensor,
+        dq: torch.Tensor,
+        schedule: LegSchedule,
+        desired_lin_vel: torch.Tensor,
+        desired_ang_vel: torch.Tensor | None = None,
+        ground_height: torch.Tensor | float | None = None,
+    ) -> SwingCommand:
+        """One control step. Base state in the world frame: pos [B,3], rotation [B,3,3] (world <- base),
+        linear and angular velocity [B,3]; q, dq [B,12]; desired velocities world [B,3].
+
+        Stance legs record their foot as the next lift-off point. `ground_height` (float, [B] or [B,4])
+        is where swing feet land; None lands them at the height they lifted off from.
+        """
+        cfg = self.config
+        kin = self.kinematics
+        foot_world = kin.foot_position_in_world(base_pos, base_rotation, q)
+        if self.liftoff_pos is None:
+            self.reset(foot_world)
+        self.liftoff_pos = torch.where(schedule.contact.unsqueeze(-1), foot_world, self.liftoff_pos)
+
+        hip_world = kin.shoulder_position_in_world(base_pos, base_rotation)
+        lever = hip_world - base_pos.unsqueeze(-2)
+        hip_vel = base_lin_vel.unsqueeze(-2) + torch.linalg.cross(base_ang_vel.unsqueeze(-2).expand_as(lever),
+                                                                  lever)
+        desired_hip_vel = desired_lin_vel.unsqueeze(-2).expand_as(lever)
+        if desired_ang_vel is not None:
+            desired_hip_vel = desired_hip_vel + torch.linalg.cross(
+                desired_ang_vel.unsqueeze(-2).expand_as(lever), lever)
+        if ground_height is None:
+            ground, above = self.liftoff_pos[..., 2], cfg.landing_clearance
+        else:
+            ground, above = ground_height, self.foot_radius + cfg.landing_clearance
+        target = raibert_foothold(hip_world, hip_vel, desired_hip_vel, schedule.stance_duration, ground,
+                                  k_v=cfg.raibert_velocity_gain, clip_x=cfg.landing_clip_x,
+                                  clip_y=cfg.landing_clip_y, foot_height_above_ground=above)
+        foot_des, dfoot_ds = swing_trajectory(self.liftoff_pos, target, schedule.swing_progress,
+                                              cfg.clearance)
+
+        rotation_t = base_rotation.transpose(-1, -2).unsqueeze(-3)  # [B,1,3,3] base <- world
+        rel = foot_des - base_pos.unsqueeze(-2)
+        q_des = kin.ik((rotation_t @ rel.unsqueeze(-1)).squeeze(-1))
+        if cfg.track_swing_velocity:
+            swing_duration = torch.clamp(schedule.swing_duration, min=torch.finfo(q_des.dtype).eps)
+            foot_vel = dfoot_ds / swing_duration.unsqueeze(-1)
+            rel_vel = (foot_vel - base_lin_vel.unsqueeze(-2)
+                       - torch.linalg.cross(base_ang_vel.unsqueeze(-2).expand_as(rel), rel))
+            rel_vel_base = (rotation_t @ rel_vel.unsqueeze(-1)).squeeze(-1)
+            dq_des = _damped_solve(kin.jacobian(q_des), rel_vel_base, cfg.jacobian_damping)
+        else:
+            dq_des = torch.zeros_like(q_des)
+        q_des, dq_des = q_des.reshape(q.shape), dq_des.reshape(q.shape)
+
+        swing = ~schedule.contact
+        torque = swing_joint_pd(q, dq, q_des, dq_des, cfg.kp, cfg.kd)
+        torque = torque * swing.repeat_interleave(3, dim=-1)
+        if cfg.clip_to_torque_limits:
+            torque = torch.clamp(torque, -self.torque_limits, self.torque_limits)
+        return SwingCommand(torque, q_des, dq_des, foot_des, target, swing)

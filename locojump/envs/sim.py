@@ -1,0 +1,334 @@
+"""Batched Go2 physics: one MuJoCo Warp model and data for `num_envs` worlds, on cuda or cpu.
+
+Torch sees the warp arrays through `wp.to_torch` (shared memory, no copies). Write them in place;
+never rebind an array after a graph has been captured, because the graph holds its address.
+
+Per-world model fields (friction, terrain box poses and sizes, floor height) get a leading nworld
+dimension at `put_model`, so terrain and domain randomisation are plain tensor writes.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import torch
+
+from locojump import JOINT_NAMES, LEG_NAMES
+from locojump.assets.go2 import NUM_TERRAIN_BOXES, TERRAIN_PARKED_Z
+from locojump.assets.paths import go2_scene_path, require_file
+from locojump.envs.device import resolve_device
+
+log = logging.getLogger(__name__)
+
+
+class ContactOverflowError(RuntimeError):
+    """MuJoCo Warp ran out of contact or constraint buffer in some worlds (contacts were dropped)."""
+
+
+@dataclass
+class SimConfig:
+    num_envs: int = 4
+    device: str = "auto"
+    model_path: str | None = None      # default: resources/robots/go2/scene.xml
+    # Contacts are pooled over worlds; constraint rows are strict per world. Sized from the model
+    # in `contact_budget` unless given here.
+    nconmax: int | None = None
+    njmax: int | None = None
+    overflow: str = "raise"            # "raise" | "warn"
+    use_graph: bool = True             # capture `step` in a warp graph and replay it
+    terrain_boxes: int = NUM_TERRAIN_BOXES
+
+
+# Overflow bits that mean dropped contacts or constraints; solver iteration limits are not errors.
+_BUFFER_OVERFLOW_MASK = 0
+_OVERFLOW_NAMES: dict[int, str] = {}
+
+
+def _overflow_bits():
+    global _BUFFER_OVERFLOW_MASK
+    if not _OVERFLOW_NAMES:
+        import mujoco_warp as mjw
+
+        kinds = mjw._src.types.OverflowType
+        for name in ("NEFC", "NJMAX_NNZ", "BROADPHASE", "NARROWPHASE", "CCD", "HFIELD", "NVMAX", "EPA_HORIZON"):
+            if hasattr(kinds, name):
+                _OVERFLOW_NAMES[int(getattr(kinds, name))] = name
+                _BUFFER_OVERFLOW_MASK |= int(getattr(kinds, name))
+    return _BUFFER_OVERFLOW_MASK, _OVERFLOW_NAMES
+
+
+def contact_budget(mjm: mujoco.MjModel, terrain_boxes: int) -> tuple[int, int]:
+    """(nconmax per world, njmax per world) from the model's collision geometry.
+
+    Each foot sphere can touch the floor and two terrain boxes (one contact each); each leg capsule
+    and the base box can touch the ground too (capsule: 2 contacts per surface, box: 4). The worst
+    case is pooled across worlds, so a generous per-world figure costs little.
+    """
+    robot = mjm.geom_contype == 2
+    kind = mjm.geom_type[robot]
+    per_surface = np.where(kind == mujoco.mjtGeom.mjGEOM_SPHERE, 1, np.where(kind == mujoco.mjtGeom.mjGEOM_BOX, 4, 2))
+    surfaces = min(3, 1 + terrain_boxes)  # a geom rarely straddles more than the floor and two boxes
+    nconmax = int(per_surface.sum() * surfaces // 2)  # not every geom touches at once
+    rows_per_contact = 2 * (3 - 1) if mjm.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL else 1 + 2
+    njmax = int(nconmax * rows_per_contact + mjm.njnt)
+    return nconmax, njmax
+
+
+class Go2Sim:
+    """N Go2 worlds on one device. All state is exposed as torch views of warp arrays."""
+
+    def __init__(self, cfg: SimConfig | None = None, **overrides):
+        import mujoco_warp as mjw
+        import warp as wp
+
+        cfg = cfg or SimConfig()
+        for k, v in overrides.items():
+            if not hasattr(cfg, k):
+                raise TypeError(f"SimConfig has no field {k!r}")
+            setattr(cfg, k, v)
+        if cfg.num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {cfg.num_envs}")
+        if cfg.overflow not in ("raise", "warn"):
+            raise ValueError(f"overflow must be 'raise' or 'warn', got {cfg.overflow!r}")
+        self.cfg = cfg
+        self.device = resolve_device(cfg.device)
+        self.num_envs = cfg.num_envs
+        self._mjw, self._wp = mjw, wp
+        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # no per-kernel load chatter
+        wp.init()
+        self.wp_device = wp.get_device(self.device)
+
+        path = require_file(Path(cfg.model_path) if cfg.model_path else go2_scene_path(), "MuJoCo model")
+        self.mjm = mujoco.MjModel.from_xml_path(str(path))
+        self.mjd = mujoco.MjData(self.mjm)
+        key = mujoco.mj_name2id(self.mjm, mujoco.mjtObj.mjOBJ_KEY, "stand")
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(self.mjm, self.mjd, key)
+        mujoco.mj_forward(self.mjm, self.mjd)
+        self._ids()
+
+        nconmax, njmax = contact_budget(self.mjm, len(self.terrain_geom_ids))
+        self.nconmax = cfg.nconmax or nconmax
+        self.njmax = cfg.njmax or njmax
+        n = self.num_envs
+        with wp.ScopedDevice(self.wp_device):
+            self.m = mjw.put_model(self.mjm, batch_sizes={
+                "geom_pos": n, "geom_size": n, "geom_friction": n, "geom_aabb": n, "geom_rbound": n})
+            self.d = mjw.put_data(self.mjm, self.mjd, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
+        self.m.opt.warn_overflow = 0  # we read d.overflow after each step and report it ourselves
+        self._views()
+        self._graphs: dict[int, object] = {}
+        self._forward_graph = None
+        self.overflow_count = 0          # worlds that overflowed, summed over steps
+        self.overflow_events: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ setup
+    def _ids(self) -> None:
+        mjm = self.mjm
+        name2id = mujoco.mj_name2id
+        self.joint_qpos_adr = np.array([mjm.jnt_qposadr[name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, j)]
+                                        for j in JOINT_NAMES])
+        self.joint_dof_adr = np.array([mjm.jnt_dofadr[name2id(mjm, mujoco.mjtObj.mjOBJ_JOINT, j)]
+                                       for j in JOINT_NAMES])
+        if not (np.diff(self.joint_qpos_adr) == 1).all() or self.joint_qpos_adr[0] != 7:
+            raise ValueError("model joints are not in FL, FR, RL, RR x (hip, thigh, calf) order after the free joint")
+        self.foot_site_ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in LEG_NAMES]
+        self.foot_geom_ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in LEG_NAMES]
+        touch = [name2id(mjm, mujoco.mjtObj.mjOBJ_SENSOR, f"{leg}_touch") for leg in LEG_NAMES]
+        if min(self.foot_site_ids + touch) < 0:
+            raise ValueError("model lacks the Go2 foot sites or touch sensors (FL_foot, FL_touch, ...)")
+        self.touch_adr = np.array([mjm.sensor_adr[i] for i in touch])
+        self.base_body_id = name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.floor_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(self.cfg.terrain_boxes)]
+        self.terrain_geom_ids = [i for i in ids if i >= 0]
+        self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32)
+
+    def _views(self) -> None:
+        wp, d, m = self._wp, self.d, self.m
+        t = wp.to_torch
+        self.qpos = t(d.qpos)                  # [N, 19]: base pos 3, quat wxyz 4, joints 12
+        self.qvel = t(d.qvel)                  # [N, 18]: base lin vel (world) 3, ang vel (base) 3, joints 12
+        self.ctrl = t(d.ctrl)                  # [N, 12] joint torques, N*m
+        self.sensordata = t(d.sensordata)
+        self.site_xpos = t(d.site_xpos)        # [N, nsite, 3]
+        self.xpos = t(d.xpos)
+        self.subtree_com = t(d.subtree_com)    # [N, nbody, 3]
+        self.time = t(d.time)
+        self.overflow = t(d.overflow)
+        self.qacc_warmstart = t(d.qacc_warmstart)
+        self.geom_pos = t(m.geom_pos)          # [N, ngeom, 3] per world
+        self.geom_size = t(m.geom_size)
+        self.geom_friction = t(m.geom_friction)
+        self.geom_aabb = t(m.geom_aabb)        # [N, ngeom, 2, 3]: local centre, half size
+        self.geom_rbound = t(m.geom_rbound)
+        self.mass = float(self.mjm.body_subtreemass[self.base_body_id])
+        self.dt = float(self.mjm.opt.timestep)
+
+    # ------------------------------------------------------------------ state views
+    @property
+    def base_pos(self) -> torch.Tensor:
+        return self.qpos[:, 0:3]
+
+    @property
+    def base_quat(self) -> torch.Tensor:
+        """Base orientation, quaternion wxyz."""
+        return self.qpos[:, 3:7]
+
+    @property
+    def base_lin_vel(self) -> torch.Tensor:
+        """Base linear velocity in the world frame."""
+        return self.qvel[:, 0:3]
+
+    @property
+    def base_ang_vel(self) -> torch.Tensor:
+        """Base angular velocity in the base frame (MuJoCo's free-joint convention)."""
+        return self.qvel[:, 3:6]
+
+    @property
+    def joint_pos(self) -> torch.Tensor:
+        return self.qpos[:, 7:19]
+
+    @property
+    def joint_vel(self) -> torch.Tensor:
+        return self.qvel[:, 6:18]
+
+    @property
+    def com_pos(self) -> torch.Tensor:
+        """Whole-robot centre of mass (the base subtree), world frame, after the last step."""
+        return self.subtree_com[:, self.base_body_id]
+
+    @property
+    def foot_pos(self) -> torch.Tensor:
+        """Foot sphere centres [N, 4, 3], world frame, legs FL FR RL RR."""
+        return self.site_xpos[:, self.foot_site_ids]
+
+    @property
+    def foot_contact_force(self) -> torch.Tensor:
+        """Normal contact force on each foot [N, 4], N (touch sensors around the foot spheres)."""
+        return self.sensordata[:, self.touch_adr]
+
+    def foot_contact(self, threshold: float = 1.0) -> torch.Tensor:
+        """Per-foot contact flag [N, 4]: normal force above `threshold` newtons."""
+        return self.foot_contact_force > threshold
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, substeps: int = 1) -> None:
+        """Advance every world by `substeps` physics steps (a captured graph where possible)."""
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        wp, mjw = self._wp, self._mjw
+        with wp.ScopedDevice(self.wp_device):
+            if not self.cfg.use_graph:
+                for _ in range(substeps):
+                    mjw.step(self.m, self.d)
+            else:
+                graph = self._graphs.get(substeps)
+                if graph is None:
+                    graph = self._graphs[substeps] = self._capture(substeps)
+                wp.capture_launch(graph)
+        self._check_overflow()
+
+    def _capture(self, substeps: int):
+        """Record `substeps` steps as a graph without moving the state.
+
+        The eager step first compiles every kernel (cached in WARP_CACHE_PATH); whether capture also
+        executes the launches differs between devices, so the state is saved and put back.
+        """
+        wp, mjw = self._wp, self._mjw
+        saved = {name: getattr(self, name).clone() for name in ("qpos", "qvel", "ctrl", "time", "qacc_warmstart")}
+        mjw.step(self.m, self.d)
+        with wp.ScopedCapture() as capture:
+            for _ in range(substeps):
+                mjw.step(self.m, self.d)
+        for name, value in saved.items():
+            getattr(self, name).copy_(value)
+        self.overflow.zero_()
+        mjw.forward(self.m, self.d)
+        return capture.graph
+
+    def forward(self) -> None:
+        """Recompute kinematics, contacts and sensors from qpos/qvel (after writing a state)."""
+        with self._wp.ScopedDevice(self.wp_device):
+            self._mjw.forward(self.m, self.d)
+
+    def _check_overflow(self) -> None:
+        mask, names = _overflow_bits()
+        bad = (self.overflow & mask) != 0
+        count = int(bad.sum())  # one sync per env step: the price of never being silent
+        if count == 0:
+            return
+        flags = int(torch.bitwise_or.reduce(self.overflow[bad]) if hasattr(torch.bitwise_or, "reduce")
+                    else np.bitwise_or.reduce(self.overflow[bad].cpu().numpy()))
+        kinds = [name for bit, name in names.items() if flags & bit]
+        self.overflow.zero_()
+        self.overflow_count += count
+        for k in kinds:
+            self.overflow_events[k] = self.overflow_events.get(k, 0) + count
+        msg = (f"MuJoCo Warp buffer overflow ({', '.join(kinds)}) in {count} of {self.num_envs} worlds: "
+               f"contacts or constraints were dropped (nconmax={self.nconmax}, njmax={self.njmax}); "
+               "raise SimConfig.nconmax / njmax")
+        if self.cfg.overflow == "raise":
+            raise ContactOverflowError(msg)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+
+    # ------------------------------------------------------------------ resets and model fields
+    def reset_worlds(self, env_ids: torch.Tensor, qpos: torch.Tensor | None = None,
+                     qvel: torch.Tensor | None = None) -> None:
+        """Set a subset of worlds to given states (default: the `stand` keyframe at rest)."""
+        env_ids = torch.as_tensor(env_ids, device=self.qpos.device, dtype=torch.long)
+        if env_ids.numel() == 0:
+            return
+        if qpos is None:
+            qpos = self.stand_qpos.to(self.qpos.device).expand(len(env_ids), -1)
+        if qvel is None:
+            qvel = torch.zeros(len(env_ids), self.qvel.shape[1], device=self.qvel.device)
+        if qpos.shape != (len(env_ids), self.qpos.shape[1]) or qvel.shape != (len(env_ids), self.qvel.shape[1]):
+            raise ValueError(f"reset states must be [{len(env_ids)}, {self.qpos.shape[1]}] qpos and "
+                             f"[{len(env_ids)}, {self.qvel.shape[1]}] qvel; got {tuple(qpos.shape)} and "
+                             f"{tuple(qvel.shape)}")
+        self.qpos[env_ids] = qpos.to(self.qpos.dtype)
+        self.qvel[env_ids] = qvel.to(self.qvel.dtype)
+        self.ctrl[env_ids] = 0.0
+        self.qacc_warmstart[env_ids] = 0.0
+        self.forward()
+
+    def set_foot_friction(self, friction: torch.Tensor) -> None:
+        """Sliding friction of the feet per world [N] (MuJoCo takes the max of the two geoms)."""
+        ids = self.foot_geom_ids
+        self.geom_friction[:, ids, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
+
+    def set_ground_friction(self, friction: torch.Tensor) -> None:
+        ids = [self.floor_geom_id, *self.terrain_geom_ids]
+        self.geom_friction[:, ids, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
+
+    def set_terrain(self, centers: torch.Tensor, half_sizes: torch.Tensor, valid: torch.Tensor,
+                    floor_height: torch.Tensor | float = 0.0) -> None:
+        """Place the terrain boxes per world: centres and half sizes [N, K, 3], valid [N, K] bool.
+
+        Boxes that are not valid are parked below the floor. `floor_height` [N] lowers the floor
+        plane (a pit under gaps); the broadphase bounds (aabb, rbound) are updated with the sizes.
+        """
+        k = len(self.terrain_geom_ids)
+        if centers.shape[1] > k:
+            raise ValueError(f"{centers.shape[1]} terrain boxes asked for but the model has {k}; "
+                             "regenerate the scene with more (NUM_TERRAIN_BOXES)")
+        ids = self.terrain_geom_ids[: centers.shape[1]]
+        parked = torch.tensor([0.0, 0.0, TERRAIN_PARKED_Z], device=centers.device)
+        pos = torch.where(valid[..., None], centers, parked)
+        size = torch.where(valid[..., None], half_sizes, torch.full_like(half_sizes, 0.1))
+        self.geom_pos[:, ids] = pos.to(self.geom_pos.dtype)
+        self.geom_size[:, ids] = size.to(self.geom_size.dtype)
+        self.geom_aabb[:, ids, 0] = 0.0
+        self.geom_aabb[:, ids, 1] = size.to(self.geom_aabb.dtype)
+        self.geom_rbound[:, ids] = size.norm(dim=-1).to(self.geom_rbound.dtype)
+        unused = self.terrain_geom_ids[centers.shape[1]:]
+        if unused:
+            self.geom_pos[:, unused] = parked.to(self.geom_pos.dtype)
+        floor = torch.as_tensor(floor_height, device=self.geom_pos.device, dtype=self.geom_pos.dtype)
+        self.geom_pos[:, self.floor_geom_id, 2] = floor

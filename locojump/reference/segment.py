@@ -1,0 +1,82 @@
+"""The common currency of the reference generator: one primitive as a continuous-time motion.
+
+A `Segment` keeps its motion as a function of local time (so junctions can be checked exactly and a
+whole sequence sampled on one uniform global grid) and also carries its samples at the requested dt,
+which is what the primitives' callers mostly want. Legs are ordered FL, FR, RL, RR.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# evaluate(t [T]) -> (pos [T,3], vel [T,3], acc [T,3], contact [T,4] bool)
+Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+
+CONTROL_DT = 0.002  # the controller/simulation step of the package (500 Hz, as CAJun)
+
+
+def local_times(duration: float, dt: float, t_offset: float = 0.0, include_end: bool = False) -> np.ndarray:
+    """Sample times t_offset + k dt in [0, duration) (or [0, duration] with include_end).
+
+    `t_offset` in [0, dt) lets consecutive segments share one uniform global grid when their
+    durations are not multiples of dt.
+    """
+    if not dt > 0.0:
+        raise ValueError(f"dt must be positive, got {dt}")
+    n = int(np.ceil((duration - t_offset) / dt - 1e-9))
+    t = t_offset + dt * np.arange(max(n, 0))
+    if include_end and (t.size == 0 or duration - t[-1] > 1e-9 * max(1.0, duration)):
+        t = np.append(t, duration)
+    return t
+
+
+@dataclass
+class Segment:
+    """One primitive (or transition) of a reference, COM in the world frame.
+
+    `evaluate` is exact at any local time in [0, duration]; `t, pos, vel, acc, contact` are its
+    samples at `dt` from `t_offset` (end excluded: it is the next segment's start).
+    """
+
+    type: str
+    duration: float
+    evaluate: Evaluator
+    target: dict = field(default_factory=dict)
+    dt: float = CONTROL_DT
+    t_offset: float = 0.0
+    t: np.ndarray = field(init=False)
+    pos: np.ndarray = field(init=False)
+    vel: np.ndarray = field(init=False)
+    acc: np.ndarray = field(init=False)
+    contact: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.duration) and self.duration >= 0.0):
+            raise ValueError(f"{self.type} segment duration must be finite and >= 0, got {self.duration}")
+        self.resample(self.dt, self.t_offset)
+
+    def resample(self, dt: float, t_offset: float = 0.0, include_end: bool = False) -> None:
+        self.dt, self.t_offset = dt, t_offset
+        self.t = local_times(self.duration, dt, t_offset, include_end)
+        self.pos, self.vel, self.acc, self.contact = self.evaluate(self.t)
+
+    def state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(pos [3], vel [3]) at local time t."""
+        p, v, _, _ = self.evaluate(np.array([float(t)]))
+        return p[0], v[0]
+
+    @property
+    def start_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.state_at(0.0)
+
+    @property
+    def end_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.state_at(self.duration)
+
+
+def broadcast_contact(mask: np.ndarray, n: int) -> np.ndarray:
+    """A [n, 4] bool contact array from one [4] pattern."""
+    return np.broadcast_to(np.asarray(mask, dtype=bool), (n, 4)).copy()

@@ -1,0 +1,266 @@
+"""Batched torch solver of the transition problem (report eq. 5/6) for thousands of cases at once.
+
+Same problem as `locojump.reference.transition`, solved without an NLP: for a fixed t_f the problem is
+a QP in the normalised coefficients d (F = sum_k d_k tau^k), and its value J(t_f) is minimised by a
+grid scan over t_f followed by golden-section refinement, all batched.
+
+For a fixed t_f the terminal conditions A d = b(t_f) are met exactly by d = d0 + N y, where d0 is the
+least-cost solution (closed form) and N an H-orthonormal basis of the null space of A. Because d0 is
+H-orthogonal to that null space, the cost splits as t_f (J0 + ||y||^2): the QP left is the Euclidean
+projection of the origin onto the polytope {y : C y <= r} of the path constraints (height band and
+F_z >= 0 at the check points, z axis only), whose matrix C does not depend on t_f or on the case.
+y = 0 whenever d0 already meets the path constraints (the usual case); the others go to a small
+batched Mehrotra interior point. The terminal states are therefore met to rounding error whatever the
+QP accuracy. An empty polytope for every t_f in the bounds makes a case infeasible.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from locojump.assets.go2_description import GRAVITY
+from locojump.reference.transition import (
+    STATE_DIM,
+    TransitionConfig,
+    check_taus,
+    force_rows,
+    gram_matrix,
+    height_rows,
+    terminal_map,
+)
+
+_INV_PHI = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass
+class BatchedTransitionSolution:
+    """B transitions; rows with feasible=False carry coeffs 0, t_f NaN and cost +inf."""
+
+    coeffs: Tensor    # [B, K+1, 2] raw coefficients (x, z) of F(t) = sum_k coeffs[:, k] t^k, t in seconds
+    t_f: Tensor       # [B]
+    cost: Tensor      # [B] int_0^{t_f} ||F||^2 dt
+    feasible: Tensor  # [B] bool
+    s0: Tensor        # [B, 4]
+    s_d: Tensor       # [B, 4]
+
+    def sample(self, t: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """(p, v, a), each [B, T, 2], at times t [B, T] (clamped to [0, t_f]); a = F - g e_z."""
+        t = torch.minimum(t.clamp(min=0.0), self.t_f[:, None]).to(self.coeffs.dtype)
+        k = torch.arange(self.coeffs.shape[1], dtype=t.dtype, device=t.device)
+        g = torch.tensor([0.0, GRAVITY], dtype=t.dtype, device=t.device)
+        tk = t[..., None] ** k                                              # [B, T, K+1]
+        f = torch.einsum("btk,bka->bta", tk, self.coeffs)
+        tt = t[..., None]
+        v = self.s0[:, None, 2:] - g * tt + torch.einsum("btk,bka->bta", tk * tt / (k + 1), self.coeffs)
+        p = (self.s0[:, None, :2] + self.s0[:, None, 2:] * tt - 0.5 * g * tt**2
+             + torch.einsum("btk,bka->bta", tk * tt**2 / ((k + 1) * (k + 2)), self.coeffs))
+        return p, v, f - g
+
+
+@dataclass(frozen=True)
+class _Operators:
+    """The case-independent matrices of the problem, on one device/dtype."""
+
+    M: Tensor        # [K+1, 2] least-cost map: d0 = M b
+    W: Tensor        # [2, 2]   J0 per axis = t_f b^T W b
+    N: Tensor        # [K+1, n] H-orthonormal null-space basis of A
+    tau_in: Tensor   # [n_in] interior check points (height constraints)
+    phi_in: Tensor   # [n_in, K+1] height rows at the interior points
+    psi: Tensor      # [n_check, K+1] force rows at all check points
+    C: Tensor        # [2 n_in + n_check, n] constraint matrix in y
+
+
+@lru_cache(maxsize=16)
+def _operators(degree: int, n_check: int, device: str, dtype: torch.dtype) -> _Operators:
+    """Built in float64 numpy once per structure: all of it is tiny."""
+    H, A = gram_matrix(degree), terminal_map(degree)
+    Hinv_At = np.linalg.solve(H, A.T)
+    W = np.linalg.inv(A @ Hinv_At)
+    M = Hinv_At @ W
+    _, _, vt = np.linalg.svd(A)
+    N0 = vt[2:].T                                           # [K+1, K-1] null space of A
+    if N0.shape[1]:
+        L = np.linalg.cholesky(N0.T @ H @ N0)
+        N = np.linalg.solve(L, N0.T).T                      # N^T H N = I
+    else:
+        N = N0
+    taus = check_taus(n_check)
+    tau_in = taus[1:-1]
+    phi_in, psi = height_rows(tau_in, degree), force_rows(taus, degree)
+    C = np.concatenate([phi_in @ N, -phi_in @ N, -psi @ N])
+
+    def as_t(x: np.ndarray) -> Tensor:
+        return torch.as_tensor(np.ascontiguousarray(x), dtype=dtype, device=device)
+
+    return _Operators(*(as_t(x) for x in (M, W, N, tau_in, phi_in, psi, C)))
+
+
+def _terminal_rhs(s0: Tensor, s_d: Tensor, t_f: Tensor) -> Tensor:
+    """b [P, 2 axes, 2 rows (v, p)], the torch twin of `transition.terminal_rhs`."""
+    t = t_f[:, None]
+    g = torch.tensor([0.0, GRAVITY], dtype=s0.dtype, device=s0.device)
+    b_v = (s_d[:, 2:] - s0[:, 2:]) / t + g
+    b_p = (s_d[:, :2] - s0[:, :2] - s0[:, 2:] * t) / t**2 + 0.5 * g
+    return torch.stack([b_v, b_p], dim=-1)
+
+
+def _max_step(x: Tensor, dx: Tensor) -> Tensor:
+    """Largest alpha in (0, 1] with x + alpha dx >= 0 (x > 0), per row."""
+    ratio = torch.where(dx < 0, -x / dx, torch.full_like(x, math.inf))
+    return ratio.amin(-1).clamp(max=1.0)
+
+
+def project_onto_polytope(C: Tensor, r: Tensor, max_iter: int = 60, tol: float = 1e-12) -> tuple[Tensor, Tensor]:
+    """argmin ||y||^2 s.t. C y <= r for each row of r [P, m] (C [m, n] shared); returns (y [P, n], ok [P]).
+
+    A Mehrotra predictor-corrector interior point with a common primal/dual step: n is tiny (degree - 1)
+    so each Newton step is an n x n Cholesky. Infeasible-start, so ok=False (no convergence, or a
+    non-finite iterate) is how an empty polytope shows up.
+    """
+    P, m = r.shape
+    n = C.shape[1]
+    scale = 1.0 + r.abs().amax(-1)
+    y = r.new_zeros(P, n)
+    s = r.abs().clamp(min=1.0)
+    lam = torch.ones_like(r)
+    eye = torch.eye(n, dtype=r.dtype, device=r.device)
+    done = torch.zeros(P, dtype=torch.bool, device=r.device)
+    failed = torch.zeros_like(done)
+    for _ in range(max_iter):
+        rp = y @ C.T + s - r
+        rd = y + lam @ C
+        mu = (s * lam).mean(-1)
+        done = done | ((rp.abs().amax(-1) <= tol * scale) & (rd.abs().amax(-1) <= tol * scale)
+                       & (mu <= tol * scale))
+        live = ~(done | failed)
+        if not bool(live.any()):
+            break
+        w = lam / s
+        K = eye + torch.einsum("pm,mi,mj->pij", w, C, C)
+        L, info = torch.linalg.cholesky_ex(K)
+
+        def newton(rc: Tensor, w: Tensor = w, L: Tensor = L, rp: Tensor = rp, rd: Tensor = rd):
+            rhs = -rd - (w * (rp - rc / lam)) @ C
+            dy = torch.cholesky_solve(rhs[..., None], L)[..., 0]
+            dlam = w * (dy @ C.T + rp - rc / lam)
+            return dy, (-rc - s * dlam) / lam, dlam
+
+        dy_a, ds_a, dl_a = newton(s * lam)
+        a_aff = torch.minimum(_max_step(s, ds_a), _max_step(lam, dl_a))[:, None]
+        mu_aff = ((s + a_aff * ds_a) * (lam + a_aff * dl_a)).mean(-1)
+        sigma = (mu_aff / mu).clamp(0.0, 1.0) ** 3
+        dy, ds, dl = newton(s * lam + ds_a * dl_a - (sigma * mu)[:, None])
+        alpha = (0.99 * torch.minimum(_max_step(s, ds), _max_step(lam, dl)))[:, None]
+        y_n, s_n, l_n = y + alpha * dy, s + alpha * ds, lam + alpha * dl
+        finite = (info == 0) & torch.isfinite(y_n).all(-1) & torch.isfinite(s_n).all(-1) & torch.isfinite(l_n).all(-1)
+        failed = failed | (live & ~finite)
+        upd = (live & finite)[:, None]
+        y, s, lam = torch.where(upd, y_n, y), torch.where(upd, s_n, s), torch.where(upd, l_n, lam)
+    viol = (y @ C.T - r).amax(-1) if m else r.new_zeros(P)
+    return y, done & ~failed & (viol <= 1e-9 * scale)
+
+
+def _evaluate(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig):
+    """(cost [P], d [P, K+1, 2], ok [P]) of the QP at fixed t_f [P]; cost = +inf where it is infeasible."""
+    b = _terminal_rhs(s0, s_d, t_f)                                    # [P, 2, 2]
+    d0 = torch.einsum("kr,par->pka", ops.M, b)                         # [P, K+1, 2]
+    j0 = t_f * torch.einsum("par,rq,paq->p", b, ops.W, b)
+    t = t_f[:, None]
+    z_free = s0[:, 1:2] + s0[:, 3:4] * t * ops.tau_in - 0.5 * GRAVITY * (t * ops.tau_in) ** 2
+    z_d0 = d0[:, :, 1] @ ops.phi_in.T
+    r = torch.cat([(cfg.z_max - z_free) / t**2 - z_d0,
+                   (z_free - cfg.z_min) / t**2 + z_d0,
+                   d0[:, :, 1] @ ops.psi.T], dim=-1)
+    n = ops.C.shape[1]
+    y = r.new_zeros(r.shape[0], n)
+    ok = torch.ones(r.shape[0], dtype=torch.bool, device=r.device)
+    need = (r < 0).any(-1)
+    if bool(need.any()):
+        idx = need.nonzero().squeeze(1)
+        if n:
+            y_i, ok_i = project_onto_polytope(ops.C, r[idx])
+            y[idx] = y_i
+            ok[idx] = ok_i
+        else:  # degree 1: no freedom left, the least-cost profile is the only one
+            ok[idx] = False
+    d = d0.clone()
+    d[:, :, 1] = d0[:, :, 1] + y @ ops.N.T
+    cost = torch.where(ok, j0 + t_f * (y * y).sum(-1), torch.full_like(j0, math.inf))
+    return cost, d, ok
+
+
+def _cost_at(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig) -> Tensor:
+    return _evaluate(ops, s0, s_d, t_f, cfg)[0]
+
+
+def _validate(s0: Tensor, s_d: Tensor) -> None:
+    for name, s in (("s0", s0), ("s_d", s_d)):
+        if not isinstance(s, Tensor) or s.ndim != 2 or s.shape[1] != STATE_DIM:
+            raise ValueError(f"{name} must be a tensor of shape [B, 4] = [p_x, p_z, v_x, v_z], got "
+                             f"{tuple(s.shape) if isinstance(s, Tensor) else type(s).__name__}")
+        if not bool(torch.isfinite(s).all()):
+            raise ValueError(f"{name} has non-finite entries in rows "
+                             f"{(~torch.isfinite(s).all(-1)).nonzero().squeeze(1).tolist()[:10]}")
+    if s0.shape != s_d.shape or s0.device != s_d.device:
+        raise ValueError(f"s0 and s_d must share shape and device, got {tuple(s0.shape)} on {s0.device} "
+                         f"and {tuple(s_d.shape)} on {s_d.device}")
+
+
+def solve_transitions_batched(
+    s0: Tensor, s_d: Tensor, cfg: TransitionConfig | None = None, dtype: torch.dtype = torch.float64
+) -> BatchedTransitionSolution:
+    """Solve B transition problems at once on the inputs' device: a geometric t_f grid scan, then
+    golden-section refinement inside the bracket of the best grid point (J(t_f) is smooth where the
+    active set does not change, and the refinement never returns worse than the grid)."""
+    cfg = cfg or TransitionConfig()
+    _validate(s0, s_d)
+    s0, s_d = s0.to(dtype), s_d.to(dtype)
+    B, device = s0.shape[0], s0.device
+    ops = _operators(cfg.degree, cfg.n_check, str(device), dtype)
+    in_band = ((s0[:, 1] >= cfg.z_min) & (s0[:, 1] <= cfg.z_max)
+               & (s_d[:, 1] >= cfg.z_min) & (s_d[:, 1] <= cfg.z_max))
+
+    grid = torch.as_tensor(np.geomspace(cfg.t_f_min, cfg.t_f_max, cfg.n_scan), dtype=dtype, device=device)
+    scan = torch.stack([_cost_at(ops, s0, s_d, grid[i].expand(B), cfg) for i in range(cfg.n_scan)], dim=1)
+    scan = torch.where(in_band[:, None], scan, torch.full_like(scan, math.inf))
+    best = scan.argmin(1)
+    t_best, j_best = grid[best], scan.gather(1, best[:, None])[:, 0]
+    lo = grid[(best - 1).clamp(min=0)]
+    hi = grid[(best + 1).clamp(max=cfg.n_scan - 1)]
+
+    width = float((grid[2:] - grid[:-2]).max())
+    c, e = hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo)
+    jc, je = _cost_at(ops, s0, s_d, c, cfg), _cost_at(ops, s0, s_d, e, cfg)
+    for _ in range(max(1, math.ceil(math.log(cfg.refine_tol / width) / math.log(_INV_PHI)))):
+        left = jc < je                       # the minimum lies in [lo, e]
+        hi = torch.where(left, e, hi)
+        lo = torch.where(left, lo, c)
+        keep = torch.where(left, c, e)       # the surviving probe, with its value
+        j_keep = torch.where(left, jc, je)
+        new = torch.where(left, hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo))
+        j_new = _cost_at(ops, s0, s_d, new, cfg)
+        c, jc = torch.where(left, new, keep), torch.where(left, j_new, j_keep)
+        e, je = torch.where(left, keep, new), torch.where(left, j_keep, j_new)
+    t_ref = torch.where(jc < je, c, e)
+    j_ref = torch.minimum(jc, je)
+    t_f = torch.where(j_ref < j_best, t_ref, t_best)
+
+    cost, d, ok = _evaluate(ops, s0, s_d, t_f, cfg)
+    feasible = ok & in_band & torch.isfinite(cost)
+    k = torch.arange(cfg.degree + 1, dtype=dtype, device=device)
+    coeffs = d / t_f[:, None, None] ** k[None, :, None]
+    zero = torch.zeros_like(coeffs)
+    return BatchedTransitionSolution(
+        coeffs=torch.where(feasible[:, None, None], coeffs, zero),
+        t_f=torch.where(feasible, t_f, torch.full_like(t_f, math.nan)),
+        cost=torch.where(feasible, cost, torch.full_like(cost, math.inf)),
+        feasible=feasible,
+        s0=s0,
+        s_d=s_d,
+    )

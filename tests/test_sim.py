@@ -1,0 +1,101 @@
+"""MuJoCo Warp simulator on the CPU: shared views, stepping, resets, terrain and overflow."""
+
+import warnings
+
+import pytest
+import torch
+
+from locojump.envs.sim import ContactOverflowError, Go2Sim, SimConfig
+from locojump.envs.stand_demo import run_stand
+from locojump.errors import LocoJumpError
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return Go2Sim(SimConfig(num_envs=4, device="cpu"))
+
+
+def test_views_share_warp_memory(sim):
+    import warp as wp
+
+    assert sim.qpos.data_ptr() == wp.to_torch(sim.d.qpos).data_ptr()
+    before = sim.d.qpos.numpy()[1, 2]
+    sim.qpos[1, 2] += 0.01
+    assert sim.d.qpos.numpy()[1, 2] == pytest.approx(before + 0.01)
+    sim.qpos[1, 2] -= 0.01
+    assert sim.geom_friction.shape[0] == 4  # per-world model field
+
+
+def test_step_advances_and_falls_under_gravity(sim):
+    sim.reset_worlds(torch.arange(4))
+    lifted = sim.stand_qpos.expand(4, -1).clone()
+    lifted[:, 2] += 0.5
+    sim.reset_worlds(torch.arange(4), qpos=lifted)
+    t0 = sim.time.clone()
+    sim.step(5)
+    assert torch.allclose(sim.time - t0, torch.full_like(t0, 5 * sim.dt))
+    # 10 ms of free fall from rest, no contact yet: z drops by g t^2 / 2 (implicit integration, 1 %).
+    drop = 0.5 + sim.stand_qpos[2] - sim.base_pos[:, 2]
+    assert torch.allclose(drop, torch.full_like(drop, 0.5 * 9.81 * (5 * sim.dt) ** 2), rtol=0.25)
+    assert (sim.foot_contact_force == 0).all()
+
+
+def test_reset_subset_only_touches_those_worlds(sim):
+    sim.reset_worlds(torch.arange(4))
+    sim.step(10)
+    other = sim.qpos[[0, 2]].clone()
+    moved = sim.stand_qpos.expand(2, -1).clone()
+    moved[:, 0] = 1.0
+    sim.reset_worlds(torch.tensor([1, 3]), qpos=moved)
+    assert torch.equal(sim.qpos[[0, 2]], other)
+    assert torch.allclose(sim.base_pos[[1, 3], 0], torch.ones(2))
+    with pytest.raises(ValueError, match="reset states must be"):
+        sim.reset_worlds(torch.tensor([0]), qpos=torch.zeros(1, 5))
+
+
+def test_terrain_box_under_one_world_carries_its_feet(sim):
+    sim.reset_worlds(torch.arange(4))
+    centers = torch.zeros(4, 1, 3)
+    half = torch.tensor([1.0, 1.0, 0.05]).expand(4, 1, 3).clone()
+    centers[:, 0, 2] = -0.05           # top at z = 0: same as the floor
+    centers[2, 0, 2] = 0.10 - 0.05     # world 2: a 10 cm step under the robot
+    valid = torch.ones(4, 1, dtype=torch.bool)
+    sim.set_terrain(centers, half, valid, floor_height=-0.5)
+    raised = sim.stand_qpos.expand(4, -1).clone()
+    raised[2, 2] += 0.10
+    sim.reset_worlds(torch.arange(4), qpos=raised)
+    for _ in range(100):
+        sim.step(1)
+    z = sim.base_pos[:, 2]
+    assert z[2] - z[0] == pytest.approx(0.10, abs=0.02)  # standing on the box top, not the lowered floor
+    assert z[0] > 0.1                                   # floor is lowered, but the box top holds it
+    sim.set_terrain(centers, half, torch.zeros(4, 1, dtype=torch.bool), floor_height=0.0)
+
+
+def test_standing_demo_holds_com_height_for_ten_seconds():
+    result = run_stand(num_envs=4, seconds=10.0, device="cpu")
+    assert result["max_com_height_error"] < 0.01
+    assert result["overflow_worlds"] == 0
+
+
+def test_contact_overflow_is_reported(tmp_path):
+    small = Go2Sim(SimConfig(num_envs=2, device="cpu", nconmax=1, njmax=8, overflow="raise"))
+    with pytest.raises(ContactOverflowError, match="overflow"):
+        for _ in range(30):  # the SRDF pose starts the feet 0.6 mm up: contacts come after ~6 steps
+            small.step(1)
+    small.cfg.overflow = "warn"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        small.step(1)
+    assert any("worlds" in str(w.message) for w in caught)
+    assert small.overflow_count > 0
+
+
+def test_bad_input_errors(tmp_path):
+    with pytest.raises(LocoJumpError, match="not found"):
+        Go2Sim(SimConfig(num_envs=1, device="cpu", model_path=str(tmp_path / "missing.xml")))
+    if not torch.cuda.is_available():
+        with pytest.raises(LocoJumpError, match="no CUDA GPU"):
+            Go2Sim(SimConfig(num_envs=1, device="cuda"))
+    with pytest.raises(ValueError, match="num_envs"):
+        Go2Sim(SimConfig(num_envs=0, device="cpu"))
