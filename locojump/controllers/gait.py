@@ -57,11 +57,13 @@ def _first_true(mask: torch.Tensor, dim: int) -> torch.Tensor:
     return torch.where(mask.any(dim=dim), index, torch.full_like(index, size))
 
 
-def contact_timing_from_horizon(contact_horizon: torch.Tensor, dt: float) -> ContactTiming:
+def contact_timing_from_horizon(contact_horizon: torch.Tensor, dt: float,
+                                dtype: torch.dtype | None = None) -> ContactTiming:
     """Per-leg remaining time in state and length of the next state from flags [B,H,4] spaced by dt.
 
     Flag k covers [k dt, (k+1) dt). A leg whose flag does not change within the horizon reports the
-    horizon length H dt as its time to switch (a lower bound) and a next state of length 0.
+    horizon length H dt as its time to switch (a lower bound) and a next state of length 0. Times come in
+    `dtype` (torch's default dtype when None).
     """
     flags = contact_horizon.bool()
     horizon = flags.shape[-2]
@@ -70,7 +72,7 @@ def contact_timing_from_horizon(contact_horizon: torch.Tensor, dt: float) -> Con
     steps = torch.arange(horizon, device=flags.device).reshape(horizon, 1)
     back_after_switch = (flags == now) & (steps >= switch_index.unsqueeze(-2))
     return_index = _first_true(back_after_switch, dim=-2)
-    dtype = torch.get_default_dtype()
+    dtype = torch.get_default_dtype() if dtype is None else dtype
     return ContactTiming(
         contact=now.squeeze(-2),
         time_to_switch=switch_index.to(dtype) * dt,
@@ -97,23 +99,25 @@ class ReferenceContactSchedule:
     def __init__(self, num_envs: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32):
         self.time_in_state = torch.zeros(num_envs, NUM_LEGS, device=device, dtype=dtype)
         self.last_contact = torch.ones(num_envs, NUM_LEGS, device=device, dtype=torch.bool)
+        self.started = torch.zeros(num_envs, device=device, dtype=torch.bool)  # False until the first update
 
-    def reset(self, env_ids: torch.Tensor | None = None, contact: torch.Tensor | None = None) -> None:
-        """Start the given envs afresh (in stance unless `contact` [n,4] says otherwise)."""
+    def reset(self, env_ids: torch.Tensor | None = None) -> None:
+        """Start the given envs (all by default) afresh: their next update counts from 0 in its state."""
         ids = slice(None) if env_ids is None else env_ids
         self.time_in_state[ids] = 0.0
-        self.last_contact[ids] = True if contact is None else contact.bool()
+        self.started[ids] = False
 
     def update(self, contact_horizon: torch.Tensor, horizon_dt: float, control_dt: float) -> LegSchedule:
         """Advance by one control step of `control_dt` and read the schedule from [B,H,4] flags."""
-        timing = contact_timing_from_horizon(contact_horizon, horizon_dt)
+        timing = contact_timing_from_horizon(contact_horizon, horizon_dt, dtype=self.time_in_state.dtype)
         contact = timing.contact
-        same = contact == self.last_contact
-        self.time_in_state = torch.where(same, self.time_in_state + control_dt,
+        continuing = (contact == self.last_contact) & self.started.unsqueeze(-1)
+        self.time_in_state = torch.where(continuing, self.time_in_state + control_dt,
                                          torch.zeros_like(self.time_in_state))
         self.last_contact = contact.clone()
-        remaining = timing.time_to_switch.to(self.time_in_state.dtype)
-        next_duration = timing.next_state_duration.to(self.time_in_state.dtype)
+        self.started[:] = True
+        remaining = timing.time_to_switch
+        next_duration = timing.next_state_duration
         current_duration = self.time_in_state + remaining
         swing = ~contact
         return LegSchedule(

@@ -138,7 +138,9 @@ def kkt_residual(H: Tensor, g: Tensor, C: Tensor, l: Tensor, u: Tensor, x: Tenso
     return torch.maximum(torch.maximum(stat, prim), comp)
 
 
-def _ruiz(H: Tensor, g: Tensor, C: Tensor, iters: int) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
+def _ruiz(
+    H: Tensor, g: Tensor, C: Tensor, iters: int
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]:
     """Ruiz equilibration of [[H, C^T], [C, 0]] and a cost scaling, as OSQP does.
 
     Returns (Hs, gs, Cs, D, E, c) with Hs = c D H D, gs = c D g, Cs = E C D. Columns or rows that are
@@ -165,21 +167,19 @@ def _ruiz(H: Tensor, g: Tensor, C: Tensor, iters: int) -> tuple[Tensor, Tensor, 
 
 
 def _admm_operator(Hs: Tensor, Cs: Tensor, rho: Tensor, sigma: float) -> Tensor:
-    """Block operator W = [[K^-1, K^-1 C^T], [C K^-1, C K^-1 C^T]] with K = H + sigma I + C^T diag(rho) C.
+    """[K^-1; C K^-1] stacked to [B, n+m, n], with K = H + sigma I + C^T diag(rho) C.
 
-    One batched matrix-vector product with W gives both the ADMM x-update and C times it, which is
-    what makes an iteration a single small kernel on the GPU and a single einsum on the CPU.
+    An explicit inverse turns each linear solve into one batched matrix-vector product (one kernel on
+    the GPU, no per-element LAPACK call on the CPU). Its rounding error, which grows with cond(K), is
+    made harmless by applying it to the *residual* of the x-update (one step of iterative refinement,
+    see the loop), so the fixed point is exact up to the rounding of the residuals themselves.
     """
     n = Hs.shape[-1]
     eye = torch.eye(n, dtype=Hs.dtype, device=Hs.device)
-    Ct = Cs.transpose(-1, -2)
-    K = Hs + sigma * eye + Ct @ (rho.unsqueeze(-1) * Cs)
+    K = Hs + sigma * eye + Cs.transpose(-1, -2) @ (rho.unsqueeze(-1) * Cs)
     L, _ = torch.linalg.cholesky_ex(K)
     Kinv = torch.cholesky_inverse(L)
-    KCt = Kinv @ Ct
-    top = torch.cat([Kinv, KCt], dim=-1)
-    bottom = torch.cat([Cs @ Kinv, Cs @ KCt], dim=-1)
-    return torch.cat([top, bottom], dim=-2)
+    return torch.cat([Kinv, Cs @ Kinv], dim=-2)
 
 
 def _polish_solve(
@@ -199,8 +199,7 @@ def _polish_solve(
     refinement against the unregularised matrix (OSQP's polishing recipe), which copes with a
     singular H and with dependent active rows.
     """
-    B, n = gs.shape
-    m = Cs.shape[1]
+    n = gs.shape[1]
     a = active.to(gs.dtype)
     Ct = Cs.transpose(-1, -2)
     top = torch.cat([Hs, Ct * a.unsqueeze(-2)], dim=-1)
@@ -281,7 +280,8 @@ def solve_qp(
     if H.dim() != 3 or g.dim() != 2 or C.dim() != 3 or l.dim() != 2 or u.dim() != 2:
         raise ValueError("solve_qp expects H [B,n,n], g [B,n], C [B,m,n], l [B,m], u [B,m]")
     B, n = g.shape
-    if H.shape != (B, n, n) or C.shape[0] != B or C.shape[2] != n or l.shape != C.shape[:2] or l.shape != u.shape:
+    m_user = C.shape[1]
+    if H.shape != (B, n, n) or C.shape != (B, m_user, n) or l.shape != (B, m_user) or u.shape != (B, m_user):
         raise ValueError(
             f"inconsistent shapes H {tuple(H.shape)}, g {tuple(g.shape)}, C {tuple(C.shape)}, "
             f"l {tuple(l.shape)}, u {tuple(u.shape)}"
@@ -289,12 +289,10 @@ def solve_qp(
     if not H.is_floating_point() or len({H.dtype, g.dtype, C.dtype, l.dtype, u.dtype}) != 1:
         raise ValueError("H, g, C, l, u must share one floating dtype")
     dtype, device = g.dtype, g.device
-    m_user = C.shape[1]
     if m_user == 0:  # one free row keeps every tensor non-empty
         C = torch.zeros(B, 1, n, dtype=dtype, device=device)
         l = torch.full((B, 1), float("-inf"), dtype=dtype, device=device)
         u = torch.full((B, 1), float("inf"), dtype=dtype, device=device)
-    m = C.shape[1]
 
     # ---- input validation, per element (no host sync) ----
     H = 0.5 * (H + H.transpose(-1, -2))
@@ -337,6 +335,7 @@ def solve_qp(
 
     rv = rho_vec(rho_b)
     W = _admm_operator(Hs, Cs, rv, sigma)
+    HC = torch.cat([Hs, Cs], dim=-2)
 
     # ---- initial iterate (scaled variables: x = D xs, z = zs / E, y = E ys / c) ----
     x = torch.zeros_like(g) if x0 is None else x0.to(dtype) / D
@@ -358,34 +357,49 @@ def solve_qp(
     ls_fin = torch.where(torch.isinf(ls), torch.zeros_like(ls), ls)
     u_inf, l_inf = torch.isinf(us), torch.isinf(ls)
     inv_c = 1.0 / c
+    inv_c1 = inv_c.squeeze(-1)
     invD = 1.0 / D
     invE = 1.0 / E
 
     for k in range(max_iter):
-        v = torch.cat([sigma * x - gs, rv * z - y], dim=-1)
-        w = _mv(W, v)
-        xt, zt = w[:, :n], w[:, n:]
+        hc = _mv(HC, x)
+        Hx, Cx = hc[:, :n], hc[:, n:]
+        check = k > 0 and k % check_interval == 0
+        adapt = adaptive_rho_interval > 0 and k > 0 and k % adaptive_rho_interval == 0
+        if check or adapt:
+            # termination test of the current iterate (x, z, y), OSQP's criteria on the unscaled problem
+            Aty = _mv(Cst, y)
+            r_prim = _inf_norm((Cx - z) * invE)
+            r_dual = _inf_norm((Hx + gs + Aty) * invD) * inv_c1
+            n_prim = torch.maximum(_inf_norm(Cx * invE), _inf_norm(z * invE))
+            n_dual = inv_c1 * torch.maximum(
+                torch.maximum(_inf_norm(Hx * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
+            )
+            converged = (r_prim <= eps_abs + eps_rel * n_prim) & (r_dual <= eps_abs + eps_rel * n_dual)
+            newly = ~done & converged
+            status = torch.where(newly, torch.full_like(status, int(SOLVED)), status)
+            iters = torch.where(newly, torch.full_like(iters, k), iters)
+            done = done | newly
+        if adapt:
+            ratio = (r_prim / (n_prim + 1e-30)) / (r_dual / (n_dual + 1e-30) + 1e-30)
+            factor = ratio.clamp(1e-12, 1e12).sqrt().unsqueeze(-1)
+            change = ((factor > 5.0) | (factor < 0.2)) & (~done).unsqueeze(-1)
+            rho_b = torch.where(change, (rho_b * factor).clamp(_RHO_MIN, _RHO_MAX), rho_b)
+            rv = rho_vec(rho_b)
+            W = _admm_operator(Hs, Cs, rv, sigma)
+
+        # x-update in residual form: K (xt - x) = -(Hx + g + C^T y) + C^T rho (z - Cx)
+        r = -(Hx + gs) - _mv(Cst, y + rv * (Cx - z))
+        w = _mv(W, r)
+        xt = x + w[:, :n]
+        zt = Cx + w[:, n:]
         xn = alpha * xt + (1.0 - alpha) * x
         zr = alpha * zt + (1.0 - alpha) * z
         zn = torch.minimum(torch.maximum(zr + y / rv, ls), us)
         yn = y + rv * (zr - zn)
 
-        last = k == max_iter - 1
-        check = (k + 1) % check_interval == 0 or last
-        adapt = adaptive_rho_interval > 0 and (k + 1) % adaptive_rho_interval == 0 and not last
-        if check or adapt:
-            Ax = _mv(Cs, xn)
-            Px = _mv(Hs, xn)
-            Aty = _mv(Cst, yn)
-            r_prim = _inf_norm((Ax - zn) * invE)
-            r_dual = _inf_norm((Px + gs + Aty) * invD) * inv_c.squeeze(-1)
-            n_prim = torch.maximum(_inf_norm(Ax * invE), _inf_norm(zn * invE))
-            n_dual = torch.maximum(
-                torch.maximum(_inf_norm(Px * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
-            ) * inv_c.squeeze(-1)
-            converged = (r_prim <= eps_abs + eps_rel * n_prim) & (r_dual <= eps_abs + eps_rel * n_dual)
-
-            # primal infeasibility certificate: C^T dy = 0, u^T dy+ + l^T dy- < 0
+        if check:
+            # primal infeasibility certificate: C^T dy = 0 and u^T dy+ + l^T dy- < 0
             dy = yn - y
             dy = torch.where(u_inf, dy.clamp(max=0.0), dy)
             dy = torch.where(l_inf, dy.clamp(min=0.0), dy)
@@ -396,47 +410,31 @@ def solve_qp(
                 & (_inf_norm(invD * _mv(Cst, dy)) <= eps_prim_inf * ndy)
                 & (supp <= -eps_prim_inf * ndy)
             )
-            # dual infeasibility certificate: H dx = 0, g^T dx < 0, C dx in the recession cone
+            # dual infeasibility certificate: H dx = 0, g^T dx < 0 and C dx in the recession cone
             dx = xn - x
             ndx = _inf_norm(D * dx)
-            Adx = _mv(Cs, dx) * invE
+            hcdx = _mv(HC, dx)
+            Adx = hcdx[:, n:] * invE
             thr = (eps_dual_inf * ndx).unsqueeze(-1)
-            cone_ok = torch.where(
-                free,
-                torch.ones_like(free),
-                torch.where(u_inf, Adx >= -thr, torch.where(l_inf, Adx <= thr, Adx.abs() <= thr)),
-            ).all(dim=-1)
+            in_cone = torch.where(u_inf, Adx >= -thr, torch.where(l_inf, Adx <= thr, Adx.abs() <= thr))
             d_inf = (
                 (ndx > 1e-30)
-                & (_inf_norm(invD * _mv(Hs, dx)) * inv_c.squeeze(-1) <= eps_dual_inf * ndx)
-                & ((gs * dx).sum(dim=-1) * inv_c.squeeze(-1) <= -eps_dual_inf * ndx)
-                & cone_ok
+                & (_inf_norm(invD * hcdx[:, :n]) * inv_c1 <= eps_dual_inf * ndx)
+                & ((gs * dx).sum(dim=-1) * inv_c1 <= -eps_dual_inf * ndx)
+                & (in_cone | free).all(dim=-1)
             )
+            new_pinf = ~done & p_inf
+            new_dinf = ~done & ~p_inf & d_inf
+            status = torch.where(new_pinf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
+            status = torch.where(new_dinf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
+            iters = torch.where(new_pinf | new_dinf, torch.full_like(iters, k + 1), iters)
 
-        run = ~done
-        run_c = run.unsqueeze(-1)
+        run_c = (~done).unsqueeze(-1)
         x = torch.where(run_c, xn, x)
         z = torch.where(run_c, zn, z)
         y = torch.where(run_c, yn, y)
-
         if check:
-            new_solved = run & converged
-            new_pinf = run & ~converged & p_inf
-            new_dinf = run & ~converged & ~p_inf & d_inf
-            status = torch.where(new_solved, torch.full_like(status, int(SOLVED)), status)
-            status = torch.where(new_pinf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
-            status = torch.where(new_dinf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
-            newly = new_solved | new_pinf | new_dinf
-            iters = torch.where(newly, torch.full_like(iters, k + 1), iters)
-            done = done | newly
-        if adapt:
-            ratio = (r_prim / (n_prim + 1e-30)) / (r_dual / (n_dual + 1e-30) + 1e-30)
-            factor = ratio.clamp(1e-12, 1e12).sqrt().unsqueeze(-1)
-            new_rho = (rho_b * factor).clamp(_RHO_MIN, _RHO_MAX)
-            change = ((factor > 5.0) | (factor < 0.2)) & (~done).unsqueeze(-1)
-            rho_b = torch.where(change, new_rho, rho_b)
-            rv = rho_vec(rho_b)
-            W = _admm_operator(Hs, Cs, rv, sigma)
+            done = done | new_pinf | new_dinf
 
     # ---- unscale the ADMM answer ----
     x_best = D * x
@@ -479,9 +477,11 @@ def solve_qp(
     status = torch.where(feasible_run & ~meets, torch.full_like(status, int(MAX_ITER)), status)
 
     zero_x = (invalid | non_convex).unsqueeze(-1)
-    x_out = torch.where(zero_x, torch.zeros_like(x_best), torch.nan_to_num(x_best, nan=0.0, posinf=0.0, neginf=0.0))
-    y_out = torch.where(zero_x, torch.zeros_like(y_best), torch.nan_to_num(y_best, nan=0.0, posinf=0.0, neginf=0.0))
+    x_out = torch.where(zero_x, torch.zeros_like(x_best), torch.nan_to_num(x_best, 0.0, 0.0, 0.0))
+    y_out = torch.where(zero_x, torch.zeros_like(y_best), torch.nan_to_num(y_best, 0.0, 0.0, 0.0))
     stat, prim, _ = kkt_residual_parts(H, g, C, l, u, x_out, y_out)
     if m_user == 0:
         y_out = y_out[:, :0]
-    return QPResult(x=x_out, status=status, iterations=iters, primal_residual=prim, dual_residual=stat, y=y_out)
+    return QPResult(
+        x=x_out, status=status, iterations=iters, primal_residual=prim, dual_residual=stat, y=y_out
+    )

@@ -192,15 +192,20 @@ class SwingLegController:
         desired_lin_vel: torch.Tensor,
         desired_ang_vel: torch.Tensor | None = None,
         ground_height: torch.Tensor | float | None = None,
+        clearance: torch.Tensor | float | None = None,
+        target_offset: torch.Tensor | None = None,
     ) -> SwingCommand:
         """One control step. Base state in the world frame: pos [B,3], rotation [B,3,3] (world <- base),
-        linear and angular velocity [B,3]; q, dq [B,12]; desired velocities world [B,3].
+        linear and angular velocity [B,3]; q, dq [B,12] (or [B,4,3]); desired velocities world [B,3].
 
         Stance legs record their foot as the next lift-off point. `ground_height` (float, [B] or [B,4])
-        is where swing feet land; None lands them at the height they lifted off from.
+        is where swing feet land; None lands them at the height they lifted off from. `clearance` (float
+        or [B]) overrides the config's apex height (a pronk flight wants a low one); `target_offset`
+        [B,4,3] shifts the landing targets (the policy's foot residual).
         """
         cfg = self.config
         kin = self.kinematics
+        q, dq = q.reshape(*q.shape[:-2], 12) if q.shape[-1] == 3 else q, dq.reshape(q.shape)
         foot_world = kin.foot_position_in_world(base_pos, base_rotation, q)
         if self.liftoff_pos is None:
             self.reset(foot_world)
@@ -221,8 +226,10 @@ class SwingLegController:
         target = raibert_foothold(hip_world, hip_vel, desired_hip_vel, schedule.stance_duration, ground,
                                   k_v=cfg.raibert_velocity_gain, clip_x=cfg.landing_clip_x,
                                   clip_y=cfg.landing_clip_y, foot_height_above_ground=above)
-        foot_des, dfoot_ds = swing_trajectory(self.liftoff_pos, target, schedule.swing_progress,
-                                              cfg.clearance)
+        if target_offset is not None:
+            target = target + target_offset
+        apex = cfg.clearance if clearance is None else clearance
+        foot_des, dfoot_ds = swing_trajectory(self.liftoff_pos, target, schedule.swing_progress, apex)
 
         rotation_t = base_rotation.transpose(-1, -2).unsqueeze(-3)  # [B,1,3,3] base <- world
         rel = foot_des - base_pos.unsqueeze(-2)

@@ -34,7 +34,10 @@ class PlanningModel:
     z_max: float                # highest COM height above ground with feet still on it (lift-off reach)
     mu: float                   # friction coefficient used for the horizontal-acceleration check
     takeoff_speed_max: float    # leg extension speed limit at the standing pose (calf speed limit), m/s
-    stance_travel_max: float    # horizontal COM travel over fixed feet the legs can span, m
+    stance_travel_max: float    # COM travel over planted feet: twice the straight leg's horizontal reach, m
+    foot_x_front: float         # front feet x relative to the COM at the standing pose, m
+    foot_x_rear: float          # rear feet x relative to the COM at the standing pose (negative), m
+    foot_radius: float          # m
 
     @property
     def f_max_total(self) -> float:
@@ -118,5 +121,8 @@ def planning_model_from_go2(
         z_max=desc.stand_com_height + reach_fraction * up,
         mu=mu,
         takeoff_speed_max=calf_speed * dl_dq,
-        stance_travel_max=2.0 * float(np.sqrt(max(l_ext * l_ext - h_stand * h_stand, 0.0))) * reach_fraction,
+        stance_travel_max=2.0 * float(np.sqrt(max(l_ext * l_ext - h_stand * h_stand, 0.0))),
+        foot_x_front=float(np.mean(desc.stand_foot_pos_base[:2, 0]) - desc.com_offset_stand[0]),
+        foot_x_rear=float(np.mean(desc.stand_foot_pos_base[2:, 0]) - desc.com_offset_stand[0]),
+        foot_radius=desc.foot_radius,
     )

@@ -131,43 +131,49 @@ def project_onto_polytope(C: Tensor, r: Tensor, max_iter: int = 60, tol: float =
     lam = torch.ones_like(r)
     eye = torch.eye(n, dtype=r.dtype, device=r.device)
     done = torch.zeros(P, dtype=torch.bool, device=r.device)
-    failed = torch.zeros_like(done)
+    live = torch.arange(P, device=r.device)       # rows still iterating: the others are left alone
+    c_sc = 1.0 + float(C.abs().max()) if m else 1.0
     for _ in range(max_iter):
-        rp = y @ C.T + s - r
-        rd = y + lam @ C
-        mu = (s * lam).mean(-1)
-        done = done | ((rp.abs().amax(-1) <= tol * scale) & (rd.abs().amax(-1) <= tol * scale)
-                       & (mu <= tol * scale))
-        live = ~(done | failed)
-        if not bool(live.any()):
+        yl, sl, ll, rl, sc = y[live], s[live], lam[live], r[live], scale[live]
+        rp = yl @ C.T + sl - rl
+        rd = yl + ll @ C
+        mu = (sl * ll).mean(-1)
+        lam_sc = 1.0 + ll.abs().amax(-1)          # rd cannot drop below rounding of lam @ C
+        conv = ((rp.abs().amax(-1) <= tol * sc) & (rd.abs().amax(-1) <= 1e3 * tol * lam_sc * c_sc)
+                & (mu <= 1e-4 * tol * sc * lam_sc))
+        done[live[conv]] = True
+        keep = ~conv
+        if not bool(keep.any()):
             break
-        w = lam / s
-        K = eye + torch.einsum("pm,mi,mj->pij", w, C, C)
-        L, info = torch.linalg.cholesky_ex(K)
+        live, yl, sl, ll, rl, rp, rd, mu = (x[keep] for x in (live, yl, sl, ll, rl, rp, rd, mu))
+        w = ll / sl
+        L, info = torch.linalg.cholesky_ex(eye + (C.T * w[:, None, :]) @ C)
 
-        def newton(rc: Tensor, w: Tensor = w, L: Tensor = L, rp: Tensor = rp, rd: Tensor = rd):
-            rhs = -rd - (w * (rp - rc / lam)) @ C
+        def newton(rc: Tensor, w: Tensor = w, L: Tensor = L, rp: Tensor = rp, rd: Tensor = rd,
+                   sl: Tensor = sl, ll: Tensor = ll):
+            rhs = -rd - (w * (rp - rc / ll)) @ C
             dy = torch.cholesky_solve(rhs[..., None], L)[..., 0]
-            dlam = w * (dy @ C.T + rp - rc / lam)
-            return dy, (-rc - s * dlam) / lam, dlam
+            dlam = w * (dy @ C.T + rp - rc / ll)
+            return dy, (-rc - sl * dlam) / ll, dlam
 
-        dy_a, ds_a, dl_a = newton(s * lam)
-        a_aff = torch.minimum(_max_step(s, ds_a), _max_step(lam, dl_a))[:, None]
-        mu_aff = ((s + a_aff * ds_a) * (lam + a_aff * dl_a)).mean(-1)
+        dy_a, ds_a, dl_a = newton(sl * ll)
+        a_aff = torch.minimum(_max_step(sl, ds_a), _max_step(ll, dl_a))[:, None]
+        mu_aff = ((sl + a_aff * ds_a) * (ll + a_aff * dl_a)).mean(-1)
         sigma = (mu_aff / mu).clamp(0.0, 1.0) ** 3
-        dy, ds, dl = newton(s * lam + ds_a * dl_a - (sigma * mu)[:, None])
-        alpha = (0.99 * torch.minimum(_max_step(s, ds), _max_step(lam, dl)))[:, None]
-        y_n, s_n, l_n = y + alpha * dy, s + alpha * ds, lam + alpha * dl
-        finite = (info == 0) & torch.isfinite(y_n).all(-1) & torch.isfinite(s_n).all(-1) & torch.isfinite(l_n).all(-1)
-        failed = failed | (live & ~finite)
-        upd = (live & finite)[:, None]
-        y, s, lam = torch.where(upd, y_n, y), torch.where(upd, s_n, s), torch.where(upd, l_n, lam)
+        dy, ds, dl = newton(sl * ll + ds_a * dl_a - (sigma * mu)[:, None])
+        alpha = (0.99 * torch.minimum(_max_step(sl, ds), _max_step(ll, dl)))[:, None]
+        y_n, s_n, l_n = yl + alpha * dy, sl + alpha * ds, ll + alpha * dl
+        finite = ((info == 0) & torch.isfinite(y_n).all(-1) & torch.isfinite(s_n).all(-1)
+                  & torch.isfinite(l_n).all(-1))
+        live = live[finite]                       # a non-finite step ends that row as failed
+        y[live], s[live], lam[live] = y_n[finite], s_n[finite], l_n[finite]
     viol = (y @ C.T - r).amax(-1) if m else r.new_zeros(P)
-    return y, done & ~failed & (viol <= 1e-9 * scale)
+    return y, done & (viol <= 1e-9 * scale)
 
 
-def _evaluate(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig):
-    """(cost [P], d [P, K+1, 2], ok [P]) of the QP at fixed t_f [P]; cost = +inf where it is infeasible."""
+def _free_solution(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig):
+    """(J0 [P], d0 [P, K+1, 2], r [P, m]) at fixed t_f [P]: the least-cost profile meeting the boundary
+    states, its cost, and the right-hand side of the path constraints C y <= r around it."""
     b = _terminal_rhs(s0, s_d, t_f)                                    # [P, 2, 2]
     d0 = torch.einsum("kr,par->pka", ops.M, b)                         # [P, K+1, 2]
     j0 = t_f * torch.einsum("par,rq,paq->p", b, ops.W, b)
@@ -177,10 +183,25 @@ def _evaluate(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: Transi
     r = torch.cat([(cfg.z_max - z_free) / t**2 - z_d0,
                    (z_free - cfg.z_min) / t**2 + z_d0,
                    d0[:, :, 1] @ ops.psi.T], dim=-1)
+    return j0, d0, r
+
+
+def _evaluate(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig,
+              bound: Tensor | None = None):
+    """(cost [P], d [P, K+1, 2], ok [P]) of the QP at fixed t_f [P]; cost = +inf where it is infeasible.
+
+    Rows whose free cost J0 (a lower bound of the QP value) is already >= `bound` are not worth a QP:
+    they get +inf too, which is only right for an argmin against that bound.
+    """
+    j0, d0, r = _free_solution(ops, s0, s_d, t_f, cfg)
     n = ops.C.shape[1]
     y = r.new_zeros(r.shape[0], n)
     ok = torch.ones(r.shape[0], dtype=torch.bool, device=r.device)
     need = (r < 0).any(-1)
+    if bound is not None:
+        pruned = need & (j0 >= bound)
+        ok = ok & ~pruned
+        need = need & ~pruned
     if bool(need.any()):
         idx = need.nonzero().squeeze(1)
         if n:
@@ -195,8 +216,23 @@ def _evaluate(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: Transi
     return cost, d, ok
 
 
-def _cost_at(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig) -> Tensor:
-    return _evaluate(ops, s0, s_d, t_f, cfg)[0]
+def _cost_at(ops: _Operators, s0: Tensor, s_d: Tensor, t_f: Tensor, cfg: TransitionConfig,
+             bound: Tensor | None = None) -> Tensor:
+    return _evaluate(ops, s0, s_d, t_f, cfg, bound)[0]
+
+
+def _scan(ops: _Operators, s0: Tensor, s_d: Tensor, grid: Tensor, cfg: TransitionConfig) -> Tensor:
+    """QP values [B, G] on the t_f grid, +inf where infeasible or provably not the grid minimum.
+
+    A first cheap pass finds, per case, the best grid value attained by a free profile that already
+    meets the path constraints; the QP is then solved only where the free cost beats it.
+    """
+    B = s0.shape[0]
+    bound = torch.full((B,), math.inf, dtype=s0.dtype, device=s0.device)
+    for t in grid:
+        j0, _, r = _free_solution(ops, s0, s_d, t.expand(B), cfg)
+        bound = torch.where((r >= 0).all(-1), torch.minimum(bound, j0), bound)
+    return torch.stack([_cost_at(ops, s0, s_d, t.expand(B), cfg, bound) for t in grid], dim=1)
 
 
 def _validate(s0: Tensor, s_d: Tensor) -> None:
@@ -227,7 +263,7 @@ def solve_transitions_batched(
                & (s_d[:, 1] >= cfg.z_min) & (s_d[:, 1] <= cfg.z_max))
 
     grid = torch.as_tensor(np.geomspace(cfg.t_f_min, cfg.t_f_max, cfg.n_scan), dtype=dtype, device=device)
-    scan = torch.stack([_cost_at(ops, s0, s_d, grid[i].expand(B), cfg) for i in range(cfg.n_scan)], dim=1)
+    scan = _scan(ops, s0, s_d, grid, cfg)
     scan = torch.where(in_band[:, None], scan, torch.full_like(scan, math.inf))
     best = scan.argmin(1)
     t_best, j_best = grid[best], scan.gather(1, best[:, None])[:, 0]

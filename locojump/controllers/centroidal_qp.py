@@ -1,0 +1,421 @@
+"""Stance-force QP of a single rigid body (CAJun-style centroidal control), batched over environments.
+
+Conventions (all tensors batched over B environments, legs in the order FL, FR, RL, RR):
+
+* Forces ``f`` [B,4,3] are the ground-reaction forces, the force the ground applies *on* each foot,
+  in the world frame; a robot standing still has f_z > 0. The joint torques that realise them are
+  ``tau = -J^T f`` (the leg pushes on the ground with -f); that mapping is not done here.
+* ``foot_pos_rel`` [B,4,3] is foot position minus COM position, world frame.
+* ``desired_acc`` [B,6] = (COM linear acceleration, base angular acceleration), both world frame. The
+  linear part is the *kinematic* acceleration of the COM and contains no gravity: zero means "keep the
+  current velocity"; gravity compensation is added inside :func:`build_centroidal_qp`.
+* Single-rigid-body dynamics: ``sum_i f_i = m (a_lin - g_vec)`` with ``g_vec = (0, 0, -gravity)``, and
+  ``sum_i r_i x f_i = I_world dw_des + w x (I_world w)``. The gyroscopic term is included only when the
+  base angular velocity is passed (CAJun neglects it, and so does the default).
+
+Why a cost scaling: the objective is ``(||A f - b||_Q^2 + reg ||f||^2) * cost_scale`` with
+``cost_scale = 1 / (m * gravity)^2`` by default. It does not change the minimiser, but it makes the
+Hessian O(1) and the gradient O(1) instead of O(1e4) in Newtons, so that the absolute KKT residual of
+:func:`~locojump.controllers.qp_solver.kkt_residual` is meaningful in float32.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+
+import torch
+from torch import Tensor
+
+from locojump.controllers.qp_solver import QPResult, solve_qp
+
+__all__ = [
+    "CAJUN_WEIGHTS",
+    "CentroidalQPController",
+    "CentroidalQPSolution",
+    "ROWS_PER_LEG",
+    "build_centroidal_qp",
+    "desired_acceleration",
+    "rotation_error",
+    "rpy_to_matrix",
+    "solve_centroidal_qp",
+    "wrench_matrix",
+]
+
+GRAVITY = 9.81
+CAJUN_WEIGHTS = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
+"""Q = diag(wx, wy, wz, w_roll, w_pitch, w_yaw) of CAJun's stance QP."""
+ROWS_PER_LEG = 5
+"""Constraint rows per leg: f_x - mu f_z <= 0, f_x + mu f_z >= 0, the same for y, and f_z in [f_min, f_max].
+For a swing leg rows 0, 2, 4 become f_x = 0, f_y = 0, f_z = 0 and rows 1, 3 become free zero rows, so the
+active constraints stay linearly independent (three pyramid rows meeting at f = 0 would not be)."""
+
+
+def _skew(v: Tensor) -> Tensor:
+    """[..., 3] -> [..., 3, 3] with skew(a) b = a x b."""
+    x, y, z = v.unbind(-1)
+    o = torch.zeros_like(x)
+    return torch.stack([o, -z, y, z, o, -x, -y, x, o], dim=-1).reshape(*v.shape[:-1], 3, 3)
+
+
+def wrench_matrix(foot_pos_rel: Tensor) -> Tensor:
+    """A [B,6,12] mapping the stacked forces to the wrench about the COM: (sum f_i, sum r_i x f_i)."""
+    B = foot_pos_rel.shape[0]
+    eye = torch.eye(3, dtype=foot_pos_rel.dtype, device=foot_pos_rel.device).expand(B, 4, 3, 3)
+    top = eye.permute(0, 2, 1, 3).reshape(B, 3, 12)
+    bottom = _skew(foot_pos_rel).permute(0, 2, 1, 3).reshape(B, 3, 12)
+    return torch.cat([top, bottom], dim=1)
+
+
+def _per_leg(value: float | Sequence[float] | Tensor, B: int, like: Tensor) -> Tensor:
+    """Broadcast a scalar, [4] or [B,4] bound to [B,4]."""
+    t = torch.as_tensor(value, dtype=like.dtype, device=like.device)
+    return torch.broadcast_to(t, (B, 4))
+
+
+def build_centroidal_qp(
+    foot_pos_rel: Tensor,
+    contact: Tensor,
+    desired_acc: Tensor,
+    mass: float,
+    inertia_world: Tensor,
+    mu: float = 0.6,
+    f_min: float | Sequence[float] | Tensor = 10.0,
+    f_max: float | Sequence[float] | Tensor = 130.0,
+    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS,
+    reg: float = 1e-4,
+    gravity: float = GRAVITY,
+    base_ang_vel: Tensor | None = None,
+    cost_scale: float | None = None,
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+    """Build the stance-force QP ``min 1/2 f^T H f + g^T f  s.t.  l <= C f <= u`` (12 forces, 20 rows).
+
+    Args:
+        foot_pos_rel: [B,4,3] foot minus COM, world frame.
+        contact: [B,4] bool, True for stance legs.
+        desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
+        mass: body mass in kg.
+        inertia_world: [B,3,3] (or [3,3]) inertia about the COM, world frame (R I_body R^T).
+        mu: friction coefficient of the pyramid |f_x| <= mu f_z, |f_y| <= mu f_z.
+        f_min, f_max: normal-force bounds of stance legs, scalar, [4] or [B,4] (CAJun: 10 N, 130 N).
+        weights: diagonal of Q on (force x, y, z, torque x, y, z).
+        reg: weight of ||f||^2; makes the Hessian positive definite (rank(A) = 6 < 12).
+        gravity: magnitude of gravity (g_vec = (0, 0, -gravity)).
+        base_ang_vel: optional [B,3] world-frame angular velocity; if given, w x (I w) is added to the
+            desired torque.
+        cost_scale: multiplies the objective; default 1 / (mass * gravity)^2 (see the module docstring).
+
+    Returns:
+        (H [B,12,12], g [B,12], C [B,20,12], l [B,20], u [B,20]) in the dtype of ``foot_pos_rel``.
+    """
+    B = foot_pos_rel.shape[0]
+    dtype, device = foot_pos_rel.dtype, foot_pos_rel.device
+    contact = contact.to(torch.bool)
+    A = wrench_matrix(foot_pos_rel)
+    I_w = torch.broadcast_to(inertia_world.to(dtype), (B, 3, 3))
+    acc = desired_acc.to(dtype)
+    g_vec = torch.tensor([0.0, 0.0, -gravity], dtype=dtype, device=device)
+    b_lin = mass * (acc[:, :3] - g_vec)
+    b_ang = torch.einsum("bij,bj->bi", I_w, acc[:, 3:])
+    if base_ang_vel is not None:
+        w = base_ang_vel.to(dtype)
+        b_ang = b_ang + torch.linalg.cross(w, torch.einsum("bij,bj->bi", I_w, w))
+    b = torch.cat([b_lin, b_ang], dim=-1)
+    Q = torch.as_tensor(weights, dtype=dtype, device=device).reshape(6)
+    scale = 1.0 / (mass * gravity) ** 2 if cost_scale is None else float(cost_scale)
+    eye = torch.eye(12, dtype=dtype, device=device)
+    At = A.transpose(-1, -2)
+    H = 2.0 * scale * (At @ (Q.view(1, 6, 1) * A) + reg * eye)
+    g = -2.0 * scale * torch.einsum("bij,bj->bi", At, Q * b)
+
+    # constraint rows of one leg acting on its (f_x, f_y, f_z)
+    inf = float("inf")
+    stance_rows = torch.tensor(
+        [[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]],
+        dtype=dtype,
+        device=device,
+    )
+    swing_rows = torch.tensor(
+        [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+        dtype=dtype,
+        device=device,
+    )
+    c4 = contact.view(B, 4, 1, 1)
+    blocks = torch.where(c4, stance_rows, swing_rows)  # [B,4,5,3]
+    eye4 = torch.eye(4, dtype=dtype, device=device)
+    C = torch.einsum("blrk,lj->blrjk", blocks, eye4).reshape(B, 4 * ROWS_PER_LEG, 12)
+
+    fmin = _per_leg(f_min, B, foot_pos_rel)
+    fmax = _per_leg(f_max, B, foot_pos_rel)
+    zeros = torch.zeros(B, 4, dtype=dtype, device=device)
+    ninf = torch.full_like(zeros, -inf)
+    pinf = torch.full_like(zeros, inf)
+    l_st = torch.stack([ninf, zeros, ninf, zeros, fmin], dim=-1)
+    u_st = torch.stack([zeros, pinf, zeros, pinf, fmax], dim=-1)
+    l_sw = torch.stack([zeros, ninf, zeros, ninf, zeros], dim=-1)
+    u_sw = torch.stack([zeros, pinf, zeros, pinf, zeros], dim=-1)
+    c3 = contact.view(B, 4, 1)
+    l = torch.where(c3, l_st, l_sw).reshape(B, 4 * ROWS_PER_LEG)
+    u = torch.where(c3, u_st, u_sw).reshape(B, 4 * ROWS_PER_LEG)
+    return H, g, C, l, u
+
+
+@dataclass
+class CentroidalQPSolution:
+    """Forces and solver diagnostics of :func:`solve_centroidal_qp`."""
+
+    forces: Tensor
+    """[B,4,3] ground-reaction forces on the feet, world frame."""
+    status: Tensor
+    """[B] :class:`~locojump.controllers.qp_solver.QPStatus` values."""
+    result: QPResult
+    """The raw solver result (flat x, multipliers, residuals, iterations) for warm starts and logging."""
+
+
+def solve_centroidal_qp(
+    foot_pos_rel: Tensor,
+    contact: Tensor,
+    desired_acc: Tensor,
+    mass: float,
+    inertia_world: Tensor,
+    mu: float = 0.6,
+    f_min: float | Sequence[float] | Tensor = 10.0,
+    f_max: float | Sequence[float] | Tensor = 130.0,
+    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS,
+    reg: float = 1e-4,
+    gravity: float = GRAVITY,
+    base_ang_vel: Tensor | None = None,
+    x0: Tensor | None = None,
+    return_result: bool = False,
+    **solver_options: float | int | bool,
+) -> tuple[Tensor, Tensor] | CentroidalQPSolution:
+    """Build and solve the stance-force QP; see :func:`build_centroidal_qp` for the arguments.
+
+    Swing-leg forces are set to exactly zero after the solve (the solver already makes them zero to
+    within its tolerance; exact zeros keep downstream torque maps clean).
+
+    Args:
+        x0: optional warm start, [B,12] or [B,4,3] forces (e.g. the previous control step's).
+        return_result: return a :class:`CentroidalQPSolution` instead of ``(forces, status)``.
+        **solver_options: forwarded to :func:`~locojump.controllers.qp_solver.solve_qp`.
+
+    Returns:
+        ``(forces [B,4,3], status [B])``, or a :class:`CentroidalQPSolution`.
+    """
+    H, g, C, l, u = build_centroidal_qp(
+        foot_pos_rel, contact, desired_acc, mass, inertia_world, mu, f_min, f_max, weights, reg, gravity,
+        base_ang_vel,
+    )
+    B = foot_pos_rel.shape[0]
+    if x0 is not None:
+        x0 = x0.reshape(B, 12).to(H.dtype)
+    res = solve_qp(H, g, C, l, u, x0=x0, **solver_options)
+    forces = res.x.reshape(B, 4, 3) * contact.to(torch.bool).unsqueeze(-1)
+    if return_result:
+        return CentroidalQPSolution(forces=forces, status=res.status, result=res)
+    return forces, res.status
+
+
+def rpy_to_matrix(rpy: Tensor) -> Tensor:
+    """[...,3] roll, pitch, yaw -> [...,3,3] rotation R = Rz(yaw) Ry(pitch) Rx(roll) (body to world)."""
+    r, p, y = rpy.unbind(-1)
+    cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
+    row0 = torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], dim=-1)
+    row1 = torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], dim=-1)
+    row2 = torch.stack([-sp, cp * sr, cp * cr], dim=-1)
+    return torch.stack([row0, row1, row2], dim=-2)
+
+
+def _as_matrix(rot: Tensor) -> Tensor:
+    return rot if rot.shape[-2:] == (3, 3) else rpy_to_matrix(rot)
+
+
+def rotation_error(rot: Tensor, rot_ref: Tensor) -> Tensor:
+    """World-frame rotation vector e with exp([e]x) R = R_ref, i.e. log(R_ref R^T); [B,3].
+
+    Why not an rpy difference: it is frame-consistent (a world-frame angular acceleration along e turns R
+    toward R_ref), has no wrap-around at +-pi in yaw and no gimbal singularity. For small errors it
+    equals the rpy difference mapped to world-frame angular velocity. Accepts rotation matrices [B,3,3]
+    or rpy [B,3] for either argument.
+    """
+    R = _as_matrix(rot)
+    Rr = _as_matrix(rot_ref)
+    Re = Rr @ R.transpose(-1, -2)
+    vee = torch.stack(
+        [Re[..., 2, 1] - Re[..., 1, 2], Re[..., 0, 2] - Re[..., 2, 0], Re[..., 1, 0] - Re[..., 0, 1]], dim=-1
+    )
+    cos = (Re.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0) * 0.5
+    sin2 = vee.norm(dim=-1)  # 2 sin(theta)
+    theta = torch.atan2(0.5 * sin2, cos)  # accurate over [0, pi], unlike acos near 0 and pi
+    small = sin2 < 1e-7
+    ratio = theta / torch.where(small, torch.ones_like(sin2), sin2)
+    e = torch.where(small.unsqueeze(-1), 0.5 * vee, ratio.unsqueeze(-1) * vee)
+    # near pi vee ~ 2 sin(theta) a is ill-conditioned: take the axis from the symmetric part,
+    # (Re + Re^T) / 2 = cos(theta) I + (1 - cos(theta)) a a^T, and only its sign from vee
+    near_pi = cos < -0.9
+    eye3 = torch.eye(3, dtype=Re.dtype, device=Re.device)
+    one_m_cos = torch.where(near_pi, 1.0 - cos, torch.ones_like(cos)).unsqueeze(-1).unsqueeze(-1)
+    aat = (0.5 * (Re + Re.transpose(-1, -2)) - cos.unsqueeze(-1).unsqueeze(-1) * eye3) / one_m_cos
+    k = aat.diagonal(dim1=-2, dim2=-1).argmax(dim=-1, keepdim=True)
+    col = torch.gather(aat, -1, k.unsqueeze(-2).expand(*aat.shape[:-1], 1)).squeeze(-1)
+    axis = col / col.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    sign = torch.where((axis * vee).sum(-1, keepdim=True) < 0, -1.0, 1.0).to(Re.dtype)
+    e_pi = sign * theta.unsqueeze(-1) * axis
+    return torch.where(near_pi.unsqueeze(-1), e_pi, e)
+
+
+def desired_acceleration(
+    com_pos: Tensor,
+    com_vel: Tensor,
+    base_rot: Tensor,
+    base_ang_vel: Tensor,
+    ref_pos: Tensor,
+    ref_vel: Tensor,
+    ref_acc: Tensor,
+    ref_rot: Tensor,
+    ref_ang_vel: Tensor,
+    ref_ang_acc: Tensor | None = None,
+    kp_pos: float | Sequence[float] | Tensor = 0.0,
+    kd_vel: float | Sequence[float] | Tensor = 10.0,
+    kp_rot: float | Sequence[float] | Tensor = 50.0,
+    kd_rot: float | Sequence[float] | Tensor = 10.0,
+    lin_acc_min: Sequence[float] | Tensor = (-30.0, -30.0, -10.0),
+    lin_acc_max: Sequence[float] | Tensor = (30.0, 30.0, 30.0),
+    ang_acc_max: float | Sequence[float] | Tensor = 20.0,
+) -> Tensor:
+    """PD tracking law plus reference feed-forward, giving the QP's desired_acc [B,6] (world frame).
+
+    ``a_lin = ref_acc + kp_pos (ref_pos - com_pos) + kd_vel (ref_vel - com_vel)`` clipped to
+    [lin_acc_min, lin_acc_max]; ``a_ang = ref_ang_acc + kp_rot e_R + kd_rot (ref_ang_vel - base_ang_vel)``
+    clipped to +-ang_acc_max, where e_R = :func:`rotation_error`. Defaults are CAJun's (Kp_pos = 0: the
+    reference is tracked in velocity, positions drift is left to the planner). Gains may be scalars or
+    per-axis [3] / [B,3].
+
+    Args:
+        com_pos, com_vel: [B,3] world frame.
+        base_rot: [B,3,3] body-to-world rotation, or [B,3] roll-pitch-yaw.
+        base_ang_vel: [B,3] angular velocity in the world frame (rotate a body-frame gyro reading by R).
+        ref_pos, ref_vel, ref_acc: [B,3] reference COM trajectory, world frame (ref_acc is the kinematic
+            acceleration, without gravity, the convention of :func:`build_centroidal_qp`).
+        ref_rot: [B,3,3] or [B,3] rpy reference orientation; ref_ang_vel, ref_ang_acc: [B,3] world frame.
+    """
+    like = com_pos
+    kp_p = torch.as_tensor(kp_pos, dtype=like.dtype, device=like.device)
+    kd_v = torch.as_tensor(kd_vel, dtype=like.dtype, device=like.device)
+    kp_r = torch.as_tensor(kp_rot, dtype=like.dtype, device=like.device)
+    kd_r = torch.as_tensor(kd_rot, dtype=like.dtype, device=like.device)
+    a_lin = ref_acc + kp_p * (ref_pos - com_pos) + kd_v * (ref_vel - com_vel)
+    lo = torch.as_tensor(lin_acc_min, dtype=like.dtype, device=like.device)
+    hi = torch.as_tensor(lin_acc_max, dtype=like.dtype, device=like.device)
+    a_lin = torch.minimum(torch.maximum(a_lin, lo), hi)
+    a_ang = kp_r * rotation_error(base_rot, ref_rot) + kd_r * (ref_ang_vel - base_ang_vel)
+    if ref_ang_acc is not None:
+        a_ang = a_ang + ref_ang_acc
+    amax = torch.as_tensor(ang_acc_max, dtype=like.dtype, device=like.device)
+    a_ang = torch.minimum(torch.maximum(a_ang, -amax), amax)
+    return torch.cat([a_lin, a_ang], dim=-1)
+
+
+def _default_inertia() -> tuple[tuple[float, ...], ...]:
+    return ((0.1, 0.0, 0.0), (0.0, 0.25, 0.0), (0.0, 0.0, 0.3))
+
+
+@dataclass
+class CentroidalQPController:
+    """Configuration plus the two pure steps: PD law -> stance-force QP. Holds no state between calls.
+
+    ``inertia_body`` is the body-frame inertia about the COM; it is rotated into the world frame with the
+    current base orientation at every call. The default mass/inertia are placeholders of the right order
+    for a Go2 (15 kg) and should be replaced by the values of the robot model in use.
+    """
+
+    mass: float = 15.0
+    inertia_body: Sequence[Sequence[float]] | Tensor = field(default_factory=_default_inertia)
+    mu: float = 0.6
+    f_min: float | Sequence[float] | Tensor = 10.0
+    f_max: float | Sequence[float] | Tensor = 130.0
+    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS
+    reg: float = 1e-4
+    gravity: float = GRAVITY
+    kp_pos: float | Sequence[float] | Tensor = 0.0
+    kd_vel: float | Sequence[float] | Tensor = 10.0
+    kp_rot: float | Sequence[float] | Tensor = 50.0
+    kd_rot: float | Sequence[float] | Tensor = 10.0
+    lin_acc_min: Sequence[float] | Tensor = (-30.0, -30.0, -10.0)
+    lin_acc_max: Sequence[float] | Tensor = (30.0, 30.0, 30.0)
+    ang_acc_max: float | Sequence[float] | Tensor = 20.0
+    gyroscopic: bool = False
+    solver_options: dict = field(default_factory=dict)
+
+    def inertia_world(self, base_rot: Tensor) -> Tensor:
+        """R I_body R^T, [B,3,3]."""
+        R = _as_matrix(base_rot)
+        I_b = torch.as_tensor(self.inertia_body, dtype=R.dtype, device=R.device)
+        return R @ I_b @ R.transpose(-1, -2)
+
+    def desired_acceleration(
+        self,
+        com_pos: Tensor,
+        com_vel: Tensor,
+        base_rot: Tensor,
+        base_ang_vel: Tensor,
+        ref_pos: Tensor,
+        ref_vel: Tensor,
+        ref_acc: Tensor,
+        ref_rot: Tensor,
+        ref_ang_vel: Tensor,
+        ref_ang_acc: Tensor | None = None,
+    ) -> Tensor:
+        """:func:`desired_acceleration` with this controller's gains and clips."""
+        return desired_acceleration(
+            com_pos, com_vel, base_rot, base_ang_vel, ref_pos, ref_vel, ref_acc, ref_rot, ref_ang_vel,
+            ref_ang_acc, self.kp_pos, self.kd_vel, self.kp_rot, self.kd_rot, self.lin_acc_min,
+            self.lin_acc_max, self.ang_acc_max,
+        )
+
+    def solve(
+        self,
+        foot_pos_rel: Tensor,
+        contact: Tensor,
+        desired_acc: Tensor,
+        base_rot: Tensor,
+        base_ang_vel: Tensor | None = None,
+        x0: Tensor | None = None,
+    ) -> CentroidalQPSolution:
+        """Stance forces for a given desired acceleration (world frame, see the module conventions)."""
+        out = solve_centroidal_qp(
+            foot_pos_rel, contact, desired_acc, self.mass, self.inertia_world(base_rot), self.mu,
+            self.f_min, self.f_max, self.weights, self.reg, self.gravity,
+            base_ang_vel if self.gyroscopic else None, x0=x0, return_result=True, **self.solver_options,
+        )
+        assert isinstance(out, CentroidalQPSolution)
+        return out
+
+    def __call__(
+        self,
+        foot_pos_rel: Tensor,
+        contact: Tensor,
+        com_pos: Tensor,
+        com_vel: Tensor,
+        base_rot: Tensor,
+        base_ang_vel: Tensor,
+        ref_pos: Tensor,
+        ref_vel: Tensor,
+        ref_acc: Tensor,
+        ref_rot: Tensor,
+        ref_ang_vel: Tensor,
+        ref_ang_acc: Tensor | None = None,
+        x0: Tensor | None = None,
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """PD law then QP. Returns (forces [B,4,3], status [B], desired_acc [B,6])."""
+        acc = self.desired_acceleration(
+            com_pos, com_vel, base_rot, base_ang_vel, ref_pos, ref_vel, ref_acc, ref_rot, ref_ang_vel,
+            ref_ang_acc,
+        )
+        sol = self.solve(foot_pos_rel, contact, acc, base_rot, base_ang_vel, x0)
+        return sol.forces, sol.status, acc
+
+    def config(self) -> dict:
+        """Plain-dict view of the configuration (for logging)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+

@@ -1,0 +1,172 @@
+"""The model-based controller: reference (+ residual) -> stance QP forces and swing legs -> torques.
+
+One call per physics step (500 Hz). The policy's residuals are held between its steps (100 Hz):
+  * `delta_state` [B,12] = (d pos, d rpy, d vel, d omega) added to the current reference state;
+  * `delta_feet` [B,4,3] added to the swing legs' landing targets (world frame).
+Pieces, each usable alone: gait (contact schedule from the reference), centroidal QP (stance
+forces), swing legs (Raibert + IK + joint PD), kinematics (tau = -J^T f), limits (torque-speed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from locojump.assets.go2_description import go2_description
+from locojump.controllers.centroidal_qp import CentroidalQPController
+from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
+from locojump.controllers.kinematics import Go2LegKinematics
+from locojump.controllers.limits import torque_speed_limits
+from locojump.controllers.rotations import quat_to_matrix
+from locojump.controllers.swing import SwingLegConfig, SwingLegController
+from locojump.reference.srb import planning_model_from_go2
+
+
+class RobotState(NamedTuple):
+    """Measured state, world frame unless said otherwise."""
+
+    base_pos: torch.Tensor        # [B,3]
+    base_quat: torch.Tensor       # [B,4] wxyz
+    base_lin_vel: torch.Tensor    # [B,3] world
+    base_ang_vel: torch.Tensor    # [B,3] base frame (MuJoCo free joint)
+    joint_pos: torch.Tensor       # [B,12]
+    joint_vel: torch.Tensor       # [B,12]
+
+    @classmethod
+    def from_sim(cls, sim) -> RobotState:
+        return cls(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel)
+
+
+class ReferenceCommand(NamedTuple):
+    """The reference at this instant (COM, world frame) and its contact schedule ahead."""
+
+    pos: torch.Tensor             # [B,3]
+    vel: torch.Tensor             # [B,3]
+    acc: torch.Tensor             # [B,3] kinematic COM acceleration (no gravity)
+    rpy: torch.Tensor             # [B,3]
+    omega: torch.Tensor           # [B,3] world
+    contact_horizon: torch.Tensor  # [B,H,4] bool, first entry = now
+    horizon_dt: float             # spacing of contact_horizon, s
+
+
+class ControllerOutput(NamedTuple):
+    torque: torch.Tensor          # [B,12] after all limits
+    forces: torch.Tensor          # [B,4,3] ground reaction forces the QP asked for
+    qp_status: torch.Tensor       # [B] QPStatus
+    desired_acc: torch.Tensor     # [B,6]
+    schedule: LegSchedule
+    foot_target: torch.Tensor     # [B,4,3] swing landing targets (world)
+    com_pos: torch.Tensor         # [B,3] estimated from the base pose (SRB COM)
+    com_vel: torch.Tensor         # [B,3]
+
+
+@dataclass
+class ControllerConfig:
+    """Gains and limits; defaults are CAJun's where it has one (see ../shared/NOTES.md)."""
+
+    kp_pos: tuple[float, float, float] = (30.0, 0.0, 30.0)   # CAJun uses 0; x/z stiffness helps land on targets
+    kd_vel: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    kp_rot: tuple[float, float, float] = (50.0, 50.0, 50.0)
+    kd_rot: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    lin_acc_min: tuple[float, float, float] = (-30.0, -30.0, -10.0)
+    lin_acc_max: tuple[float, float, float] = (30.0, 30.0, 30.0)
+    ang_acc_max: float = 20.0
+    mu: float = 0.6
+    f_min: float = 10.0
+    f_max: float | None = None        # None: the planning model's torque-derived per-leg limit
+    qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
+    qp_reg: float = 1e-4
+    qp_max_iter: int = 60
+    swing: SwingLegConfig = field(default_factory=SwingLegConfig)
+    flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
+    torque_speed_limit: bool = True
+
+
+def com_from_base(base_pos: torch.Tensor, base_rot: torch.Tensor, ang_vel_world: torch.Tensor,
+                  lin_vel: torch.Tensor, com_offset: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """SRB COM position and velocity from the base pose: the COM sits at a fixed base-frame offset."""
+    lever = base_rot @ com_offset
+    return base_pos + lever, lin_vel + torch.linalg.cross(ang_vel_world, lever)
+
+
+class LocoJumpController:
+    """Composes gait, centroidal QP, swing legs and limits for `num_envs` robots."""
+
+    def __init__(self, num_envs: int, cfg: ControllerConfig | None = None, device: str = "cpu",
+                 dtype: torch.dtype = torch.float32, control_dt: float = 0.002):
+        self.cfg = cfg = cfg or ControllerConfig()
+        self.num_envs, self.device, self.dtype, self.control_dt = num_envs, torch.device(device), dtype, control_dt
+        desc = go2_description()
+        planning = planning_model_from_go2(mu=cfg.mu)
+        as_t = lambda a: torch.as_tensor(np.asarray(a), dtype=dtype, device=self.device)  # noqa: E731
+        self.kinematics = Go2LegKinematics(desc, device=device, dtype=dtype)
+        self.com_offset = as_t(desc.com_offset_stand)
+        self.torque_max = as_t(desc.torque_limits)
+        self.speed_max = as_t(desc.velocity_limits)
+        self.qp = CentroidalQPController(
+            mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
+            f_max=as_t(planning.f_max) if cfg.f_max is None else cfg.f_max, weights=cfg.qp_weights,
+            reg=cfg.qp_reg, kp_pos=cfg.kp_pos, kd_vel=cfg.kd_vel, kp_rot=cfg.kp_rot, kd_rot=cfg.kd_rot,
+            lin_acc_min=cfg.lin_acc_min, lin_acc_max=cfg.lin_acc_max, ang_acc_max=cfg.ang_acc_max,
+            solver_options={"max_iter": cfg.qp_max_iter})
+        self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
+        self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
+        self.last_forces = torch.zeros(num_envs, 4, 3, dtype=dtype, device=self.device)
+
+    def reset(self, env_ids: torch.Tensor | None = None, foot_pos_world: torch.Tensor | None = None) -> None:
+        self.schedule.reset(env_ids)
+        ids = slice(None) if env_ids is None else env_ids
+        self.last_forces[ids] = 0.0
+        if foot_pos_world is not None:
+            self.swing.reset(foot_pos_world, env_ids)
+
+    def compute(self, robot: RobotState, ref: ReferenceCommand, delta_state: torch.Tensor | None = None,
+                delta_feet: torch.Tensor | None = None,
+                ground_height: Callable[[torch.Tensor], torch.Tensor] | None = None) -> ControllerOutput:
+        """Joint torques for one physics step. `ground_height(xy [B,4,2]) -> [B,4]` lands swing feet
+        on the terrain; without it they land at their lift-off height."""
+        cfg = self.cfg
+        rot = quat_to_matrix(robot.base_quat)
+        ang_vel_world = (rot @ robot.base_ang_vel.unsqueeze(-1)).squeeze(-1)
+        com_pos, com_vel = com_from_base(robot.base_pos, rot, ang_vel_world, robot.base_lin_vel, self.com_offset)
+
+        ref_pos, ref_rpy, ref_vel, ref_omega = ref.pos, ref.rpy, ref.vel, ref.omega
+        if delta_state is not None:
+            d = delta_state
+            ref_pos, ref_rpy = ref_pos + d[:, 0:3], ref_rpy + d[:, 3:6]
+            ref_vel, ref_omega = ref_vel + d[:, 6:9], ref_omega + d[:, 9:12]
+
+        schedule = self.schedule.update(ref.contact_horizon, ref.horizon_dt, self.control_dt)
+        stance = schedule.contact
+
+        # Stance legs: the centroidal QP on the measured foot positions.
+        foot_world = self.kinematics.foot_position_in_world(robot.base_pos, rot, robot.joint_pos)
+        forces, status, desired_acc = self.qp(
+            foot_world - com_pos.unsqueeze(-2), stance, com_pos, com_vel, rot, ang_vel_world,
+            ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, x0=self.last_forces)
+        self.last_forces = forces
+        tau_stance = self.kinematics.joint_torques_from_forces(robot.joint_pos, forces, rot)
+
+        # Swing legs: Raibert target (+ residual) on the terrain, smooth curve, IK, joint PD.
+        in_flight = (~stance).all(dim=-1)
+        clearance = torch.where(in_flight, cfg.flight_clearance, cfg.swing.clearance).to(self.dtype)
+        ground = None
+        if ground_height is not None:
+            shoulders = self.kinematics.shoulder_position_in_world(robot.base_pos, rot)
+            remaining = (1.0 - schedule.swing_progress) * schedule.swing_duration
+            ahead = shoulders[..., :2] + ref_vel[:, None, :2] * (remaining + 0.5 * schedule.stance_duration)[..., None]
+            ground = ground_height(ahead)
+        swing_cmd = self.swing.compute(
+            robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel, schedule,
+            ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=delta_feet)
+
+        torque = torch.where(stance.repeat_interleave(3, dim=-1), tau_stance, swing_cmd.torque)
+        if cfg.torque_speed_limit:
+            torque = torque_speed_limits(torque, robot.joint_vel, self.torque_max, self.speed_max)
+        torque = torch.maximum(torch.minimum(torque, self.torque_max), -self.torque_max)
+        return ControllerOutput(torque, forces, status, desired_acc, schedule, swing_cmd.foot_target,
+                                com_pos, com_vel)

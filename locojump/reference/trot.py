@@ -1,0 +1,134 @@
+"""Trotting and standing primitives (report section II-C): forward motion only, body at constant height.
+
+Trot: a trapezoidal forward-velocity profile (ramp from the start speed to the commanded speed at a
+bounded acceleration, cruise, ramp to the end speed) with the diagonal pairs FL+RR and FR+RL
+alternating. Stand: hold the position on all four feet. Lateral and vertical velocity are zero.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from locojump.reference.segment import CONTROL_DT, Segment
+
+DIAGONAL_A = np.array([True, False, False, True])   # FL + RR
+DIAGONAL_B = np.array([False, True, True, False])   # FR + RL
+
+
+@dataclass(frozen=True)
+class TrotParams:
+    """Gait timing and the ramp acceleration. period: one cycle of both diagonal pairs; duty: the
+    stance fraction of each pair (above 0.5 both pairs are briefly down together)."""
+
+    period: float = 0.4
+    duty: float = 0.6
+    accel: float = 1.5   # m/s^2, trapezoid ramp acceleration
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.period) and self.period > 0.0):
+            raise ValueError(f"trot period must be positive, got {self.period}")
+        if not 0.0 < self.duty <= 1.0:
+            raise ValueError(f"trot duty must be in (0, 1], got {self.duty}")
+        if not (np.isfinite(self.accel) and self.accel > 0.0):
+            raise ValueError(f"trot accel must be positive, got {self.accel}")
+
+
+@dataclass(frozen=True)
+class TrapezoidProfile:
+    """v(t): linear from v_start to v_cruise over t1, cruise, linear to v_end over the last t3."""
+
+    v_start: float
+    v_cruise: float
+    v_end: float
+    duration: float
+    t1: float
+    t3: float
+
+    def velocity(self, t: np.ndarray) -> np.ndarray:
+        t = np.clip(t, 0.0, self.duration)
+        t_dec = self.duration - self.t3
+        up = self.v_start + (self.v_cruise - self.v_start) * np.divide(t, self.t1, out=np.ones_like(t),
+                                                                       where=self.t1 > 0)
+        down = self.v_cruise + (self.v_end - self.v_cruise) * np.divide(
+            t - t_dec, self.t3, out=np.zeros_like(t), where=self.t3 > 0)
+        return np.where(t < self.t1, up, np.where(t > t_dec, down, self.v_cruise))
+
+    def acceleration(self, t: np.ndarray) -> np.ndarray:
+        a1 = (self.v_cruise - self.v_start) / self.t1 if self.t1 > 0 else 0.0
+        a3 = (self.v_end - self.v_cruise) / self.t3 if self.t3 > 0 else 0.0
+        return np.where(t < self.t1, a1, np.where(t > self.duration - self.t3, a3, 0.0))
+
+    def distance(self, t: np.ndarray) -> np.ndarray:
+        """Integral of v from 0 to t (piecewise quadratic, exact)."""
+        t = np.clip(t, 0.0, self.duration)
+        t_dec = self.duration - self.t3
+        ta = np.minimum(t, self.t1)
+        d = self.v_start * ta + 0.5 * (self.v_cruise - self.v_start) * np.divide(
+            ta**2, self.t1, out=np.zeros_like(ta), where=self.t1 > 0)
+        d += self.v_cruise * np.clip(np.minimum(t, t_dec) - self.t1, 0.0, None)
+        tb = np.clip(t - t_dec, 0.0, None)
+        d += self.v_cruise * tb + 0.5 * (self.v_end - self.v_cruise) * np.divide(
+            tb**2, self.t3, out=np.zeros_like(tb), where=self.t3 > 0)
+        return d
+
+
+def trapezoid(v_start: float, v_cruise: float, v_end: float, duration: float, accel: float) -> TrapezoidProfile:
+    """The profile, or a ValueError naming the shortest duration the ramps need at this acceleration."""
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"trot duration must be positive, got {duration}")
+    t1 = abs(v_cruise - v_start) / accel
+    t3 = abs(v_cruise - v_end) / accel
+    if t1 + t3 > duration + 1e-12:
+        raise ValueError(
+            f"trot of {duration:.3f} s cannot go {v_start:.3f} -> {v_cruise:.3f} -> {v_end:.3f} m/s at "
+            f"{accel} m/s^2: the ramps need at least {t1 + t3:.3f} s"
+        )
+    return TrapezoidProfile(v_start, v_cruise, v_end, duration, t1, t3)
+
+
+def trot_contacts(t: np.ndarray, params: TrotParams) -> np.ndarray:
+    """[T, 4] bool: pair FL+RR in stance for the first `duty` of each period, FR+RL half a period later."""
+    phase = np.mod(np.asarray(t, dtype=float) / params.period, 1.0)
+    a = phase < params.duty
+    b = np.mod(phase + 0.5, 1.0) < params.duty
+    return np.where(a[:, None], DIAGONAL_A, False) | np.where(b[:, None], DIAGONAL_B, False)
+
+
+def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration: float,
+         params: TrotParams | None = None, dt: float = CONTROL_DT, t_offset: float = 0.0) -> Segment:
+    """Trot forward along x from p0 (held height and lateral position)."""
+    params = params or TrotParams()
+    p0 = np.asarray(p0, dtype=float).reshape(3)
+    prof = trapezoid(float(v_start), float(v_cruise), float(v_end), float(duration), params.accel)
+
+    def evaluate(t: np.ndarray):
+        t = np.asarray(t, dtype=float).reshape(-1)
+        pos = np.repeat(p0[None], t.size, axis=0)
+        pos[:, 0] += prof.distance(t)
+        vel = np.zeros((t.size, 3))
+        vel[:, 0] = prof.velocity(t)
+        acc = np.zeros((t.size, 3))
+        acc[:, 0] = prof.acceleration(t)
+        return pos, vel, acc, trot_contacts(t, params)
+
+    target = {"speed": float(v_cruise), "v_start": float(v_start), "v_end": float(v_end),
+              "distance": float(prof.distance(np.array([duration]))[0]), "period": params.period,
+              "duty": params.duty}
+    seg = Segment("trot", float(duration), evaluate, target, dt, t_offset)
+    seg.profile = prof  # type: ignore[attr-defined]
+    return seg
+
+
+def stand(p0: np.ndarray, duration: float, dt: float = CONTROL_DT, t_offset: float = 0.0) -> Segment:
+    """Hold p0 on all four feet."""
+    if not (np.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"stand duration must be positive, got {duration}")
+    p0 = np.asarray(p0, dtype=float).reshape(3)
+
+    def evaluate(t: np.ndarray):
+        n = np.asarray(t).reshape(-1).size
+        return (np.repeat(p0[None], n, axis=0), np.zeros((n, 3)), np.zeros((n, 3)), np.ones((n, 4), dtype=bool))
+
+    return Segment("stand", float(duration), evaluate, {"position": p0.tolist()}, dt, t_offset)
