@@ -35,10 +35,18 @@ class RobotState(NamedTuple):
     base_ang_vel: torch.Tensor    # [B,3] base frame (MuJoCo free joint)
     joint_pos: torch.Tensor       # [B,12]
     joint_vel: torch.Tensor       # [B,12]
+    # Joint torques that hold the leg links themselves (MuJoCo's qfrc_bias joint rows). -J^T f only
+    # carries a force at the foot; without this the heavy Go2 legs (8.8 of 16 kg) make it rise.
+    bias_torque: torch.Tensor | None = None
+    # Measured foot contact [B,4]. A leg the schedule puts in stance before it touches the ground
+    # gets no QP force (it would only push the air and kick the body up when it lands); it keeps
+    # reaching down for the ground instead.
+    foot_contact: torch.Tensor | None = None
 
     @classmethod
     def from_sim(cls, sim) -> RobotState:
-        return cls(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel)
+        return cls(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel,
+                   sim.joint_bias_torque, sim.foot_contact())
 
 
 class ReferenceCommand(NamedTuple):
@@ -81,8 +89,10 @@ class ControllerConfig:
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
     qp_reg: float = 1e-4
     qp_max_iter: int = 60
-    swing: SwingLegConfig = field(default_factory=SwingLegConfig)
+    # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
+    swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
     flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
+    reach_down: float = 0.03          # how far below its target a late (scheduled, not touching) foot reaches, m
     torque_speed_limit: bool = True
 
 
@@ -142,6 +152,10 @@ class LocoJumpController:
 
         schedule = self.schedule.update(ref.contact_horizon, ref.horizon_dt, self.control_dt)
         stance = schedule.contact
+        late = torch.zeros_like(stance)
+        if robot.foot_contact is not None:
+            late = stance & ~robot.foot_contact
+            stance = stance & robot.foot_contact
 
         # Stance legs: the centroidal QP on the measured foot positions.
         foot_world = self.kinematics.foot_position_in_world(robot.base_pos, rot, robot.joint_pos)
@@ -160,11 +174,21 @@ class LocoJumpController:
             remaining = (1.0 - schedule.swing_progress) * schedule.swing_duration
             ahead = shoulders[..., :2] + ref_vel[:, None, :2] * (remaining + 0.5 * schedule.stance_duration)[..., None]
             ground = ground_height(ahead)
+        # Late legs finish their swing (progress 1) and reach below the target until they touch.
+        swing_schedule = schedule._replace(
+            contact=stance, swing_progress=torch.where(late, torch.ones_like(schedule.swing_progress),
+                                                       schedule.swing_progress))
+        offset = torch.zeros(self.num_envs, 4, 3, dtype=self.dtype, device=self.device)
+        offset[..., 2] = -cfg.reach_down * late
+        if delta_feet is not None:
+            offset = offset + delta_feet
         swing_cmd = self.swing.compute(
-            robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel, schedule,
-            ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=delta_feet)
+            robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel,
+            swing_schedule, ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=offset)
 
         torque = torch.where(stance.repeat_interleave(3, dim=-1), tau_stance, swing_cmd.torque)
+        if robot.bias_torque is not None:
+            torque = torque + robot.bias_torque
         if cfg.torque_speed_limit:
             torque = torque_speed_limits(torque, robot.joint_vel, self.torque_max, self.speed_max)
         torque = torch.maximum(torch.minimum(torque, self.torque_max), -self.torque_max)

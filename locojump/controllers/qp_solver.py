@@ -215,6 +215,177 @@ def _polish_solve(
     return sol[:, :n], sol[:, n:]
 
 
+def _step_to_boundary(v: Tensor, dv: Tensor, mask: Tensor) -> Tensor:
+    """Largest a in (0, 1] with v + a dv >= 0 on the masked entries, [B]."""
+    neg = mask & (dv < 0)
+    ratio = torch.where(neg, -v / torch.where(neg, dv, -torch.ones_like(dv)), torch.ones_like(v))
+    return ratio.amin(dim=-1).clamp(max=1.0)
+
+
+def _ipm_newton(ctx: tuple, r_cu: Tensor, r_cl: Tensor) -> tuple[Tensor, ...]:
+    """One Newton direction of the interior point for complementarity right-hand sides r_cu, r_cl.
+
+    Slacks and multipliers are eliminated, leaving (H + C^T diag(d) C) dx = rhs with the Cholesky
+    factor L of that matrix, shared by the predictor and the corrector.
+    """
+    L, Cs, Cst, r_d, r_pu, r_pl, r_e, s_u, s_l, lam_u, lam_l, sig_u, sig_l, fu, fl, fe, delta_eq = ctx
+    w = fu * (-r_cu / s_u + sig_u * r_pu) + fl * (r_cl / s_l + sig_l * r_pl) + fe * r_e / delta_eq
+    rhs = -r_d - _mv(Cst, w)
+    dx = torch.cholesky_solve(rhs.unsqueeze(-1), L).squeeze(-1)
+    Cdx = _mv(Cs, dx)
+    ds_u = fu * (-r_pu - Cdx)
+    dl_u = fu * (-r_cu - lam_u * ds_u) / s_u
+    ds_l = fl * (r_pl + Cdx)
+    dl_l = fl * (-r_cl - lam_l * ds_l) / s_l
+    dy_e = fe * (Cdx + r_e) / delta_eq
+    return dx, ds_u, dl_u, ds_l, dl_l, dy_e
+
+
+def _ipm(
+    Hs: Tensor,
+    gs: Tensor,
+    Cs: Tensor,
+    ls: Tensor,
+    us: Tensor,
+    eq: Tensor,
+    done: Tensor,
+    D: Tensor,
+    E: Tensor,
+    c: Tensor,
+    x0: Tensor,
+    max_iter: int,
+    eps_abs: float,
+    eps_rel: float,
+    delta_eq: float,
+    reg_primal: float,
+    tau: float,
+    init: tuple[Tensor, ...] | None = None,
+) -> tuple[Tensor, Tensor, Tensor, Tensor, tuple[Tensor, ...]]:
+    """Mehrotra predictor-corrector interior point on the scaled problem, fixed iteration count.
+
+    Each finite bound of an inequality row gets a slack and a multiplier (u - Cx = s_u, Cx - l = s_l);
+    equality rows are handled by a primal-dual regularisation (C_e dx - delta dy_e = -r_e), whose fixed
+    point satisfies C_e x = b exactly, and H gets a proximal term reg_primal I in the Newton matrix, so
+    the one n x n Cholesky per iteration is well defined for singular H. Why an interior point: the
+    stance QP has a Hessian with a 1e-6 spread of curvatures (the reg term acts alone on the null
+    space of the wrench map), on which first-order methods need thousands of iterations, while the
+    Newton steps here converge in ~20 whatever the conditioning.
+
+    ``init`` = (x, s_u, s_l, lam_u, lam_l, y_e) continues from an earlier interior iterate (used for
+    the float64 continuation of a float32 solve).
+
+    Returns scaled (x, y, converged [B], iterations [B], state of the best iterate).
+    """
+    B, n = gs.shape
+    dt = gs.dtype
+    Cst = Cs.transpose(-1, -2)
+    has_u = torch.isfinite(us) & ~eq
+    has_l = torch.isfinite(ls) & ~eq
+    fu, fl, fe = has_u.to(dt), has_l.to(dt), eq.to(dt)
+    us_f = torch.where(torch.isfinite(us), us, torch.zeros_like(us))
+    ls_f = torch.where(torch.isfinite(ls), ls, torch.zeros_like(ls))
+    n_comp = (fu + fl).sum(dim=-1).clamp(min=1.0)
+    eye = torch.eye(n, dtype=dt, device=gs.device)
+    invD, invE, inv_c = 1.0 / D, 1.0 / E, (1.0 / c).squeeze(-1)
+
+    one = torch.ones_like(us)
+    if init is None:
+        x = x0
+        Cx = _mv(Cs, x)
+        s_u = torch.where(has_u, (us_f - Cx).clamp(min=1.0), one)
+        s_l = torch.where(has_l, (Cx - ls_f).clamp(min=1.0), one)
+        lam_u, lam_l = fu.clone(), fl.clone()
+        y_e = torch.zeros_like(us)
+    else:
+        x, s_u, s_l, lam_u, lam_l, y_e = (t.to(dt) for t in init)
+    iters = torch.full((B,), max_iter, dtype=torch.int64, device=gs.device)
+    converged = torch.zeros_like(done)
+    done = done.clone()
+    best_x = x
+    best_y = torch.zeros_like(us)
+    best_state = (x, s_u, s_l, lam_u, lam_l, y_e)
+    best_merit = torch.full((B,), float("inf"), dtype=dt, device=gs.device)
+
+    for k in range(max_iter + 1):
+        Cx = _mv(Cs, x)
+        Hx = _mv(Hs, x)
+        y = lam_u - lam_l + fe * y_e
+        Aty = _mv(Cst, y)
+        r_d = Hx + gs + Aty
+        r_pu = fu * (Cx + s_u - us_f)
+        r_pl = fl * (Cx - s_l - ls_f)
+        r_e = fe * (Cx - us_f)
+        mu = (fu * s_u * lam_u + fl * s_l * lam_l).sum(dim=-1) / n_comp
+
+        # termination on the unscaled problem: stationarity, feasibility, complementarity
+        r_dual = _inf_norm(r_d * invD) * inv_c
+        n_dual = inv_c * torch.maximum(
+            torch.maximum(_inf_norm(Hx * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
+        )
+        prim = torch.maximum(_inf_norm(r_pu * invE), _inf_norm(r_pl * invE))
+        prim = torch.maximum(prim, _inf_norm(r_e * invE))
+        n_prim = _inf_norm(torch.where(has_u | has_l | eq, Cx * invE, torch.zeros_like(Cx)))
+        # complementarity as in kkt_residual: min(multiplier, slack) per bound, unscaled
+        lam_scale = E * inv_c.unsqueeze(-1)
+        gap_u = fu * torch.minimum(lam_u * lam_scale, s_u * invE)
+        gap = torch.maximum(gap_u, fl * torch.minimum(lam_l * lam_scale, s_l * invE)).amax(dim=-1)
+        ok = (r_dual <= eps_abs + eps_rel * n_dual) & (prim <= eps_abs + eps_rel * n_prim)
+        ok = ok & (gap <= eps_abs + eps_rel * torch.maximum(n_dual, n_prim))
+        newly = ok & ~done
+        converged = converged | newly
+        # keep the best iterate: in float32 late Newton steps can be spoiled by cancellation
+        merit = torch.maximum(torch.maximum(r_dual, prim), gap)
+        better = (merit < best_merit) & ~done
+        best_merit = torch.where(better, merit, best_merit)
+        best_x = torch.where(better.unsqueeze(-1), x, best_x)
+        best_y = torch.where(better.unsqueeze(-1), y, best_y)
+        b1 = better.unsqueeze(-1)
+        best_state = tuple(
+            torch.where(b1, v, bv) for v, bv in zip((x, s_u, s_l, lam_u, lam_l, y_e), best_state, strict=True)
+        )
+        iters = torch.where(newly, torch.full_like(iters, k), iters)
+        done = done | newly
+        if k == max_iter:
+            break
+
+        sig_u = fu * lam_u / s_u
+        sig_l = fl * lam_l / s_l
+        dvec = sig_u + sig_l + fe / delta_eq
+        M = Hs + reg_primal * eye + Cst @ (dvec.unsqueeze(-1) * Cs)
+        L, _ = torch.linalg.cholesky_ex(M)
+
+        ctx = (L, Cs, Cst, r_d, r_pu, r_pl, r_e, s_u, s_l, lam_u, lam_l, sig_u, sig_l, fu, fl, fe, delta_eq)
+
+        # predictor (affine scaling) step
+        dx, ds_u, dl_u, ds_l, dl_l, dy_e = _ipm_newton(ctx, s_u * lam_u, s_l * lam_l)
+        a_p = torch.minimum(_step_to_boundary(s_u, ds_u, has_u), _step_to_boundary(s_l, ds_l, has_l))
+        a_d = torch.minimum(_step_to_boundary(lam_u, dl_u, has_u), _step_to_boundary(lam_l, dl_l, has_l))
+        a = torch.minimum(a_p, a_d).unsqueeze(-1)
+        mu_aff = (
+            fu * (s_u + a * ds_u) * (lam_u + a * dl_u) + fl * (s_l + a * ds_l) * (lam_l + a * dl_l)
+        ).sum(dim=-1) / n_comp
+        sigma_c = (mu_aff / mu.clamp(min=1e-300)).clamp(0.0, 1.0) ** 3
+        smu = (sigma_c * mu).unsqueeze(-1)
+        # corrector with Mehrotra's second-order term
+        dx, ds_u2, dl_u2, ds_l2, dl_l2, dy_e = _ipm_newton(
+            ctx, s_u * lam_u + ds_u * dl_u - smu, s_l * lam_l + ds_l * dl_l - smu
+        )
+        a_p = torch.minimum(_step_to_boundary(s_u, ds_u2, has_u), _step_to_boundary(s_l, ds_l2, has_l))
+        a_d = torch.minimum(_step_to_boundary(lam_u, dl_u2, has_u), _step_to_boundary(lam_l, dl_l2, has_l))
+        a = (tau * torch.minimum(a_p, a_d)).clamp(max=1.0)
+        a = torch.where(done, torch.zeros_like(a), a)
+        step_ok = torch.isfinite(dx).all(dim=-1) & torch.isfinite(dl_u2).all(dim=-1)
+        step_ok = step_ok & torch.isfinite(dl_l2).all(dim=-1)
+        a = torch.where(step_ok, a, torch.zeros_like(a)).unsqueeze(-1)
+        x = x + a * torch.nan_to_num(dx)
+        s_u = torch.where(has_u, s_u + a * torch.nan_to_num(ds_u2), one)
+        s_l = torch.where(has_l, s_l + a * torch.nan_to_num(ds_l2), one)
+        lam_u = fu * (lam_u + a * torch.nan_to_num(dl_u2))
+        lam_l = fl * (lam_l + a * torch.nan_to_num(dl_l2))
+        y_e = fe * (y_e + a * torch.nan_to_num(dy_e))
+    return best_x, best_y, converged, iters, best_state
+
+
 def _guess_active(y: Tensor, Cx: Tensor, ls: Tensor, us: Tensor, eq: Tensor) -> tuple[Tensor, Tensor]:
     """Active set from the semismooth complementarity rule: upper if y + (Cx - u) > 0, lower if
     y + (Cx - l) < 0 (OSQP's polishing guess when Cx is the ADMM z). Equalities are always active."""
@@ -234,9 +405,10 @@ def solve_qp(
     l: Tensor,
     u: Tensor,
     *,
-    max_iter: int = 200,
-    eps_abs: float = 1e-6,
-    eps_rel: float = 1e-6,
+    method: str = "ipm",
+    max_iter: int | None = None,
+    eps_abs: float | None = None,
+    eps_rel: float | None = None,
     eps_prim_inf: float = 1e-5,
     eps_dual_inf: float = 1e-5,
     rho: float = 0.1,
@@ -249,6 +421,11 @@ def solve_qp(
     polish_passes: int = 3,
     polish_delta: float = 1e-9,
     polish_refine_iters: int = 3,
+    polish_float64: bool = True,
+    ipm_delta_eq: float | None = None,
+    ipm_reg_primal: float | None = None,
+    ipm_tau: float = 0.99,
+    ipm_float64_iters: int = 6,
     x0: Tensor | None = None,
     z0: Tensor | None = None,
     y0: Tensor | None = None,
@@ -289,6 +466,17 @@ def solve_qp(
     if not H.is_floating_point() or len({H.dtype, g.dtype, C.dtype, l.dtype, u.dtype}) != 1:
         raise ValueError("H, g, C, l, u must share one floating dtype")
     dtype, device = g.dtype, g.device
+    if max_iter is None:
+        max_iter = 30 if method == "ipm" else 200
+    f64 = dtype == torch.float64
+    if eps_abs is None:
+        eps_abs = 1e-9 if f64 else 1e-6
+    if eps_rel is None:
+        eps_rel = 1e-9 if f64 else 1e-6
+    if ipm_delta_eq is None:
+        ipm_delta_eq = 1e-9 if f64 else 1e-6
+    if ipm_reg_primal is None:
+        ipm_reg_primal = 1e-10 if f64 else 1e-7
     if m_user == 0:  # one free row keeps every tensor non-empty
         C = torch.zeros(B, 1, n, dtype=dtype, device=device)
         l = torch.full((B, 1), float("-inf"), dtype=dtype, device=device)
@@ -323,118 +511,169 @@ def solve_qp(
     non_convex = (info != 0) & ~invalid
     Hs = torch.where(non_convex.view(B, 1, 1), torch.zeros_like(Hs), Hs)
 
-    # ---- rho per constraint ----
-    eq = (u - l).abs() <= 1e-9 * (1.0 + u.abs())
-    eq = eq & torch.isfinite(u)
+    eq = ((u - l).abs() <= 1e-9 * (1.0 + u.abs())) & torch.isfinite(u)
     free = torch.isinf(l) & torch.isinf(u)
-    rho_pattern = torch.where(eq, torch.full_like(l, _RHO_EQ_FACTOR), torch.ones_like(l))
-    rho_b = torch.full((B, 1), rho, dtype=dtype, device=device)
-
-    def rho_vec(rb: Tensor) -> Tensor:
-        return torch.where(free, torch.full_like(l, _RHO_MIN), (rb * rho_pattern).clamp(_RHO_MIN, _RHO_MAX))
-
-    rv = rho_vec(rho_b)
-    W = _admm_operator(Hs, Cs, rv, sigma)
-    HC = torch.cat([Hs, Cs], dim=-2)
-
-    # ---- initial iterate (scaled variables: x = D xs, z = zs / E, y = E ys / c) ----
-    x = torch.zeros_like(g) if x0 is None else x0.to(dtype) / D
-    if z0 is not None:
-        z = E * z0.to(dtype)
-    else:
-        z = _mv(Cs, x)
-    z = torch.minimum(torch.maximum(z, ls), us)
-    y = torch.zeros_like(l) if y0 is None else c * y0.to(dtype) / E
-
-    done = invalid | crossed | non_convex
+    done0 = invalid | crossed | non_convex
     status = torch.full((B,), int(MAX_ITER), dtype=torch.int64, device=device)
     status = torch.where(invalid, torch.full_like(status, int(INVALID_INPUT)), status)
     status = torch.where(crossed, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
     status = torch.where(non_convex, torch.full_like(status, int(NON_CONVEX)), status)
-    iters = torch.full((B,), max_iter, dtype=torch.int64, device=device)
-    iters = torch.where(done, torch.zeros_like(iters), iters)
-    us_fin = torch.where(torch.isinf(us), torch.zeros_like(us), us)
-    ls_fin = torch.where(torch.isinf(ls), torch.zeros_like(ls), ls)
-    u_inf, l_inf = torch.isinf(us), torch.isinf(ls)
     inv_c = 1.0 / c
     inv_c1 = inv_c.squeeze(-1)
     invD = 1.0 / D
     invE = 1.0 / E
+    us_fin = torch.where(torch.isinf(us), torch.zeros_like(us), us)
+    ls_fin = torch.where(torch.isinf(ls), torch.zeros_like(ls), ls)
+    u_inf, l_inf = torch.isinf(us), torch.isinf(ls)
+    xs0 = torch.zeros_like(g) if x0 is None else x0.to(dtype) / D
 
-    for k in range(max_iter):
-        hc = _mv(HC, x)
-        Hx, Cx = hc[:, :n], hc[:, n:]
-        check = k > 0 and k % check_interval == 0
-        adapt = adaptive_rho_interval > 0 and k > 0 and k % adaptive_rho_interval == 0
-        if check or adapt:
-            # termination test of the current iterate (x, z, y), OSQP's criteria on the unscaled problem
-            Aty = _mv(Cst, y)
-            r_prim = _inf_norm((Cx - z) * invE)
-            r_dual = _inf_norm((Hx + gs + Aty) * invD) * inv_c1
-            n_prim = torch.maximum(_inf_norm(Cx * invE), _inf_norm(z * invE))
-            n_dual = inv_c1 * torch.maximum(
-                torch.maximum(_inf_norm(Hx * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
+    if method == "ipm":
+        x, y, conv, iters, state = _ipm(
+            Hs, gs, Cs, ls, us, eq, done0, D, E, c, xs0, max_iter, eps_abs, eps_rel, ipm_delta_eq,
+            ipm_reg_primal, ipm_tau,
+        )
+        if not f64 and ipm_float64_iters > 0:
+            # mixed precision: a float32 interior point stalls near mu ~ 1e-6, where weakly active rows
+            # are not yet told apart; a few float64 Newton steps from its best iterate finish the job
+            d64 = torch.float64
+            x64, y64, conv64, it64, _ = _ipm(
+                Hs.to(d64), gs.to(d64), Cs.to(d64), ls.to(d64), us.to(d64), eq, done0, D.to(d64), E.to(d64),
+                c.to(d64), xs0.to(d64), ipm_float64_iters, 1e-10, 1e-10, 1e-9, 1e-10, ipm_tau, init=state,
             )
-            converged = (r_prim <= eps_abs + eps_rel * n_prim) & (r_dual <= eps_abs + eps_rel * n_dual)
-            newly = ~done & converged
-            status = torch.where(newly, torch.full_like(status, int(SOLVED)), status)
-            iters = torch.where(newly, torch.full_like(iters, k), iters)
-            done = done | newly
-        if adapt:
-            ratio = (r_prim / (n_prim + 1e-30)) / (r_dual / (n_dual + 1e-30) + 1e-30)
-            factor = ratio.clamp(1e-12, 1e12).sqrt().unsqueeze(-1)
-            change = ((factor > 5.0) | (factor < 0.2)) & (~done).unsqueeze(-1)
-            rho_b = torch.where(change, (rho_b * factor).clamp(_RHO_MIN, _RHO_MAX), rho_b)
-            rv = rho_vec(rho_b)
-            W = _admm_operator(Hs, Cs, rv, sigma)
+            x, y = x64.to(dtype), y64.to(dtype)
+            conv = conv | conv64
+            iters = iters + it64
+        status = torch.where(conv, torch.full_like(status, int(SOLVED)), status)
+        iters = torch.where(done0, torch.zeros_like(iters), iters)
+        z = torch.minimum(torch.maximum(_mv(Cs, x), ls), us)
+        # Farkas certificates from the (diverging) iterates of elements that did not converge
+        yn = torch.where(u_inf, y.clamp(max=0.0), y)
+        yn = torch.where(l_inf, yn.clamp(min=0.0), yn)
+        ny = _inf_norm(E * yn)
+        supp = (us_fin * yn.clamp(min=0.0) + ls_fin * yn.clamp(max=0.0)).sum(dim=-1)
+        p_inf = (ny > 1e-30) & (_inf_norm(invD * _mv(Cst, yn)) <= eps_prim_inf * ny)
+        p_inf = p_inf & (supp <= -eps_prim_inf * ny)
+        p_inf = p_inf & ~conv & ~done0
+        status = torch.where(p_inf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
+        # unboundedness: the iterate runs off along a direction d with Hd = 0, g^T d < 0, Cd in the
+        # recession cone of [l, u]
+        nx = _inf_norm(D * x)
+        Cd = _mv(Cs, x) * invE
+        thr = (eps_dual_inf * nx).unsqueeze(-1)
+        in_cone = torch.where(u_inf, Cd >= -thr, torch.where(l_inf, Cd <= thr, Cd.abs() <= thr)) | free
+        d_inf = (
+            (nx > 1e-30)
+            & (_inf_norm(invD * _mv(Hs, x)) * inv_c1 <= eps_dual_inf * nx)
+            & ((gs * x).sum(dim=-1) * inv_c1 <= -eps_dual_inf * nx)
+            & in_cone.all(dim=-1)
+            & ~conv
+            & ~done0
+            & ~p_inf
+        )
+        status = torch.where(d_inf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
+    elif method == "admm":
+        # ---- rho per constraint ----
+        rho_pattern = torch.where(eq, torch.full_like(l, _RHO_EQ_FACTOR), torch.ones_like(l))
+        rho_b = torch.full((B, 1), rho, dtype=dtype, device=device)
 
-        # x-update in residual form: K (xt - x) = -(Hx + g + C^T y) + C^T rho (z - Cx)
-        r = -(Hx + gs) - _mv(Cst, y + rv * (Cx - z))
-        w = _mv(W, r)
-        xt = x + w[:, :n]
-        zt = Cx + w[:, n:]
-        xn = alpha * xt + (1.0 - alpha) * x
-        zr = alpha * zt + (1.0 - alpha) * z
-        zn = torch.minimum(torch.maximum(zr + y / rv, ls), us)
-        yn = y + rv * (zr - zn)
+        def rho_vec(rb: Tensor) -> Tensor:
+            rv_ = (rb * rho_pattern).clamp(_RHO_MIN, _RHO_MAX)
+            return torch.where(free, torch.full_like(l, _RHO_MIN), rv_)
 
-        if check:
-            # primal infeasibility certificate: C^T dy = 0 and u^T dy+ + l^T dy- < 0
-            dy = yn - y
-            dy = torch.where(u_inf, dy.clamp(max=0.0), dy)
-            dy = torch.where(l_inf, dy.clamp(min=0.0), dy)
-            ndy = _inf_norm(E * dy)
-            supp = (us_fin * dy.clamp(min=0.0) + ls_fin * dy.clamp(max=0.0)).sum(dim=-1)
-            p_inf = (
-                (ndy > 1e-30)
-                & (_inf_norm(invD * _mv(Cst, dy)) <= eps_prim_inf * ndy)
-                & (supp <= -eps_prim_inf * ndy)
-            )
-            # dual infeasibility certificate: H dx = 0, g^T dx < 0 and C dx in the recession cone
-            dx = xn - x
-            ndx = _inf_norm(D * dx)
-            hcdx = _mv(HC, dx)
-            Adx = hcdx[:, n:] * invE
-            thr = (eps_dual_inf * ndx).unsqueeze(-1)
-            in_cone = torch.where(u_inf, Adx >= -thr, torch.where(l_inf, Adx <= thr, Adx.abs() <= thr))
-            d_inf = (
-                (ndx > 1e-30)
-                & (_inf_norm(invD * hcdx[:, :n]) * inv_c1 <= eps_dual_inf * ndx)
-                & ((gs * dx).sum(dim=-1) * inv_c1 <= -eps_dual_inf * ndx)
-                & (in_cone | free).all(dim=-1)
-            )
-            new_pinf = ~done & p_inf
-            new_dinf = ~done & ~p_inf & d_inf
-            status = torch.where(new_pinf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
-            status = torch.where(new_dinf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
-            iters = torch.where(new_pinf | new_dinf, torch.full_like(iters, k + 1), iters)
+        rv = rho_vec(rho_b)
+        W = _admm_operator(Hs, Cs, rv, sigma)
+        HC = torch.cat([Hs, Cs], dim=-2)
 
-        run_c = (~done).unsqueeze(-1)
-        x = torch.where(run_c, xn, x)
-        z = torch.where(run_c, zn, z)
-        y = torch.where(run_c, yn, y)
-        if check:
-            done = done | new_pinf | new_dinf
+        # ---- initial iterate (scaled variables: x = D xs, z = zs / E, y = E ys / c) ----
+        x = xs0
+        if z0 is not None:
+            z = E * z0.to(dtype)
+        else:
+            z = _mv(Cs, x)
+        z = torch.minimum(torch.maximum(z, ls), us)
+        y = torch.zeros_like(l) if y0 is None else c * y0.to(dtype) / E
+
+        done = done0
+        iters = torch.full((B,), max_iter, dtype=torch.int64, device=device)
+        iters = torch.where(done, torch.zeros_like(iters), iters)
+
+        for k in range(max_iter):
+            hc = _mv(HC, x)
+            Hx, Cx = hc[:, :n], hc[:, n:]
+            check = k > 0 and k % check_interval == 0
+            adapt = adaptive_rho_interval > 0 and k > 0 and k % adaptive_rho_interval == 0
+            if check or adapt:
+                # termination test of the current iterate (x, z, y), OSQP's criteria on the unscaled problem
+                Aty = _mv(Cst, y)
+                r_prim = _inf_norm((Cx - z) * invE)
+                r_dual = _inf_norm((Hx + gs + Aty) * invD) * inv_c1
+                n_prim = torch.maximum(_inf_norm(Cx * invE), _inf_norm(z * invE))
+                n_dual = inv_c1 * torch.maximum(
+                    torch.maximum(_inf_norm(Hx * invD), _inf_norm(Aty * invD)), _inf_norm(gs * invD)
+                )
+                converged = (r_prim <= eps_abs + eps_rel * n_prim) & (r_dual <= eps_abs + eps_rel * n_dual)
+                newly = ~done & converged
+                status = torch.where(newly, torch.full_like(status, int(SOLVED)), status)
+                iters = torch.where(newly, torch.full_like(iters, k), iters)
+                done = done | newly
+            if adapt:
+                ratio = (r_prim / (n_prim + 1e-30)) / (r_dual / (n_dual + 1e-30) + 1e-30)
+                factor = ratio.clamp(1e-12, 1e12).sqrt().unsqueeze(-1)
+                change = ((factor > 5.0) | (factor < 0.2)) & (~done).unsqueeze(-1)
+                rho_b = torch.where(change, (rho_b * factor).clamp(_RHO_MIN, _RHO_MAX), rho_b)
+                rv = rho_vec(rho_b)
+                W = _admm_operator(Hs, Cs, rv, sigma)
+
+            # x-update in residual form: K (xt - x) = -(Hx + g + C^T y) + C^T rho (z - Cx)
+            r = -(Hx + gs) - _mv(Cst, y + rv * (Cx - z))
+            w = _mv(W, r)
+            xt = x + w[:, :n]
+            zt = Cx + w[:, n:]
+            xn = alpha * xt + (1.0 - alpha) * x
+            zr = alpha * zt + (1.0 - alpha) * z
+            zn = torch.minimum(torch.maximum(zr + y / rv, ls), us)
+            yn = y + rv * (zr - zn)
+
+            if check:
+                # primal infeasibility certificate: C^T dy = 0 and u^T dy+ + l^T dy- < 0
+                dy = yn - y
+                dy = torch.where(u_inf, dy.clamp(max=0.0), dy)
+                dy = torch.where(l_inf, dy.clamp(min=0.0), dy)
+                ndy = _inf_norm(E * dy)
+                supp = (us_fin * dy.clamp(min=0.0) + ls_fin * dy.clamp(max=0.0)).sum(dim=-1)
+                p_inf = (
+                    (ndy > 1e-30)
+                    & (_inf_norm(invD * _mv(Cst, dy)) <= eps_prim_inf * ndy)
+                    & (supp <= -eps_prim_inf * ndy)
+                )
+                # dual infeasibility certificate: H dx = 0, g^T dx < 0 and C dx in the recession cone
+                dx = xn - x
+                ndx = _inf_norm(D * dx)
+                hcdx = _mv(HC, dx)
+                Adx = hcdx[:, n:] * invE
+                thr = (eps_dual_inf * ndx).unsqueeze(-1)
+                in_cone = torch.where(u_inf, Adx >= -thr, torch.where(l_inf, Adx <= thr, Adx.abs() <= thr))
+                d_inf = (
+                    (ndx > 1e-30)
+                    & (_inf_norm(invD * hcdx[:, :n]) * inv_c1 <= eps_dual_inf * ndx)
+                    & ((gs * dx).sum(dim=-1) * inv_c1 <= -eps_dual_inf * ndx)
+                    & (in_cone | free).all(dim=-1)
+                )
+                new_pinf = ~done & p_inf
+                new_dinf = ~done & ~p_inf & d_inf
+                status = torch.where(new_pinf, torch.full_like(status, int(PRIMAL_INFEASIBLE)), status)
+                status = torch.where(new_dinf, torch.full_like(status, int(DUAL_INFEASIBLE)), status)
+                iters = torch.where(new_pinf | new_dinf, torch.full_like(iters, k + 1), iters)
+
+            run_c = (~done).unsqueeze(-1)
+            x = torch.where(run_c, xn, x)
+            z = torch.where(run_c, zn, z)
+            y = torch.where(run_c, yn, y)
+            if check:
+                done = done | new_pinf | new_dinf
+
+    else:
+        raise ValueError(f"unknown method {method!r} (expected 'ipm' or 'admm')")
 
     # ---- unscale the ADMM answer ----
     x_best = D * x
@@ -445,11 +684,15 @@ def solve_qp(
     best_res = kkt_residual(H, g, C, l, u, x_best, y_best)
 
     if polish and polish_passes > 0:
+        pdt = torch.float64 if polish_float64 else dtype
         Cx_s = z  # first guess from the ADMM z, then from the polished iterate
         y_s = y
         for _ in range(polish_passes):
             active, bound = _guess_active(y_s, Cx_s, ls, us, eq)
-            xp_s, yp_s = _polish_solve(Hs, gs, Cs, bound, active, polish_delta, polish_refine_iters)
+            xp_s, yp_s = _polish_solve(
+                Hs.to(pdt), gs.to(pdt), Cs.to(pdt), bound.to(pdt), active, polish_delta, polish_refine_iters
+            )
+            xp_s, yp_s = xp_s.to(dtype), yp_s.to(dtype)
             xp = D * xp_s
             yp = E * yp_s * inv_c
             res = kkt_residual(H, g, C, l, u, xp, yp)

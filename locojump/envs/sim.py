@@ -162,6 +162,7 @@ class Go2Sim:
         self.time = t(d.time)
         self.overflow = t(d.overflow)
         self.qacc_warmstart = t(d.qacc_warmstart)
+        self.qfrc_bias = t(d.qfrc_bias)        # [N, 18] gravity + Coriolis (RNE at zero acceleration)
         self.geom_pos = t(m.geom_pos)          # [N, ngeom, 3] per world
         self.geom_size = t(m.geom_size)
         self.geom_friction = t(m.geom_friction)
@@ -197,6 +198,11 @@ class Go2Sim:
     @property
     def joint_vel(self) -> torch.Tensor:
         return self.qvel[:, 6:18]
+
+    @property
+    def joint_bias_torque(self) -> torch.Tensor:
+        """Joint torques [N, 12] that hold the legs' own links against gravity and Coriolis forces."""
+        return self.qfrc_bias[:, 6:18]
 
     @property
     def com_pos(self) -> torch.Tensor:

@@ -54,7 +54,8 @@ def solve_requests(requests: list[TransitionRequest], cfg: TransitionConfig,
             try:
                 out.append(solve_transition(s0, s_d, cfg))
             except ValueError as e:
-                raise ValueError(f"transition from {_fmt(r.pos0, r.vel0)} to {_fmt(r.pos_d, r.vel_d)}: {e}") from e
+                raise ValueError(
+                    f"transition from {_fmt(r.pos0, r.vel0)} to {_fmt(r.pos_d, r.vel_d)}: {e}") from e
         return out
     import torch
 

@@ -76,7 +76,8 @@ class StanceProfile:
         return float(zs.min()), float(zs.max())
 
 
-def stance_profile(p0: np.ndarray, v0: np.ndarray, model: PlanningModel, params: PronkParams) -> StanceProfile:
+def stance_profile(p0: np.ndarray, v0: np.ndarray, model: PlanningModel,
+                   params: PronkParams) -> StanceProfile:
     """Vertical stance from eq. (4) with phi_i = 1 for all four feet."""
     a_scale = model.f_max_total / model.mass
     return StanceProfile(
@@ -131,13 +132,14 @@ def _reach_message(p0, v0, model: PlanningModel, params: PronkParams, ground: fl
     lo_z, hi_z = st.extrema_z()
     ok_vertical &= lo_z >= ground + model.z_min - 1e-9 and hi_z <= ground + model.z_max + 1e-9
     if not ok_vertical:
-        parts.append(f" From this start state no target is reachable (lift-off v_z={vz_lo:.3f} m/s must be in "
-                     f"(0, {model.takeoff_speed_max:.3f}], stance COM height [{lo_z - ground:.3f}, "
+        parts.append(f" From this start state no target is reachable (lift-off v_z={vz_lo:.3f} m/s must "
+                     f"be in (0, {model.takeoff_speed_max:.3f}], stance COM height [{lo_z - ground:.3f}, "
                      f"{hi_z - ground:.3f}] m above ground must stay in [{model.z_min:.3f}, "
                      f"{model.z_max:.3f}]).")
         return "".join(parts)
     apex = z_lo + vz_lo**2 / (2.0 * model.gravity)
-    parts.append(f" Reachable touchdown heights: p_z <= {apex:.3f} m (apex; {apex - z_lo:.3f} m above lift-off).")
+    parts.append(f" Reachable touchdown heights: p_z <= {apex:.3f} m "
+                 f"(apex; {apex - z_lo:.3f} m above lift-off).")
     a_max = _a_xy_limit(speed, st, model, params)
     for dz in (0.0, min(0.10, apex - z_lo)):
         t_fl = flight_time(vz_lo, z_lo, z_lo + dz, model.gravity)
@@ -243,6 +245,7 @@ def pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningModel,
     plan = plan_pronk(p0, v0, p_d, model, params, ground)
     target = {"p_d": plan.p_d.tolist(), "t_lo": plan.t_lo, "t_fl": plan.t_fl,
               "v_lo": plan.v_lo.tolist(), "v_td": plan.v_td.tolist(), "a_xy": plan.a_xy.tolist()}
-    seg = Segment("jump", plan.duration, lambda t: evaluate_pronk(plan, t, model.gravity), target, dt, t_offset)
+    seg = Segment("jump", plan.duration, lambda t: evaluate_pronk(plan, t, model.gravity), target, dt,
+                  t_offset)
     seg.plan = plan  # type: ignore[attr-defined]
     return seg

@@ -6,8 +6,8 @@ Schema (more keys are allowed and ignored):
     primitives:                                   # non-empty list, each one of:
       - {type: stand, duration: 0.5}              # duration > 0, s
       - {type: trot, duration: 2.0, speed: 1.0}   # duration > 0, 0 <= speed <= trot_speed_max
-      - {type: jump, distance: 0.6, height: 0.1}  # distance > 0 (touchdown COM ahead of the jump's start),
-                                                  # optional height (ground step, m), gap >= 0 (m), repeat >= 1
+      - {type: jump, distance: 0.6, height: 0.1}  # distance > 0: touchdown COM ahead of the jump's start;
+                                                  # optional height (ground step), gap >= 0, repeat >= 1
 """
 
 from __future__ import annotations
@@ -71,7 +71,8 @@ def _entry_lines(text: str) -> list[int | None]:
 
 def _check_value(spec_where: str, ptype: str, name: str, value: Any) -> float:
     allowed = PRIMITIVE_FIELDS[ptype][name][1]
-    bad = SequenceError(f"{spec_where}: {ptype} field '{name}' = {value!r} is not allowed; it must be {allowed}")
+    bad = SequenceError(f"{spec_where}: {ptype} field '{name}' = {value!r} is not allowed; "
+                        f"it must be {allowed}")
     if not _is_number(value):
         raise bad
     v = float(value)
@@ -95,7 +96,8 @@ def parse_sequence(data: Any, text: str | None = None, source: str = "<sequence>
         raise SequenceError(f"{source}: 'start' must be a mapping like {{speed: 0.0}}, got {start!r}")
     speed = start.get("speed", 0.0)
     if not _is_number(speed) or float(speed) < 0.0:
-        raise SequenceError(f"{source}: start.speed = {speed!r} is not allowed; it must be a number >= 0 (m/s)")
+        raise SequenceError(f"{source}: start.speed = {speed!r} is not allowed; "
+                            "it must be a number >= 0 (m/s)")
     prims = data.get("primitives")
     if not isinstance(prims, list) or not prims:
         raise SequenceError(f"{source}: 'primitives' must be a non-empty list of entries with a 'type' among "
@@ -111,11 +113,12 @@ def parse_sequence(data: Any, text: str | None = None, source: str = "<sequence>
             raise SequenceError(f"{where}: unknown primitive type {ptype!r}; allowed types are "
                                 f"{sorted(PRIMITIVE_FIELDS)}")
         params = {}
-        for name, (required, allowed) in PRIMITIVE_FIELDS[ptype].items():
+        for name, (required, _) in PRIMITIVE_FIELDS[ptype].items():
             if name not in entry:
                 if required:
                     fields = ", ".join(f"{k} ({a})" for k, (_, a) in PRIMITIVE_FIELDS[ptype].items())
-                    raise SequenceError(f"{where}: {ptype} is missing the field '{name}'; {ptype} takes {fields}")
+                    raise SequenceError(f"{where}: {ptype} is missing the field '{name}'; "
+                                        f"{ptype} takes {fields}")
                 continue
             params[name] = _check_value(where, ptype, name, entry[name])
         out.append(PrimitiveSpec(ptype, params, i, line))
@@ -146,3 +149,10 @@ def as_spec(sequence: SequenceSpec | dict | str | Path) -> SequenceSpec:
     if isinstance(sequence, dict):
         return parse_sequence(sequence)
     return load_sequence(sequence)
+
+
+def build_reference(sequence: SequenceSpec | dict | str | Path, dt: float = 0.002, cfg: Any = None):
+    """See `locojump.reference.builder.build_reference` (kept here as the sequence's entry point)."""
+    from locojump.reference.builder import build_reference as _build
+
+    return _build(sequence, dt, cfg)

@@ -30,7 +30,8 @@ class Terrain:
     def gaps(self) -> list[tuple[float, float]]:
         """(x_start, x_end) of every interval between consecutive blocks."""
         b = self.blocks
-        return [(float(b[i, 1]), float(b[i + 1, 0])) for i in range(len(b) - 1) if b[i + 1, 0] > b[i, 1] + 1e-12]
+        return [(float(b[i, 1]), float(b[i + 1, 0])) for i in range(len(b) - 1)
+                if b[i + 1, 0] > b[i, 1] + 1e-12]
 
     def to_list(self) -> list[list[float]]:
         return self.blocks.tolist()

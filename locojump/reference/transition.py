@@ -38,6 +38,7 @@ def _default_ipopt_options() -> dict:
         "max_iter": 300,
         "print_level": 0,
         "sb": "yes",
+        "honor_original_bounds": "yes",
     }
 
 
@@ -57,7 +58,7 @@ class TransitionConfig:
     n_check: int = 41             # check points in tau (uniform, endpoints included) for the path constraints
     rk4_substeps: int = 2         # RK4 steps per check interval in the single shooting
     n_scan: int = 32              # t_f grid (geometric) for the warm start / the batched scan
-    refine_tol: float = 1e-8      # final t_f bracket width of the batched golden-section refinement, s
+    refine_tol: float = 1e-7      # final t_f bracket width of the batched golden-section refinement, s
     ipopt_options: dict = field(default_factory=_default_ipopt_options)
 
     def __post_init__(self) -> None:
@@ -176,7 +177,9 @@ class TransitionSolution:
         """
         t = np.asarray(t, dtype=float).reshape(-1)
         if t.size and (not np.all(np.isfinite(t)) or t.min() < -1e-9 or t.max() > self.t_f + 1e-9):
-            raise ValueError(f"sample times must lie in [0, t_f={self.t_f:.6g}] s, got [{t.min()}, {t.max()}]")
+            raise ValueError(
+                f"sample times must lie in [0, t_f={self.t_f:.6g}] s, got [{t.min()}, {t.max()}]"
+            )
         return propagate(self.coeffs, self.s0, np.clip(t, 0.0, self.t_f))
 
 
@@ -189,12 +192,15 @@ def validate_state(name: str, s: np.ndarray, cfg: TransitionConfig) -> np.ndarra
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     if not cfg.z_min <= arr[1] <= cfg.z_max:
         raise ValueError(
-            f"{name} COM height p_z={arr[1]:.4g} m is outside the band [z_min={cfg.z_min}, z_max={cfg.z_max}] m"
+            f"{name} COM height p_z={arr[1]:.4g} m is outside the band "
+            f"[z_min={cfg.z_min}, z_max={cfg.z_max}] m"
         )
     return arr.copy()
 
 
-def solve_transition(s0: np.ndarray, s_d: np.ndarray, cfg: TransitionConfig | None = None) -> TransitionSolution:
+def solve_transition(
+    s0: np.ndarray, s_d: np.ndarray, cfg: TransitionConfig | None = None
+) -> TransitionSolution:
     """Solve eq. (6) by single shooting (RK4 in tau) with Ipopt, warm-started from a t_f scan.
 
     Raises ValueError when the inputs are malformed, or when Ipopt does not converge / the problem is

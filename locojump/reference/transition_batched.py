@@ -116,7 +116,9 @@ def _max_step(x: Tensor, dx: Tensor) -> Tensor:
     return ratio.amin(-1).clamp(max=1.0)
 
 
-def project_onto_polytope(C: Tensor, r: Tensor, max_iter: int = 60, tol: float = 1e-12) -> tuple[Tensor, Tensor]:
+def project_onto_polytope(
+    C: Tensor, r: Tensor, max_iter: int = 60, tol: float = 1e-12
+) -> tuple[Tensor, Tensor]:
     """argmin ||y||^2 s.t. C y <= r for each row of r [P, m] (C [m, n] shared); returns (y [P, n], ok [P]).
 
     A Mehrotra predictor-corrector interior point with a common primal/dual step: n is tiny (degree - 1)
@@ -257,7 +259,7 @@ def solve_transitions_batched(
     cfg = cfg or TransitionConfig()
     _validate(s0, s_d)
     s0, s_d = s0.to(dtype), s_d.to(dtype)
-    B, device = s0.shape[0], s0.device
+    device = s0.device
     ops = _operators(cfg.degree, cfg.n_check, str(device), dtype)
     in_band = ((s0[:, 1] >= cfg.z_min) & (s0[:, 1] <= cfg.z_max)
                & (s_d[:, 1] >= cfg.z_min) & (s_d[:, 1] <= cfg.z_max))
@@ -270,9 +272,11 @@ def solve_transitions_batched(
     lo = grid[(best - 1).clamp(min=0)]
     hi = grid[(best + 1).clamp(max=cfg.n_scan - 1)]
 
+    # cases with no feasible grid point are not refined: bound -inf skips every QP they would need
+    skip = torch.where(torch.isfinite(j_best), math.inf, -math.inf).to(dtype)
     width = float((grid[2:] - grid[:-2]).max())
     c, e = hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo)
-    jc, je = _cost_at(ops, s0, s_d, c, cfg), _cost_at(ops, s0, s_d, e, cfg)
+    jc, je = _cost_at(ops, s0, s_d, c, cfg, skip), _cost_at(ops, s0, s_d, e, cfg, skip)
     for _ in range(max(1, math.ceil(math.log(cfg.refine_tol / width) / math.log(_INV_PHI)))):
         left = jc < je                       # the minimum lies in [lo, e]
         hi = torch.where(left, e, hi)
@@ -280,7 +284,7 @@ def solve_transitions_batched(
         keep = torch.where(left, c, e)       # the surviving probe, with its value
         j_keep = torch.where(left, jc, je)
         new = torch.where(left, hi - _INV_PHI * (hi - lo), lo + _INV_PHI * (hi - lo))
-        j_new = _cost_at(ops, s0, s_d, new, cfg)
+        j_new = _cost_at(ops, s0, s_d, new, cfg, skip)
         c, jc = torch.where(left, new, keep), torch.where(left, j_new, j_keep)
         e, je = torch.where(left, keep, new), torch.where(left, j_keep, j_new)
     t_ref = torch.where(jc < je, c, e)

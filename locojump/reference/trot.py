@@ -74,7 +74,8 @@ class TrapezoidProfile:
         return d
 
 
-def trapezoid(v_start: float, v_cruise: float, v_end: float, duration: float, accel: float) -> TrapezoidProfile:
+def trapezoid(v_start: float, v_cruise: float, v_end: float, duration: float,
+              accel: float) -> TrapezoidProfile:
     """The profile, or a ValueError naming the shortest duration the ramps need at this acceleration."""
     if not (np.isfinite(duration) and duration > 0.0):
         raise ValueError(f"trot duration must be positive, got {duration}")
@@ -129,6 +130,7 @@ def stand(p0: np.ndarray, duration: float, dt: float = CONTROL_DT, t_offset: flo
 
     def evaluate(t: np.ndarray):
         n = np.asarray(t).reshape(-1).size
-        return (np.repeat(p0[None], n, axis=0), np.zeros((n, 3)), np.zeros((n, 3)), np.ones((n, 4), dtype=bool))
+        zeros = np.zeros((n, 3))
+        return np.repeat(p0[None], n, axis=0), zeros, zeros.copy(), np.ones((n, 4), dtype=bool)
 
     return Segment("stand", float(duration), evaluate, {"position": p0.tolist()}, dt, t_offset)

@@ -1,0 +1,67 @@
+"""`python -m locojump.reference build --sequence FILE --out ref.npz [--plot ref.png] [--dt 0.002]
+[--no-optimize-transitions]`: build a reference from a YAML sequence and write it as an npz.
+
+The npz is written under a temporary name in the target folder and renamed, so a failed run leaves
+no half-written file. Bad input gives one error line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def _write_npz(path: Path, arrays: dict) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m locojump.reference")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    b = sub.add_parser("build", help="build a reference npz from a YAML sequence")
+    b.add_argument("--sequence", required=True, type=Path)
+    b.add_argument("--out", required=True, type=Path)
+    b.add_argument("--plot", type=Path, default=None)
+    b.add_argument("--dt", type=float, default=0.002)
+    b.add_argument("--no-optimize-transitions", action="store_true")
+    args = parser.parse_args(argv)
+
+    from locojump.reference.builder import ReferenceConfig, build_reference
+    from locojump.reference.sequence import SequenceError, load_sequence
+
+    try:
+        if not (np.isfinite(args.dt) and args.dt > 0):
+            raise SequenceError(f"--dt must be a positive number of seconds, got {args.dt}")
+        if not args.out.parent.is_dir():
+            raise SequenceError(f"output folder {args.out.parent} does not exist")
+        spec = load_sequence(args.sequence)
+        cfg = ReferenceConfig(optimize_transitions=not args.no_optimize_transitions)
+        ref = build_reference(spec, args.dt, cfg)
+        _write_npz(args.out, ref.arrays())
+        if args.plot is not None:
+            from locojump.reference.plot import plot_reference
+
+            plot_reference(ref, args.plot)
+    except (SequenceError, ValueError, OSError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        where = "" if str(args.sequence) in msg else f"{args.sequence}: "
+        print(f"error: {where}{msg}", file=sys.stderr)
+        return 2
+    print(f"wrote {args.out} ({len(ref.t)} steps, {ref.t[-1]:.3f} s, {len(ref.segments)} segments)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

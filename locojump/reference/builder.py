@@ -1,0 +1,315 @@
+"""Turn a sequence into one continuous reference: primitives, automatic transitions, terrain.
+
+Junction rule. Every primitive states the forward speed it must start with: stand 0, jump its entry
+speed (the speed at which the jump needs no forward stance acceleration: distance / (t_LO + t_FL)),
+trot any (it ramps from what it gets). A trot ends at the next primitive's entry speed (its own
+speed when the next takes any, or at the end). A jump ends in flight, so after it an eq. (6)
+transition on all four feet takes the touchdown state to the next start state (stance height over the
+new ground, v_z = 0, the next entry speed; at rest after the last jump). A transition is also inserted
+where a stand or the initial speed does not match the next entry speed. With
+`optimize_transitions=False` nothing is inserted after a landing (report Fig. 5): the next primitive
+restarts from the touchdown position and forward speed (a stand from rest), and the landing's vertical
+velocity is simply dropped, which is the discontinuity the optimised transition removes.
+
+Terrain. A jump's `height` raises (or lowers) the ground for good; the edge sits midway between the
+front feet at take-off and the rear feet at touchdown (nominal stance offsets), which must be in that
+order. A `gap` starts at the front edge of the front feet at take-off and must end before
+the touchdown COM position; the ground after it is at the jump's new height.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from locojump.reference.junction import (
+    TransitionRequest,
+    solve_requests,
+    transition_config_for,
+    transition_segment,
+)
+from locojump.reference.pronk import PronkParams, flight_time, plan_pronk, pronk, stance_profile
+from locojump.reference.segment import CONTROL_DT, Segment
+from locojump.reference.sequence import PrimitiveSpec, SequenceError, SequenceSpec, as_spec
+from locojump.reference.srb import PlanningModel, planning_model_from_go2
+from locojump.reference.terrain import Terrain, TerrainBuilder
+from locojump.reference.transition import TransitionConfig
+from locojump.reference.trot import TrotParams, stand, trot
+
+
+@dataclass
+class ReferenceConfig:
+    """Everything the generator needs beyond the sequence itself."""
+
+    model: PlanningModel = field(default_factory=planning_model_from_go2)
+    pronk: PronkParams = field(default_factory=PronkParams)
+    trot: TrotParams = field(default_factory=TrotParams)
+    transition: TransitionConfig | None = None  # None: defaults with the model's height band
+    optimize_transitions: bool = True
+    # the target x of a transition is x0 + (v0 + v_d)/2 * this; ~ the t_f the solver picks for a Go2
+    # landing from the default pronk (0.24 s), so the horizontal force stays nearly constant
+    transition_time_guess: float = 0.25
+    trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
+    terrain_margin: float = 1.0    # ground before the start and after the end, m
+
+    def transition_config(self) -> TransitionConfig:
+        return self.transition or transition_config_for(self.model)
+
+
+@dataclass
+class Reference:
+    """A sampled reference on the uniform grid t = k dt (world frame, legs FL FR RL RR)."""
+
+    dt: float
+    t: np.ndarray        # [T]
+    pos: np.ndarray      # [T, 3]
+    vel: np.ndarray      # [T, 3]
+    acc: np.ndarray      # [T, 3] COM acceleration, gravity included (free fall: -g)
+    rpy: np.ndarray      # [T, 3] upright: zeros
+    omega: np.ndarray    # [T, 3] zeros
+    contact: np.ndarray  # [T, 4] bool
+    segment: np.ndarray  # [T] int, index into `segments`
+    segments: list[dict]  # {type, t_start, t_end, target, entry}
+    terrain: Terrain
+    pieces: list[Segment] = field(repr=False, default_factory=list)
+
+    def junction_errors(self) -> np.ndarray:
+        """[n_junctions, 2]: max |p jump| and max |v jump| across each junction, from the exact motions."""
+        out = []
+        for a, b in zip(self.pieces[:-1], self.pieces[1:], strict=True):
+            pa, va = a.end_state
+            pb, vb = b.start_state
+            out.append([np.abs(pa - pb).max(), np.abs(va - vb).max()])
+        return np.array(out).reshape(-1, 2)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of the npz file (segments as a JSON string, terrain blocks [n,3])."""
+        return {"t": self.t, "pos": self.pos, "vel": self.vel, "acc": self.acc, "rpy": self.rpy,
+                "omega": self.omega, "contact": self.contact, "segment": self.segment,
+                "dt": np.array(self.dt), "terrain": self.terrain.blocks,
+                "segments": np.array(json.dumps(self.segments))}
+
+
+# --------------------------------------------------------------------------------------------------
+# planning (pass 1: every primitive built, transitions only requested)
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Piece:
+    segment: Segment | None
+    request: TransitionRequest | None
+    entry: int   # index of the file entry it belongs to (a transition: the entry it leads into; -1 at end)
+
+
+@dataclass
+class _Plan:
+    pieces: list[_Piece]
+    terrain: Terrain
+
+
+def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig):
+    """(entry speed, touchdown COM position, new ground) of a jump started at rest vertically at pos."""
+    m, pp = cfg.model, cfg.pronk
+    d, h = spec.params["distance"], spec.params.get("height", 0.0)
+    st = stance_profile(pos, np.zeros(3), m, pp)
+    z_lo, vz_lo = float(st.z(pp.stance_time)), float(st.vz(pp.stance_time))
+    t_fl = flight_time(vz_lo, z_lo, z_lo + h, m.gravity) if vz_lo > 0 else None
+    if t_fl is None:
+        apex = vz_lo**2 / (2 * m.gravity) if vz_lo > 0 else 0.0
+        raise SequenceError(f"{spec.where()}: jump height {h} m is out of reach: with the pronk parameters "
+                            f"(beta={pp.beta}, gamma={pp.gamma}, t_LO={pp.stance_time} s) the COM rises "
+                            f"at most {apex:.3f} m above lift-off; allowed heights are <= {apex:.3f} m")
+    v_entry = d / (pp.stance_time + t_fl)
+    p_d = np.array([pos[0] + d, pos[1], z_lo + h])
+    return v_entry, p_d, ground + h
+
+
+def _entry_speed(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig) -> float | None:
+    if spec.type == "stand":
+        return 0.0
+    if spec.type == "jump":
+        return _jump_geometry(spec, pos, ground, cfg)[0]
+    return None
+
+
+def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
+    m = cfg.model
+    pos = np.array([0.0, 0.0, m.stance_height])
+    vel = np.array([spec.start_speed, 0.0, 0.0])
+    ground = 0.0
+    pieces: list[_Piece] = []
+    terrain = TerrainBuilder(-cfg.terrain_margin)
+    pending_trot: PrimitiveSpec | None = None
+    settled = True      # at stance height over the ground with v_z = 0
+
+    def add_transition(v_d: float, entry: int) -> None:
+        nonlocal pos, vel
+        pos_d = np.array([pos[0] + 0.5 * (vel[0] + v_d) * cfg.transition_time_guess, pos[1],
+                          ground + m.stance_height])
+        vel_d = np.array([v_d, 0.0, 0.0])
+        pieces.append(_Piece(None, TransitionRequest(pos.copy(), vel.copy(), pos_d, vel_d, ground), entry))
+        pos, vel = pos_d, vel_d
+
+    def flush_trot(v_end: float | None) -> None:
+        nonlocal pos, vel, pending_trot
+        ps = pending_trot
+        if ps is None:
+            return
+        pending_trot = None
+        v_cruise = ps.params["speed"]
+        try:
+            seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, ps.params["duration"],
+                       cfg.trot, dt)
+        except ValueError as e:
+            raise SequenceError(f"{ps.where()}: {e} (lengthen it or raise trot accel)") from e
+        pieces.append(_Piece(seg, None, ps.index))
+        pos, vel = seg.end_state
+
+    for ps in _expand(spec.primitives):
+        if ps.type == "trot" and ps.params["speed"] > cfg.trot_speed_max:
+            raise SequenceError(f"{ps.where()}: trot speed {ps.params['speed']} m/s is above the allowed "
+                                f"{cfg.trot_speed_max} m/s")
+        start_pos = pos.copy() if settled else np.array([pos[0], pos[1], ground + m.stance_height])
+        r = _entry_speed(ps, start_pos, ground, cfg)
+        if pending_trot is not None:
+            flush_trot(r)
+        if not settled:
+            if cfg.optimize_transitions:
+                add_transition(ps.params["speed"] if r is None else r, ps.index)
+            else:
+                vel = np.array([0.0 if ps.type == "stand" else vel[0], 0.0, 0.0])
+            settled = True
+        elif r is not None and abs(vel[0] - r) > 1e-9:
+            add_transition(r, ps.index)
+        if ps.type == "trot":
+            pending_trot = ps
+        elif ps.type == "stand":
+            seg = stand(pos, ps.params["duration"], dt)
+            pieces.append(_Piece(seg, None, ps.index))
+        else:
+            pos, vel, ground = _add_jump(ps, pos, vel, ground, cfg, dt, pieces, terrain)
+            settled = False
+    flush_trot(None)
+    if not settled and cfg.optimize_transitions:
+        add_transition(0.0, -1)
+    return _Plan(pieces, terrain.finish(pos[0] + cfg.terrain_margin))
+
+
+def _expand(prims: tuple[PrimitiveSpec, ...]):
+    for ps in prims:
+        for _ in range(int(ps.params.get("repeat", 1))):
+            yield ps
+
+
+def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pieces, terrain: TerrainBuilder):
+    m = cfg.model
+    try:
+        v_entry, p_d, new_ground = _jump_geometry(ps, pos, ground, cfg)
+        v0 = vel.copy()
+        plan = plan_pronk(pos, v0, p_d, m, cfg.pronk, ground=ground)
+    except ValueError as e:
+        if isinstance(e, SequenceError):
+            raise
+        mode = "" if cfg.optimize_transitions else " (unoptimised: it starts from the raw landing)"
+        raise SequenceError(f"{ps.where()}: jump{mode}: {e}") from e
+    x0, x_td = pos[0], plan.p_d[0]
+    front_takeoff = x0 + m.foot_x_front + m.foot_radius
+    rear_touchdown = x_td + m.foot_x_rear - m.foot_radius
+    gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
+    if gap > 0.0:
+        g0 = front_takeoff
+        g1 = g0 + gap
+        if g1 > x_td:
+            raise SequenceError(
+                f"{ps.where()}: a gap of {gap} m starting at the front feet ({g0 - x0:.3f} m past the "
+                f"jump start) ends {g1 - x0:.3f} m ahead, past the touchdown at {x_td - x0:.3f} m; "
+                f"allowed gaps for this distance are <= {max(x_td - g0, 0.0):.3f} m (or jump further)")
+        terrain.gap(g0, g1, new_ground)
+    elif abs(h) > 1e-12:
+        if rear_touchdown < front_takeoff:
+            raise SequenceError(
+                f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet took off: "
+                f"distance must be >= {front_takeoff - rear_touchdown + (x_td - x0):.3f} m")
+        terrain.step(0.5 * (front_takeoff + rear_touchdown), new_ground)
+    seg = pronk(pos, v0, plan.p_d, m, cfg.pronk, dt, ground=ground)
+    seg.target.update({"distance": ps.params["distance"], "height": h, "gap": gap, "entry_speed": v_entry})
+    pieces.append(_Piece(seg, None, ps.index))
+    p_end, v_end = seg.end_state
+    return p_end, v_end, new_ground
+
+
+# --------------------------------------------------------------------------------------------------
+# assembly (pass 2: transitions solved, everything sampled on one grid)
+# --------------------------------------------------------------------------------------------------
+
+
+def _assemble(plan: _Plan, solutions: list, dt: float) -> Reference:
+    segs: list[Segment] = []
+    meta: list[dict] = []
+    it = iter(solutions)
+    for piece in plan.pieces:
+        seg = piece.segment if piece.segment is not None else transition_segment(piece.request, next(it), dt)
+        segs.append(seg)
+    starts = np.concatenate([[0.0], np.cumsum([s.duration for s in segs])])
+    total = float(starts[-1])
+    n = int(np.floor(total / dt + 1e-9)) + 1
+    t = dt * np.arange(n)
+    idx = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(segs) - 1)
+    pos, vel, acc = (np.zeros((n, 3)) for _ in range(3))
+    contact = np.zeros((n, 4), dtype=bool)
+    for i, (seg, piece) in enumerate(zip(segs, plan.pieces, strict=True)):
+        sel = idx == i
+        if sel.any():
+            p, v, a, c = seg.evaluate(np.clip(t[sel] - starts[i], 0.0, seg.duration))
+            pos[sel], vel[sel], acc[sel], contact[sel] = p, v, a, c
+        meta.append({"type": seg.type, "t_start": float(starts[i]), "t_end": float(starts[i + 1]),
+                     "target": _jsonable(seg.target), "entry": piece.entry})
+    return Reference(dt=dt, t=t, pos=pos, vel=vel, acc=acc, rpy=np.zeros((n, 3)), omega=np.zeros((n, 3)),
+                     contact=contact, segment=idx.astype(np.int64), segments=meta, terrain=plan.terrain,
+                     pieces=segs)
+
+
+def _jsonable(d: dict) -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return out
+
+
+def build_reference(sequence: SequenceSpec | dict | str, dt: float = CONTROL_DT,
+                    cfg: ReferenceConfig | None = None) -> Reference:
+    """One reference from a sequence (spec, YAML mapping or file path); transitions by CasADi/Ipopt."""
+    return build_references([sequence], dt, cfg, batched=False)[0]
+
+
+def build_references(sequences: list, dt: float = CONTROL_DT, cfg: ReferenceConfig | None = None,
+                     batched: bool = True) -> list[Reference]:
+    """Many references; all their transitions go to one solver call (batched torch by default)."""
+    cfg = cfg or ReferenceConfig()
+    if not dt > 0.0:
+        raise ValueError(f"dt must be positive, got {dt}")
+    plans = [_plan(as_spec(s), dt, cfg) for s in sequences]
+    requests = [p.request for plan in plans for p in plan.pieces if p.request is not None]
+    try:
+        sols = solve_requests(requests, cfg.transition_config(), batched=batched)
+    except ValueError as e:
+        raise SequenceError(str(e)) from e
+    out, k = [], 0
+    for plan in plans:
+        n_req = sum(p.request is not None for p in plan.pieces)
+        out.append(_assemble(plan, sols[k:k + n_req], dt))
+        k += n_req
+    return out
+
+
+def check_sequence(sequence: SequenceSpec | dict | str, cfg: ReferenceConfig | None = None,
+                   dt: float = CONTROL_DT) -> None:
+    """Raise SequenceError if a primitive of the sequence cannot be built (transitions not solved)."""
+    _plan(as_spec(sequence), dt, cfg or ReferenceConfig())

@@ -1,0 +1,93 @@
+"""Random sequences for training (report section III-A): primitives drawn from configurable ranges.
+
+The same seed gives the same sequences. A draw whose primitives cannot be built (out of reach, a
+trot too short for its ramps, a gap too wide for the jump) is redrawn, at most `max_retries` times per
+sequence; transitions are checked later, when the library solves them all in one batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from locojump.reference.sequence import SequenceError, parse_sequence
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    n_primitives: tuple[int, int] = (2, 5)          # inclusive range
+    type_weights: tuple[float, float, float] = (0.15, 0.45, 0.40)   # stand, trot, jump
+    start_speed: tuple[float, float] = (0.0, 0.0)
+    stand_duration: tuple[float, float] = (0.3, 1.0)
+    trot_duration: tuple[float, float] = (1.5, 3.0)
+    trot_speed: tuple[float, float] = (0.3, 1.2)
+    jump_distance: tuple[float, float] = (0.3, 0.6)
+    jump_height: tuple[float, float] = (0.0, 0.10)
+    p_height: float = 0.3     # chance that a jump is a step
+    jump_gap: tuple[float, float] = (0.1, 0.25)
+    p_gap: float = 0.2        # chance that a (non-step) jump crosses a gap
+    repeat: tuple[int, int] = (1, 3)
+    max_retries: int = 50
+
+    def __post_init__(self) -> None:
+        for name in ("n_primitives", "start_speed", "stand_duration", "trot_duration", "trot_speed",
+                     "jump_distance", "jump_height", "jump_gap", "repeat"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"SamplerConfig.{name} needs lo <= hi, got {(lo, hi)}")
+        if self.n_primitives[0] < 1 or self.repeat[0] < 1 or self.max_retries < 1:
+            raise ValueError("SamplerConfig needs n_primitives >= 1, repeat >= 1 and max_retries >= 1")
+        if min(self.type_weights) < 0 or sum(self.type_weights) <= 0:
+            raise ValueError(f"SamplerConfig.type_weights must be >= 0, not all 0, got {self.type_weights}")
+
+
+def _u(rng: np.random.Generator, r: tuple[float, float]) -> float:
+    return float(round(rng.uniform(r[0], r[1]), 4))
+
+
+def draw_sequence(rng: np.random.Generator, cfg: SamplerConfig) -> dict:
+    """One sequence as a YAML-shaped mapping (no feasibility check)."""
+    n = int(rng.integers(cfg.n_primitives[0], cfg.n_primitives[1] + 1))
+    w = np.asarray(cfg.type_weights, dtype=float)
+    types = rng.choice(["stand", "trot", "jump"], size=n, p=w / w.sum())
+    prims = []
+    for t in types:
+        if t == "stand":
+            prims.append({"type": "stand", "duration": _u(rng, cfg.stand_duration)})
+        elif t == "trot":
+            prims.append({"type": "trot", "duration": _u(rng, cfg.trot_duration),
+                          "speed": _u(rng, cfg.trot_speed)})
+        else:
+            j = {"type": "jump", "distance": _u(rng, cfg.jump_distance)}
+            u = rng.uniform()
+            if u < cfg.p_height:
+                j["height"] = _u(rng, cfg.jump_height)
+            elif u < cfg.p_height + cfg.p_gap:
+                j["gap"] = _u(rng, cfg.jump_gap)
+            j["repeat"] = int(rng.integers(cfg.repeat[0], cfg.repeat[1] + 1))
+            prims.append(j)
+    return {"start": {"speed": _u(rng, cfg.start_speed)}, "primitives": prims}
+
+
+def sample_sequences(n: int, seed: int, cfg: SamplerConfig | None = None, ref_cfg=None) -> list[dict]:
+    """n feasible sequences (their primitives build under `ref_cfg`), deterministic in `seed`."""
+    from locojump.reference.builder import ReferenceConfig, check_sequence
+
+    cfg = cfg or SamplerConfig()
+    ref_cfg = ref_cfg or ReferenceConfig()
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        for _ in range(cfg.max_retries):
+            seq = draw_sequence(rng, cfg)
+            try:
+                check_sequence(parse_sequence(seq), ref_cfg)
+            except SequenceError:
+                continue
+            out.append(seq)
+            break
+        else:
+            raise ValueError(f"sequence {k}: no feasible draw in {cfg.max_retries} tries; widen the ranges "
+                             f"of SamplerConfig or relax the planning model")
+    return out

@@ -1,0 +1,110 @@
+"""Per-env reference pointers with contact-aware progress (report section II-E: the reference fed to
+each robot follows its own tracking progress).
+
+Each env holds a reference index `ref` and a step pointer `ptr` into the library (tensors [B]).
+
+Progress rule of `advance(steps, foot_contact)`, per env, with W = touchdown_window:
+  * Time: the pointer moves to target = ptr + steps.
+  * Hold (late touchdown): if some leg's reference contact flag goes False -> True at a step
+    td in (ptr, target] and the robot's foot of that leg is not in contact, the pointer stops at the
+    earliest such td (and stays there, `pending`, until that foot touches down). The steps lost this
+    way are counted in `lag`; the pointer is never held more than
+    W steps in total for one touchdown: once lag would exceed W it moves on to target - (W - lag_before)
+    (so at most W behind time) and the count restarts when the pointer passes the touchdown.
+  * Skip (early touchdown): otherwise, if at the new pointer a leg is in flight/swing in the
+    reference but the robot's foot is in contact, and that leg's reference touchdown is at most W steps
+    ahead, the pointer jumps to that touchdown (the earliest among such legs), never more than W steps.
+  * `done` is set once the pointer is past the reference's last step (ptr >= length).
+All of it is tensor arithmetic over envs; the horizon is one gather.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from locojump.reference.library import ReferenceLibrary
+
+
+class ReferenceTracker:
+    def __init__(self, library: ReferenceLibrary, num_envs: int, device: str | torch.device | None = None,
+                 horizon_steps: int = 10, horizon_spacing: int = 5, touchdown_window: int = 25) -> None:
+        if num_envs < 1 or horizon_steps < 1 or horizon_spacing < 1 or touchdown_window < 0:
+            raise ValueError("ReferenceTracker needs num_envs, horizon_steps, horizon_spacing >= 1 and "
+                             f"touchdown_window >= 0, got {num_envs}, {horizon_steps}, {horizon_spacing}, "
+                             f"{touchdown_window}")
+        self.device = torch.device(device) if device is not None else library.device
+        self.lib = library
+        self.states = library.states.to(self.device)
+        self.contact = library.contact.to(self.device)
+        self.lengths = library.lengths.to(self.device)
+        self.next_td = library.next_touchdown().to(self.device)
+        self.t_max = int(self.states.shape[1])
+        self.num_envs, self.n_h = num_envs, horizon_steps
+        self.spacing, self.window = horizon_spacing, touchdown_window
+        self.ref = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
+        self.ptr = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
+        self.lag = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
+        self.pending = torch.zeros(num_envs, dtype=torch.bool, device=self.device)  # waiting on a touchdown
+        self._offsets = self.spacing * torch.arange(1, self.n_h + 1, device=self.device)
+
+    @property
+    def done(self) -> Tensor:
+        return self.ptr >= self.lengths[self.ref]
+
+    def _clamped(self, idx: Tensor) -> Tensor:
+        last = (self.lengths[self.ref] - 1).view(-1, *([1] * (idx.dim() - 1)))
+        return torch.minimum(idx, last)
+
+    def current(self) -> dict[str, Tensor]:
+        """{'state' [B,15], 'contact' [B,4], 'step' [B]} at the pointer (the last step once done)."""
+        k = self._clamped(self.ptr)
+        return {"state": self.states[self.ref, k], "contact": self.contact[self.ref, k], "step": k}
+
+    def horizon(self) -> tuple[Tensor, Tensor]:
+        """(states [B,n_h,15], contact [B,n_h,4]) at ptr + spacing * (1..n_h), held at the last step."""
+        k = self._clamped(self.ptr[:, None] + self._offsets[None, :])
+        r = self.ref[:, None].expand_as(k)
+        return self.states[r, k], self.contact[r, k]
+
+    def advance(self, steps: int, foot_contact: Tensor) -> None:
+        """Move every pointer `steps` forward under the hold/skip rule of the module docstring."""
+        foot = foot_contact.to(self.device, torch.bool)
+        big = self.t_max
+        target = self.ptr + int(steps)
+        # first touchdown after the pointer, or at it while the pointer waits there for the robot
+        start = self.ptr + (~self.pending).long()
+        nxt = self.next_td[self.ref, start.clamp(max=self.t_max)]                    # [B,4]
+        late = (nxt <= target[:, None]) & ~foot
+        hold_at = torch.where(late, nxt, torch.full_like(nxt, big)).amin(-1)
+        held = late.any(-1)
+        floor = target - (self.window - self.lag).clamp(min=0)
+        new_ptr = torch.where(held, torch.maximum(torch.minimum(hold_at, target), floor), target)
+        self.pending = held & (new_ptr == hold_at)
+        self.lag = torch.where(self.pending, self.lag + (target - new_ptr), torch.zeros_like(self.lag))
+
+        k = self._clamped(new_ptr)
+        ref_c = self.contact[self.ref, k]
+        nxt2 = self.next_td[self.ref, k.clamp(max=self.t_max)]                      # first td >= k
+        in_reach = (nxt2 - new_ptr[:, None] <= self.window) & (nxt2 < self.lengths[self.ref, None])
+        early = ~ref_c & foot & in_reach
+        skip_to = torch.where(early, nxt2, torch.full_like(nxt2, big)).amin(-1)
+        skip = early.any(-1) & ~held
+        self.ptr = torch.where(skip, skip_to, new_ptr)
+
+    def reset(self, env_ids: Tensor, random_start: bool = False, generator: torch.Generator | None = None,
+              new_reference: bool = True) -> None:
+        """Give envs a new random reference (or keep theirs) and start at step 0 or a random step."""
+        ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.int64).reshape(-1)
+        if ids.numel() == 0:
+            return
+        if new_reference:
+            u = torch.rand(ids.numel(), generator=generator, device=self.device)
+            self.ref[ids] = (u * self.lib.num_refs).long().clamp(max=self.lib.num_refs - 1)
+        if random_start:
+            u = torch.rand(ids.numel(), generator=generator, device=self.device)
+            self.ptr[ids] = (u * (self.lengths[self.ref[ids]] - 1).float()).long()
+        else:
+            self.ptr[ids] = 0
+        self.lag[ids] = 0
+        self.pending[ids] = False

@@ -1,0 +1,223 @@
+"""Stance-force QP: solver accuracy on random Go2 instances (vs proxsuite), physics of the solution,
+and the PD law."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from locojump.controllers.centroidal_qp import (
+    ROWS_PER_LEG,
+    CentroidalQPController,
+    build_centroidal_qp,
+    desired_acceleration,
+    rotation_error,
+    rpy_to_matrix,
+    solve_centroidal_qp,
+    wrench_matrix,
+)
+from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
+
+proxsuite = pytest.importorskip("proxsuite")
+
+MASS = 15.0
+INERTIA = torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64))
+NOMINAL_FEET = torch.tensor(
+    [[0.19, 0.14, -0.28], [0.19, -0.14, -0.28], [-0.19, 0.14, -0.28], [-0.19, -0.14, -0.28]], dtype=torch.float64
+)
+D64 = torch.float64
+
+
+def random_instances(B: int, seed: int) -> dict:
+    """Feet around a Go2 stance, random contact patterns (swing legs and flight phases included), base
+    orientations, per-leg f_max and desired accelerations up to the CAJun clips, so that friction and
+    force bounds are often active."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def U(*shape):
+        return torch.rand(*shape, generator=gen, dtype=D64)
+
+    feet = NOMINAL_FEET + (U(B, 4, 3) - 0.5) * torch.tensor([0.12, 0.1, 0.1], dtype=D64)
+    contact = U(B, 4) < 0.7
+    lo = torch.tensor([-30.0, -30.0, -10.0, -20.0, -20.0, -20.0], dtype=D64)
+    hi = torch.tensor([30.0, 30.0, 30.0, 20.0, 20.0, 20.0], dtype=D64)
+    acc = lo + (hi - lo) * U(B, 6)
+    acc[: B // 4] *= 0.2
+    R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=D64))
+    return dict(
+        foot_pos_rel=feet, contact=contact, desired_acc=acc, mass=MASS, inertia_world=R @ INERTIA @ R.mT,
+        mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4),
+    )
+
+
+def proxsuite_forces(H, g, C, l, u, scale):
+    """proxsuite on the same problem in Newton units (objective times 1/scale, same minimiser)."""
+    H, g, C, l, u = (t.numpy() for t in (H, g, C, l, u))
+    B = g.shape[0]
+    xs, solved = np.zeros((B, 12)), np.zeros(B, dtype=bool)
+    for b in range(B):
+        e = l[b] == u[b]
+        ie = ~e & ~(np.isinf(l[b]) & np.isinf(u[b]))
+        qp = proxsuite.proxqp.dense.QP(12, int(e.sum()), int(ie.sum()))
+        qp.settings.eps_abs = 1e-9
+        qp.settings.eps_rel = 0.0
+        qp.settings.verbose = False
+        lo = np.where(np.isinf(l[b][ie]), -1e20, l[b][ie])
+        hi = np.where(np.isinf(u[b][ie]), 1e20, u[b][ie])
+        qp.init(H[b] / scale, g[b] / scale, C[b][e], l[b][e], C[b][ie], lo, hi)
+        qp.solve()
+        xs[b] = qp.results.x
+        solved[b] = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    return xs, solved
+
+
+@pytest.fixture(scope="module")
+def centroidal():
+    inst = random_instances(1200, seed=0)
+    qp = build_centroidal_qp(**inst)
+    return inst, qp
+
+
+def test_float64_matches_proxsuite_and_kkt(centroidal):
+    inst, (H, g, C, l, u) = centroidal
+    res = solve_qp(H, g, C, l, u)
+    assert (res.status == QPStatus.SOLVED).all()
+    kkt = kkt_residual(H, g, C, l, u, res.x, res.y)
+    assert kkt.max() <= 1e-6
+
+    # the instances exercise the constraints
+    B = g.shape[0]
+    Cx = torch.einsum("bij,bj->bi", C, res.x).view(B, 4, ROWS_PER_LEG)
+    lv, uv = l.view(B, 4, ROWS_PER_LEG), u.view(B, 4, ROWS_PER_LEG)
+    stance = inst["contact"]
+    fric = (((Cx[..., :4] - uv[..., :4]).abs() < 1e-6) | ((Cx[..., :4] - lv[..., :4]).abs() < 1e-6)).any(-1)
+    at_max = (Cx[..., 4] - uv[..., 4]).abs() < 1e-6
+    at_min = (Cx[..., 4] - lv[..., 4]).abs() < 1e-6
+    assert ((fric & stance).any(-1)).float().mean() > 0.3
+    assert ((at_max & stance).any(-1)).float().mean() > 0.2
+    assert ((at_min & stance).any(-1)).float().mean() > 0.1
+    assert ((~stance).any(-1)).float().mean() > 0.5
+
+    xs, solved = proxsuite_forces(H, g, C, l, u, 1.0 / (MASS * 9.81) ** 2)
+    assert solved.mean() > 0.8  # compare only where proxsuite reports success
+    x = res.x.numpy()
+    err = np.abs(x - xs).max(1) / np.maximum(1.0, np.abs(xs).max(1))
+    assert err[solved].max() <= 1e-4
+
+
+def test_float32_kkt(centroidal):
+    _, (H, g, C, l, u) = centroidal
+    res = solve_qp(H.float(), g.float(), C.float(), l.float(), u.float())
+    assert res.x.dtype == torch.float32
+    kkt = kkt_residual(H, g, C, l, u, res.x.double(), res.y.double())
+    assert kkt.max() <= 1e-4
+    assert (res.status == QPStatus.SOLVED).float().mean() >= 0.99
+
+
+def test_solution_physics(centroidal):
+    inst, _ = centroidal
+    forces, status = solve_centroidal_qp(**inst)
+    assert (status == QPStatus.SOLVED).all()
+    stance = inst["contact"]
+    assert (forces[~stance] == 0.0).all()  # swing legs: exactly zero
+    f = forces[stance]
+    fz = f[:, 2]
+    assert (fz >= 10.0 - 1e-6).all()
+    assert (fz <= inst["f_max"][stance] + 1e-6).all()
+    assert (f[:, 0].abs() <= 0.6 * fz + 1e-6).all() and (f[:, 1].abs() <= 0.6 * fz + 1e-6).all()
+
+
+def test_modest_acceleration_is_tracked_exactly():
+    """Four feet down and a desired acceleration well inside the cone: the optimum realises the
+    wrench A f = b exactly (up to the tiny reg bias), and it is the minimum-norm such f."""
+    B = 64
+    gen = torch.Generator().manual_seed(5)
+    feet = NOMINAL_FEET + 0.02 * (torch.rand(B, 4, 3, generator=gen, dtype=D64) - 0.5)
+    acc = torch.cat([0.5 * (torch.rand(B, 3, generator=gen, dtype=D64) - 0.5),
+                     1.0 * (torch.rand(B, 3, generator=gen, dtype=D64) - 0.5)], dim=-1)
+    contact = torch.ones(B, 4, dtype=torch.bool)
+    I_w = INERTIA.expand(B, 3, 3)
+    forces, status = solve_centroidal_qp(feet, contact, acc, MASS, I_w, f_max=200.0, reg=1e-8)
+    assert (status == QPStatus.SOLVED).all()
+    A = wrench_matrix(feet)
+    b = torch.cat([MASS * (acc[:, :3] + torch.tensor([0.0, 0.0, 9.81], dtype=D64)),
+                   torch.einsum("bij,bj->bi", I_w, acc[:, 3:])], dim=-1)
+    wrench = torch.einsum("bij,bj->bi", A, forces.reshape(B, 12))
+    torch.testing.assert_close(wrench, b, atol=1e-4, rtol=0)
+    # closed form: min-norm solution of A f = b (weights do not matter when A f = b is attainable)
+    f_ls = torch.linalg.lstsq(A, b.unsqueeze(-1), driver="gelsd").solution.squeeze(-1)
+    torch.testing.assert_close(forces.reshape(B, 12), f_ls, atol=1e-3, rtol=0)
+    # total vertical force carries the weight plus m a_z
+    torch.testing.assert_close(forces[..., 2].sum(-1), MASS * (acc[:, 2] + 9.81), atol=1e-4, rtol=0)
+
+
+def test_flight_phase_and_swing_rows_are_well_posed():
+    inst = random_instances(8, seed=1)
+    inst["contact"][:] = False
+    inst["contact"][4:, 0] = True
+    H, g, C, l, u = build_centroidal_qp(**inst)
+    eq = (l == u)
+    # swing legs: three equality rows (f_x, f_y, f_z = 0) and two free zero rows per leg
+    assert eq.view(8, 4, ROWS_PER_LEG).sum(-1)[:4].eq(3).all()
+    forces, status = solve_centroidal_qp(**inst)
+    assert (status == QPStatus.SOLVED).all()
+    assert (forces[:4] == 0).all()
+    assert (forces[4:, 1:] == 0).all() and (forces[4:, 0, 2] >= 10.0 - 1e-6).all()
+
+
+def test_desired_acceleration_gains_and_clips():
+    z = torch.zeros(3, 3, dtype=D64)
+    eye = torch.eye(3, dtype=D64).expand(3, 3, 3)
+    com_vel = torch.tensor([[0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=D64)
+    ref_vel = torch.tensor([[0.3, 0.0, 0.0], [5.0, -5.0, -5.0], [0.0, 0.0, 0.0]], dtype=D64)
+    ref_acc = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=D64)
+    ref_pos = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=D64)
+    ref_rpy = torch.tensor([[0.0, 0.0, 0.1], [0.0, 0.0, 0.0], [0.0, 2.0, 0.0]], dtype=D64)
+    ref_w = torch.tensor([[0.0, 0.2, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], dtype=D64)
+    a = desired_acceleration(z, com_vel, eye, z, ref_pos, ref_vel, ref_acc, ref_rpy, ref_w)
+    # row 0: kp_pos = 0 by default, kd_vel 10 on a 0.2 m/s error, feed-forward 1 on z
+    torch.testing.assert_close(a[0, :3], torch.tensor([2.0, 0.0, 1.0], dtype=D64))
+    # kp_rot 50 on a 0.1 rad yaw error, kd_rot 10 on 0.2 rad/s pitch rate
+    torch.testing.assert_close(a[0, 3:], torch.tensor([0.0, 2.0, 5.0], dtype=D64))
+    # row 1: clipped to [-30, 30] x [-30, 30] x [-10, 30]
+    torch.testing.assert_close(a[1, :3], torch.tensor([30.0, -30.0, -10.0], dtype=D64))
+    # row 2: 50 * 2 rad = 100 -> clipped to 20
+    torch.testing.assert_close(a[2, 3:], torch.tensor([0.0, 20.0, 0.0], dtype=D64))
+    a = desired_acceleration(z, com_vel, eye, z, ref_pos, ref_vel, ref_acc, ref_rpy, ref_w, kp_pos=7.0,
+                             lin_acc_max=(1.5, 30.0, 30.0), ang_acc_max=(100.0, 100.0, 100.0))
+    torch.testing.assert_close(a[0, :3], torch.tensor([1.5, 0.0, 1.0], dtype=D64))
+    torch.testing.assert_close(a[2, 3:], torch.tensor([0.0, 100.0, 0.0], dtype=D64))
+
+
+def test_rotation_error_is_world_frame_log():
+    gen = torch.Generator().manual_seed(2)
+    e = torch.randn(500, 3, generator=gen, dtype=D64)
+    e = e / e.norm(dim=-1, keepdim=True) * torch.rand(500, 1, generator=gen, dtype=D64) * 3.14
+    e[:5] *= 1e-9
+    x, y, zc = e.unbind(-1)
+    o = torch.zeros_like(x)
+    K = torch.stack([o, -zc, y, zc, o, -x, -y, x, o], -1).view(-1, 3, 3)
+    R0 = rpy_to_matrix(torch.randn(500, 3, generator=gen, dtype=D64))
+    torch.testing.assert_close(rotation_error(R0, torch.matrix_exp(K) @ R0), e, atol=1e-9, rtol=0)
+
+
+def test_controller_class_end_to_end():
+    B = 32
+    ctrl = CentroidalQPController(mass=MASS, inertia_body=INERTIA, f_max=150.0)
+    feet = NOMINAL_FEET.expand(B, 4, 3)
+    contact = torch.ones(B, 4, dtype=torch.bool)
+    contact[::2, 1] = False
+    contact[::2, 2] = False  # trot pair FL + RR
+    z = torch.zeros(B, 3, dtype=D64)
+    eye = torch.eye(3, dtype=D64).expand(B, 3, 3)
+    forces, status, acc = ctrl(feet, contact, z, z, eye, z, z, z, z, z, z)
+    assert (status == QPStatus.SOLVED).all()
+    assert torch.equal(acc, torch.zeros(B, 6, dtype=D64))
+    # standing still: the vertical forces carry the weight
+    torch.testing.assert_close(forces[..., 2].sum(-1), torch.full((B,), MASS * 9.81, dtype=D64), atol=1e-3,
+                               rtol=0)
+    assert (forces[~contact] == 0).all()
+    # warm start from the previous solution gives the same answer
+    forces2, _, _ = ctrl(feet, contact, z, z, eye, z, z, z, z, z, z, x0=forces)
+    torch.testing.assert_close(forces2, forces, atol=1e-6, rtol=0)

@@ -1,0 +1,114 @@
+"""Pronk (eq. 3-4), trot and stand primitives against independent math."""
+
+import numpy as np
+import pytest
+
+from locojump.assets.go2_description import go2_description
+from locojump.reference.pronk import PronkParams, plan_pronk, pronk
+from locojump.reference.srb import planning_model_from_go2
+from locojump.reference.trot import DIAGONAL_A, DIAGONAL_B, stand, trot
+
+M = planning_model_from_go2()
+P0 = np.array([0.0, 0.0, M.stance_height])
+
+
+def test_planning_model_from_go2():
+    d = go2_description()
+    assert M.mass == pytest.approx(d.mass) and M.stance_height == pytest.approx(d.stand_com_height)
+    assert np.all(M.f_max > 0) and np.allclose(M.f_max, M.f_max[0])
+    assert M.z_min < M.stance_height < M.z_max
+    full = planning_model_from_go2(force_fraction=1.0)
+    assert np.allclose(M.f_max, 0.8 * full.f_max)
+    assert M.f_max_total > M.weight   # the legs can hold the robot up
+
+
+def _numeric_stance(v0, params, n=20000):
+    """Independent forward-Euler (midpoint) integration of eq. (4) with gravity subtracted."""
+    T = params.stance_time
+    h = T / n
+    z, vz = P0[2], v0[2]
+    for k in range(n):
+        t = (k + 0.5) * h
+        a = (params.beta + params.gamma * t / T) * M.f_max_total / M.mass - M.gravity
+        z += vz * h + 0.5 * a * h * h
+        vz += a * h
+    return z, vz
+
+
+@pytest.mark.parametrize("d,h,vx", [(0.4, 0.0, 0.6), (0.6, 0.1, 1.0), (0.3, 0.05, 0.45)])
+def test_pronk_matches_eq4_and_lands_on_target(d, h, vx):
+    params = PronkParams()
+    v0 = np.array([vx, 0.0, 0.0])
+    z_num, vz_num = _numeric_stance(v0, params)
+    plan0 = plan_pronk(P0, v0, np.array([d, 0.0, P0[2]]), M, params)
+    assert plan0.p_lo[2] == pytest.approx(z_num, abs=1e-6)
+    assert plan0.v_lo[2] == pytest.approx(vz_num, abs=1e-6)
+    target = np.array([d, 0.0, plan0.p_lo[2] + h])
+    seg = pronk(P0, v0, target, M, params, dt=0.002)
+    plan = seg.plan
+    # independent projectile: from the lift-off state, where is the COM when it comes down to target z?
+    vz, z = plan.v_lo[2], plan.p_lo[2]
+    t_fl = (vz + np.sqrt(vz**2 - 2 * M.gravity * (target[2] - z))) / M.gravity
+    x_td = plan.p_lo[0] + plan.v_lo[0] * t_fl
+    assert abs(x_td - d) < 5e-3 and abs(plan.p_lo[1] + plan.v_lo[1] * t_fl) < 5e-3
+    p_end, v_end = seg.end_state
+    assert np.abs(p_end - target).max() < 5e-3
+    assert v_end[2] < 0
+    # sampled arrays: stance contacts then flight; acceleration in flight is -g
+    st = seg.t < plan.t_lo
+    assert seg.contact[st].all() and not seg.contact[~st].any()
+    assert np.allclose(seg.acc[~st], [0, 0, -M.gravity])
+    assert np.isfinite(seg.pos).all() and np.isfinite(seg.vel).all()
+    # the stance vertical acceleration is eq. (4) minus g
+    a4 = (params.beta + params.gamma * seg.t[st] / plan.t_lo) * M.f_max_total / M.mass - M.gravity
+    assert np.allclose(seg.acc[st, 2], a4)
+
+
+@pytest.mark.parametrize("target,v0,what", [
+    (np.array([0.6, 0.0, M.stance_height]), np.zeros(3), "friction"),           # from rest: too far
+    (np.array([0.4, 0.0, M.stance_height + 0.5]), np.array([0.6, 0, 0]), "apex"),  # too high
+])
+def test_unreachable_raises_with_range(target, v0, what):
+    with pytest.raises(ValueError) as e:
+        plan_pronk(P0, v0, target, M)
+    msg = str(e.value)
+    assert what in msg and "Reachable touchdown heights" in msg
+    if what == "friction":
+        assert "forward distances [" in msg
+
+
+def test_not_enough_impulse_and_reach():
+    with pytest.raises(ValueError, match="not enough impulse"):
+        plan_pronk(P0, np.zeros(3), P0, M, PronkParams(beta=0.1, gamma=0.0))
+    with pytest.raises(ValueError, match="reach"):
+        plan_pronk(P0, np.zeros(3), P0, M, PronkParams(beta=0.3, gamma=0.3))
+    with pytest.raises(ValueError):
+        PronkParams(beta=-0.1)
+
+
+def test_trot_trapezoid_and_diagonal_contacts():
+    seg = trot([0.0, 0.0, M.stance_height], 0.0, 1.0, 0.5, 2.0, dt=0.002)
+    a = np.diff(seg.vel[:, 0]) / 0.002
+    tm = 0.5 * (seg.t[1:] + seg.t[:-1])
+    t1, t3 = 1.0 / 1.5, 2.0 - 0.5 / 1.5
+    ramp_up, ramp_down, cruise = tm < t1 - 0.01, tm > t3 + 0.01, (tm > t1 + 0.01) & (tm < t3 - 0.01)
+    assert np.allclose(a[ramp_up], 1.5) and np.allclose(a[ramp_down], -1.5) and np.allclose(a[cruise], 0.0)
+    assert np.allclose(seg.vel[1:][cruise, 0], 1.0)
+    assert np.allclose(seg.vel[:, 1:], 0) and np.allclose(seg.pos[:, 1:], [0.0, M.stance_height])
+    _, v_end = seg.end_state
+    assert v_end[0] == pytest.approx(0.5)
+    # position is the integral of velocity
+    assert np.allclose(np.diff(seg.pos[:, 0]), 0.5 * (seg.vel[1:, 0] + seg.vel[:-1, 0]) * 0.002, atol=1e-6)
+    for c in seg.contact:
+        for pair in (DIAGONAL_A, DIAGONAL_B):
+            assert c[pair].all() or not c[pair].any()
+        assert c.any()
+    assert (seg.contact == DIAGONAL_A).all(1).any() and (seg.contact == DIAGONAL_B).all(1).any()
+    with pytest.raises(ValueError, match="at least"):
+        trot([0, 0, 0.3], 0.0, 2.0, 0.0, 1.0)
+
+
+def test_stand_holds():
+    seg = stand([0.3, 0.0, 0.3], 0.5)
+    assert np.allclose(seg.pos, [0.3, 0.0, 0.3]) and not seg.vel.any() and seg.contact.all()
+    assert len(seg.t) == 250

@@ -1,0 +1,142 @@
+"""Sequence files: schema errors, terrain, and continuity across every junction."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from locojump.reference.builder import ReferenceConfig, build_reference, build_references
+from locojump.reference.sampler import SamplerConfig, sample_sequences
+from locojump.reference.sequence import SequenceError, load_sequence, parse_sequence
+
+EXAMPLES = sorted((Path(__file__).parents[1] / "examples" / "sequences").glob("*.yaml"))
+CFG = ReferenceConfig()
+H = CFG.model.stance_height
+
+
+def _check_continuity(ref):
+    err = ref.junction_errors()
+    assert err.size == 0 or err.max() < 1e-6
+    # the sampled grid is uniform and consistent: p advances by about v dt everywhere
+    assert np.allclose(np.diff(ref.t), ref.dt)
+    dp = np.abs(np.diff(ref.pos, axis=0) - 0.5 * (ref.vel[1:] + ref.vel[:-1]) * ref.dt).max()
+    assert dp < 1e-4
+    assert np.abs(np.diff(ref.vel, axis=0)).max() < 0.05  # no velocity jumps between samples
+    assert np.isfinite(ref.pos).all() and np.isfinite(ref.acc).all()
+
+
+def test_five_examples_exist():
+    assert {p.name for p in EXAMPLES} == {"single_pronk.yaml", "single_trot.yaml", "continuous_jumping.yaml",
+                                          "trot_jump_transitions.yaml", "parkour.yaml"}
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_examples_continuous(path):
+    ref = build_reference(path, 0.002, CFG)
+    _check_continuity(ref)
+    assert ref.segments[0]["t_start"] == 0.0
+    assert ref.segments[-1]["t_end"] == pytest.approx(len(ref.t) * 0.002, abs=0.0021)
+    jumps = [s for s in ref.segments if s["type"] == "jump"]
+    for s in jumps:
+        assert 0.3 <= s["target"]["distance"] <= 0.6 and s["target"]["height"] <= 0.10
+    if path.stem == "continuous_jumping":
+        assert len(jumps) >= 4
+
+
+def test_random_sequences_continuous():
+    seqs = sample_sequences(20, seed=3)
+    for ref in build_references(seqs, 0.002, CFG, batched=True):
+        _check_continuity(ref)
+
+
+def test_unoptimised_mode_keeps_landing_discontinuity():
+    opt = build_reference(EXAMPLES[[p.stem for p in EXAMPLES].index("single_pronk")], 0.002, CFG)
+    raw = build_reference(EXAMPLES[[p.stem for p in EXAMPLES].index("single_pronk")], 0.002,
+                          ReferenceConfig(optimize_transitions=False))
+    assert "transition" not in [s["type"] for s in raw.segments[2:]]
+    assert raw.junction_errors()[:, 1].max() > 0.5   # the landing velocity is dropped
+    assert opt.junction_errors().max() < 1e-6
+
+
+def test_terrain_step_and_gap():
+    ref = build_reference({"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.8},
+                                          {"type": "jump", "distance": 0.6, "height": 0.1},
+                                          {"type": "trot", "duration": 2.0, "speed": 0.8},
+                                          {"type": "jump", "distance": 0.6, "gap": 0.3},
+                                          {"type": "trot", "duration": 1.0, "speed": 0.8}]}, 0.002, CFG)
+    ter = ref.terrain
+    jumps = [s for s in ref.segments if s["type"] == "jump"]
+    j1, j2 = jumps
+    x1 = ref.pos[int(j1["t_start"] / 0.002), 0]
+    assert ter.height_at(x1)[0] == 0.0 and ter.height_at(x1 + 0.6)[0] == pytest.approx(0.1)
+    assert ter.height_at(ref.pos[-1, 0])[0] == pytest.approx(0.1)   # heights persist
+    (g0, g1), = ter.gaps()
+    assert g1 - g0 == pytest.approx(0.3)
+    x2 = ref.pos[int(np.ceil(j2["t_start"] / 0.002)), 0]
+    assert x2 < g0 and g1 < x2 + 0.6 + 1e-9
+    assert np.isnan(ter.height_at(0.5 * (g0 + g1))[0])
+    # touchdown and the trots after are at stance height over the new ground
+    assert ref.pos[-1, 2] == pytest.approx(0.1 + H)
+    # the flight path stays above the ground it crosses
+    flight = ~ref.contact.any(1)
+    assert (ref.pos[flight, 2] > 0.1 + 0.1).all()
+
+
+def _err(text):
+    import yaml
+    with pytest.raises(SequenceError) as e:
+        parse_sequence(yaml.safe_load(text), text)
+    return str(e.value)
+
+
+def test_schema_errors_name_entry_and_line():
+    m = _err("primitives:\n  - {type: stand, duration: 0.5}\n  - {type: backflip, duration: 1}\n")
+    assert "primitives[1]" in m and "line 3" in m and "backflip" in m and "jump" in m
+    m = _err("primitives:\n  - {type: trot, duration: 1.0}\n")
+    assert "primitives[0]" in m and "'speed'" in m and "missing" in m
+    m = _err("primitives:\n  - {type: stand, duration: 0.5}\n  - {type: stand, duration: -1}\n")
+    assert "primitives[1]" in m and "duration" in m and "> 0" in m
+    m = _err("primitives:\n  - {type: jump, distance: 0.4, repeat: 1.5}\n")
+    assert "repeat" in m and "integer" in m
+    m = _err("primitives: []\n")
+    assert "non-empty" in m
+    m = _err("start: {speed: -1}\nprimitives:\n  - {type: stand, duration: 1}\n")
+    assert "start.speed" in m
+
+
+def test_build_errors_name_entry(tmp_path):
+    f = tmp_path / "bad.yaml"
+    f.write_text("primitives:\n  - {type: stand, duration: 0.5}\n"
+                 "  - {type: jump, distance: 0.4, height: 0.5}\n")
+    with pytest.raises(SequenceError, match=r"primitives\[1\] \(line 3\).*height"):
+        build_reference(load_sequence(f), 0.002, CFG)
+    f.write_text("primitives:\n  - {type: jump, distance: 0.3, gap: 0.3}\n")
+    with pytest.raises(SequenceError, match=r"primitives\[0\].*gap"):
+        build_reference(f, 0.002, CFG)
+
+
+def test_brief_schema_example(tmp_path):
+    f = tmp_path / "brief.yaml"
+    f.write_text("""start: {speed: 0.0}
+primitives:
+  - {type: stand, duration: 0.5}
+  - {type: trot, duration: 2.0, speed: 1.0}
+  - {type: jump, distance: 0.6, height: 0.10}
+  - {type: jump, distance: 0.5, gap: 0.3}
+  - {type: jump, distance: 0.4, repeat: 3}
+  - {type: trot, duration: 1.5, speed: 0.8}
+""")
+    ref = build_reference(f, 0.002, CFG)
+    _check_continuity(ref)
+    assert [s["type"] for s in ref.segments].count("jump") == 5
+    assert ref.rpy.shape == ref.omega.shape == ref.pos.shape and not ref.rpy.any()
+    assert ref.segment.max() == len(ref.segments) - 1
+
+
+def test_sampler_deterministic():
+    a = sample_sequences(5, seed=11, cfg=SamplerConfig())
+    b = sample_sequences(5, seed=11, cfg=SamplerConfig())
+    c = sample_sequences(5, seed=12, cfg=SamplerConfig())
+    assert a == b and a != c
+    for s in a:
+        parse_sequence(s)
