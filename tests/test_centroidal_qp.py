@@ -19,12 +19,11 @@ from locojump.controllers.centroidal_qp import (
 )
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
 
-proxsuite = pytest.importorskip("proxsuite")
-
 MASS = 15.0
 INERTIA = torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64))
-NOMINAL_FEET = torch.tensor(
-    [[0.19, 0.14, -0.28], [0.19, -0.14, -0.28], [-0.19, 0.14, -0.28], [-0.19, -0.14, -0.28]], dtype=torch.float64
+NOMINAL_FEET = torch.tensor(  # FL, FR, RL, RR feet relative to the COM of a standing Go2
+    [[0.19, 0.14, -0.28], [0.19, -0.14, -0.28], [-0.19, 0.14, -0.28], [-0.19, -0.14, -0.28]],
+    dtype=torch.float64,
 )
 D64 = torch.float64
 
@@ -53,6 +52,7 @@ def random_instances(B: int, seed: int) -> dict:
 
 def proxsuite_forces(H, g, C, l, u, scale):
     """proxsuite on the same problem in Newton units (objective times 1/scale, same minimiser)."""
+    proxsuite = pytest.importorskip("proxsuite")
     H, g, C, l, u = (t.numpy() for t in (H, g, C, l, u))
     B = g.shape[0]
     xs, solved = np.zeros((B, 12)), np.zeros(B, dtype=bool)

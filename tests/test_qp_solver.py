@@ -9,8 +9,6 @@ from torch.utils._python_dispatch import TorchDispatchMode
 
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, kkt_residual_parts, solve_qp
 
-proxsuite = pytest.importorskip("proxsuite")
-
 
 def random_qps(B: int, n: int, m: int, seed: int) -> tuple[np.ndarray, ...]:
     """Feasible convex QPs: PSD H (a quarter of them rank 3), box-like rows around a feasible point,
@@ -35,6 +33,7 @@ def random_qps(B: int, n: int, m: int, seed: int) -> tuple[np.ndarray, ...]:
 
 def proxsuite_solve(H, g, C, l, u) -> tuple[np.ndarray, np.ndarray]:
     """proxsuite dense, one instance at a time: equalities (l = u) as A x = b, the rest as C, l, u."""
+    proxsuite = pytest.importorskip("proxsuite")
     B, n = g.shape
     xs, solved = np.zeros((B, n)), np.zeros(B, dtype=bool)
     for b in range(B):
@@ -84,8 +83,8 @@ def test_generic_float64_matches_proxsuite(generic, method):
     assert (obj(x)[solved] <= obj(xs)[solved] + 1e-6 * np.maximum(1.0, np.abs(obj(xs)[solved]))).all()
 
 
-def test_generic_float32(generic):
-    (H, g, C, l, u), _, _ = generic
+def test_generic_float32():
+    H, g, C, l, u = random_qps(200, 10, 15, seed=0)
     T64 = [torch.tensor(a) for a in (H, g, C, l, u)]
     res = solve_qp(*[t.float() for t in T64])
     assert res.x.dtype == torch.float32
@@ -203,7 +202,8 @@ def test_cuda_graph_capture(dtype):
     graph = torch.cuda.CUDAGraph()
     with torch.cuda.graph(graph):
         out = solve_qp(*static)
-    H2, g2, C2, l2, u2 = (torch.tensor(a, dtype=dtype, device="cuda") for a in random_qps(256, 10, 15, seed=2))
+    new = random_qps(256, 10, 15, seed=2)
+    H2, g2, C2, l2, u2 = (torch.tensor(a, dtype=dtype, device="cuda") for a in new)
     for dst, src in zip(static, (H2, g2, C2, l2, u2), strict=True):
         dst.copy_(src)
     graph.replay()

@@ -227,7 +227,9 @@ def rpy_to_matrix(rpy: Tensor) -> Tensor:
 
 
 def _as_matrix(rot: Tensor) -> Tensor:
-    return rot if rot.shape[-2:] == (3, 3) else rpy_to_matrix(rot)
+    """[B,3,3] rotation matrices pass through; [B,3] is read as roll-pitch-yaw (by rank, since a batch of
+    three rpy vectors is also 3 x 3)."""
+    return rot if rot.dim() == 3 else rpy_to_matrix(rot)
 
 
 def rotation_error(rot: Tensor, rot_ref: Tensor) -> Tensor:

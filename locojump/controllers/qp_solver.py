@@ -1,4 +1,4 @@
-"""Batched dense convex QP solver in pure torch (OSQP-style ADMM plus active-set polishing).
+"""Batched dense convex QP solver in pure torch: interior point (default) or ADMM, plus polishing.
 
 Solves, independently for every batch element b,
 
@@ -14,20 +14,27 @@ Algorithm, per batch element, everything masked rather than branched:
 
 1. Ruiz equilibration of the KKT matrix and a cost scaling (as in OSQP), so that one set of parameters
    works for problems in Newtons or in normalised units.
-2. ADMM (Stellato et al., "OSQP", 2020) with a per-constraint step size rho (equality rows 1e3 rho,
-   free rows 1e-6), a cached explicit inverse of (H + sigma I + C^T diag(rho) C), over-relaxation alpha,
-   periodic adaptive rho (a fixed schedule: every ``adaptive_rho_interval`` iterations rho is updated
-   where the OSQP ratio rule asks for it and all matrices are refactored), termination and
-   infeasibility tests every ``check_interval`` iterations. An element that has converged or was found
-   infeasible is frozen by ``torch.where``; the loop always runs ``max_iter`` iterations.
-3. Polishing: the active set is guessed from the ADMM duals, the equality-constrained KKT system of that
-   active set is solved (regularised LU plus iterative refinement), and the guess is refined by a few
-   primal-dual active-set passes. A candidate replaces the current answer only where it lowers the
-   KKT residual, so polishing can never make an answer worse.
+2. ``method="ipm"`` (default): Mehrotra predictor-corrector primal-dual interior point, one n x n
+   Cholesky per iteration, equalities by primal-dual regularisation, best iterate kept. Why the
+   default: the stance QP's Hessian has curvatures spread over ~1e6 (the small ``reg`` term alone acts
+   on the 6-dimensional null space of the wrench map), where ADMM needed 250-1700 iterations to find
+   the active set on 8 % of the instances, while the interior point converges in 10-15 iterations
+   whatever the conditioning. For float32 input a few float64 Newton steps finish the float32 run
+   (a float32 interior point stalls near mu ~ 1e-6, before weakly active rows are told apart).
+   ``method="admm"``: OSQP (Stellato et al., 2020) with per-constraint rho (equality rows 1e3 rho,
+   free rows 1e-6), a cached explicit inverse applied to the residual of the x-update (so its rounding
+   does not move the fixed point), over-relaxation, adaptive rho on a fixed schedule, termination and
+   infeasibility certificates every ``check_interval`` iterations. Cheaper per iteration, kept for
+   well-conditioned problems and as a cross-check.
+3. Polishing: the active set is guessed from the duals (semismooth rule y + (Cx - u) > 0, ...), the
+   equality-constrained KKT system of that active set is solved (regularised LU plus iterative
+   refinement, in float64 by default), and the guess is refined by a few primal-dual active-set passes.
+   A candidate replaces the current answer only where it lowers the KKT residual.
 
-Non-convex input (H not positive semidefinite, tested by a Cholesky of H + tol I), non-finite input,
-primal infeasibility (l > u, or an ADMM certificate) and dual infeasibility (unbounded problems) are
-reported per element in ``QPResult.status``; x is always finite.
+Every element runs the same fixed number of iterations; one that converged earlier is frozen by
+``torch.where`` (masked early exit). Non-convex input (H not positive semidefinite, tested by a Cholesky of
+H + tol I), non-finite input, primal infeasibility (l > u, or a Farkas certificate) and dual
+infeasibility (unbounded problems) are reported per element in ``QPResult.status``; x is always finite.
 """
 
 from __future__ import annotations
@@ -432,24 +439,26 @@ def solve_qp(
 ) -> QPResult:
     """Solve a batch of convex QPs ``min 1/2 x^T H x + g^T x  s.t.  l <= Cx <= u``.
 
-    All elements run exactly ``max_iter`` ADMM iterations and ``polish_passes`` polishing passes: an
-    element that meets its tolerances earlier is frozen by masking, so the call is free of host
-    synchronisation and data-dependent control flow and can be captured in a CUDA graph (the Python
-    ``if`` statements below depend only on the iteration counter and on arguments).
+    All elements run exactly ``max_iter`` iterations and ``polish_passes`` polishing passes: an element
+    that meets its tolerances earlier is frozen by masking, so the call is free of host synchronisation
+    and data-dependent control flow and can be captured in a CUDA graph (the Python ``if`` statements
+    below depend only on the iteration counter and on arguments).
 
     Args:
         H, g, C, l, u: problem data, [B,n,n], [B,n], [B,m,n], [B,m], [B,m]; same dtype (float32 or
             float64) and device. H is symmetrised. Use l = u for equalities and +-inf for missing bounds.
-        max_iter: fixed ADMM iteration count.
-        eps_abs, eps_rel: OSQP termination tolerances (on the unscaled problem).
+        method: "ipm" (interior point, default) or "admm".
+        max_iter: fixed iteration count (default 30 for ipm, 200 for admm).
+        eps_abs, eps_rel: termination tolerances on the unscaled problem (OSQP's form; default 1e-9 in
+            float64, 1e-6 in float32). Also decide SOLVED vs MAX_ITER for the returned point.
         eps_prim_inf, eps_dual_inf: tolerances of the infeasibility certificates.
-        rho, sigma, alpha: ADMM step size (initial, for inequality rows), proximal weight, relaxation.
-        check_interval: termination / infeasibility tests run every this many iterations.
-        adaptive_rho_interval: rho is adapted (and the operator refactored) every this many
-            iterations; 0 disables adaptation.
+        rho, sigma, alpha, check_interval, adaptive_rho_interval: ADMM only (initial step size for
+            inequality rows, proximal weight, relaxation, test interval, rho-adaptation interval).
         scaling_iters: Ruiz equilibration iterations (0 disables scaling).
-        polish, polish_passes, polish_delta, polish_refine_iters: active-set polishing.
-        x0, z0, y0: optional warm start (x [B,n]; z = Cx and y [B,m]).
+        polish, polish_passes, polish_delta, polish_refine_iters, polish_float64: active-set polishing.
+        ipm_delta_eq, ipm_reg_primal, ipm_tau: interior point regularisations and fraction to boundary.
+        ipm_float64_iters: float64 Newton steps appended to a float32 interior point run (0 disables).
+        x0: optional warm start [B,n] (both methods); z0 = Cx, y0 [B,m]: ADMM only.
 
     Returns:
         :class:`QPResult`.

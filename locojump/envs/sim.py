@@ -145,6 +145,7 @@ class Go2Sim:
         self.touch_adr = np.array([mjm.sensor_adr[i] for i in touch])
         self.base_body_id = name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "base")
         self.floor_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self.base_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "base_collision")
         ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(self.cfg.terrain_boxes)]
         self.terrain_geom_ids = [i for i in ids if i >= 0]
         self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32)
@@ -163,6 +164,10 @@ class Go2Sim:
         self.overflow = t(d.overflow)
         self.qacc_warmstart = t(d.qacc_warmstart)
         self.qfrc_bias = t(d.qfrc_bias)        # [N, 18] gravity + Coriolis (RNE at zero acceleration)
+        self.contact_geom = t(d.contact.geom)  # [naconmax, 2] pooled over worlds
+        self.contact_world = t(d.contact.worldid)
+        self.contact_dist = t(d.contact.dist)
+        self.nacon = t(d.nacon)
         self.geom_pos = t(m.geom_pos)          # [N, ngeom, 3] per world
         self.geom_size = t(m.geom_size)
         self.geom_friction = t(m.geom_friction)
@@ -222,6 +227,18 @@ class Go2Sim:
     def foot_contact(self, threshold: float = 1.0) -> torch.Tensor:
         """Per-foot contact flag [N, 4]: normal force above `threshold` newtons."""
         return self.foot_contact_force > threshold
+
+    def geom_in_contact(self, geom_id: int) -> torch.Tensor:
+        """[N] bool: the geom touches anything (penetration or touching) after the last step."""
+        slots = torch.arange(self.contact_geom.shape[0], device=self.contact_geom.device)
+        active = (slots < self.nacon[0]) & (self.contact_dist <= 0) & (self.contact_geom == geom_id).any(-1)
+        out = torch.zeros(self.num_envs, dtype=torch.int32, device=self.contact_geom.device)
+        out.index_add_(0, self.contact_world.long(), active.int())
+        return out > 0
+
+    def base_touches_ground(self) -> torch.Tensor:
+        """[N] bool: the trunk box touches the ground or terrain (the robot has fallen)."""
+        return self.geom_in_contact(self.base_geom_id)
 
     # ------------------------------------------------------------------ stepping
     def step(self, substeps: int = 1) -> None:

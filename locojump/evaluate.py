@@ -1,0 +1,272 @@
+"""Track a reference sequence with the model-based controller (or a trained residual policy).
+
+    python -m locojump.evaluate --sequence examples/sequences/parkour.yaml --policy zero \
+        --num_envs 16 --device cpu --json out.json [--plot out.png] [--video out.mp4]
+
+Metrics (report's: position MSE = mean over time of ||p - p_ref||^2 of the COM, m^2), each the
+mean over envs unless named otherwise:
+  position_mse, velocity_mse, orientation_mse (rpy error, rad^2); falls (envs whose trunk touched the
+  ground or whose roll or pitch passed 60 deg); completed (fraction of envs that reached the end of
+  the reference without falling); landing_errors (per jump: COM distance to the jump's target when the
+  tracker passes its touchdown, m); max_torque_ratio (max |tau| / tau_max); qp_status_failures (QP
+  solves not SOLVED, summed over envs and steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from locojump.controllers.qp_solver import QPStatus
+from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
+from locojump.errors import LocoJumpError
+
+FALL_TILT = math.radians(60.0)
+
+
+@dataclass
+class EvaluationResult:
+    metrics: dict
+    t: np.ndarray = field(repr=False)            # [T]
+    com: np.ndarray = field(repr=False)          # [T, N, 3]
+    com_ref: np.ndarray = field(repr=False)      # [T, N, 3]
+    vel: np.ndarray = field(repr=False)
+    vel_ref: np.ndarray = field(repr=False)
+    contact_ref: np.ndarray = field(repr=False)  # [T, N, 4]
+    contact: np.ndarray = field(repr=False)      # [T, N, 4]
+    terrain: np.ndarray = field(repr=False)      # [n, 3] blocks of the sequence
+    frames: list = field(default_factory=list, repr=False)
+
+
+def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "auto", policy: str = "zero",
+                      optimize_transitions: bool = True, video_every: int = 0, max_time_factor: float = 1.5,
+                      controller_cfg=None) -> EvaluationResult:
+    """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking."""
+    from locojump.envs.device import resolve_device
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2
+    from locojump.reference import ReferenceConfig, ReferenceLibrary, build_reference, load_sequence
+
+    if policy != "zero":
+        raise LocoJumpError(f"unknown policy {policy!r}; allowed: zero (model-based controller alone)")
+    device = resolve_device(device)
+    spec = load_sequence(sequence)
+    reference = build_reference(spec, cfg=ReferenceConfig(optimize_transitions=optimize_transitions))
+    library = ReferenceLibrary.from_references([reference], device=device)
+    world = TrackedGo2(library, SimConfig(num_envs=num_envs, device=device, overflow="warn"), controller_cfg)
+    world.reset()
+
+    sim, tracker = world.sim, world.tracker
+    length = int(library.lengths[0])
+    max_steps = int(length * max_time_factor)
+    torque_max = world.controller.torque_max
+    jump_steps = [(int(round(s["t_end"] / library.dt)), np.asarray(s["target"]["p_d"], dtype=float))
+                  for s in reference.segments if s["type"] == "jump"]
+    landing = [None] * len(jump_steps)
+
+    fallen = torch.zeros(num_envs, dtype=torch.bool, device=sim.qpos.device)
+    finished = torch.zeros_like(fallen)
+    sq_pos = torch.zeros(num_envs, dtype=torch.float64, device=fallen.device)
+    sq_vel, sq_rot, n_steps = torch.zeros_like(sq_pos), torch.zeros_like(sq_pos), torch.zeros_like(sq_pos)
+    qp_failures, torque_ratio = 0, 0.0
+    log = {k: [] for k in ("com", "com_ref", "vel", "vel_ref", "contact_ref", "contact")}
+    frames, renderer = [], None
+    if video_every:
+        renderer = _Renderer(sim)
+
+    for step in range(max_steps):
+        ref = world.reference_command()
+        ptr_before = tracker.ptr.clone()
+        out = world.physics_step()
+        active = ~(fallen | finished)
+        rpy = matrix_to_rpy(quat_to_matrix(sim.base_quat))
+        err_pos = ((out.com_pos - ref.pos) ** 2).sum(-1)
+        err_vel = ((out.com_vel - ref.vel) ** 2).sum(-1)
+        err_rot = ((rpy - ref.rpy) ** 2).sum(-1)
+        sq_pos += torch.where(active, err_pos, 0.0).double()
+        sq_vel += torch.where(active, err_vel, 0.0).double()
+        sq_rot += torch.where(active, err_rot, 0.0).double()
+        n_steps += active.double()
+        qp_failures += int(((out.qp_status != QPStatus.SOLVED) & active).sum())
+        torque_ratio = max(torque_ratio, float((out.torque.abs() / torque_max).max()))
+        for j, (td, target) in enumerate(jump_steps):
+            crossing = (ptr_before < td) & (tracker.ptr >= td) & active
+            if crossing.any():
+                if landing[j] is None:
+                    landing[j] = torch.full((num_envs,), float("nan"), dtype=torch.float64)
+                dist = (out.com_pos - torch.as_tensor(target, dtype=out.com_pos.dtype, device=fallen.device)).norm(dim=-1)
+                landing[j][crossing.cpu()] = dist[crossing].double().cpu()
+        tilt = (rpy[:, 0].abs() > FALL_TILT) | (rpy[:, 1].abs() > FALL_TILT)
+        fallen |= active & (sim.base_touches_ground() | tilt)
+        finished |= ~fallen & tracker.done
+        for key, value in (("com", out.com_pos), ("com_ref", ref.pos), ("vel", out.com_vel), ("vel_ref", ref.vel),
+                           ("contact_ref", ref.contact_horizon[:, 0]), ("contact", sim.foot_contact())):
+            log[key].append(value.detach().cpu().numpy().copy())
+        if renderer is not None and step % video_every == 0:
+            frames.append(renderer.render(0))
+        if bool((fallen | finished).all()):
+            break
+
+    landing_errors = [float(np.nanmean(e.numpy())) if e is not None and np.isfinite(e.numpy()).any() else None
+                      for e in landing]
+    n = n_steps.clamp(min=1)
+    metrics = {
+        "sequence": str(sequence), "num_envs": num_envs, "device": device, "policy": policy,
+        "optimize_transitions": optimize_transitions,
+        "reference_duration_s": length * library.dt, "simulated_s": (step + 1) * library.dt,
+        "position_mse": float((sq_pos / n).mean()), "velocity_mse": float((sq_vel / n).mean()),
+        "orientation_mse": float((sq_rot / n).mean()),
+        "falls": int(fallen.sum()), "completed": float(finished.float().mean()),
+        "landing_errors": landing_errors, "max_torque_ratio": torque_ratio,
+        "qp_status_failures": qp_failures, "overflow_worlds": sim.overflow_count,
+    }
+    stack = {k: np.stack(v) for k, v in log.items()}
+    return EvaluationResult(metrics, np.arange(len(stack["com"])) * library.dt, stack["com"], stack["com_ref"],
+                            stack["vel"], stack["vel_ref"], stack["contact_ref"], stack["contact"],
+                            reference.terrain.blocks, frames)
+
+
+class _Renderer:
+    """Offscreen MuJoCo rendering of one world (MUJOCO_GL=egl or osmesa)."""
+
+    def __init__(self, sim, width: int = 640, height: int = 360):
+        import mujoco
+
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        self.mujoco, self.sim = mujoco, sim
+        self.data = mujoco.MjData(sim.mjm)
+        try:
+            self.renderer = mujoco.Renderer(sim.mjm, height, width)
+        except Exception as e:  # no GL context: say which backends to try
+            raise LocoJumpError(f"offscreen rendering failed ({e}); set MUJOCO_GL=egl or MUJOCO_GL=osmesa") from e
+        self.camera = mujoco.MjvCamera()
+        self.camera.distance, self.camera.elevation, self.camera.azimuth = 1.8, -15.0, 90.0
+
+    def render(self, world: int) -> np.ndarray:
+        sim, mj = self.sim, self.mujoco
+        self.data.qpos[:] = sim.qpos[world].cpu().numpy()
+        self.data.qvel[:] = sim.qvel[world].cpu().numpy()
+        model = sim.mjm
+        model.geom_pos[:] = sim.geom_pos[world].cpu().numpy()
+        model.geom_size[:] = sim.geom_size[world].cpu().numpy()
+        mj.mj_forward(model, self.data)
+        self.camera.lookat[:] = self.data.qpos[:3]
+        self.renderer.update_scene(self.data, self.camera)
+        return self.renderer.render().copy()
+
+
+def _atomic_path(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    return Path(tmp)
+
+
+def write_json(path: Path, data: dict) -> None:
+    tmp = _atomic_path(path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2))
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def plot_result(result: EvaluationResult, path: Path) -> None:
+    """Reference vs actual COM (x-z path with terrain, velocities, contacts), as the report's figures."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(10, 11), gridspec_kw={"height_ratios": [2, 1.2, 1.2, 1]})
+    ax = axes[0]
+    for x0, x1, top in result.terrain:
+        ax.fill_between([x0, x1], [top - 0.05] * 2, [top] * 2, color="0.75", lw=0)
+    for i in range(result.com.shape[1]):
+        ax.plot(result.com[:, i, 0], result.com[:, i, 2], color="tab:blue", lw=0.6, alpha=0.35)
+    ax.plot(result.com_ref[:, 0, 0], result.com_ref[:, 0, 2], "k--", lw=1.2, label="reference")
+    ax.plot([], [], color="tab:blue", label="actual (all envs)")
+    ax.set_xlabel("x [m]"), ax.set_ylabel("COM z [m]"), ax.legend(loc="upper left")
+    ax.set_title(f"{Path(result.metrics['sequence']).stem}: position MSE {result.metrics['position_mse']:.4f} m^2, "
+                 f"falls {result.metrics['falls']}/{result.metrics['num_envs']}")
+    for k, (ax, name) in enumerate(((axes[1], "v_x"), (axes[2], "v_z"))):
+        comp = 0 if k == 0 else 2
+        ax.plot(result.t, result.vel[:, 0, comp], color="tab:blue", lw=1, label="actual (env 0)")
+        ax.plot(result.t, result.vel_ref[:, 0, comp], "k--", lw=1, label="reference")
+        ax.set_ylabel(f"{name} [m/s]"), ax.legend(loc="upper right")
+    ax = axes[3]
+    for leg in range(4):
+        ax.fill_between(result.t, leg + 0.05, leg + 0.45, where=result.contact_ref[:, 0, leg], color="k",
+                        step="post", lw=0)
+        ax.fill_between(result.t, leg + 0.5, leg + 0.9, where=result.contact[:, 0, leg], color="tab:blue",
+                        step="post", lw=0)
+    ax.set_yticks([0.5, 1.5, 2.5, 3.5], ["FL", "FR", "RL", "RR"])
+    ax.set_xlabel("t [s]"), ax.set_title("contacts: reference (black), actual env 0 (blue)")
+    fig.tight_layout()
+    tmp = _atomic_path(path)
+    try:
+        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
+
+
+def write_video(frames: list, path: Path, fps: float) -> None:
+    import imageio.v2 as imageio
+
+    tmp = _atomic_path(path)
+    try:
+        try:
+            imageio.mimwrite(tmp, frames, fps=fps, format=path.suffix.lstrip(".") or "mp4")
+        except Exception as e:  # mp4 needs the ffmpeg plugin
+            raise LocoJumpError(f"could not write {path.suffix} video ({e}); install imageio-ffmpeg or use .gif") from e
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="Model-based tracking of a LocoJump sequence")
+    parser.add_argument("--sequence", required=True, type=Path)
+    parser.add_argument("--policy", default="zero", help="zero: the QP controller alone")
+    parser.add_argument("--num_envs", type=int, default=16)
+    parser.add_argument("--device", default="auto")
+    parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--plot", type=Path, default=None)
+    parser.add_argument("--video", type=Path, default=None)
+    parser.add_argument("--no-optimize-transitions", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        if args.num_envs < 1:
+            raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
+        if not args.sequence.is_file():
+            raise LocoJumpError(f"sequence file not found: {args.sequence}")
+        fps = 30.0
+        every = int(round(1.0 / (fps * 0.002))) if args.video else 0
+        result = evaluate_sequence(args.sequence, args.num_envs, args.device, args.policy,
+                                   not args.no_optimize_transitions, video_every=every)
+    except (LocoJumpError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(result.metrics, indent=2))
+    if args.json:
+        write_json(args.json, result.metrics)
+    if args.plot:
+        plot_result(result, args.plot)
+    if args.video:
+        write_video(result.frames, args.video, fps)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
