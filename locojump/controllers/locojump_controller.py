@@ -88,7 +88,7 @@ class ControllerConfig:
     f_max: float | None = None        # None: the planning model's torque-derived per-leg limit
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
     qp_reg: float = 1e-4
-    qp_max_iter: int = 60
+    qp_max_iter: int = 20           # interior point: 11-13 iterations on these problems
     # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
     swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
     flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
