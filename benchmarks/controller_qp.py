@@ -119,13 +119,10 @@ def bench_cuda(data64, repeats: int) -> dict:
             **quality(data64, out)}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="small CPU-only run")
-    args = ap.parse_args()
-    sizes = [256] if args.quick else [1024, 4096, 16384]
-    repeats = 2 if args.quick else 5
-    cuda = torch.cuda.is_available() and not args.quick
+def run(quick: bool = False) -> dict:
+    sizes = [256] if quick else [1024, 4096, 16384]
+    repeats = 2 if quick else 5
+    cuda = torch.cuda.is_available() and not quick
     report: dict = {
         "problem": "Go2 stance-force QP, n=12, m=20, float32, solve_qp defaults (IPM + polish)",
         "torch": torch.__version__,
@@ -134,7 +131,7 @@ def main() -> None:
         "cuda_device": torch.cuda.get_device_name() if cuda else None,
         "results": [],
     }
-    sample = instances(128 if args.quick else 512, seed=1)
+    sample = instances(128 if quick else 512, seed=1)
     per_instance = time_proxsuite(*sample)
     report["proxsuite_seconds_per_instance"] = per_instance
     for B in sizes:
@@ -145,7 +142,13 @@ def main() -> None:
         if per_instance is not None:
             row["proxsuite_cpu_seconds_extrapolated"] = per_instance * B
         report["results"].append(row)
-    print(json.dumps(report, indent=2))
+    return report
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="small CPU-only run")
+    print(json.dumps(run(ap.parse_args().quick), indent=2))
 
 
 if __name__ == "__main__":

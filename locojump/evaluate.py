@@ -49,7 +49,7 @@ class EvaluationResult:
 
 def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "auto", policy: str = "zero",
                       optimize_transitions: bool = True, video_every: int = 0, max_time_factor: float = 1.5,
-                      controller_cfg=None) -> EvaluationResult:
+                      controller_cfg=None, reference_cfg=None) -> EvaluationResult:
     """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking."""
     from locojump.envs.device import resolve_device
     from locojump.envs.sim import SimConfig
@@ -60,7 +60,10 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         raise LocoJumpError(f"unknown policy {policy!r}; allowed: zero (model-based controller alone)")
     device = resolve_device(device)
     spec = load_sequence(sequence)
-    reference = build_reference(spec, cfg=ReferenceConfig(optimize_transitions=optimize_transitions))
+    if reference_cfg is None:
+        reference_cfg = ReferenceConfig()
+    reference_cfg.optimize_transitions = optimize_transitions
+    reference = build_reference(spec, cfg=reference_cfg)
     library = ReferenceLibrary.from_references([reference], device=device)
     world = TrackedGo2(library, SimConfig(num_envs=num_envs, device=device, overflow="warn"), controller_cfg)
     world.reset()

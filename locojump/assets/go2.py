@@ -31,7 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from locojump import JOINT_NAMES, LEG_NAMES
-from locojump.assets.go2_description import FOOT_RADIUS, go2_description, load_pinocchio_go2
+from locojump.assets.go2_description import (
+    FOOT_RADIUS,
+    compute_go2_description,
+    load_pinocchio_go2,
+    to_json,
+)
 from locojump.assets.paths import GO2_RESOURCE_DIR
 
 ROTOR_INERTIA_SPIN_AXIS = 0.000111842  # URDF *_rotor links, about their spin axis
@@ -60,7 +65,7 @@ def _inertial(inertia) -> str:
 def robot_mjcf(foot_friction: float = 0.8) -> str:
     """The Go2 MJCF text (robot only, no floor)."""
     model, _, _ = load_pinocchio_go2()
-    desc = go2_description()
+    desc = compute_go2_description()
     gears = gear_ratios(desc.torque_limits)
     armature = ROTOR_INERTIA_SPIN_AXIS * gears**2
     imu = model.frames[model.getFrameId("imu")].placement.translation
@@ -184,13 +189,20 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
-def generate(out_dir: Path = GO2_RESOURCE_DIR, foot_friction: float = 0.8) -> tuple[Path, Path]:
+def generated_files(foot_friction: float = 0.8) -> dict[str, str]:
+    """File name -> text of everything the generator writes."""
     if not foot_friction > 0:
         raise ValueError(f"foot friction must be positive, got {foot_friction}")
-    robot, scene = Path(out_dir) / "go2.xml", Path(out_dir) / "scene.xml"
-    write_atomic(robot, robot_mjcf(foot_friction))
-    write_atomic(scene, scene_mjcf(robot.name))
-    return robot, scene
+    return {"go2.xml": robot_mjcf(foot_friction), "scene.xml": scene_mjcf("go2.xml"),
+            "go2_description.json": to_json(compute_go2_description())}
+
+
+def generate(out_dir: Path = GO2_RESOURCE_DIR, foot_friction: float = 0.8) -> list[Path]:
+    paths = []
+    for name, text in generated_files(foot_friction).items():
+        write_atomic(Path(out_dir) / name, text)
+        paths.append(Path(out_dir) / name)
+    return paths
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -201,7 +213,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="exit non-zero if the committed files differ from what the generator writes")
     args = parser.parse_args(argv)
     if args.check:
-        stale = [n for n, text in (("go2.xml", robot_mjcf(args.foot_friction)), ("scene.xml", scene_mjcf()))
+        stale = [n for n, text in generated_files(args.foot_friction).items()
                  if not (args.out_dir / n).is_file() or (args.out_dir / n).read_text() != text]
         if stale:
             raise SystemExit(f"stale generated files in {args.out_dir}: {', '.join(stale)}; "

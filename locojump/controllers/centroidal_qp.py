@@ -87,6 +87,9 @@ def build_centroidal_qp(
     gravity: float = GRAVITY,
     base_ang_vel: Tensor | None = None,
     cost_scale: float | None = None,
+    torque_map: Tensor | None = None,
+    torque_lower: Tensor | None = None,
+    torque_upper: Tensor | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
     """Build the stance-force QP ``min 1/2 f^T H f + g^T f  s.t.  l <= C f <= u`` (12 forces, 20 rows).
 
@@ -104,9 +107,15 @@ def build_centroidal_qp(
         base_ang_vel: optional [B,3] world-frame angular velocity; if given, w x (I w) is added to the
             desired torque.
         cost_scale: multiplies the objective; default 1 / (mass * gravity)^2 (see the module docstring).
+        torque_map, torque_lower, torque_upper: optional joint-torque rows. With tau = torque_map @ f
+            ([B,12,12], e.g. block-diagonal -J^T R^T per leg) the forces must keep
+            torque_lower <= tau <= torque_upper ([B,12]; pass the motor limits minus any torque added
+            outside the QP). Why: the force bound f_max is only a proxy for the torque limits; with the
+            real ones the QP redistributes force instead of asking a saturated leg for more. The bounds
+            are widened to contain 0, so f = 0 (and the swing rows) always stays feasible.
 
     Returns:
-        (H [B,12,12], g [B,12], C [B,20,12], l [B,20], u [B,20]) in the dtype of ``foot_pos_rel``.
+        (H [B,12,12], g [B,12], C [B,20(+12),12], l, u) in the dtype of ``foot_pos_rel``.
     """
     B = foot_pos_rel.shape[0]
     dtype, device = foot_pos_rel.dtype, foot_pos_rel.device
@@ -157,6 +166,12 @@ def build_centroidal_qp(
     c3 = contact.view(B, 4, 1)
     l = torch.where(c3, l_st, l_sw).reshape(B, 4 * ROWS_PER_LEG)
     u = torch.where(c3, u_st, u_sw).reshape(B, 4 * ROWS_PER_LEG)
+    if torque_map is not None:
+        if torque_lower is None or torque_upper is None:
+            raise ValueError("torque_map needs torque_lower and torque_upper")
+        C = torch.cat([C, torque_map.to(dtype)], dim=1)
+        l = torch.cat([l, torch.clamp(torque_lower.to(dtype), max=0.0)], dim=1)
+        u = torch.cat([u, torch.clamp(torque_upper.to(dtype), min=0.0)], dim=1)
     return H, g, C, l, u
 
 
@@ -187,6 +202,9 @@ def solve_centroidal_qp(
     base_ang_vel: Tensor | None = None,
     x0: Tensor | None = None,
     return_result: bool = False,
+    torque_map: Tensor | None = None,
+    torque_lower: Tensor | None = None,
+    torque_upper: Tensor | None = None,
     **solver_options: float | int | bool,
 ) -> tuple[Tensor, Tensor] | CentroidalQPSolution:
     """Build and solve the stance-force QP; see :func:`build_centroidal_qp` for the arguments.
@@ -204,7 +222,7 @@ def solve_centroidal_qp(
     """
     H, g, C, l, u = build_centroidal_qp(
         foot_pos_rel, contact, desired_acc, mass, inertia_world, mu, f_min, f_max, weights, reg, gravity,
-        base_ang_vel,
+        base_ang_vel, None, torque_map, torque_lower, torque_upper,
     )
     B = foot_pos_rel.shape[0]
     if x0 is not None:
@@ -383,12 +401,16 @@ class CentroidalQPController:
         base_rot: Tensor,
         base_ang_vel: Tensor | None = None,
         x0: Tensor | None = None,
+        torque_rows: tuple[Tensor, Tensor, Tensor] | None = None,
     ) -> CentroidalQPSolution:
-        """Stance forces for a given desired acceleration (world frame, see the module conventions)."""
+        """Stance forces for a given desired acceleration (world frame, see the module conventions).
+        `torque_rows` = (torque_map, torque_lower, torque_upper) adds joint-torque limits."""
+        tmap, tlo, tup = torque_rows if torque_rows is not None else (None, None, None)
         out = solve_centroidal_qp(
             foot_pos_rel, contact, desired_acc, self.mass, self.inertia_world(base_rot), self.mu,
             self.f_min, self.f_max, self.weights, self.reg, self.gravity,
-            base_ang_vel if self.gyroscopic else None, x0=x0, return_result=True, **self.solver_options,
+            base_ang_vel if self.gyroscopic else None, x0=x0, return_result=True,
+            torque_map=tmap, torque_lower=tlo, torque_upper=tup, **self.solver_options,
         )
         assert isinstance(out, CentroidalQPSolution)
         return out
@@ -408,13 +430,14 @@ class CentroidalQPController:
         ref_ang_vel: Tensor,
         ref_ang_acc: Tensor | None = None,
         x0: Tensor | None = None,
+        torque_rows: tuple[Tensor, Tensor, Tensor] | None = None,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """PD law then QP. Returns (forces [B,4,3], status [B], desired_acc [B,6])."""
         acc = self.desired_acceleration(
             com_pos, com_vel, base_rot, base_ang_vel, ref_pos, ref_vel, ref_acc, ref_rot, ref_ang_vel,
             ref_ang_acc,
         )
-        sol = self.solve(foot_pos_rel, contact, acc, base_rot, base_ang_vel, x0)
+        sol = self.solve(foot_pos_rel, contact, acc, base_rot, base_ang_vel, x0, torque_rows)
         return sol.forces, sol.status, acc
 
     def config(self) -> dict:

@@ -112,9 +112,10 @@ class ReferenceContactSchedule:
         timing = contact_timing_from_horizon(contact_horizon, horizon_dt, dtype=self.time_in_state.dtype)
         contact = timing.contact
         continuing = (contact == self.last_contact) & self.started.unsqueeze(-1)
-        self.time_in_state = torch.where(continuing, self.time_in_state + control_dt,
-                                         torch.zeros_like(self.time_in_state))
-        self.last_contact = contact.clone()
+        # In place, so that a captured CUDA graph carries the state from one replay to the next.
+        self.time_in_state.copy_(torch.where(continuing, self.time_in_state + control_dt,
+                                             torch.zeros_like(self.time_in_state)))
+        self.last_contact.copy_(contact)
         self.started[:] = True
         remaining = timing.time_to_switch
         next_duration = timing.next_state_duration

@@ -19,8 +19,8 @@ import torch
 from locojump.assets.go2_description import go2_description
 from locojump.controllers.centroidal_qp import CentroidalQPController
 from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
-from locojump.controllers.kinematics import Go2LegKinematics
-from locojump.controllers.limits import torque_speed_limits
+from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from_forces
+from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.swing import SwingLegConfig, SwingLegController
 from locojump.reference.srb import planning_model_from_go2
@@ -88,6 +88,7 @@ class ControllerConfig:
     f_max: float | None = None        # None: the planning model's torque-derived per-leg limit
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
     qp_reg: float = 1e-4
+    qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
     qp_max_iter: int = 20           # interior point: 11-13 iterations on these problems
     # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
     swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
@@ -126,13 +127,27 @@ class LocoJumpController:
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
         self.last_forces = torch.zeros(num_envs, 4, 3, dtype=dtype, device=self.device)
+        self.landed = torch.ones(num_envs, 4, dtype=torch.bool, device=self.device)
 
     def reset(self, env_ids: torch.Tensor | None = None, foot_pos_world: torch.Tensor | None = None) -> None:
         self.schedule.reset(env_ids)
         ids = slice(None) if env_ids is None else env_ids
         self.last_forces[ids] = 0.0
+        self.landed[ids] = True
         if foot_pos_world is not None:
             self.swing.reset(foot_pos_world, env_ids)
+
+    def _torque_rows(self, jacobian: torch.Tensor, rot: torch.Tensor,
+                     robot: RobotState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """tau = M f with M block-diagonal -J_leg^T R^T, and the envelope left after the bias torque."""
+        per_leg = -jacobian.transpose(-1, -2) @ rot.transpose(-1, -2).unsqueeze(1)   # [B,4,3,3]
+        torque_map = torch.zeros(self.num_envs, 12, 12, dtype=self.dtype, device=self.device)
+        for leg in range(4):  # 4 static blocks, not a loop over envs
+            torque_map[:, 3 * leg:3 * leg + 3, 3 * leg:3 * leg + 3] = per_leg[:, leg]
+        lower, upper = available_torque(robot.joint_vel, self.torque_max, self.speed_max)
+        if robot.bias_torque is not None:
+            lower, upper = lower - robot.bias_torque, upper - robot.bias_torque
+        return torque_map, lower, upper
 
     def compute(self, robot: RobotState, ref: ReferenceCommand, delta_state: torch.Tensor | None = None,
                 delta_feet: torch.Tensor | None = None,
@@ -154,16 +169,23 @@ class LocoJumpController:
         stance = schedule.contact
         late = torch.zeros_like(stance)
         if robot.foot_contact is not None:
-            late = stance & ~robot.foot_contact
-            stance = stance & robot.foot_contact
+            # A foot counts as landed once it has touched in this stance phase; a bounce later in the
+            # phase does not turn it back into a swing leg.
+            self.landed.copy_(stance & (self.landed | robot.foot_contact))  # in place: graph-safe state
+            late = stance & ~self.landed
+            stance = stance & self.landed
 
         # Stance legs: the centroidal QP on the measured foot positions.
         foot_world = self.kinematics.foot_position_in_world(robot.base_pos, rot, robot.joint_pos)
+        jacobian = self.kinematics.jacobian(robot.joint_pos)
+        torque_rows = None
+        if cfg.qp_torque_limits:
+            torque_rows = self._torque_rows(jacobian, rot, robot)
         forces, status, desired_acc = self.qp(
             foot_world - com_pos.unsqueeze(-2), stance, com_pos, com_vel, rot, ang_vel_world,
-            ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, x0=self.last_forces)
-        self.last_forces = forces
-        tau_stance = self.kinematics.joint_torques_from_forces(robot.joint_pos, forces, rot)
+            ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, x0=self.last_forces, torque_rows=torque_rows)
+        self.last_forces.copy_(forces)
+        tau_stance = joint_torques_from_forces(jacobian, forces, rot)
 
         # Swing legs: Raibert target (+ residual) on the terrain, smooth curve, IK, joint PD.
         in_flight = (~stance).all(dim=-1)

@@ -173,7 +173,10 @@ class SwingLegController:
     def reset(self, foot_pos_world: torch.Tensor, env_ids: torch.Tensor | None = None) -> None:
         """Take the current foot positions [n,4,3] (world) as lift-off points of the given envs (all)."""
         if env_ids is None:
-            self.liftoff_pos = foot_pos_world.clone()
+            if self.liftoff_pos is None:
+                self.liftoff_pos = foot_pos_world.clone()
+            else:
+                self.liftoff_pos.copy_(foot_pos_world)  # keep the address: a captured graph reads it
             return
         if self.liftoff_pos is None:
             self.liftoff_pos = torch.zeros(self.num_envs, 4, 3, dtype=foot_pos_world.dtype,
@@ -209,7 +212,7 @@ class SwingLegController:
         foot_world = kin.foot_position_in_world(base_pos, base_rotation, q)
         if self.liftoff_pos is None:
             self.reset(foot_world)
-        self.liftoff_pos = torch.where(schedule.contact.unsqueeze(-1), foot_world, self.liftoff_pos)
+        self.liftoff_pos.copy_(torch.where(schedule.contact.unsqueeze(-1), foot_world, self.liftoff_pos))
 
         hip_world = kin.shoulder_position_in_world(base_pos, base_rotation)
         lever = hip_world - base_pos.unsqueeze(-2)

@@ -13,8 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from locojump import LEG_NAMES
-from locojump.assets.go2_description import GRAVITY, go2_description, load_pinocchio_go2
+from locojump.assets.go2_description import GRAVITY, go2_description
 
 
 @dataclass(frozen=True)
@@ -64,14 +63,12 @@ def planning_model_from_go2(
 
     f_max,i: the largest vertical foot force leg i can hold at the standing pose without any of its
     joints exceeding its torque limit, f = min_j tau_max,j / |J_zj| (J: the foot's world-aligned
-    translational Jacobian from Pinocchio), times `force_fraction` to leave torque for the
+    translational Jacobian from Pinocchio, stored in the description), times `force_fraction` to leave torque for the
     controller's feedback. The height band comes from the two-link leg lengths at the calf limits
     with the feet kept at their standing horizontal offsets: `reach_fraction` of the extension
     range above the stance height, `crouch_fraction` of the flexion range below it. The take-off
     speed limit is the foot extension speed the calf speed limit allows at the standing knee angle.
     """
-    import pinocchio as pin
-
     for name, val in (("force_fraction", force_fraction), ("reach_fraction", reach_fraction),
                       ("crouch_fraction", crouch_fraction)):
         if not 0.0 < val <= 1.0:
@@ -79,17 +76,7 @@ def planning_model_from_go2(
     if mu <= 0.0:
         raise ValueError(f"mu must be positive, got {mu}")
     desc = go2_description()
-    model, data, q = load_pinocchio_go2()
-    pin.computeJointJacobians(model, data, q)
-    pin.framesForwardKinematics(model, data, q)
-    f_max = np.zeros(4)
-    for i, leg in enumerate(LEG_NAMES):
-        jac = pin.getFrameJacobian(model, data, model.getFrameId(f"{leg}_foot"), pin.LOCAL_WORLD_ALIGNED)
-        cols = [model.joints[model.getJointId(f"{leg}_{p}_joint")].idx_v for p in ("hip", "thigh", "calf")]
-        jz = np.abs(jac[2, cols])
-        tau = desc.torque_limits[3 * i:3 * i + 3]
-        with np.errstate(divide="ignore"):
-            f_max[i] = float(np.min(np.where(jz > 1e-9, tau / jz, np.inf)))
+    f_max = np.array(desc.stand_foot_force_limit, dtype=float)
     f_max *= force_fraction
 
     l1, l2 = desc.thigh_length, desc.calf_length

@@ -1,0 +1,258 @@
+"""Config of the `go2_locojump` task (residual PPO over the centroidal-QP controller), legged_gym style.
+
+All numbers of the task live here as plain nested classes, so a run is described by one object that
+can be written to the log dir (`to_dict`) and read back by play (`update_from_dict`). `BaseConfig`
+instantiates the nested classes, so changing `cfg.env.num_envs` on one instance leaves the class
+defaults (and other instances) alone.
+
+Report section II.E: observation [x, r, x_1^ref .. x_nh^ref], action [dx_1^ref, dr], reward
+||x - (x_1^ref + dx_1^ref)||_R. The PPO numbers are CAJun's (see /work/shared/NOTES.md).
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+from typing import Any
+
+from locojump.reference.sampler import SamplerConfig
+
+
+class BaseConfig:
+    """Nested config classes, instantiated recursively so that instances own their values."""
+
+    def __init__(self) -> None:
+        _instantiate_members(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        return _to_dict(self)
+
+    def update_from_dict(self, data: dict[str, Any]) -> None:
+        """Overwrite fields from a (saved) dict; unknown keys are an error so stale files are noticed."""
+        _update(self, data, type(self).__name__)
+
+
+def fields_of(section: object) -> dict[str, Any]:
+    """The fields of one config section (nested class instance) as a dict, sub-sections as dicts."""
+    return _to_dict(section)
+
+
+def _instantiate_members(obj: object) -> None:
+    for name in dir(obj):
+        if name.startswith("__"):
+            continue
+        value = getattr(obj, name)
+        if inspect.isclass(value):
+            instance = value()
+            setattr(obj, name, instance)
+            _instantiate_members(instance)
+        elif isinstance(value, (list, dict)):
+            setattr(obj, name, copy.deepcopy(value))  # class-level mutables would be shared otherwise
+
+
+def _is_field(obj: object, name: str) -> bool:
+    return not name.startswith("_") and not callable(getattr(obj, name))
+
+
+def _to_dict(obj: object) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name in dir(obj):
+        if not _is_field(obj, name):
+            continue
+        value = getattr(obj, name)
+        if hasattr(value, "__dict__") and not isinstance(value, type):
+            out[name] = _to_dict(value)
+        elif isinstance(value, tuple):
+            out[name] = list(value)
+        else:
+            out[name] = copy.deepcopy(value)
+    return out
+
+
+def _update(obj: object, data: dict[str, Any], where: str) -> None:
+    for name, value in data.items():
+        if not hasattr(obj, name) or not _is_field(obj, name):
+            raise KeyError(f"{where} has no field {name!r}")
+        current = getattr(obj, name)
+        if hasattr(current, "__dict__") and isinstance(value, dict):
+            _update(current, value, f"{where}.{name}")
+        elif isinstance(current, tuple):
+            setattr(obj, name, tuple(value))
+        else:
+            setattr(obj, name, value)
+
+
+class Go2LocoJumpCfg(BaseConfig):
+    """Environment: sim + reference tracker + model-based controller, a policy adding residuals."""
+
+    class env:
+        num_envs = 4096              # GPU default
+        num_envs_cpu = 8             # CPU default: one controller step costs tens of ms there
+        num_envs_play = 64           # play on the GPU: metrics over this many references
+        episode_length_s = 10.0      # time-out; references of 1-5 primitives last 1-12 s
+        decimation = 5               # physics (= controller) steps per policy step: 500 Hz / 100 Hz
+        physics_dt = 0.002           # must equal the model's and the references' dt (checked)
+        nconmax: int | None = None   # MuJoCo Warp buffers; None: sized from the model
+        njmax: int | None = None
+        overflow = "warn"            # a training run must not stop on one world's dropped contacts
+
+    class reference:
+        library_size = 512           # random references sampled once at start-up
+        library_size_cpu = 16
+        seed = 0
+        random_start = True          # start episodes at a random step of the reference
+        # Observation horizon: n_h future states, `horizon_spacing` physics steps apart (0.5 s ahead),
+        # the same reach as the controller's contact horizon below.
+        horizon_steps = 10
+        horizon_spacing = 25
+        # Controller contact horizon and tracker progress rule (locojump/envs/tracking.py)
+        controller_horizon_steps = 50
+        controller_horizon_spacing = 5
+        touchdown_window = 25
+        contact_threshold = 5.0
+
+        class sampler:               # SamplerConfig fields (locojump/reference/sampler.py)
+            n_primitives = (2, 5)
+            type_weights = (0.15, 0.45, 0.40)   # stand, trot, jump
+            start_speed = (0.0, 0.0)
+            stand_duration = (0.3, 1.0)
+            trot_duration = (1.5, 3.0)
+            trot_speed = (0.3, 1.2)
+            jump_distance = (0.3, 0.6)
+            jump_height = (0.0, 0.10)
+            p_height = 0.3
+            jump_gap = (0.1, 0.25)
+            p_gap = 0.2
+            repeat = (1, 3)
+            max_retries = 50
+
+    class control:
+        """Residual scales: a policy output of 1 moves the reference (or a landing target) this much."""
+
+        delta_pos = 0.05             # m
+        delta_rpy = 0.10             # rad
+        delta_vel = 0.30             # m/s
+        delta_omega = 0.50           # rad/s
+        delta_feet = 0.05            # m, per foot and axis
+        action_clip = 1.0            # raw policy outputs are clipped to +-action_clip before scaling
+
+    class rewards:
+        """Each term is `_reward_<name>` in locojump_env.py, multiplied by its scale and the policy dt."""
+
+        class scales:
+            tracking_pos = 1.5       # exp(-||p - (p_ref + dp)||^2_R / sigma), report II.E
+            tracking_rpy = 0.5
+            tracking_lin_vel = 1.0
+            tracking_ang_vel = 0.5
+            reference_pos = 1.0      # same on the reference alone: the residual must not move the goal
+            contact_match = 0.2      # fraction of feet whose contact agrees with the reference
+            alive = 0.2
+            residual = -0.1          # ||a||^2 of the (clipped, unscaled) action
+            action_rate = -0.05      # ||a - a_prev||^2
+            torques = -1e-4          # sum tau^2, mean over the physics steps of the policy step
+            qp_failure = -1.0        # fraction of the physics steps whose QP was not solved
+            termination = -200.0     # falls (not time-outs or finished references)
+
+        class tracking_weights:      # diagonal of R, per component
+            pos = (1.0, 1.0, 2.0)    # height matters most for jumps
+            rpy = (1.0, 1.0, 0.5)
+            lin_vel = (1.0, 1.0, 1.0)
+            ang_vel = (0.5, 0.5, 0.5)
+
+        class tracking_sigma:        # exp(-e^2 / sigma): an error of sqrt(sigma) gives exp(-1)
+            pos = 0.01               # 10 cm
+            rpy = 0.05               # 0.22 rad
+            lin_vel = 0.25           # 0.5 m/s
+            ang_vel = 1.0            # 1 rad/s
+
+    class termination:
+        max_tilt_deg = 60.0          # roll or pitch beyond this is a fall
+        base_contact = True          # the trunk touching the ground is a fall
+        min_base_height = 0.10       # m above the ground under the base: fell into a gap or through the floor
+        reference_end_is_time_out = True  # a finished reference truncates (bootstraps), it is not a failure
+
+    class domain_rand:
+        randomize_friction = True
+        # Effective foot-ground friction per world; MuJoCo takes the max of the two geoms, so feet and
+        # ground both get the sampled value.
+        friction_range = (0.5, 1.25)
+
+    class normalization:
+        clip_observations = 100.0    # after building, before the policy's empirical normaliser
+
+    class noise:
+        add_noise = True
+        noise_level = 1.0            # multiplies every scale below
+        # Uniform noise half-widths per policy observation term (names of locojump_env.POLICY_TERMS)
+        class scales:
+            base_height = 0.01
+            rpy = 0.02
+            lin_vel_body = 0.1
+            ang_vel_body = 0.2
+            joint_pos = 0.01
+            joint_vel = 1.5
+            feet_rel_com = 0.005
+
+    def sampler_config(self) -> SamplerConfig:
+        return SamplerConfig(**{k: tuple(v) if isinstance(v, list) else v
+                                for k, v in _to_dict(self.reference.sampler).items()})
+
+
+class Go2LocoJumpPPOCfg(BaseConfig):
+    """rsl-rl 5.5.1 OnPolicyRunner settings; `to_rsl_rl_dict` gives its train_cfg."""
+
+    seed = 1
+
+    class runner:
+        experiment_name = "go2_locojump"
+        run_name = ""
+        num_steps_per_env = 24
+        max_iterations = 1500        # GPU: about CAJun's budget at 4096 envs
+        max_iterations_cpu = 30      # CPU: 8 envs x 24 steps x 30 iterations, about 2 minutes
+        save_interval = 50
+        logger = "tensorboard"
+        check_for_nan = True
+        init_at_random_ep_len = True
+
+    class policy:
+        actor_hidden_dims = [512, 256, 128]
+        critic_hidden_dims = [512, 256, 128]
+        activation = "elu"
+        init_std = 0.5               # in units of the residual scales
+        obs_normalization = True
+
+    class algorithm:
+        num_learning_epochs = 5
+        num_mini_batches = 4
+        clip_param = 0.2
+        gamma = 0.99
+        lam = 0.95
+        value_loss_coef = 1.0
+        entropy_coef = 0.005
+        learning_rate = 1.0e-3
+        max_grad_norm = 1.0
+        schedule = "adaptive"
+        desired_kl = 0.01
+        use_clipped_value_loss = True
+
+    def to_rsl_rl_dict(self) -> dict[str, Any]:
+        """The train_cfg dict OnPolicyRunner / PPO.construct_algorithm / MLPModel of rsl-rl 5.5.1 read."""
+        r, p = self.runner, self.policy
+        return {
+            "seed": self.seed,
+            "num_steps_per_env": r.num_steps_per_env,
+            "save_interval": r.save_interval,
+            "logger": r.logger,
+            "check_for_nan": r.check_for_nan,
+            "obs_groups": {"actor": ["policy"], "critic": ["policy", "critic"]},
+            "algorithm": {"class_name": "PPO", **_to_dict(self.algorithm)},
+            "actor": {
+                "class_name": "MLPModel", "hidden_dims": list(p.actor_hidden_dims), "activation": p.activation,
+                "obs_normalization": p.obs_normalization,
+                "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std},
+            },
+            "critic": {
+                "class_name": "MLPModel", "hidden_dims": list(p.critic_hidden_dims), "activation": p.activation,
+                "obs_normalization": p.obs_normalization,
+            },
+        }

@@ -1,0 +1,384 @@
+"""`go2_locojump`: residual PPO over the model-based controller, as an rsl-rl `VecEnv`.
+
+Report section II.E: the policy sees the robot state x, the feet r and the reference ahead
+x_1^ref..x_nh^ref, and outputs a residual [dx_1^ref, dr] that the controller adds to the current
+reference state and to the swing landing targets. The residual is held for `decimation` physics
+steps (500 Hz controller, 100 Hz policy).
+
+Observations are translation invariant: positions are relative to the robot's COM (or to the ground
+under the base), never absolute, so a policy trained on one stretch of floor works on any other.
+The reward follows the report: exp(-||x - (x_ref + dx_ref)||^2_R / sigma) per component, plus
+penalties; each term is a `_reward_<name>` method whose scale sits in `cfg.rewards.scales`
+(zero scales are skipped; all are multiplied by the policy dt, as in legged_gym).
+
+rsl-rl never calls `reset()`: every env is reset in `__init__` and terminated envs are reset inside
+`step`, so the observation returned by `step` already belongs to the new episode of a reset env.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from locojump.controllers.locojump_controller import ControllerConfig, com_from_base
+from locojump.controllers.qp_solver import QPStatus
+from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
+from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
+from locojump.envs.sim import SimConfig
+from locojump.envs.tracking import TrackedGo2, TrackingConfig
+from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
+
+NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
+GRAVITY = 9.81
+
+
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Angles to (-pi, pi], so a yaw error of 2 pi - eps reads as -eps."""
+    return torch.atan2(torch.sin(a), torch.cos(a))
+
+
+def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:
+    """The random references of one run (deterministic in cfg.reference.seed)."""
+    return ReferenceLibrary.sample(size, cfg.reference.seed, cfg.sampler_config(), device=device)
+
+
+class Go2LocoJumpEnv(VecEnv):
+    """`num_envs` Go2 robots tracking random references, with a learned residual on the controller."""
+
+    def __init__(self, cfg: Go2LocoJumpCfg, device: str = "cpu", library: ReferenceLibrary | None = None,
+                 seed: int = 0, controller_cfg: ControllerConfig | None = None) -> None:
+        self.cfg = cfg
+        self.num_envs = int(cfg.env.num_envs)
+        self.num_actions = NUM_ACTIONS
+        self.decimation = int(cfg.env.decimation)
+        self.dt = self.decimation * cfg.env.physics_dt               # policy step, s
+        self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
+        self._prepare_rewards()                                     # config mistakes fail before the slow set-up
+        ref_cfg = cfg.reference
+        if library is None:
+            size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
+            library = build_library(cfg, size, device)
+        sim_cfg = SimConfig(num_envs=self.num_envs, device=device, nconmax=cfg.env.nconmax,
+                            njmax=cfg.env.njmax, overflow=cfg.env.overflow)
+        tracking = TrackingConfig(ref_cfg.controller_horizon_steps, ref_cfg.controller_horizon_spacing,
+                                  ref_cfg.touchdown_window, ref_cfg.contact_threshold)
+        self.world = TrackedGo2(library, sim_cfg, controller_cfg, tracking)
+        self.sim, self.tracker, self.controller = self.world.sim, self.world.tracker, self.world.controller
+        self.device = self.world.device
+        if abs(self.sim.dt - cfg.env.physics_dt) > 1e-12:
+            raise ValueError(f"cfg.env.physics_dt {cfg.env.physics_dt} differs from the model's timestep "
+                             f"{self.sim.dt}")
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(seed)
+
+        n, dev = self.num_envs, self.device
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
+        self.last_actions = torch.zeros_like(self.actions)
+        self.delta_state = torch.zeros(n, 12, device=dev)
+        self.delta_feet = torch.zeros(n, 4, 3, device=dev)
+        model_friction = float(self.sim.geom_friction[0, self.sim.foot_geom_ids[0], 0])
+        self.foot_friction = torch.full((n,), model_friction, device=dev)
+        self.torque_sq = torch.zeros(n, device=dev)
+        self.qp_failures = torch.zeros(n, device=dev)
+        self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
+        self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
+        self._prepare_scales()
+        self.extras: dict = {}
+
+        self.reset_idx(torch.arange(n, device=dev))
+        self._update_robot_state()
+        self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.reference_end_buf = torch.zeros_like(self.fall_buf)
+        self.tracking_sq_errors = self._tracking_sq_errors()
+        self.obs_buf = self._build_observations()
+
+    # ------------------------------------------------------------------ set-up
+    def _prepare_rewards(self) -> None:
+        """Keep the non-zero terms, scaled by the policy dt so sums do not depend on the control rate."""
+        self.reward_scales: dict[str, float] = {}
+        for name, scale in fields_of(self.cfg.rewards.scales).items():
+            if scale == 0:
+                continue
+            if not hasattr(self, f"_reward_{name}"):
+                raise ValueError(f"cfg.rewards.scales.{name} has no _reward_{name} method")
+            self.reward_scales[name] = float(scale) * self.dt
+
+    def _prepare_scales(self) -> None:
+        c, r = self.cfg.control, self.cfg.rewards
+        dev = self.device
+        self.action_scale = torch.tensor([c.delta_pos] * 3 + [c.delta_rpy] * 3 + [c.delta_vel] * 3
+                                         + [c.delta_omega] * 3 + [c.delta_feet] * 12, device=dev)
+        self.tracking_weights = {k: torch.tensor(getattr(r.tracking_weights, k), device=dev)
+                                 for k in ("pos", "rpy", "lin_vel", "ang_vel")}
+        self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k)) for k in ("pos", "rpy", "lin_vel", "ang_vel")}
+        self.fall_tilt = math.radians(self.cfg.termination.max_tilt_deg)
+
+    # ------------------------------------------------------------------ VecEnv
+    def get_observations(self) -> TensorDict:
+        return self.obs_buf
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Hold the residual for `decimation` controller steps, then reward, terminate, reset, observe."""
+        clip = self.cfg.control.action_clip
+        self.actions = torch.clamp(actions.to(self.device), -clip, clip)
+        self._set_residual(self.actions)
+        self.torque_sq.zero_()
+        self.qp_failures.zero_()
+        for _ in range(self.decimation):
+            out = self.world.physics_step(self.delta_state, self.delta_feet)
+            self.torque_sq += (out.torque ** 2).sum(-1) / self.decimation
+            self.qp_failures += (out.qp_status != QPStatus.SOLVED).float() / self.decimation
+        self.episode_length_buf += 1
+        self._update_robot_state()
+        self._check_termination()
+        reward = self._compute_reward()
+        self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
+        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics()}
+        done_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
+        self.last_actions = self.actions.clone()
+        if done_ids.numel() > 0:
+            self.extras["log"].update(self._episode_metrics(done_ids))
+            self.reset_idx(done_ids)
+            self._update_robot_state()
+        self.obs_buf = self._build_observations()
+        return self.obs_buf, reward, self.reset_buf.clone(), self.extras
+
+    def reset(self) -> TensorDict:
+        """Reset every env (rsl-rl does not call this; scripts may)."""
+        self.reset_idx(torch.arange(self.num_envs, device=self.device))
+        self._update_robot_state()
+        self.obs_buf = self._build_observations()
+        return self.obs_buf
+
+    def reset_idx(self, env_ids: torch.Tensor) -> None:
+        """New reference, random start and friction for these envs; their buffers start afresh."""
+        if env_ids.numel() == 0:
+            return
+        self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=True,
+                         generator=self.generator)
+        self._randomize_friction(env_ids)
+        self.episode_length_buf[env_ids] = 0
+        self.actions[env_ids] = 0.0
+        self.last_actions[env_ids] = 0.0
+        self.delta_state[env_ids] = 0.0
+        self.delta_feet[env_ids] = 0.0
+        for sums in self.episode_sums.values():
+            sums[env_ids] = 0.0
+
+    def _randomize_friction(self, env_ids: torch.Tensor) -> None:
+        dr = self.cfg.domain_rand
+        if not dr.randomize_friction:
+            return
+        lo, hi = dr.friction_range
+        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.device)
+        self.foot_friction[env_ids] = lo + (hi - lo) * u
+        self.sim.set_foot_friction(self.foot_friction)
+        self.sim.set_ground_friction(self.foot_friction)
+
+    # ------------------------------------------------------------------ residual
+    def _set_residual(self, actions: torch.Tensor) -> None:
+        """Policy units -> (d pos, d rpy, d vel, d omega) on the reference and d feet on the landing targets."""
+        scaled = actions * self.action_scale
+        self.delta_state = scaled[:, :12]
+        self.delta_feet = scaled[:, 12:].reshape(-1, 4, 3)
+
+    # ------------------------------------------------------------------ state
+    def _update_robot_state(self) -> None:
+        """Quantities shared by observations, rewards and terminations, computed once per step."""
+        sim = self.sim
+        self.rot = quat_to_matrix(sim.base_quat)
+        self.rpy = matrix_to_rpy(self.rot)
+        self.ang_vel_world = (self.rot @ sim.base_ang_vel.unsqueeze(-1)).squeeze(-1)
+        self.lin_vel_body = (self.rot.transpose(-1, -2) @ sim.base_lin_vel.unsqueeze(-1)).squeeze(-1)
+        self.com_pos, self.com_vel = com_from_base(sim.base_pos, self.rot, self.ang_vel_world, sim.base_lin_vel,
+                                                   self.controller.com_offset)
+        current = self.tracker.current()
+        self.ref_state, self.ref_contact = current["state"], current["contact"]
+        self.foot_contact = sim.foot_contact(self.cfg.reference.contact_threshold)
+        ground = self.world.ground_height(sim.base_pos[:, None, :2]).squeeze(-1)
+        self.base_height = sim.base_pos[:, 2] - ground
+
+    def _target(self) -> dict[str, torch.Tensor]:
+        """The refined reference x_1^ref + dx_1^ref the report's reward compares with."""
+        s, d = self.ref_state, self.delta_state
+        return {"pos": s[:, POS] + d[:, 0:3], "rpy": s[:, RPY] + d[:, 3:6],
+                "lin_vel": s[:, VEL] + d[:, 6:9], "ang_vel": s[:, OMEGA] + d[:, 9:12]}
+
+    def _errors(self, target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {"pos": self.com_pos - target["pos"], "rpy": wrap_angle(self.rpy - target["rpy"]),
+                "lin_vel": self.com_vel - target["lin_vel"], "ang_vel": self.ang_vel_world - target["ang_vel"]}
+
+    # ------------------------------------------------------------------ terminations
+    def _check_termination(self) -> None:
+        finite = torch.isfinite(self.sim.qpos).all(-1) & torch.isfinite(self.sim.qvel).all(-1)
+        tilt = (self.rpy[:, 0].abs() > self.fall_tilt) | (self.rpy[:, 1].abs() > self.fall_tilt)
+        fall = tilt | ~finite | (self.base_height < self.cfg.termination.min_base_height)
+        if self.cfg.termination.base_contact:
+            fall |= self.sim.base_touches_ground()
+        self.fall_buf = fall
+        self.reference_end_buf = self.tracker.done & ~fall
+        time_out = (self.episode_length_buf >= self.max_episode_length) & ~fall
+        if self.cfg.termination.reference_end_is_time_out:
+            time_out |= self.reference_end_buf
+        self.time_out_buf = time_out
+        self.reset_buf = fall | self.reference_end_buf | time_out
+
+    # ------------------------------------------------------------------ rewards
+    def _compute_reward(self) -> torch.Tensor:
+        self._reward_errors = self._errors(self._target())
+        reward = torch.zeros(self.num_envs, device=self.device)
+        for name, scale in self.reward_scales.items():
+            term = torch.nan_to_num(getattr(self, f"_reward_{name}")(), nan=0.0, posinf=0.0, neginf=0.0) * scale
+            reward += term
+            self.episode_sums[name] += term
+        self.episode_sums["total"] += reward
+        return reward
+
+    def _tracking(self, key: str, error: torch.Tensor) -> torch.Tensor:
+        return torch.exp(-(self.tracking_weights[key] * error ** 2).sum(-1) / self.tracking_sigma[key])
+
+    def _reward_tracking_pos(self) -> torch.Tensor:
+        return self._tracking("pos", self._reward_errors["pos"])
+
+    def _reward_tracking_rpy(self) -> torch.Tensor:
+        return self._tracking("rpy", self._reward_errors["rpy"])
+
+    def _reward_tracking_lin_vel(self) -> torch.Tensor:
+        return self._tracking("lin_vel", self._reward_errors["lin_vel"])
+
+    def _reward_tracking_ang_vel(self) -> torch.Tensor:
+        return self._tracking("ang_vel", self._reward_errors["ang_vel"])
+
+    def _reward_reference_pos(self) -> torch.Tensor:
+        """COM tracking of the reference itself: without it, dx = x - x_ref would earn full tracking reward."""
+        return self._tracking("pos", self.com_pos - self.ref_state[:, POS])
+
+    def _reward_contact_match(self) -> torch.Tensor:
+        return (self.foot_contact == self.ref_contact).float().mean(-1)
+
+    def _reward_alive(self) -> torch.Tensor:
+        return torch.ones(self.num_envs, device=self.device)
+
+    def _reward_residual(self) -> torch.Tensor:
+        return (self.actions ** 2).sum(-1)
+
+    def _reward_action_rate(self) -> torch.Tensor:
+        return ((self.actions - self.last_actions) ** 2).sum(-1)
+
+    def _reward_torques(self) -> torch.Tensor:
+        return self.torque_sq
+
+    def _reward_qp_failure(self) -> torch.Tensor:
+        return self.qp_failures
+
+    def _reward_termination(self) -> torch.Tensor:
+        return self.fall_buf.float()
+
+    # ------------------------------------------------------------------ observations
+    def _policy_terms(self) -> dict[str, torch.Tensor]:
+        """Named pieces of the policy observation, in order (see `observation_layout`)."""
+        sim, n = self.sim, self.num_envs
+        rot_t = self.rot.transpose(-1, -2)
+        feet = (rot_t.unsqueeze(1) @ (sim.foot_pos - self.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+        ref = self.ref_state
+        h_states, h_contact = self._observation_horizon()
+        h_rel = torch.cat([h_states[..., POS] - self.com_pos[:, None], h_states[..., VEL], h_states[..., ACC],
+                           wrap_angle(h_states[..., RPY] - self.rpy[:, None]), h_states[..., OMEGA]], dim=-1)
+        return {
+            "base_height": self.base_height.unsqueeze(-1),
+            "rpy": self.rpy,
+            "lin_vel_body": self.lin_vel_body,
+            "ang_vel_body": sim.base_ang_vel,
+            "joint_pos": sim.joint_pos - self.default_joint_pos,
+            "joint_vel": sim.joint_vel,
+            "feet_rel_com": feet.reshape(n, 12),
+            "foot_contact": self.foot_contact.float(),
+            "ref_pos_error": ref[:, POS] - self.com_pos,
+            "ref_rpy_error": wrap_angle(ref[:, RPY] - self.rpy),
+            "ref_vel_error": ref[:, VEL] - self.com_vel,
+            "ref_omega_error": ref[:, OMEGA] - self.ang_vel_world,
+            "ref_acc": ref[:, ACC],
+            "ref_contact": self.ref_contact.float(),
+            "horizon_states": h_rel.reshape(n, -1),
+            "horizon_contact": h_contact.float().reshape(n, -1),
+            "last_actions": self.last_actions,
+        }
+
+    def _critic_terms(self) -> dict[str, torch.Tensor]:
+        """Privileged information the robot cannot measure: friction, contact forces, ground under the feet."""
+        sim = self.sim
+        feet = sim.foot_pos
+        ground = self.world.ground_height(feet[..., :2])
+        return {
+            "foot_friction": self.foot_friction.unsqueeze(-1),
+            "foot_contact_force": sim.foot_contact_force / (self.sim.mass * GRAVITY),
+            "foot_clearance": feet[..., 2] - ground,
+            "tracker_lag": self.tracker.lag.float().unsqueeze(-1) * self.sim.dt,
+        }
+
+    def _observation_horizon(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """n_h reference states and contacts, `horizon_spacing` steps apart, held at the reference's end."""
+        tr, ref_cfg = self.tracker, self.cfg.reference
+        offsets = ref_cfg.horizon_spacing * torch.arange(1, ref_cfg.horizon_steps + 1, device=self.device)
+        last = (tr.lengths[tr.ref] - 1).unsqueeze(-1)
+        k = torch.minimum(tr.ptr.unsqueeze(-1) + offsets, last)
+        r = tr.ref.unsqueeze(-1).expand_as(k)
+        return tr.states[r, k], tr.contact[r, k]
+
+    def _add_noise(self, terms: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        noise = self.cfg.noise
+        if not noise.add_noise:
+            return terms
+        out = dict(terms)
+        for name, scale in fields_of(noise.scales).items():
+            if name not in out:
+                raise ValueError(f"cfg.noise.scales.{name} names no policy observation term")
+            x = out[name]
+            u = torch.rand(x.shape, generator=self.generator, device=self.device)
+            out[name] = x + (2.0 * u - 1.0) * scale * noise.noise_level
+        return out
+
+    def _build_observations(self) -> TensorDict:
+        clip = self.cfg.normalization.clip_observations
+        policy = torch.cat(list(self._add_noise(self._policy_terms()).values()), dim=-1)
+        critic = torch.cat(list(self._critic_terms().values()), dim=-1)
+        groups = {k: torch.clamp(torch.nan_to_num(v, nan=0.0), -clip, clip)
+                  for k, v in (("policy", policy), ("critic", critic))}
+        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+    def observation_layout(self) -> dict[str, list[tuple[str, int]]]:
+        """(term, size) per observation group, in the order they are concatenated."""
+        return {"policy": [(k, v.shape[-1]) for k, v in self._policy_terms().items()],
+                "critic": [(k, v.shape[-1]) for k, v in self._critic_terms().items()]}
+
+    # ------------------------------------------------------------------ logging
+    def _tracking_sq_errors(self) -> dict[str, torch.Tensor]:
+        """Squared errors [N] against the reference itself (not the refined target): what evaluation reports."""
+        ref = self.ref_state
+        return {"position": ((self.com_pos - ref[:, POS]) ** 2).sum(-1),
+                "velocity": ((self.com_vel - ref[:, VEL]) ** 2).sum(-1),
+                "orientation": (wrap_angle(self.rpy - ref[:, RPY]) ** 2).sum(-1)}
+
+    def _step_metrics(self) -> dict[str, torch.Tensor]:
+        """Mean over envs of this step's tracking errors (m, m/s, rad), residual size and QP failures."""
+        out = {f"Metrics/{k}_error": v.sqrt().mean() for k, v in self.tracking_sq_errors.items()}
+        out["Metrics/residual_norm"] = self.actions.norm(dim=-1).mean()
+        out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
+        return out
+
+    def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per-term reward rates (episode sum / episode duration, per s) and termination causes of `env_ids`."""
+        duration = self.episode_length_buf[env_ids].float().clamp(min=1) * self.dt
+        out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean() for name, sums in self.episode_sums.items()}
+        out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
+        out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
+        timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]
+        out["Episode_Termination/time_out"] = timed.float().mean()
+        out["Episode/length_s"] = duration.mean()
+        return out

@@ -1,0 +1,45 @@
+"""Run a trained LocoJump policy for one episode per env and print its tracking metrics as JSON.
+
+    python play.py --task go2_locojump --load_run RUN [--checkpoint K] [--num_envs N] [--device auto]
+                   [--log_root logs] [--export]
+
+Loads the run's saved configs and checkpoint from <log_root>/<task>/RUN (RUN -1: the latest run;
+K -1: the latest checkpoint). --export writes TorchScript and ONNX policies into RUN/exported/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from locojump.errors import LocoJumpError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--task", required=True, help="task name (see locojump/tasks.py)")
+    parser.add_argument("--load_run", required=True, help="run folder name under <log_root>/<task>/, or -1")
+    parser.add_argument("--checkpoint", type=int, default=-1, help="model_<K>.pt; -1: the latest")
+    parser.add_argument("--num_envs", type=int, default=None, help="default: the task's play size")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
+    parser.add_argument("--log_root", default="logs")
+    parser.add_argument("--export", action="store_true", help="also write TorchScript and ONNX policies")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        from locojump.tasks import get_task
+
+        task = get_task(args.task)
+        if task.play is None:
+            raise LocoJumpError(f"task {args.task!r} has nothing to play (it trains no policy)")
+        return task.play(args)
+    except LocoJumpError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

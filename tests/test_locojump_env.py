@@ -1,0 +1,130 @@
+"""`go2_locojump` env on the CPU: config, observation layout, rewards, residual = 0 is the controller,
+resets, time-outs. Two envs and a handful of steps: one controller step costs tens of ms here."""
+
+import pytest
+import torch
+
+from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library
+from locojump.envs.sim import SimConfig
+from locojump.envs.tracking import TrackedGo2, TrackingConfig
+
+
+def small_cfg(**env) -> Go2LocoJumpCfg:
+    """Two envs on a four-reference library of short sequences, so set-up takes seconds."""
+    cfg = Go2LocoJumpCfg()
+    cfg.env.num_envs = 2
+    cfg.reference.library_size_cpu = 4
+    cfg.reference.sampler.n_primitives = (1, 2)
+    cfg.reference.sampler.trot_duration = (1.5, 1.6)
+    for k, v in env.items():
+        setattr(cfg.env, k, v)
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def env():
+    return Go2LocoJumpEnv(small_cfg(episode_length_s=5.0), "cpu", seed=3)
+
+
+def test_config_instances_are_independent_and_round_trip():
+    a, b = Go2LocoJumpCfg(), Go2LocoJumpCfg()
+    a.env.num_envs = 3
+    a.reference.sampler.n_primitives = (1, 1)
+    assert b.env.num_envs == Go2LocoJumpCfg.env.num_envs == 4096
+    c = Go2LocoJumpCfg()
+    c.update_from_dict(a.to_dict())
+    assert c.to_dict() == a.to_dict() and c.reference.sampler.n_primitives == (1, 1)
+    assert c.sampler_config().n_primitives == (1, 1)
+    with pytest.raises(KeyError, match="no field 'bogus'"):
+        c.update_from_dict({"env": {"bogus": 1}})
+
+
+def test_ppo_dict_has_what_rsl_rl_5_5_reads():
+    d = Go2LocoJumpPPOCfg().to_rsl_rl_dict()
+    assert d["num_steps_per_env"] == 24 and d["obs_groups"] == {"actor": ["policy"], "critic": ["policy", "critic"]}
+    assert d["algorithm"]["class_name"] == "PPO" and d["algorithm"]["desired_kl"] == 0.01
+    assert d["algorithm"]["num_learning_epochs"] == 5 and d["algorithm"]["num_mini_batches"] == 4
+    assert d["actor"]["hidden_dims"] == [512, 256, 128] and d["actor"]["activation"] == "elu"
+    assert d["actor"]["distribution_cfg"]["class_name"] == "GaussianDistribution"
+    assert "distribution_cfg" not in d["critic"] and d["critic"]["obs_normalization"]
+    assert "empirical_normalization" not in d      # ignored by 5.5: normalisation lives in the models
+
+
+def test_unknown_reward_term_fails_before_building_the_sim():
+    cfg = small_cfg()
+    cfg.rewards.scales.not_a_term = 1.0
+    with pytest.raises(ValueError, match="_reward_not_a_term"):
+        Go2LocoJumpEnv(cfg, "cpu")
+
+
+def test_observation_layout_and_values(env):
+    obs = env.get_observations()
+    layout = env.observation_layout()
+    n_h = env.cfg.reference.horizon_steps
+    sizes = dict(layout["policy"])
+    assert sizes["horizon_states"] == 15 * n_h and sizes["horizon_contact"] == 4 * n_h
+    assert sizes["last_actions"] == NUM_ACTIONS == env.num_actions
+    assert obs["policy"].shape == (2, sum(sizes.values())) == (2, 50 + 19 + 19 * n_h + NUM_ACTIONS)
+    assert obs["critic"].shape == (2, sum(s for _, s in layout["critic"]))
+    assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
+    # translation invariance: nothing absolute about x/y; standing at the reference start, the robot is near it
+    assert 0.2 < float(obs["policy"][0, 0]) < 0.45                  # base height above the ground
+    assert env.reward_scales["tracking_pos"] == pytest.approx(1.5 * env.dt)
+
+
+def test_step_rewards_dones_extras_and_episode_length(env):
+    env.reset()
+    assert (env.episode_length_buf == 0).all()
+    for k in range(1, 3):
+        obs, rew, dones, extras = env.step(0.3 * torch.randn(2, NUM_ACTIONS, generator=torch.Generator().manual_seed(k)))
+        assert rew.shape == (2,) and torch.isfinite(rew).all()
+        assert dones.shape == (2,) and dones.dtype == torch.bool and not dones.any()
+        assert extras["time_outs"].shape == (2,) and not extras["time_outs"].any()
+        assert torch.equal(env.episode_length_buf, torch.full((2,), k))
+    assert torch.isfinite(obs["policy"]).all()
+    assert {"Metrics/position_error", "Metrics/velocity_error", "Metrics/orientation_error"} <= extras["log"].keys()
+    assert float(extras["log"]["Metrics/residual_norm"]) > 0
+
+
+def test_reset_of_a_subset_leaves_the_others(env):
+    env.reset()
+    env.step(torch.zeros(2, NUM_ACTIONS))
+    qpos0, length0 = env.sim.qpos[0].clone(), env.episode_length_buf[0].item()
+    env.last_actions[:] = 1.0
+    env.reset_idx(torch.tensor([1]))
+    assert torch.equal(env.sim.qpos[0], qpos0) and env.episode_length_buf[0] == length0 == 1
+    assert env.episode_length_buf[1] == 0 and (env.last_actions[1] == 0).all() and (env.last_actions[0] == 1).all()
+
+
+def test_time_out_is_flagged_and_resets(env):
+    env.reset()
+    env.episode_length_buf[:] = env.max_episode_length - 1
+    env.episode_length_buf[1] = 0
+    _, _, dones, extras = env.step(torch.zeros(2, NUM_ACTIONS))
+    assert extras["time_outs"].tolist() == [True, False] and dones.tolist() == [True, False]
+    assert env.episode_length_buf.tolist() == [0, 1]                 # env 0 started a new episode
+    assert float(extras["log"]["Episode_Termination/time_out"]) == 1.0
+    assert float(extras["log"]["Episode_Termination/fall"]) == 0.0
+
+
+def test_zero_residual_is_the_model_based_controller():
+    """Same library, reference and start: the env with a zero action and TrackedGo2 on its own agree exactly."""
+    cfg = small_cfg()
+    cfg.reference.random_start = False
+    cfg.domain_rand.randomize_friction = False
+    library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
+    env = Go2LocoJumpEnv(cfg, "cpu", library=library)
+    r = cfg.reference
+    world = TrackedGo2(library, SimConfig(num_envs=2, device="cpu", overflow=cfg.env.overflow), None,
+                       TrackingConfig(r.controller_horizon_steps, r.controller_horizon_spacing, r.touchdown_window,
+                                      r.contact_threshold))
+    world.tracker.ref.copy_(env.tracker.ref)
+    world.reset(new_reference=False)
+    assert torch.equal(world.sim.qpos, env.sim.qpos)
+    for _ in range(2):
+        env.step(torch.zeros(2, NUM_ACTIONS))
+        for _ in range(env.decimation):
+            world.physics_step()
+        assert torch.equal(world.sim.qpos, env.sim.qpos) and torch.equal(world.tracker.ptr, env.tracker.ptr)
+    assert int(env.tracker.ptr[0]) == 2 * env.decimation
