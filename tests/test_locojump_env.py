@@ -128,3 +128,7 @@ def test_zero_residual_is_the_model_based_controller():
             world.physics_step()
         assert torch.equal(world.sim.qpos, env.sim.qpos) and torch.equal(world.tracker.ptr, env.tracker.ptr)
     assert int(env.tracker.ptr[0]) == 2 * env.decimation
+    env.step(torch.ones(2, NUM_ACTIONS))      # and the comparison sees a residual
+    for _ in range(env.decimation):
+        world.physics_step()
+    assert not torch.allclose(world.sim.qpos, env.sim.qpos, atol=1e-5)

@@ -1,0 +1,109 @@
+"""`train.py --task go2_locojump` and `play.py` on the CPU: a 2-iteration run, its saved configs and
+checkpoints, resuming, playing and exporting it, and the one-line errors for a bad run or checkpoint."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+from locojump.tasks import get_task
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _script(name: str):
+    spec = importlib.util.spec_from_file_location(f"locojump_script_{name}", ROOT / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+train_script, play_script = _script("train"), _script("play")
+
+
+def _small_cfgs() -> tuple[Go2LocoJumpCfg, Go2LocoJumpPPOCfg]:
+    env_cfg = Go2LocoJumpCfg()
+    env_cfg.reference.library_size_cpu = 4
+    env_cfg.reference.sampler.n_primitives = (1, 2)
+    env_cfg.reference.sampler.trot_duration = (1.5, 1.6)
+    env_cfg.env.episode_length_s = 0.08             # 8 policy steps: play's episode stays short
+    train_cfg = Go2LocoJumpPPOCfg()
+    train_cfg.runner.num_steps_per_env = 4
+    return env_cfg, train_cfg
+
+
+def _train(log_root: Path, *extra: str) -> int:
+    args = train_script.build_parser().parse_args(
+        ["--task", "go2_locojump", "--device", "cpu", "--num_envs", "2", "--log_root", str(log_root), *extra])
+    env_cfg, train_cfg = _small_cfgs()
+    return get_task("go2_locojump").train(args, env_cfg=env_cfg, train_cfg=train_cfg)
+
+
+def _last_json(text: str) -> dict:
+    lines = text.splitlines()
+    start = max(i for i, line in enumerate(lines) if line == "{")
+    return json.loads("\n".join(lines[start:]))
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("logs")
+    assert _train(root, "--max_iterations", "2", "--run_name", "tiny", "--seed", "7") == 0
+    (run,) = (root / "go2_locojump").iterdir()
+    return root, run
+
+
+def test_training_writes_checkpoints_and_configs(trained_run):
+    _, run = trained_run
+    assert run.name.endswith("_tiny")
+    assert {"model_0.pt", "model_1.pt", "env_cfg.yaml", "train_cfg.yaml", "rsl_rl_cfg.json"} <= {
+        p.name for p in run.iterdir()}
+    assert any(p.name.startswith("events.out.tfevents") for p in run.iterdir())
+    env_cfg = yaml.safe_load((run / "env_cfg.yaml").read_text())
+    assert env_cfg["env"]["num_envs"] == 2 and env_cfg["env"]["episode_length_s"] == 0.08
+    train_cfg = yaml.safe_load((run / "train_cfg.yaml").read_text())
+    assert train_cfg["seed"] == 7 and train_cfg["runner"]["max_iterations"] == 2
+    rsl = json.loads((run / "rsl_rl_cfg.json").read_text())
+    assert rsl["num_steps_per_env"] == 4 and rsl["actor"]["class_name"] == "MLPModel"
+    assert not list(run.glob(".*"))                   # no temp files left from the atomic writes
+
+
+def test_resume_continues_from_the_checkpoint(trained_run, capsys):
+    root, run = trained_run
+    resumed_root = root.parent / "resumed"
+    (resumed_root / "go2_locojump").mkdir(parents=True)
+    (resumed_root / "go2_locojump" / run.name).symlink_to(run)
+    assert _train(resumed_root, "--resume", "--load_run", run.name, "--checkpoint", "1", "--max_iterations", "1") == 0
+    assert f"resuming from {run / 'model_1.pt'}" in capsys.readouterr().out
+    new = [p for p in (resumed_root / "go2_locojump").iterdir() if p.name != run.name]
+    assert len(new) == 1 and (new[0] / "model_1.pt").is_file()   # rsl-rl reruns the loaded iteration
+
+
+def test_play_prints_metrics_and_exports(trained_run, capsys):
+    root, run = trained_run
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu", "--num_envs", "2",
+                           "--log_root", str(root), "--export"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    metrics = _last_json(out)
+    assert metrics["checkpoint"] == "model_1.pt" and metrics["num_envs"] == 2
+    assert metrics["mean_episode_length_s"] <= 0.08 + 1e-9 and metrics["position_mse"] >= 0
+    assert {"policy.pt", "policy.onnx"} <= set(metrics["exported"])
+    assert (run / "exported" / "policy.pt").is_file()
+
+
+def test_bad_run_and_checkpoint_are_one_line_errors(trained_run, capsys):
+    root, run = trained_run
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", "nope", "--log_root", str(root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "'nope' not found" in err and run.name in err
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--checkpoint", "9",
+                           "--log_root", str(root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "model_9.pt" in err and "available: 0, 1" in err
+    rc = train_script.main(["--task", "go2_locojump", "--resume", "--load_run", "nope", "--device", "cpu",
+                            "--log_root", str(root)])
+    assert rc == 2 and "existing runs" in capsys.readouterr().err
