@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
-from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library
+from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library, tracking_config
 from locojump.envs.sim import SimConfig
-from locojump.envs.tracking import TrackedGo2, TrackingConfig
+from locojump.envs.tracking import TrackedGo2
 
 
 def small_cfg(**env) -> Go2LocoJumpCfg:
@@ -42,7 +42,8 @@ def test_config_instances_are_independent_and_round_trip():
 
 def test_ppo_dict_has_what_rsl_rl_5_5_reads():
     d = Go2LocoJumpPPOCfg().to_rsl_rl_dict()
-    assert d["num_steps_per_env"] == 24 and d["obs_groups"] == {"actor": ["policy"], "critic": ["policy", "critic"]}
+    assert d["num_steps_per_env"] == 24
+    assert d["obs_groups"] == {"actor": ["policy"], "critic": ["policy", "critic"]}
     assert d["algorithm"]["class_name"] == "PPO" and d["algorithm"]["desired_kl"] == 0.01
     assert d["algorithm"]["num_learning_epochs"] == 5 and d["algorithm"]["num_mini_batches"] == 4
     assert d["actor"]["hidden_dims"] == [512, 256, 128] and d["actor"]["activation"] == "elu"
@@ -68,7 +69,7 @@ def test_observation_layout_and_values(env):
     assert obs["policy"].shape == (2, sum(sizes.values())) == (2, 50 + 19 + 19 * n_h + NUM_ACTIONS)
     assert obs["critic"].shape == (2, sum(s for _, s in layout["critic"]))
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
-    # translation invariance: nothing absolute about x/y; standing at the reference start, the robot is near it
+    # standing at its reference's start state, the robot's base is at standing height
     assert 0.2 < float(obs["policy"][0, 0]) < 0.45                  # base height above the ground
     assert env.reward_scales["tracking_pos"] == pytest.approx(1.5 * env.dt)
 
@@ -77,13 +78,15 @@ def test_step_rewards_dones_extras_and_episode_length(env):
     env.reset()
     assert (env.episode_length_buf == 0).all()
     for k in range(1, 3):
-        obs, rew, dones, extras = env.step(0.3 * torch.randn(2, NUM_ACTIONS, generator=torch.Generator().manual_seed(k)))
+        action = 0.3 * torch.randn(2, NUM_ACTIONS, generator=torch.Generator().manual_seed(k))
+        obs, rew, dones, extras = env.step(action)
         assert rew.shape == (2,) and torch.isfinite(rew).all()
         assert dones.shape == (2,) and dones.dtype == torch.bool and not dones.any()
         assert extras["time_outs"].shape == (2,) and not extras["time_outs"].any()
         assert torch.equal(env.episode_length_buf, torch.full((2,), k))
     assert torch.isfinite(obs["policy"]).all()
-    assert {"Metrics/position_error", "Metrics/velocity_error", "Metrics/orientation_error"} <= extras["log"].keys()
+    metrics = {"Metrics/position_error", "Metrics/velocity_error", "Metrics/orientation_error"}
+    assert metrics <= extras["log"].keys()
     assert float(extras["log"]["Metrics/residual_norm"]) > 0
 
 
@@ -94,7 +97,8 @@ def test_reset_of_a_subset_leaves_the_others(env):
     env.last_actions[:] = 1.0
     env.reset_idx(torch.tensor([1]))
     assert torch.equal(env.sim.qpos[0], qpos0) and env.episode_length_buf[0] == length0 == 1
-    assert env.episode_length_buf[1] == 0 and (env.last_actions[1] == 0).all() and (env.last_actions[0] == 1).all()
+    assert env.episode_length_buf[1] == 0
+    assert (env.last_actions[1] == 0).all() and (env.last_actions[0] == 1).all()
 
 
 def test_time_out_is_flagged_and_resets(env):
@@ -106,19 +110,19 @@ def test_time_out_is_flagged_and_resets(env):
     assert env.episode_length_buf.tolist() == [0, 1]                 # env 0 started a new episode
     assert float(extras["log"]["Episode_Termination/time_out"]) == 1.0
     assert float(extras["log"]["Episode_Termination/fall"]) == 0.0
+    # statistics count the steps really taken, not the (rsl-rl randomised) time-out counter
+    assert float(extras["log"]["Episode/length_s"]) == pytest.approx(env.dt)
 
 
 def test_zero_residual_is_the_model_based_controller():
-    """Same library, reference and start: the env with a zero action and TrackedGo2 on its own agree exactly."""
+    """Same library, reference and start: the env with a zero action and TrackedGo2 alone agree exactly."""
     cfg = small_cfg()
     cfg.reference.random_start = False
     cfg.domain_rand.randomize_friction = False
     library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
     env = Go2LocoJumpEnv(cfg, "cpu", library=library)
-    r = cfg.reference
     world = TrackedGo2(library, SimConfig(num_envs=2, device="cpu", overflow=cfg.env.overflow), None,
-                       TrackingConfig(r.controller_horizon_steps, r.controller_horizon_spacing, r.touchdown_window,
-                                      r.contact_threshold))
+                       tracking_config(cfg))
     world.tracker.ref.copy_(env.tracker.ref)
     world.reset(new_reference=False)
     assert torch.equal(world.sim.qpos, env.sim.qpos)

@@ -28,7 +28,7 @@ def test_cli_writes_npz_and_png(tmp_path):
         assert z["contact"].shape == (T, 4) and z["contact"].dtype == bool
         assert z["segment"].shape == (T,) and float(z["dt"]) == 0.002
         segs = json.loads(str(z["segments"]))
-        assert [s["type"] for s in segs] == ["stand", "transition", "jump", "transition", "stand"]
+        assert [s["type"] for s in segs] == ["stand", "approach", "jump", "transition", "stand"]
         assert z["terrain"].shape[1] == 3
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ref.npz", "ref.png"]

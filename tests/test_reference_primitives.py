@@ -37,7 +37,8 @@ def _numeric_stance(v0, params, n=20000):
 
 @pytest.mark.parametrize("d,h,vx", [(0.4, 0.0, 0.6), (0.6, 0.1, 1.0), (0.3, 0.05, 0.45)])
 def test_pronk_matches_eq4_and_lands_on_target(d, h, vx):
-    params = PronkParams()
+    # a 10 cm step-up needs a steeper eq. (4) ramp than the gentle default (the builder picks one)
+    params = PronkParams() if h < 0.08 else PronkParams(beta=0.03, gamma=0.72, stance_time=0.30)
     v0 = np.array([vx, 0.0, 0.0])
     z_num, vz_num = _numeric_stance(v0, params)
     plan0 = plan_pronk(P0, v0, np.array([d, 0.0, P0[2]]), M, params)

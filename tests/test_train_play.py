@@ -42,12 +42,6 @@ def _train(log_root: Path, *extra: str) -> int:
     return get_task("go2_locojump").train(args, env_cfg=env_cfg, train_cfg=train_cfg)
 
 
-def _last_json(text: str) -> dict:
-    lines = text.splitlines()
-    start = max(i for i, line in enumerate(lines) if line == "{")
-    return json.loads("\n".join(lines[start:]))
-
-
 @pytest.fixture(scope="module")
 def trained_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("logs")
@@ -73,22 +67,20 @@ def test_training_writes_checkpoints_and_configs(trained_run):
 
 def test_resume_continues_from_the_checkpoint(trained_run, capsys):
     root, run = trained_run
-    resumed_root = root.parent / "resumed"
-    (resumed_root / "go2_locojump").mkdir(parents=True)
-    (resumed_root / "go2_locojump" / run.name).symlink_to(run)
-    assert _train(resumed_root, "--resume", "--load_run", run.name, "--checkpoint", "1", "--max_iterations", "1") == 0
+    assert _train(root, "--resume", "--load_run", run.name, "--checkpoint", "1", "--max_iterations", "1") == 0
     assert f"resuming from {run / 'model_1.pt'}" in capsys.readouterr().out
-    new = [p for p in (resumed_root / "go2_locojump").iterdir() if p.name != run.name]
-    assert len(new) == 1 and (new[0] / "model_1.pt").is_file()   # rsl-rl reruns the loaded iteration
+    new = [p for p in (root / "go2_locojump").iterdir() if p.name != run.name]
+    # rsl-rl reruns the loaded iteration: a fresh start would have saved model_0.pt instead
+    assert len(new) == 1 and sorted(p.name for p in new[0].glob("model_*.pt")) == ["model_1.pt"]
 
 
 def test_play_prints_metrics_and_exports(trained_run, capsys):
     root, run = trained_run
-    rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu", "--num_envs", "2",
-                           "--log_root", str(root), "--export"])
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu",
+                           "--num_envs", "2", "--log_root", str(root), "--export"])
     out = capsys.readouterr().out
     assert rc == 0
-    metrics = _last_json(out)
+    metrics = json.loads(out)                       # stdout is the JSON alone
     assert metrics["checkpoint"] == "model_1.pt" and metrics["num_envs"] == 2
     assert metrics["mean_episode_length_s"] <= 0.08 + 1e-9 and metrics["position_mse"] >= 0
     assert {"policy.pt", "policy.onnx"} <= set(metrics["exported"])

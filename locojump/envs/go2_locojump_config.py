@@ -168,7 +168,9 @@ class Go2LocoJumpCfg(BaseConfig):
     class termination:
         max_tilt_deg = 60.0          # roll or pitch beyond this is a fall
         base_contact = True          # the trunk touching the ground is a fall
-        min_base_height = 0.10       # m above the ground under the base: fell into a gap or through the floor
+        # m of base above the ground under it: the trunk (half height 0.057) is down, or fell into a gap,
+        # where the pit floor would catch it only 0.5 m lower
+        min_base_height = 0.05
         reference_end_is_time_out = True  # a finished reference truncates (bootstraps), it is not a failure
 
     class domain_rand:
@@ -247,12 +249,12 @@ class Go2LocoJumpPPOCfg(BaseConfig):
             "obs_groups": {"actor": ["policy"], "critic": ["policy", "critic"]},
             "algorithm": {"class_name": "PPO", **_to_dict(self.algorithm)},
             "actor": {
-                "class_name": "MLPModel", "hidden_dims": list(p.actor_hidden_dims), "activation": p.activation,
-                "obs_normalization": p.obs_normalization,
+                "class_name": "MLPModel", "hidden_dims": list(p.actor_hidden_dims),
+                "activation": p.activation, "obs_normalization": p.obs_normalization,
                 "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std},
             },
             "critic": {
-                "class_name": "MLPModel", "hidden_dims": list(p.critic_hidden_dims), "activation": p.activation,
-                "obs_normalization": p.obs_normalization,
+                "class_name": "MLPModel", "hidden_dims": list(p.critic_hidden_dims),
+                "activation": p.activation, "obs_normalization": p.obs_normalization,
             },
         }

@@ -45,6 +45,13 @@ def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibra
     return ReferenceLibrary.sample(size, cfg.reference.seed, cfg.sampler_config(), device=device)
 
 
+def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
+    """The controller's contact horizon and the tracker's progress rule, from the task config."""
+    r = cfg.reference
+    return TrackingConfig(r.controller_horizon_steps, r.controller_horizon_spacing, r.touchdown_window,
+                          r.contact_threshold)
+
+
 class Go2LocoJumpEnv(VecEnv):
     """`num_envs` Go2 robots tracking random references, with a learned residual on the controller."""
 
@@ -56,16 +63,14 @@ class Go2LocoJumpEnv(VecEnv):
         self.decimation = int(cfg.env.decimation)
         self.dt = self.decimation * cfg.env.physics_dt               # policy step, s
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
-        self._prepare_rewards()                                     # config mistakes fail before the slow set-up
+        self._prepare_rewards()                       # config mistakes fail before the slow set-up
         ref_cfg = cfg.reference
         if library is None:
             size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
             library = build_library(cfg, size, device)
         sim_cfg = SimConfig(num_envs=self.num_envs, device=device, nconmax=cfg.env.nconmax,
                             njmax=cfg.env.njmax, overflow=cfg.env.overflow)
-        tracking = TrackingConfig(ref_cfg.controller_horizon_steps, ref_cfg.controller_horizon_spacing,
-                                  ref_cfg.touchdown_window, ref_cfg.contact_threshold)
-        self.world = TrackedGo2(library, sim_cfg, controller_cfg, tracking)
+        self.world = TrackedGo2(library, sim_cfg, controller_cfg, tracking_config(cfg))
         self.sim, self.tracker, self.controller = self.world.sim, self.world.tracker, self.world.controller
         self.device = self.world.device
         if abs(self.sim.dt - cfg.env.physics_dt) > 1e-12:
@@ -76,6 +81,9 @@ class Go2LocoJumpEnv(VecEnv):
 
         n, dev = self.num_envs, self.device
         self.episode_length_buf = torch.zeros(n, dtype=torch.long, device=dev)
+        # Steps since the last reset, for episode statistics: rsl-rl randomises episode_length_buf at the
+        # start of learning (to spread the time-outs), so it does not measure the episodes themselves.
+        self.episode_steps = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
@@ -116,7 +124,8 @@ class Go2LocoJumpEnv(VecEnv):
                                          + [c.delta_omega] * 3 + [c.delta_feet] * 12, device=dev)
         self.tracking_weights = {k: torch.tensor(getattr(r.tracking_weights, k), device=dev)
                                  for k in ("pos", "rpy", "lin_vel", "ang_vel")}
-        self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k)) for k in ("pos", "rpy", "lin_vel", "ang_vel")}
+        self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k))
+                               for k in ("pos", "rpy", "lin_vel", "ang_vel")}
         self.fall_tilt = math.radians(self.cfg.termination.max_tilt_deg)
 
     # ------------------------------------------------------------------ VecEnv
@@ -135,6 +144,7 @@ class Go2LocoJumpEnv(VecEnv):
             self.torque_sq += (out.torque ** 2).sum(-1) / self.decimation
             self.qp_failures += (out.qp_status != QPStatus.SOLVED).float() / self.decimation
         self.episode_length_buf += 1
+        self.episode_steps += 1
         self._update_robot_state()
         self._check_termination()
         reward = self._compute_reward()
@@ -164,6 +174,7 @@ class Go2LocoJumpEnv(VecEnv):
                          generator=self.generator)
         self._randomize_friction(env_ids)
         self.episode_length_buf[env_ids] = 0
+        self.episode_steps[env_ids] = 0
         self.actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.delta_state[env_ids] = 0.0
@@ -183,7 +194,7 @@ class Go2LocoJumpEnv(VecEnv):
 
     # ------------------------------------------------------------------ residual
     def _set_residual(self, actions: torch.Tensor) -> None:
-        """Policy units -> (d pos, d rpy, d vel, d omega) on the reference and d feet on the landing targets."""
+        """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets."""
         scaled = actions * self.action_scale
         self.delta_state = scaled[:, :12]
         self.delta_feet = scaled[:, 12:].reshape(-1, 4, 3)
@@ -196,8 +207,8 @@ class Go2LocoJumpEnv(VecEnv):
         self.rpy = matrix_to_rpy(self.rot)
         self.ang_vel_world = (self.rot @ sim.base_ang_vel.unsqueeze(-1)).squeeze(-1)
         self.lin_vel_body = (self.rot.transpose(-1, -2) @ sim.base_lin_vel.unsqueeze(-1)).squeeze(-1)
-        self.com_pos, self.com_vel = com_from_base(sim.base_pos, self.rot, self.ang_vel_world, sim.base_lin_vel,
-                                                   self.controller.com_offset)
+        self.com_pos, self.com_vel = com_from_base(sim.base_pos, self.rot, self.ang_vel_world,
+                                                   sim.base_lin_vel, self.controller.com_offset)
         current = self.tracker.current()
         self.ref_state, self.ref_contact = current["state"], current["contact"]
         self.foot_contact = sim.foot_contact(self.cfg.reference.contact_threshold)
@@ -212,7 +223,8 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _errors(self, target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {"pos": self.com_pos - target["pos"], "rpy": wrap_angle(self.rpy - target["rpy"]),
-                "lin_vel": self.com_vel - target["lin_vel"], "ang_vel": self.ang_vel_world - target["ang_vel"]}
+                "lin_vel": self.com_vel - target["lin_vel"],
+                "ang_vel": self.ang_vel_world - target["ang_vel"]}
 
     # ------------------------------------------------------------------ terminations
     def _check_termination(self) -> None:
@@ -234,7 +246,8 @@ class Go2LocoJumpEnv(VecEnv):
         self._reward_errors = self._errors(self._target())
         reward = torch.zeros(self.num_envs, device=self.device)
         for name, scale in self.reward_scales.items():
-            term = torch.nan_to_num(getattr(self, f"_reward_{name}")(), nan=0.0, posinf=0.0, neginf=0.0) * scale
+            raw = getattr(self, f"_reward_{name}")()
+            term = torch.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0) * scale
             reward += term
             self.episode_sums[name] += term
         self.episode_sums["total"] += reward
@@ -256,7 +269,7 @@ class Go2LocoJumpEnv(VecEnv):
         return self._tracking("ang_vel", self._reward_errors["ang_vel"])
 
     def _reward_reference_pos(self) -> torch.Tensor:
-        """COM tracking of the reference itself: without it, dx = x - x_ref would earn full tracking reward."""
+        """COM tracking of the reference itself: without it, dx = x - x_ref earns full tracking reward."""
         return self._tracking("pos", self.com_pos - self.ref_state[:, POS])
 
     def _reward_contact_match(self) -> torch.Tensor:
@@ -311,7 +324,7 @@ class Go2LocoJumpEnv(VecEnv):
         }
 
     def _critic_terms(self) -> dict[str, torch.Tensor]:
-        """Privileged information the robot cannot measure: friction, contact forces, ground under the feet."""
+        """Privileged terms the robot cannot measure: friction, contact forces, ground under the feet."""
         sim = self.sim
         feet = sim.foot_pos
         ground = self.world.ground_height(feet[..., :2])
@@ -359,7 +372,7 @@ class Go2LocoJumpEnv(VecEnv):
 
     # ------------------------------------------------------------------ logging
     def _tracking_sq_errors(self) -> dict[str, torch.Tensor]:
-        """Squared errors [N] against the reference itself (not the refined target): what evaluation reports."""
+        """Squared errors [N] against the reference itself (not the refined target), as evaluation reports."""
         ref = self.ref_state
         return {"position": ((self.com_pos - ref[:, POS]) ** 2).sum(-1),
                 "velocity": ((self.com_vel - ref[:, VEL]) ** 2).sum(-1),
@@ -373,9 +386,10 @@ class Go2LocoJumpEnv(VecEnv):
         return out
 
     def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-term reward rates (episode sum / episode duration, per s) and termination causes of `env_ids`."""
-        duration = self.episode_length_buf[env_ids].float().clamp(min=1) * self.dt
-        out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean() for name, sums in self.episode_sums.items()}
+        """Per-term reward rates (episode sum / duration, per s) and termination causes of `env_ids`."""
+        duration = self.episode_steps[env_ids].float().clamp(min=1) * self.dt
+        out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean()
+               for name, sums in self.episode_sums.items()}
         out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
         out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
         timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]

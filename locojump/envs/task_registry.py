@@ -9,10 +9,12 @@ back to rebuild the same env and policy.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import random
 import re
+import sys
 import tempfile
 from datetime import datetime
 from pathlib import Path
@@ -133,10 +135,13 @@ def _train_locojump(args: argparse.Namespace, env_cfg=None, train_cfg=None) -> i
     if args.run_name:
         train_cfg.runner.run_name = args.run_name
     runner_cfg = train_cfg.runner
-    iterations = args.max_iterations or (runner_cfg.max_iterations if on_gpu else runner_cfg.max_iterations_cpu)
+    default_iterations = runner_cfg.max_iterations if on_gpu else runner_cfg.max_iterations_cpu
+    iterations = args.max_iterations or default_iterations
     runner_cfg.max_iterations = iterations
     experiment_dir = Path(args.log_root) / runner_cfg.experiment_name
-    resume_from = find_checkpoint(find_run(experiment_dir, args.load_run), args.checkpoint) if args.resume else None
+    resume_from = None
+    if args.resume:                                      # checked before the slow set-up
+        resume_from = find_checkpoint(find_run(experiment_dir, args.load_run), args.checkpoint)
 
     _seed_everything(train_cfg.seed)
     env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
@@ -189,14 +194,16 @@ def _play_locojump(args: argparse.Namespace) -> int:
     env_cfg, train_cfg = _load_run_configs(run_dir)
     device = resolve_device(args.device)
     on_gpu = device.startswith("cuda")
-    env_cfg.env.num_envs = args.num_envs or (env_cfg.env.num_envs_play if on_gpu else env_cfg.env.num_envs_cpu)
+    default_envs = env_cfg.env.num_envs_play if on_gpu else env_cfg.env.num_envs_cpu
+    env_cfg.env.num_envs = args.num_envs or default_envs
     env_cfg.noise.add_noise = False
     env_cfg.domain_rand.randomize_friction = False
     env_cfg.reference.random_start = False
 
     _seed_everything(train_cfg.seed)
     env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
-    runner = OnPolicyRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
+    with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
+        runner = OnPolicyRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
     runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
     policy = runner.get_inference_policy(device)
 
@@ -219,17 +226,19 @@ def run_episode(env, policy) -> dict:
 
     n, dev = env.num_envs, env.device
     active = torch.ones(n, dtype=torch.bool, device=dev)
-    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in ("position", "velocity", "orientation")}
+    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
     ret = torch.zeros(n, dtype=torch.float64, device=dev)
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
     completed = torch.zeros_like(fell)
     start = time.perf_counter()
     obs = env.get_observations()
-    for step in range(int(env.max_episode_length)):
+    steps_taken = 0
+    for _ in range(int(env.max_episode_length)):
         with torch.inference_mode():
             actions = policy(obs)
         obs, reward, dones, _ = env.step(actions)
+        steps_taken += 1
         for k, v in env.tracking_sq_errors.items():
             sums[k] += torch.where(active, v, 0.0).double()
         steps += active.double()
@@ -245,7 +254,7 @@ def run_episode(env, policy) -> dict:
     out.update({
         "num_envs": n, "falls": int(fell.sum()), "completed": float(completed.float().mean()),
         "mean_episode_length_s": float(steps.mean()) * env.dt, "mean_return": float(ret.mean()),
-        "policy_steps_per_s": (step + 1) * n / elapsed,
+        "policy_steps_per_s": steps_taken * n / elapsed,
     })
     return out
 

@@ -6,7 +6,9 @@ trot any (it ramps from what it gets). A trot ends at the next primitive's entry
 speed when the next takes any, or at the end). A jump ends in flight, so after it an eq. (6)
 transition on all four feet takes the touchdown state to the next start state (stance height over the
 new ground, v_z = 0, the next entry speed; at rest after the last jump). A transition is also inserted
-where a stand or the initial speed does not match the next entry speed. With
+where a stand or the initial speed does not match the next entry speed, except before a jump: there
+a short trot ramp (`approach`) steps up to the entry speed, so the jump's stance starts with the feet
+placed under the moving body (`approach_by_trot`). With
 `optimize_transitions=False` nothing is inserted after a landing (report Fig. 5): the next primitive
 restarts from the touchdown position and forward speed (a stand from rest), and the landing's vertical
 velocity is simply dropped, which is the discontinuity the optimised transition removes.
@@ -51,6 +53,10 @@ class ReferenceConfig:
     # the target x of a transition is x0 + (v0 + v_d)/2 * this; ~ the t_f the solver picks for a Go2
     # landing from the default pronk (0.24 s), so the horizontal force stays nearly constant
     transition_time_guess: float = 0.25
+    # jumps that cfg.pronk cannot reach (step-ups) move towards this steeper, higher eq. (4) ramp
+    pronk_steep: PronkParams = field(default_factory=lambda: PronkParams(beta=0.03, gamma=0.72, stance_time=0.30))
+    pronk_ladder_steps: int = 11
+    approach_by_trot: bool = True  # a jump from standing gets up to speed by trotting, not sliding
     trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
     terrain_margin: float = 1.0    # ground before the start and after the end, m
 
@@ -110,9 +116,10 @@ class _Plan:
     terrain: Terrain
 
 
-def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig):
+def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig,
+                   pp: PronkParams | None = None):
     """(entry speed, touchdown COM position, new ground) of a jump started at rest vertically at pos."""
-    m, pp = cfg.model, cfg.pronk
+    m, pp = cfg.model, pp or cfg.pronk
     d, h = spec.params["distance"], spec.params.get("height", 0.0)
     st = stance_profile(pos, np.zeros(3), m, pp)
     z_lo, vz_lo = float(st.z(pp.stance_time)), float(st.vz(pp.stance_time))
@@ -131,7 +138,7 @@ def _entry_speed(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Refer
     if spec.type == "stand":
         return 0.0
     if spec.type == "jump":
-        return _jump_geometry(spec, pos, ground, cfg)[0]
+        return _jump_geometry(spec, pos, ground, cfg, _pronk_params_for(spec, pos, ground, cfg))[0]
     return None
 
 
@@ -152,6 +159,16 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         vel_d = np.array([v_d, 0.0, 0.0])
         pieces.append(_Piece(None, TransitionRequest(pos.copy(), vel.copy(), pos_d, vel_d, ground), entry))
         pos, vel = pos_d, vel_d
+
+    def add_approach_trot(v_d: float, entry: int) -> None:
+        # Reaching a jump's entry speed with the feet planted (a transition) drags the COM ahead of
+        # the rear feet before the jump's own stance even starts; stepping to speed places the feet.
+        nonlocal pos, vel
+        duration = abs(v_d - vel[0]) / cfg.trot.accel + cfg.trot.period
+        seg = trot(pos, vel[0], v_d, v_d, duration, cfg.trot, dt)
+        seg.type = "approach"
+        pieces.append(_Piece(seg, None, entry))
+        pos, vel = seg.end_state
 
     def flush_trot(v_end: float | None) -> None:
         nonlocal pos, vel, pending_trot
@@ -183,7 +200,10 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
                 vel = np.array([0.0 if ps.type == "stand" else vel[0], 0.0, 0.0])
             settled = True
         elif r is not None and abs(vel[0] - r) > 1e-9:
-            add_transition(r, ps.index)
+            if ps.type == "jump" and cfg.approach_by_trot:
+                add_approach_trot(r, ps.index)
+            else:
+                add_transition(r, ps.index)
         if ps.type == "trot":
             pending_trot = ps
         elif ps.type == "stand":
@@ -204,12 +224,35 @@ def _expand(prims: tuple[PrimitiveSpec, ...]):
             yield ps
 
 
+def _pronk_params_for(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig) -> PronkParams:
+    """The first of a ladder from cfg.pronk to cfg.pronk_steep (parameters interpolated linearly) with
+    which this jump is feasible.
+
+    Why: the take-off speed a Go2 really reaches is bounded by its knees' torque-speed envelope, so a
+    jump should ask for no more vertical impulse than its target needs; only step-ups need more.
+    If none works, cfg.pronk is returned and building the jump raises its error (reachable ranges).
+    """
+    base, steep = cfg.pronk, cfg.pronk_steep
+    for w in np.linspace(0.0, 1.0, cfg.pronk_ladder_steps):
+        params = PronkParams(beta=float((1 - w) * base.beta + w * steep.beta),
+                             gamma=float((1 - w) * base.gamma + w * steep.gamma),
+                             stance_time=float((1 - w) * base.stance_time + w * steep.stance_time))
+        try:
+            v_entry, p_d, _ = _jump_geometry(spec, pos, ground, cfg, params)
+            plan_pronk(pos, np.array([v_entry, 0.0, 0.0]), p_d, cfg.model, params, ground=ground)
+            return params
+        except ValueError:
+            continue
+    return base
+
+
 def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pieces, terrain: TerrainBuilder):
     m = cfg.model
     try:
-        v_entry, p_d, new_ground = _jump_geometry(ps, pos, ground, cfg)
+        params = _pronk_params_for(ps, pos, ground, cfg)
+        v_entry, p_d, new_ground = _jump_geometry(ps, pos, ground, cfg, params)
         v0 = vel.copy()
-        plan = plan_pronk(pos, v0, p_d, m, cfg.pronk, ground=ground)
+        plan = plan_pronk(pos, v0, p_d, m, params, ground=ground)
     except ValueError as e:
         if isinstance(e, SequenceError):
             raise
@@ -234,7 +277,7 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
                 f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet took off: "
                 f"distance must be >= {front_takeoff - rear_touchdown + (x_td - x0):.3f} m")
         terrain.step(0.5 * (front_takeoff + rear_touchdown), new_ground)
-    seg = pronk(pos, v0, plan.p_d, m, cfg.pronk, dt, ground=ground)
+    seg = pronk(pos, v0, plan.p_d, m, params, dt, ground=ground)
     seg.target.update({"distance": ps.params["distance"], "height": h, "gap": gap, "entry_speed": v_entry})
     pieces.append(_Piece(seg, None, ps.index))
     p_end, v_end = seg.end_state

@@ -23,13 +23,14 @@ ALL_FEET = np.ones(4, dtype=bool)
 
 @dataclass(frozen=True)
 class PronkParams:
-    """Eq. (4) parameters. Defaults: from the Go2 standing pose at rest they crouch about 4.5 cm,
-    lift off 4.8 cm above the stance height (inside the legs' reach) at v_z = 1.77 m/s, under the
-    2.2 m/s the calf speed limit allows, which clears 0.16 m above the lift-off height."""
+    """Eq. (4) parameters. Defaults: from the Go2 standing pose at rest the COM crouches about 1.5 cm and
+    lifts off at v_z = 1.28 m/s (0.3 s of flight on level ground). Why not a higher jump: near lift-off
+    the knees extend at close to their 15.7 rad/s limit, where the motors' torque-speed envelope leaves
+    little torque; with the earlier (0.03, 0.72, 0.30) the Go2 reached only ~1.2 of the 1.77 m/s asked."""
 
-    beta: float = 0.03
-    gamma: float = 0.72
-    stance_time: float = 0.30  # t_LO, s
+    beta: float = 0.12
+    gamma: float = 0.50
+    stance_time: float = 0.25  # t_LO, s
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.beta) and np.isfinite(self.gamma) and self.beta >= 0.0
