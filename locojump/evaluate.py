@@ -106,7 +106,8 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
             if crossing.any():
                 if landing[j] is None:
                     landing[j] = torch.full((num_envs,), float("nan"), dtype=torch.float64)
-                dist = (out.com_pos - torch.as_tensor(target, dtype=out.com_pos.dtype, device=fallen.device)).norm(dim=-1)
+                goal = torch.as_tensor(target, dtype=out.com_pos.dtype, device=fallen.device)
+                dist = (out.com_pos - goal).norm(dim=-1)
                 landing[j][crossing.cpu()] = dist[crossing].double().cpu()
         tilt = (rpy[:, 0].abs() > FALL_TILT) | (rpy[:, 1].abs() > FALL_TILT)
         fallen |= active & (sim.base_touches_ground() | tilt)

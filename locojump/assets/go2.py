@@ -121,7 +121,9 @@ def robot_mjcf(foot_friction: float = 0.8) -> str:
       <default class="thigh"><joint axis="0 1 0" armature="{armature[1]:.6g}"/></default>
       <default class="calf"><joint axis="0 1 0" armature="{armature[2]:.6g}"/></default>
       <default class="visual"><geom contype="0" conaffinity="0" group="1" rgba="0.2 0.2 0.22 1"/></default>
-      <default class="collision"><geom contype="2" conaffinity="1" condim="3" group="3" rgba="0.6 0.6 0.65 1"/></default>
+      <default class="collision">
+        <geom contype="2" conaffinity="1" condim="3" group="3" rgba="0.6 0.6 0.65 1"/>
+      </default>
       <default class="foot">
         <geom type="sphere" size="{FOOT_RADIUS}" contype="2" conaffinity="1" condim="3"
               friction="{foot_friction:.4g} 0.005 0.0001" group="3" rgba="0.1 0.1 0.1 1"/>

@@ -213,13 +213,27 @@ def _polish_solve(
     bottom = torch.cat([Cs * a.unsqueeze(-1), torch.diag_embed(a - 1.0)], dim=-1)
     K = torch.cat([top, bottom], dim=-2)
     reg = torch.cat([torch.full_like(gs, delta), -delta * a], dim=-1)
+    # LU factors unpacked and applied by triangular solves, not lu_solve: batched getrs (MAGMA)
+    # cannot be captured in a CUDA graph, lu_factor_ex and solve_triangular can.
     LU, piv, _ = torch.linalg.lu_factor_ex(K + torch.diag_embed(reg))
+    P, L, U = torch.lu_unpack(LU, piv)
+    Pt = P.transpose(-1, -2)
+
+    def solve(r: Tensor) -> Tensor:
+        y = torch.linalg.solve_triangular(L, Pt @ r.unsqueeze(-1), upper=False, unitriangular=True)
+        return torch.linalg.solve_triangular(U, y, upper=True).squeeze(-1)
+
     rhs = torch.cat([-gs, a * bound], dim=-1)
-    sol = torch.linalg.lu_solve(LU, piv, rhs.unsqueeze(-1)).squeeze(-1)
+    sol = solve(rhs)
     for _ in range(refine_iters):
-        res = rhs - _mv(K, sol)
-        sol = sol + torch.linalg.lu_solve(LU, piv, res.unsqueeze(-1)).squeeze(-1)
+        sol = sol + solve(rhs - _mv(K, sol))
     return sol[:, :n], sol[:, n:]
+
+
+def _cholesky_solve(L: Tensor, rhs: Tensor) -> Tensor:
+    """x with L L^T x = rhs [B,n], by two triangular solves (graph-capturable, unlike cholesky_solve)."""
+    y = torch.linalg.solve_triangular(L, rhs.unsqueeze(-1), upper=False)
+    return torch.linalg.solve_triangular(L.transpose(-1, -2), y, upper=True).squeeze(-1)
 
 
 def _step_to_boundary(v: Tensor, dv: Tensor, mask: Tensor) -> Tensor:
@@ -238,7 +252,7 @@ def _ipm_newton(ctx: tuple, r_cu: Tensor, r_cl: Tensor) -> tuple[Tensor, ...]:
     L, Cs, Cst, r_d, r_pu, r_pl, r_e, s_u, s_l, lam_u, lam_l, sig_u, sig_l, fu, fl, fe, delta_eq = ctx
     w = fu * (-r_cu / s_u + sig_u * r_pu) + fl * (r_cl / s_l + sig_l * r_pl) + fe * r_e / delta_eq
     rhs = -r_d - _mv(Cst, w)
-    dx = torch.cholesky_solve(rhs.unsqueeze(-1), L).squeeze(-1)
+    dx = _cholesky_solve(L, rhs)
     Cdx = _mv(Cs, dx)
     ds_u = fu * (-r_pu - Cdx)
     dl_u = fu * (-r_cu - lam_u * ds_u) / s_u

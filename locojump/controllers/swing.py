@@ -152,7 +152,9 @@ def _damped_solve(jacobian: torch.Tensor, velocity: torch.Tensor, damping: float
     """dq = J^T (J J^T + damping^2 I)^-1 v per leg: J^-1 v away from singularities, bounded near them."""
     eye = torch.eye(3, dtype=jacobian.dtype, device=jacobian.device)
     gram = jacobian @ jacobian.transpose(-1, -2) + damping**2 * eye
-    return (jacobian.transpose(-1, -2) @ torch.linalg.solve(gram, velocity.unsqueeze(-1))).squeeze(-1)
+    # inv_ex, not linalg.solve: batched getrs cannot be captured in a CUDA graph (the Gram matrix is
+    # 3x3 and damped, so the explicit inverse is well conditioned)
+    return (jacobian.transpose(-1, -2) @ (torch.linalg.inv_ex(gram)[0] @ velocity.unsqueeze(-1))).squeeze(-1)
 
 
 class SwingLegController:

@@ -38,7 +38,7 @@ from locojump.reference.sequence import PrimitiveSpec, SequenceError, SequenceSp
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
 from locojump.reference.terrain import Terrain, TerrainBuilder
 from locojump.reference.transition import TransitionConfig
-from locojump.reference.trot import TrotParams, stand, trot
+from locojump.reference.trot import TrotParams, duration_ending_on_four_feet, stand, trot
 
 
 @dataclass
@@ -164,22 +164,24 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         # Reaching a jump's entry speed with the feet planted (a transition) drags the COM ahead of
         # the rear feet before the jump's own stance even starts; stepping to speed places the feet.
         nonlocal pos, vel
-        duration = abs(v_d - vel[0]) / cfg.trot.accel + cfg.trot.period
+        duration = duration_ending_on_four_feet(abs(v_d - vel[0]) / cfg.trot.accel + cfg.trot.period, cfg.trot)
         seg = trot(pos, vel[0], v_d, v_d, duration, cfg.trot, dt)
         seg.type = "approach"
         pieces.append(_Piece(seg, None, entry))
         pos, vel = seg.end_state
 
-    def flush_trot(v_end: float | None) -> None:
+    def flush_trot(v_end: float | None, before_jump: bool = False) -> None:
         nonlocal pos, vel, pending_trot
         ps = pending_trot
         if ps is None:
             return
         pending_trot = None
         v_cruise = ps.params["speed"]
+        duration = ps.params["duration"]
+        if before_jump:
+            duration = duration_ending_on_four_feet(duration, cfg.trot)
         try:
-            seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, ps.params["duration"],
-                       cfg.trot, dt)
+            seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, duration, cfg.trot, dt)
         except ValueError as e:
             raise SequenceError(f"{ps.where()}: {e} (lengthen it or raise trot accel)") from e
         pieces.append(_Piece(seg, None, ps.index))
@@ -192,7 +194,7 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         start_pos = pos.copy() if settled else np.array([pos[0], pos[1], ground + m.stance_height])
         r = _entry_speed(ps, start_pos, ground, cfg)
         if pending_trot is not None:
-            flush_trot(r)
+            flush_trot(r, before_jump=ps.type == "jump")
         if not settled:
             if cfg.optimize_transitions:
                 add_transition(ps.params["speed"] if r is None else r, ps.index)

@@ -17,8 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 PRIMITIVE_FIELDS: dict[str, dict[str, tuple[bool, str]]] = {
     # field: (required, what is allowed)
     "stand": {"duration": (True, "a number > 0 (s)")},
@@ -57,6 +55,8 @@ def _is_number(v: Any) -> bool:
 
 def _entry_lines(text: str) -> list[int | None]:
     """1-based line of each item of `primitives`, from yaml's node marks (empty when not found)."""
+    import yaml  # lazily: simulation and control import this package without reading YAML
+
     try:
         root = yaml.compose(text, Loader=yaml.SafeLoader)
     except yaml.YAMLError:
@@ -133,6 +133,8 @@ def load_sequence(path: str | Path) -> SequenceSpec:
         text = path.read_text()
     except OSError as e:
         raise SequenceError(f"cannot read sequence file {path}: {e.strerror or e}") from e
+    import yaml
+
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:

@@ -19,7 +19,6 @@ import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
-import casadi as ca
 import numpy as np
 
 from locojump.assets.go2_description import GRAVITY
@@ -254,7 +253,9 @@ def _unpack(w: np.ndarray, degree: int) -> tuple[np.ndarray, float]:
 
 
 @lru_cache(maxsize=16)
-def _nlp(degree: int, n_check: int, rk4_substeps: int, options_key: tuple) -> ca.Function:
+def _nlp(degree: int, n_check: int, rk4_substeps: int, options_key: tuple) -> ca.Function:  # noqa: F821
+    import casadi as ca  # only the NLP needs CasADi; simulation and control import this module too
+
     """The Ipopt solver of eq. (6), built once per structure; s0 and s_d are parameters, the bounds
     (height band, t_f range) are passed at solve time so one solver serves every config value."""
     n = degree + 1

@@ -89,6 +89,21 @@ def trapezoid(v_start: float, v_cruise: float, v_end: float, duration: float,
     return TrapezoidProfile(v_start, v_cruise, v_end, duration, t1, t3)
 
 
+def duration_ending_on_four_feet(duration: float, params: TrotParams) -> float:
+    """The shortest trot of at least `duration` that ends as both diagonal pairs have been down
+    together for their whole overlap ((duty - 1/2) of a period, every half period).
+
+    Why: a pronk's stance needs all four feet on the ground at its first step; ending the trot in
+    the middle of a swing makes the jump push off on one diagonal pair, which rolls the body.
+    """
+    overlap = (params.duty - 0.5) * params.period
+    if overlap <= 0.0:
+        return float(duration)
+    half = 0.5 * params.period
+    k = np.ceil((duration - overlap) / half - 1e-9)
+    return float(max(k, 0.0) * half + overlap)
+
+
 def trot_contacts(t: np.ndarray, params: TrotParams) -> np.ndarray:
     """[T, 4] bool: pair FL+RR in stance for the first `duty` of each period, FR+RL half a period later."""
     phase = np.mod(np.asarray(t, dtype=float) / params.period, 1.0)

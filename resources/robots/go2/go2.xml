@@ -11,7 +11,9 @@
       <default class="thigh"><joint axis="0 1 0" armature="0.00448139"/></default>
       <default class="calf"><joint axis="0 1 0" armature="0.0164665"/></default>
       <default class="visual"><geom contype="0" conaffinity="0" group="1" rgba="0.2 0.2 0.22 1"/></default>
-      <default class="collision"><geom contype="2" conaffinity="1" condim="3" group="3" rgba="0.6 0.6 0.65 1"/></default>
+      <default class="collision">
+        <geom contype="2" conaffinity="1" condim="3" group="3" rgba="0.6 0.6 0.65 1"/>
+      </default>
       <default class="foot">
         <geom type="sphere" size="0.022" contype="2" conaffinity="1" condim="3"
               friction="0.8 0.005 0.0001" group="3" rgba="0.1 0.1 0.1 1"/>

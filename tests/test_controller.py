@@ -1,0 +1,96 @@
+"""The composed controller: statics against closed forms, limits, and the torque rows of the QP."""
+
+import numpy as np
+import pytest
+import torch
+
+from locojump.assets import go2_description
+from locojump.controllers.kinematics import Go2LegKinematics
+from locojump.controllers.limits import available_torque, torque_speed_limits
+from locojump.controllers.locojump_controller import (
+    ControllerConfig,
+    LocoJumpController,
+    ReferenceCommand,
+    RobotState,
+)
+
+DESC = go2_description()
+
+
+def standing_inputs(n: int, contact_horizon: torch.Tensor | None = None, dz: float = 0.0):
+    q = torch.tensor(DESC.stand_joint_pos, dtype=torch.float32).expand(n, 12).clone()
+    base = torch.tensor([[0.0, 0.0, DESC.stand_base_height]]).expand(n, 3).clone()
+    robot = RobotState(base, torch.tensor([[1.0, 0, 0, 0]]).expand(n, 4), torch.zeros(n, 3), torch.zeros(n, 3),
+                       q, torch.zeros(n, 12), torch.zeros(n, 12), torch.ones(n, 4, dtype=torch.bool))
+    com = base + torch.tensor(DESC.com_offset_stand, dtype=torch.float32)
+    horizon = torch.ones(n, 11, 4, dtype=torch.bool) if contact_horizon is None else contact_horizon
+    ref = ReferenceCommand(com + torch.tensor([0.0, 0.0, dz]), torch.zeros(n, 3), torch.zeros(n, 3),
+                           torch.zeros(n, 3), torch.zeros(n, 3), horizon, 0.01)
+    return robot, ref
+
+
+def test_standing_forces_carry_the_weight_and_torques_are_minus_jt_f():
+    controller = LocoJumpController(2)
+    robot, ref = standing_inputs(2)
+    out = controller.compute(robot, ref)
+    assert (out.qp_status == 1).all()
+    total = out.forces.sum(dim=1)
+    np.testing.assert_allclose(total[:, 2].numpy(), DESC.mass * 9.81, rtol=1e-4)
+    np.testing.assert_allclose(total[:, :2].numpy(), 0.0, atol=1e-2)
+    # moment balance about the COM: the foot forces make no net torque when standing still
+    feet = Go2LegKinematics().foot_position_in_world(robot.base_pos, torch.eye(3).expand(2, 3, 3), robot.joint_pos)
+    lever = feet - out.com_pos.unsqueeze(1)
+    np.testing.assert_allclose(torch.linalg.cross(lever, out.forces).sum(1).numpy(), 0.0, atol=2e-2)
+    jac = Go2LegKinematics().jacobian(robot.joint_pos)
+    expected = -torch.einsum("blji,blj->bli", jac, out.forces).reshape(2, 12)
+    torch.testing.assert_close(out.torque, expected, atol=1e-4, rtol=1e-4)
+
+
+def test_a_higher_reference_asks_for_more_force():
+    controller = LocoJumpController(1)
+    low = controller.compute(*standing_inputs(1, dz=-0.02)).forces[..., 2].sum()
+    controller = LocoJumpController(1)
+    high = controller.compute(*standing_inputs(1, dz=0.02)).forces[..., 2].sum()
+    kp_z = ControllerConfig().kp_pos[2]
+    assert high - low == pytest.approx(DESC.mass * kp_z * 0.04, rel=1e-3)
+
+
+def test_swing_legs_get_no_force_and_a_late_leg_reaches_down():
+    horizon = torch.ones(1, 11, 4, dtype=torch.bool)
+    horizon[:, :, 1] = horizon[:, :, 2] = False     # FR and RL swing for the whole horizon
+    controller = LocoJumpController(1)
+    robot, ref = standing_inputs(1, horizon)
+    out = controller.compute(robot, ref)
+    assert torch.equal(out.forces[0, [1, 2]], torch.zeros(2, 3))
+    assert (out.forces[0, [0, 3], 2] > 0).all()
+    # the schedule now says FR and RL are in stance, but their feet do not touch: no force for them
+    late = robot._replace(foot_contact=torch.tensor([[True, False, False, True]]))
+    out = controller.compute(late, ref._replace(contact_horizon=torch.ones(1, 11, 4, dtype=torch.bool)))
+    assert torch.equal(out.forces[0, [1, 2]], torch.zeros(2, 3))
+    assert (out.foot_target[0, [1, 2], 2] < DESC.foot_radius).all()  # aiming below the ground
+
+
+def test_torque_speed_envelope():
+    tau_max, speed_max = torch.tensor([20.0]), torch.tensor([10.0])
+    lower, upper = available_torque(torch.tensor([[0.0, 4.0, 7.5, 10.0, -7.5]]).T, tau_max, speed_max)
+    np.testing.assert_allclose(upper.squeeze().numpy(), [20.0, 20.0, 10.0, 0.0, 20.0])   # full torque to 50 %
+    np.testing.assert_allclose(lower.squeeze().numpy(), [-20.0, -20.0, -20.0, -20.0, -10.0])
+    clipped = torque_speed_limits(torch.tensor([[30.0]]), torch.tensor([[7.5]]), tau_max, speed_max)
+    assert float(clipped) == pytest.approx(10.0)
+
+
+def test_qp_torque_rows_keep_stance_torques_inside_the_envelope():
+    # A fast-extending knee leaves little torque: without the rows the QP would ask for more.
+    robot, ref = standing_inputs(1)
+    ref = ref._replace(acc=torch.tensor([[0.0, 0.0, 15.0]]))  # a push-off: 2.5 body weights
+    fast = robot.joint_vel.clone()
+    fast[:, 2::3] = 0.9 * torch.tensor(DESC.velocity_limits[2::3], dtype=torch.float32)
+    robot = robot._replace(joint_vel=fast)
+    with_rows = LocoJumpController(1, ControllerConfig(torque_speed_limit=False)).compute(robot, ref)
+    lower, upper = available_torque(fast, torch.tensor(DESC.torque_limits, dtype=torch.float32),
+                                    torch.tensor(DESC.velocity_limits, dtype=torch.float32))
+    assert (with_rows.qp_status == 1).all()
+    assert (with_rows.torque <= upper + 1e-3).all() and (with_rows.torque >= lower - 1e-3).all()
+    without = LocoJumpController(1, ControllerConfig(torque_speed_limit=False, qp_torque_limits=False))
+    raw = without.compute(robot, ref).torque
+    assert ((raw > upper + 1e-3) | (raw < lower - 1e-3)).any()  # the rows are what made the difference
