@@ -202,7 +202,7 @@ def _polish_solve(
 
     Rows in ``active`` are imposed as equalities C_i x = bound_i; the multiplier of every other row is
     forced to zero by the identity row ``-y_i = 0``, so the [n+m] system keeps its size whatever the
-    guess. The system is solved with a delta-regularised LU and ``refine_iters`` steps of iterative
+    guess. The system is solved with a delta-regularised LDL^T and ``refine_iters`` steps of iterative
     refinement against the unregularised matrix (OSQP's polishing recipe), which copes with a
     singular H and with dependent active rows.
     """
@@ -213,21 +213,45 @@ def _polish_solve(
     bottom = torch.cat([Cs * a.unsqueeze(-1), torch.diag_embed(a - 1.0)], dim=-1)
     K = torch.cat([top, bottom], dim=-2)
     reg = torch.cat([torch.full_like(gs, delta), -delta * a], dim=-1)
-    # LU factors unpacked and applied by triangular solves, not lu_solve: batched getrs (MAGMA)
-    # cannot be captured in a CUDA graph, lu_factor_ex and solve_triangular can.
-    LU, piv, _ = torch.linalg.lu_factor_ex(K + torch.diag_embed(reg))
-    P, L, U = torch.lu_unpack(LU, piv)
-    Pt = P.transpose(-1, -2)
+    # K + diag(reg) is quasi-definite (H + delta I above, -delta / -1 below), so an LDL^T without
+    # pivoting exists; our own factorisation keeps the polish capturable in a CUDA graph, where the
+    # batched LU/getrs kernels (MAGMA) are not.
+    L, d = _ldlt_quasidefinite(K + torch.diag_embed(reg))
 
     def solve(r: Tensor) -> Tensor:
-        y = torch.linalg.solve_triangular(L, Pt @ r.unsqueeze(-1), upper=False, unitriangular=True)
-        return torch.linalg.solve_triangular(U, y, upper=True).squeeze(-1)
+        y = torch.linalg.solve_triangular(L, r.unsqueeze(-1), upper=False, unitriangular=True)
+        return torch.linalg.solve_triangular(L.transpose(-1, -2), y / d.unsqueeze(-1), upper=True,
+                                             unitriangular=True).squeeze(-1)
 
     rhs = torch.cat([-gs, a * bound], dim=-1)
     sol = solve(rhs)
     for _ in range(refine_iters):
         sol = sol + solve(rhs - _mv(K, sol))
     return sol[:, :n], sol[:, n:]
+
+
+def _ldlt_quasidefinite(K: Tensor) -> tuple[Tensor, Tensor]:
+    """K = L diag(d) L^T for symmetric quasi-definite K [B,N,N], no pivoting; L unit lower [B,N,N].
+
+    A loop over the N columns of fixed-shape tensor ops (no data-dependent control flow), so it can
+    be captured in a CUDA graph. Pivots smaller than a tiny floor keep their sign and are floored,
+    which only happens for dependent active rows (then the delta regularisation decides).
+    """
+    B, N, _ = K.shape
+    L = torch.zeros_like(K)
+    d = torch.zeros(B, N, dtype=K.dtype, device=K.device)
+    tiny = torch.finfo(K.dtype).eps * 1e-3
+    idx = torch.arange(N, device=K.device)
+    L[:, idx, idx] = 1.0
+    for j in range(N):
+        Lj_d = L[:, j, :j] * d[:, :j]                                    # [B, j]
+        dj = K[:, j, j] - (L[:, j, :j] * Lj_d).sum(-1)
+        dj = torch.where(dj.abs() < tiny, torch.where(dj < 0, -tiny, tiny), dj)
+        d[:, j] = dj
+        if j + 1 < N:
+            col = K[:, j + 1:, j] - (L[:, j + 1:, :j] * Lj_d.unsqueeze(1)).sum(-1)
+            L[:, j + 1:, j] = col / dj.unsqueeze(-1)
+    return L, d
 
 
 def _cholesky_solve(L: Tensor, rhs: Tensor) -> Tensor:
