@@ -76,12 +76,15 @@ class ControllerOutput(NamedTuple):
 class ControllerConfig:
     """Gains and limits; defaults are CAJun's where it has one (see ../shared/NOTES.md)."""
 
-    kp_pos: tuple[float, float, float] = (30.0, 0.0, 30.0)   # CAJun uses 0; x/z stiffness helps land on targets
-    kd_vel: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    # CAJun: Kp_pos 0, Kd_vel 10, lin acc in [-30, 30] x [-30, 30] x [-10, 30]. The Go2's heavy legs and
+    # the landings of LocoJump need a stiff vertical: x/z position gains and a higher z ceiling catch
+    # the body after a touchdown (single pronk position MSE 0.0033 -> 0.0014 m^2 with these).
+    kp_pos: tuple[float, float, float] = (30.0, 0.0, 150.0)
+    kd_vel: tuple[float, float, float] = (10.0, 10.0, 25.0)
     kp_rot: tuple[float, float, float] = (50.0, 50.0, 50.0)
     kd_rot: tuple[float, float, float] = (10.0, 10.0, 10.0)
     lin_acc_min: tuple[float, float, float] = (-30.0, -30.0, -10.0)
-    lin_acc_max: tuple[float, float, float] = (30.0, 30.0, 30.0)
+    lin_acc_max: tuple[float, float, float] = (30.0, 30.0, 40.0)
     ang_acc_max: float = 20.0
     mu: float = 0.6
     f_min: float = 10.0
@@ -93,6 +96,7 @@ class ControllerConfig:
     # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
     swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
     flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
+    raibert_stance_max: float = 0.24  # s, the trot's stance (period 0.4 x duty 0.6)
     reach_down: float = 0.03          # how far below its target a late (scheduled, not touching) foot reaches, m
     torque_speed_limit: bool = True
 
@@ -197,9 +201,13 @@ class LocoJumpController:
             ahead = shoulders[..., :2] + ref_vel[:, None, :2] * (remaining + 0.5 * schedule.stance_duration)[..., None]
             ground = ground_height(ahead)
         # Late legs finish their swing (progress 1) and reach below the target until they touch.
+        # The Raibert step uses at most `raibert_stance_max`: a diagonal stance that runs on into a jump
+        # or a stand would otherwise put the feet so far ahead that the COM sits off the diagonal's
+        # support line for the whole two-legged part, which rolls the body over.
         swing_schedule = schedule._replace(
             contact=stance, swing_progress=torch.where(late, torch.ones_like(schedule.swing_progress),
-                                                       schedule.swing_progress))
+                                                       schedule.swing_progress),
+            stance_duration=schedule.stance_duration.clamp(max=cfg.raibert_stance_max))
         offset = torch.zeros(self.num_envs, 4, 3, dtype=self.dtype, device=self.device)
         offset[..., 2] = -cfg.reach_down * late
         if delta_feet is not None:
