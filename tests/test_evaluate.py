@@ -57,3 +57,14 @@ def test_cli_bad_input_is_one_clear_line(tmp_path):
     lines = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
     assert len(lines) == 1 and "cartwheel" in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "x.json").exists()
+
+
+def test_single_pronk_example_lands_within_the_reports_error():
+    """The report's single pronk with optimised transition: 0.0017 m^2 position MSE."""
+    from pathlib import Path
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "sequences" / "single_pronk.yaml"
+    m = evaluate_sequence(example, num_envs=1, device="cpu").metrics
+    assert m["falls"] == 0 and m["completed"] == 1.0
+    assert m["position_mse"] <= 0.0017
+    assert len(m["landing_errors"]) == 1 and m["landing_errors"][0] < 0.15
