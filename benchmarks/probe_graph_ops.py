@@ -18,24 +18,21 @@ ops = {
     "lu_unpack": lambda: torch.lu_unpack(*torch.linalg.lu_factor_ex(M)[:2])[1],
 }
 out = {}
-for name, fn in ops.items():
-    for dtype in (torch.float32, torch.float64):
-        global_m, global_b = M.to(dtype), b.to(dtype)
-        try:
+for name, fn in ops.items():  # float32, B = 1024, n = 12; a failed capture can spoil the next ones
+    try:
+        fn()
+        torch.cuda.synchronize()
+        g = torch.cuda.CUDAGraph()
+        s = torch.cuda.Stream()
+        s.wait_stream(torch.cuda.current_stream())
+        with torch.cuda.stream(s):
             fn()
-            torch.cuda.synchronize()
-            g = torch.cuda.CUDAGraph()
-            s = torch.cuda.Stream()
-            s.wait_stream(torch.cuda.current_stream())
-            with torch.cuda.stream(s):
-                fn()
-            torch.cuda.current_stream().wait_stream(s)
-            with torch.cuda.graph(g):
-                fn()
-            g.replay()
-            torch.cuda.synchronize()
-            out[f"{name}"] = "ok"
-        except Exception as e:  # noqa: BLE001
-            out[f"{name}"] = f"fail: {str(e).splitlines()[0][:120]}"
-        break
+        torch.cuda.current_stream().wait_stream(s)
+        with torch.cuda.graph(g):
+            fn()
+        g.replay()
+        torch.cuda.synchronize()
+        out[name] = "ok"
+    except Exception as e:  # noqa: BLE001
+        out[name] = f"fail: {str(e).splitlines()[0][:120]}"
 print(json.dumps(out, indent=1))
