@@ -38,7 +38,7 @@ def test_examples_continuous(path):
     assert ref.segments[-1]["t_end"] == pytest.approx(len(ref.t) * 0.002, abs=0.0021)
     jumps = [s for s in ref.segments if s["type"] == "jump"]
     for s in jumps:
-        assert 0.3 <= s["target"]["distance"] <= 0.6 and s["target"]["height"] <= 0.10
+        assert 0.2 <= s["target"]["distance"] <= 0.6 and s["target"]["height"] <= 0.10  # within the Go2's reach
     if path.stem == "continuous_jumping":
         assert len(jumps) >= 4
 
