@@ -87,9 +87,9 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         renderer = _Renderer(sim)
 
     for step in range(max_steps):
-        ref = world.reference_command()
         ptr_before = tracker.ptr.clone()
         out = world.physics_step()
+        ref = world.last_reference
         active = ~(fallen | finished)
         rpy = matrix_to_rpy(quat_to_matrix(sim.base_quat))
         err_pos = ((out.com_pos - ref.pos) ** 2).sum(-1)

@@ -44,9 +44,9 @@ class RobotState(NamedTuple):
     foot_contact: torch.Tensor | None = None
 
     @classmethod
-    def from_sim(cls, sim) -> RobotState:
+    def from_sim(cls, sim, contact_threshold: float = 1.0) -> RobotState:
         return cls(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel,
-                   sim.joint_bias_torque, sim.foot_contact())
+                   sim.joint_bias_torque, sim.foot_contact(contact_threshold))
 
 
 class ReferenceCommand(NamedTuple):

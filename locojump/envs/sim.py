@@ -286,8 +286,7 @@ class Go2Sim:
         count = int(bad.sum())  # one sync per env step: the price of never being silent
         if count == 0:
             return
-        flags = int(torch.bitwise_or.reduce(self.overflow[bad]) if hasattr(torch.bitwise_or, "reduce")
-                    else np.bitwise_or.reduce(self.overflow[bad].cpu().numpy()))
+        flags = int(np.bitwise_or.reduce(self.overflow[bad].cpu().numpy()))  # rare path: host is fine
         kinds = [name for bit, name in names.items() if flags & bit]
         self.overflow.zero_()
         self.overflow_count += count

@@ -55,6 +55,7 @@ class TrackedGo2:
             raise ValueError(f"references have up to {self.terrain.shape[1]} terrain blocks; the scene has "
                              f"{n_boxes} boxes")
         self.last_output: ControllerOutput | None = None
+        self.last_reference: ReferenceCommand | None = None  # what the last physics_step tracked
 
     # ------------------------------------------------------------------ terrain
     def env_terrain(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -97,14 +98,12 @@ class TrackedGo2:
                                 self.tracking.horizon_spacing * self.sim.dt)
 
     def robot_state(self) -> RobotState:
-        sim = self.sim
-        return RobotState(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos,
-                          sim.joint_vel, sim.joint_bias_torque, sim.foot_contact(self.tracking.contact_threshold))
+        return RobotState.from_sim(self.sim, self.tracking.contact_threshold)
 
     def physics_step(self, delta_state: torch.Tensor | None = None,
                      delta_feet: torch.Tensor | None = None) -> ControllerOutput:
         """Controller -> torques -> one physics step -> tracker progress."""
-        ref = self.reference_command()
+        ref = self.last_reference = self.reference_command()
         out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
         self.sim.ctrl.copy_(out.torque)
         self.sim.step(1)
