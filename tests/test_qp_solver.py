@@ -173,7 +173,9 @@ class _OpRecorder(TorchDispatchMode):
 @pytest.mark.parametrize("method", ["ipm", "admm"])
 def test_no_host_sync_and_data_independent_schedule(method):
     """The op sequence must not depend on the data (fixed iteration count, masked early exit) and
-    must contain no device-to-host read (`.item()`, `bool(tensor)` both dispatch _local_scalar_dense)."""
+    must contain no device-to-host read (`.item()`, `bool(tensor)` both dispatch _local_scalar_dense)
+    and no tensor made from host data (`torch.tensor`, an indexed write of a Python scalar: lift_fresh),
+    which on cuda is a host-to-device copy that CUDA graph capture refuses."""
     easy = [t[2:3].repeat(4, *([1] * (t.dim() - 1))) for t in _status_problems(torch.float64)]
     hard = [t[:4] for t in _status_problems(torch.float64)]
     kw = {"max_iter": 12} if method == "ipm" else {"max_iter": 40}
@@ -184,7 +186,7 @@ def test_no_host_sync_and_data_independent_schedule(method):
             solve_qp(*data, method=method, **kw)
         recs.append(rec.ops)
     assert recs[0] == recs[1]
-    assert not any("_local_scalar_dense" in op or "nonzero" in op for op in recs[0])
+    assert not any(bad in op for op in recs[0] for bad in ("_local_scalar_dense", "nonzero", "lift_fresh"))
     assert len(recs[0]) > 100
 
 

@@ -69,8 +69,19 @@ def wrench_matrix(foot_pos_rel: Tensor) -> Tensor:
 
 def _per_leg(value: float | Sequence[float] | Tensor, B: int, like: Tensor) -> Tensor:
     """Broadcast a scalar, [4] or [B,4] bound to [B,4]."""
-    t = torch.as_tensor(value, dtype=like.dtype, device=like.device)
-    return torch.broadcast_to(t, (B, 4))
+    if isinstance(value, (int, float)):
+        return torch.full((B, 4), float(value), dtype=like.dtype, device=like.device)
+    return torch.broadcast_to(_coefficient(value, like), (B, 4))
+
+
+def _coefficient(value: float | Sequence[float] | Tensor, like: Tensor) -> float | Tensor:
+    """A gain or bound ready for arithmetic with ``like``: Python scalars stay scalars, the rest become
+    tensors. Why: a tensor made from host data inside a captured CUDA graph is a refused host-to-device
+    copy, so callers that capture (LocoJumpController) pass tensors made once, and scalars cost nothing.
+    """
+    if isinstance(value, (int, float)):
+        return float(value)
+    return torch.as_tensor(value, dtype=like.dtype, device=like.device)
 
 
 def build_centroidal_qp(
@@ -123,14 +134,14 @@ def build_centroidal_qp(
     A = wrench_matrix(foot_pos_rel)
     I_w = torch.broadcast_to(inertia_world.to(dtype), (B, 3, 3))
     acc = desired_acc.to(dtype)
-    g_vec = torch.tensor([0.0, 0.0, -gravity], dtype=dtype, device=device)
-    b_lin = mass * (acc[:, :3] - g_vec)
+    e_x, e_y, e_z = torch.eye(3, dtype=dtype, device=device).unbind(0)
+    b_lin = mass * (acc[:, :3] + gravity * e_z)
     b_ang = torch.einsum("bij,bj->bi", I_w, acc[:, 3:])
     if base_ang_vel is not None:
         w = base_ang_vel.to(dtype)
         b_ang = b_ang + torch.linalg.cross(w, torch.einsum("bij,bj->bi", I_w, w))
     b = torch.cat([b_lin, b_ang], dim=-1)
-    Q = torch.as_tensor(weights, dtype=dtype, device=device).reshape(6)
+    Q = torch.broadcast_to(_coefficient(weights, acc), (6,))
     scale = 1.0 / (mass * gravity) ** 2 if cost_scale is None else float(cost_scale)
     eye = torch.eye(12, dtype=dtype, device=device)
     At = A.transpose(-1, -2)
@@ -139,16 +150,9 @@ def build_centroidal_qp(
 
     # constraint rows of one leg acting on its (f_x, f_y, f_z)
     inf = float("inf")
-    stance_rows = torch.tensor(
-        [[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]],
-        dtype=dtype,
-        device=device,
-    )
-    swing_rows = torch.tensor(
-        [[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
-        dtype=dtype,
-        device=device,
-    )
+    # (built from unit vectors rather than torch.tensor, which would copy host data on every call)
+    stance_rows = torch.stack([e_x - mu * e_z, e_x + mu * e_z, e_y - mu * e_z, e_y + mu * e_z, e_z])
+    swing_rows = torch.stack([e_x, torch.zeros_like(e_x), e_y, torch.zeros_like(e_y), e_z])
     c4 = contact.view(B, 4, 1, 1)
     blocks = torch.where(c4, stance_rows, swing_rows)  # [B,4,5,3]
     eye4 = torch.eye(4, dtype=dtype, device=device)
@@ -320,19 +324,15 @@ def desired_acceleration(
         ref_rot: [B,3,3] or [B,3] rpy reference orientation; ref_ang_vel, ref_ang_acc: [B,3] world frame.
     """
     like = com_pos
-    kp_p = torch.as_tensor(kp_pos, dtype=like.dtype, device=like.device)
-    kd_v = torch.as_tensor(kd_vel, dtype=like.dtype, device=like.device)
-    kp_r = torch.as_tensor(kp_rot, dtype=like.dtype, device=like.device)
-    kd_r = torch.as_tensor(kd_rot, dtype=like.dtype, device=like.device)
+    kp_p, kd_v, kp_r, kd_r = (_coefficient(k, like) for k in (kp_pos, kd_vel, kp_rot, kd_rot))
     a_lin = ref_acc + kp_p * (ref_pos - com_pos) + kd_v * (ref_vel - com_vel)
-    lo = torch.as_tensor(lin_acc_min, dtype=like.dtype, device=like.device)
-    hi = torch.as_tensor(lin_acc_max, dtype=like.dtype, device=like.device)
-    a_lin = torch.minimum(torch.maximum(a_lin, lo), hi)
+    # one bound per clamp call: each may be a Python scalar or a tensor
+    a_lin = a_lin.clamp(min=_coefficient(lin_acc_min, like)).clamp(max=_coefficient(lin_acc_max, like))
     a_ang = kp_r * rotation_error(base_rot, ref_rot) + kd_r * (ref_ang_vel - base_ang_vel)
     if ref_ang_acc is not None:
         a_ang = a_ang + ref_ang_acc
-    amax = torch.as_tensor(ang_acc_max, dtype=like.dtype, device=like.device)
-    a_ang = torch.minimum(torch.maximum(a_ang, -amax), amax)
+    amax = _coefficient(ang_acc_max, like)
+    a_ang = torch.clamp(a_ang, -amax, amax)
     return torch.cat([a_lin, a_ang], dim=-1)
 
 

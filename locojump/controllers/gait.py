@@ -116,7 +116,7 @@ class ReferenceContactSchedule:
         self.time_in_state.copy_(torch.where(continuing, self.time_in_state + control_dt,
                                              torch.zeros_like(self.time_in_state)))
         self.last_contact.copy_(contact)
-        self.started[:] = True
+        self.started.fill_(True)
         remaining = timing.time_to_switch
         next_duration = timing.next_state_duration
         current_duration = self.time_in_state + remaining

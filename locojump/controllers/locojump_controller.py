@@ -123,10 +123,12 @@ class LocoJumpController:
         self.torque_max = as_t(desc.torque_limits)
         self.speed_max = as_t(desc.velocity_limits)
         self.qp = CentroidalQPController(
+            # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
-            f_max=as_t(planning.f_max) if cfg.f_max is None else cfg.f_max, weights=cfg.qp_weights,
-            reg=cfg.qp_reg, kp_pos=cfg.kp_pos, kd_vel=cfg.kd_vel, kp_rot=cfg.kp_rot, kd_rot=cfg.kd_rot,
-            lin_acc_min=cfg.lin_acc_min, lin_acc_max=cfg.lin_acc_max, ang_acc_max=cfg.ang_acc_max,
+            f_max=as_t(planning.f_max if cfg.f_max is None else cfg.f_max), weights=as_t(cfg.qp_weights),
+            reg=cfg.qp_reg, kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
+            kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
+            ang_acc_max=cfg.ang_acc_max,
             solver_options={"max_iter": cfg.qp_max_iter})
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)

@@ -238,11 +238,11 @@ def _ldlt_quasidefinite(K: Tensor) -> tuple[Tensor, Tensor]:
     which only happens for dependent active rows (then the delta regularisation decides).
     """
     B, N, _ = K.shape
-    L = torch.zeros_like(K)
     d = torch.zeros(B, N, dtype=K.dtype, device=K.device)
+    # diag_embed rather than L[:, i, i] = 1.0: an indexed write of a Python scalar copies a CPU
+    # tensor, which CUDA graph capture refuses.
+    L = torch.diag_embed(torch.ones_like(d))
     tiny = torch.finfo(K.dtype).eps * 1e-3
-    idx = torch.arange(N, device=K.device)
-    L[:, idx, idx] = 1.0
     for j in range(N):
         Lj_d = L[:, j, :j] * d[:, :j]                                    # [B, j]
         dj = K[:, j, j] - (L[:, j, :j] * Lj_d).sum(-1)
