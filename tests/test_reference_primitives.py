@@ -6,7 +6,15 @@ import pytest
 from locojump.assets.go2_description import go2_description
 from locojump.reference.pronk import PronkParams, plan_pronk, pronk
 from locojump.reference.srb import planning_model_from_go2
-from locojump.reference.trot import DIAGONAL_A, DIAGONAL_B, stand, trot
+from locojump.reference.trot import (
+    DIAGONAL_A,
+    DIAGONAL_B,
+    TrotParams,
+    duration_ending_on_four_feet,
+    stand,
+    trot,
+    trot_contacts,
+)
 
 M = planning_model_from_go2()
 P0 = np.array([0.0, 0.0, M.stance_height])
@@ -107,6 +115,23 @@ def test_trot_trapezoid_and_diagonal_contacts():
     assert (seg.contact == DIAGONAL_A).all(1).any() and (seg.contact == DIAGONAL_B).all(1).any()
     with pytest.raises(ValueError, match="at least"):
         trot([0, 0, 0.3], 0.0, 2.0, 0.0, 1.0)
+
+
+def test_trot_gait_clock_and_ending_on_four_feet():
+    params = TrotParams()
+    overlap, half = (params.duty - 0.5) * params.period, 0.5 * params.period
+    t = np.arange(0.0, 1.0, 0.002)
+    for clock in (0.0, 0.1, 0.34):
+        seg = trot([0.0, 0.0, M.stance_height], 0.5, 0.5, 0.5, 1.0, params, dt=0.002, clock_start=clock)
+        assert np.array_equal(seg.evaluate(t)[3], trot_contacts(t + clock, params))
+        for wanted in (0.0, 0.03, 0.5, 1.01):
+            d = duration_ending_on_four_feet(wanted, params, clock)
+            assert d >= wanted - 1e-12 and d < wanted + half + 1e-9   # the shortest such trot
+            # the end is the end of an overlap: four feet down just before, one pair lifting just after
+            end = clock + d
+            assert np.mod(end - overlap + 1e-9, half) < 1e-6
+            assert trot_contacts(np.array([end - 0.001]), params).all()
+            assert trot_contacts(np.array([end + 0.001]), params).sum() == 2
 
 
 def test_stand_holds():

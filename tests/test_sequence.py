@@ -49,6 +49,35 @@ def test_random_sequences_continuous():
         _check_continuity(ref)
 
 
+def test_trot_gait_starts_inside_the_landing_transition():
+    """After a landing, FL+RR lift `trot_lead_in` before the trot starts (not before `landing_settle`),
+    and the trot continues that gait: every stance and swing of the pattern keeps its length."""
+    seq = {"primitives": [{"type": "jump", "distance": 0.3}, {"type": "trot", "duration": 1.0, "speed": 0.5},
+                          {"type": "stand", "duration": 0.3}]}
+    cfg = ReferenceConfig()
+    ref = build_reference(seq, 0.002, cfg)
+    _check_continuity(ref)
+    tr = next(s for s in ref.segments if s["type"] == "transition")
+    trot_seg = next(s for s in ref.segments if s["type"] == "trot")
+    lead = cfg.trot_lead_in
+    assert tr["t_end"] - tr["t_start"] > lead + cfg.landing_settle   # so the full lead-in applies
+    fl, fr = ref.contact[:, 0], ref.contact[:, 1]
+    first_lift = np.flatnonzero((ref.t > tr["t_start"]) & ~fl)[0]
+    assert ref.t[first_lift] == pytest.approx(tr["t_end"] - lead, abs=0.0021)
+    assert fr[first_lift:np.searchsorted(ref.t, tr["t_end"])].all()  # the other pair carries the body
+    # inside the trot (and across its start) the swings and stances have the gait's lengths
+    sel = (ref.t >= tr["t_start"] + cfg.landing_settle) & (ref.t < trot_seg["t_end"])
+    for leg in (fl, fr):
+        runs = np.diff(np.flatnonzero(np.diff(leg[sel].astype(int)) != 0)) * 0.002
+        swing, stance = (1 - cfg.trot.duty) * cfg.trot.period, cfg.trot.duty * cfg.trot.period
+        assert np.all(np.isclose(runs, swing, atol=0.0041) | np.isclose(runs, stance, atol=0.0041))
+    # with the lead-in off, the gait starts at the trot: four feet down through the whole transition
+    off = build_reference(seq, 0.002, ReferenceConfig(trot_lead_in=None))
+    tr_off = next(s for s in off.segments if s["type"] == "transition")
+    in_tr = (off.t >= tr_off["t_start"]) & (off.t < tr_off["t_end"] - 0.001)
+    assert off.contact[in_tr].all()
+
+
 def test_unoptimised_mode_keeps_landing_discontinuity():
     opt = build_reference(EXAMPLES[[p.stem for p in EXAMPLES].index("single_pronk")], 0.002, CFG)
     raw = build_reference(EXAMPLES[[p.stem for p in EXAMPLES].index("single_pronk")], 0.002,

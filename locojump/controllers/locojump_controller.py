@@ -99,6 +99,8 @@ class ControllerConfig:
     raibert_stance_max: float = 0.24  # s, the trot's stance (period 0.4 x duty 0.6)
     reach_down: float = 0.03          # how far below its target a late (scheduled, not touching) foot reaches, m
     torque_speed_limit: bool = True
+    # s into a stance phase after which a landed foot that loses contact is taken out of the QP (None: never)
+    lift_off_after: float | None = 0.05
 
 
 def com_from_base(base_pos: torch.Tensor, base_rot: torch.Tensor, ang_vel_world: torch.Tensor,
@@ -181,6 +183,16 @@ class LocoJumpController:
             late = stance & ~self.landed
             stance = stance & self.landed
 
+        qp_stance = stance
+        if robot.foot_contact is not None and cfg.lift_off_after is not None:
+            # A foot that loses contact late in its stance has lifted off early: at the end of a push-off a
+            # leg that started far behind reaches its knee limit first. Its force is gone, so the QP must
+            # share the wrench among the others; asking it for force would leave that leg's moment missing
+            # (the roll that tipped the Go2 after trot -> jump). Early in the stance a loss of contact is a
+            # touchdown bounce, and the leg keeps its share.
+            lifted = stance & ~robot.foot_contact & (self.schedule.time_in_state > cfg.lift_off_after)
+            qp_stance = stance & ~lifted
+
         # Stance legs: the centroidal QP on the measured foot positions.
         foot_world = self.kinematics.foot_position_in_world(robot.base_pos, rot, robot.joint_pos)
         jacobian = self.kinematics.jacobian(robot.joint_pos)
@@ -188,7 +200,7 @@ class LocoJumpController:
         if cfg.qp_torque_limits:
             torque_rows = self._torque_rows(jacobian, rot, robot)
         forces, status, desired_acc = self.qp(
-            foot_world - com_pos.unsqueeze(-2), stance, com_pos, com_vel, rot, ang_vel_world,
+            foot_world - com_pos.unsqueeze(-2), qp_stance, com_pos, com_vel, rot, ang_vel_world,
             ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, x0=self.last_forces, torque_rows=torque_rows)
         self.last_forces.copy_(forces)
         tau_stance = joint_torques_from_forces(jacobian, forces, rot)

@@ -38,7 +38,7 @@ from locojump.reference.sequence import PrimitiveSpec, SequenceError, SequenceSp
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
 from locojump.reference.terrain import Terrain, TerrainBuilder
 from locojump.reference.transition import TransitionConfig
-from locojump.reference.trot import TrotParams, duration_ending_on_four_feet, stand, trot
+from locojump.reference.trot import TrotParams, duration_ending_on_four_feet, stand, trot, trot_contacts
 
 
 @dataclass
@@ -57,6 +57,14 @@ class ReferenceConfig:
     pronk_steep: PronkParams = field(default_factory=lambda: PronkParams(beta=0.03, gamma=0.72, stance_time=0.30))
     pronk_ladder_steps: int = 11
     approach_by_trot: bool = True  # a jump from standing gets up to speed by trotting, not sliding
+    # A trot after a landing starts its gait inside the landing transition: the first diagonal pair
+    # lifts this long before the trot begins (at most one swing, (1 - duty) * period; None: at the
+    # trot's start), but never earlier than `landing_settle` after touchdown, while the legs still
+    # absorb the impact. Why: with the gait starting at the trot, the pair that stays down carries the
+    # body alone for its last swing-time after a stance of transition + swing, by which time the COM has
+    # passed its feet by ~0.25 m and sits off the diagonal's support line (the roll-over after a landing).
+    trot_lead_in: float | None = 0.1
+    landing_settle: float = 0.06
     trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
     terrain_margin: float = 1.0    # ground before the start and after the end, m
 
@@ -108,6 +116,7 @@ class _Piece:
     segment: Segment | None
     request: TransitionRequest | None
     entry: int   # index of the file entry it belongs to (a transition: the entry it leads into; -1 at end)
+    gait_clock_end: float | None = None  # a landing transition into a trot: the trot's clock at its end
 
 
 @dataclass
@@ -178,10 +187,14 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         pending_trot = None
         v_cruise = ps.params["speed"]
         duration = ps.params["duration"]
+        clock = 0.0
+        if pieces and pieces[-1].gait_clock_end is not None:
+            clock = pieces[-1].gait_clock_end
         if before_jump:
-            duration = duration_ending_on_four_feet(duration, cfg.trot)
+            duration = duration_ending_on_four_feet(duration, cfg.trot, clock)
         try:
-            seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, duration, cfg.trot, dt)
+            seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, duration, cfg.trot, dt,
+                       clock_start=clock)
         except ValueError as e:
             raise SequenceError(f"{ps.where()}: {e} (lengthen it or raise trot accel)") from e
         pieces.append(_Piece(seg, None, ps.index))
@@ -198,6 +211,10 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         if not settled:
             if cfg.optimize_transitions:
                 add_transition(ps.params["speed"] if r is None else r, ps.index)
+                if ps.type == "trot" and cfg.trot_lead_in is not None:
+                    lead = float(np.clip(cfg.trot_lead_in, 0.0, (1.0 - cfg.trot.duty) * cfg.trot.period))
+                    # FL+RR's swing starts at clock duty * period; `lead` of it lies in the transition
+                    pieces[-1].gait_clock_end = cfg.trot.duty * cfg.trot.period + lead
             else:
                 vel = np.array([0.0 if ps.type == "stand" else vel[0], 0.0, 0.0])
             settled = True
@@ -291,7 +308,7 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
 # --------------------------------------------------------------------------------------------------
 
 
-def _assemble(plan: _Plan, solutions: list, dt: float) -> Reference:
+def _assemble(plan: _Plan, solutions: list, dt: float, cfg: ReferenceConfig) -> Reference:
     segs: list[Segment] = []
     meta: list[dict] = []
     it = iter(solutions)
@@ -308,13 +325,29 @@ def _assemble(plan: _Plan, solutions: list, dt: float) -> Reference:
     for i, (seg, piece) in enumerate(zip(segs, plan.pieces, strict=True)):
         sel = idx == i
         if sel.any():
-            p, v, a, c = seg.evaluate(np.clip(t[sel] - starts[i], 0.0, seg.duration))
+            local = np.clip(t[sel] - starts[i], 0.0, seg.duration)
+            p, v, a, c = seg.evaluate(local)
+            if piece.gait_clock_end is not None:
+                c = _lead_in_contacts(c, local, seg.duration, piece.gait_clock_end, cfg)
             pos[sel], vel[sel], acc[sel], contact[sel] = p, v, a, c
         meta.append({"type": seg.type, "t_start": float(starts[i]), "t_end": float(starts[i + 1]),
                      "target": _jsonable(seg.target), "entry": piece.entry})
     return Reference(dt=dt, t=t, pos=pos, vel=vel, acc=acc, rpy=np.zeros((n, 3)), omega=np.zeros((n, 3)),
                      contact=contact, segment=idx.astype(np.int64), segments=meta, terrain=plan.terrain,
                      pieces=segs)
+
+
+def _lead_in_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float, clock_end: float,
+                      cfg: ReferenceConfig) -> np.ndarray:
+    """Contacts of a landing transition whose tail already follows the next trot's gait clock.
+
+    The clock runs backwards from `clock_end` at the transition's end; before `landing_settle` after
+    touchdown (or before the lead-in) all four feet stay down, so a transition shorter than the lead-in
+    gets a shorter first swing rather than an early lift-off."""
+    clock = clock_end + (local_t - duration)
+    gait = trot_contacts(clock, cfg.trot)
+    started = (local_t >= cfg.landing_settle) & (clock >= cfg.trot.duty * cfg.trot.period)
+    return np.where(started[:, None], gait, contact)
 
 
 def _jsonable(d: dict) -> dict:
@@ -349,7 +382,7 @@ def build_references(sequences: list, dt: float = CONTROL_DT, cfg: ReferenceConf
     out, k = [], 0
     for plan in plans:
         n_req = sum(p.request is not None for p in plan.pieces)
-        out.append(_assemble(plan, sols[k:k + n_req], dt))
+        out.append(_assemble(plan, sols[k:k + n_req], dt, cfg))
         k += n_req
     return out
 

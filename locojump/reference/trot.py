@@ -89,9 +89,10 @@ def trapezoid(v_start: float, v_cruise: float, v_end: float, duration: float,
     return TrapezoidProfile(v_start, v_cruise, v_end, duration, t1, t3)
 
 
-def duration_ending_on_four_feet(duration: float, params: TrotParams) -> float:
+def duration_ending_on_four_feet(duration: float, params: TrotParams, clock_start: float = 0.0) -> float:
     """The shortest trot of at least `duration` that ends as both diagonal pairs have been down
-    together for their whole overlap ((duty - 1/2) of a period, every half period).
+    together for their whole overlap ((duty - 1/2) of a period, every half period). `clock_start` is
+    the gait clock at the trot's start (see :func:`trot`).
 
     Why: a pronk's stance needs all four feet on the ground at its first step; ending the trot in
     the middle of a swing makes the jump push off on one diagonal pair, which rolls the body.
@@ -100,12 +101,16 @@ def duration_ending_on_four_feet(duration: float, params: TrotParams) -> float:
     if overlap <= 0.0:
         return float(duration)
     half = 0.5 * params.period
-    k = np.ceil((duration - overlap) / half - 1e-9)
-    return float(max(k, 0.0) * half + overlap)
+    # the ends of the overlaps lie at gait clock k * half + overlap
+    k = np.ceil((clock_start + duration - overlap) / half - 1e-9)
+    while k * half + overlap - clock_start < duration - 1e-9:
+        k += 1
+    return float(max(k * half + overlap - clock_start, 0.0))
 
 
 def trot_contacts(t: np.ndarray, params: TrotParams) -> np.ndarray:
-    """[T, 4] bool: pair FL+RR in stance for the first `duty` of each period, FR+RL half a period later."""
+    """[T, 4] bool at gait clock t: pair FL+RR in stance for the first `duty` of each period, FR+RL
+    half a period later (t may be negative: the pattern is periodic)."""
     phase = np.mod(np.asarray(t, dtype=float) / params.period, 1.0)
     a = phase < params.duty
     b = np.mod(phase + 0.5, 1.0) < params.duty
@@ -113,8 +118,14 @@ def trot_contacts(t: np.ndarray, params: TrotParams) -> np.ndarray:
 
 
 def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration: float,
-         params: TrotParams | None = None, dt: float = CONTROL_DT, t_offset: float = 0.0) -> Segment:
-    """Trot forward along x from p0 (held height and lateral position)."""
+         params: TrotParams | None = None, dt: float = CONTROL_DT, t_offset: float = 0.0,
+         clock_start: float = 0.0) -> Segment:
+    """Trot forward along x from p0 (held height and lateral position).
+
+    `clock_start` is the gait clock of :func:`trot_contacts` at the trot's start: 0 starts with both
+    pairs down and FR+RL about to lift; a trot whose gait began earlier (inside a landing) passes the
+    clock it has reached.
+    """
     params = params or TrotParams()
     p0 = np.asarray(p0, dtype=float).reshape(3)
     prof = trapezoid(float(v_start), float(v_cruise), float(v_end), float(duration), params.accel)
@@ -127,11 +138,11 @@ def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration
         vel[:, 0] = prof.velocity(t)
         acc = np.zeros((t.size, 3))
         acc[:, 0] = prof.acceleration(t)
-        return pos, vel, acc, trot_contacts(t, params)
+        return pos, vel, acc, trot_contacts(t + clock_start, params)
 
     target = {"speed": float(v_cruise), "v_start": float(v_start), "v_end": float(v_end),
               "distance": float(prof.distance(np.array([duration]))[0]), "period": params.period,
-              "duty": params.duty}
+              "duty": params.duty, "clock_start": float(clock_start)}
     seg = Segment("trot", float(duration), evaluate, target, dt, t_offset)
     seg.profile = prof  # type: ignore[attr-defined]
     return seg
