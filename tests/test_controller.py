@@ -71,29 +71,28 @@ def test_swing_legs_get_no_force_and_a_late_leg_reaches_down():
     assert (out.foot_target[0, [1, 2], 2] < DESC.foot_radius).all()  # aiming below the ground
 
 
-def test_a_foot_that_lifts_off_late_in_its_stance_leaves_the_qp():
-    """A stance foot without contact after `lift_off_after` gets no force and the other three carry the
-    weight with no net moment; early in the stance (a touchdown bounce) it keeps its share."""
+def test_a_foot_that_lifts_off_early_leaves_the_qp():
+    """A stance foot without contact within `early_lift_off_window` of its scheduled lift-off gets no
+    force, and the other three carry the weight with no net moment; further from the lift-off (a bounce,
+    a slip) it keeps its share."""
     cfg = ControllerConfig()
-    controller = LocoJumpController(1, cfg)
-    robot, ref = standing_inputs(1)
+    soon = torch.ones(1, 11, 4, dtype=torch.bool)
+    soon[:, 3:] = False                    # every leg lifts off in 0.03 s (a push-off)
+    robot, ref = standing_inputs(1, soon)
     lost = robot._replace(foot_contact=torch.tensor([[True, True, False, True]]))
-    controller.compute(robot, ref)
-    early = controller.compute(lost, ref)
-    assert early.forces[0, 2, 2] > cfg.f_min - 1e-3
-    for _ in range(int(cfg.lift_off_after / controller.control_dt) + 1):
-        out = controller.compute(lost, ref)
+    out = LocoJumpController(1, cfg).compute(lost, ref)
     assert torch.equal(out.forces[0, 2], torch.zeros(3))
     assert (out.qp_status == 1).all()
     np.testing.assert_allclose(out.forces[0].sum(0)[2].item(), DESC.mass * 9.81, rtol=1e-3)
     feet = Go2LegKinematics().foot_position_in_world(robot.base_pos, torch.eye(3).expand(1, 3, 3), robot.joint_pos)
     moment = torch.linalg.cross(feet - out.com_pos.unsqueeze(1), out.forces).sum(1)
-    # three legs can balance the roll and pitch moments of standing
-    assert moment[0, :2].abs().max() < 0.5
-    never = LocoJumpController(1, ControllerConfig(lift_off_after=None))
-    for _ in range(30):
-        kept = never.compute(lost, ref)
+    assert moment[0, :2].abs().max() < 0.5   # three legs balance roll and pitch
+    late = torch.ones(1, 11, 4, dtype=torch.bool)
+    late[:, 9:] = False                    # lift-off in 0.09 s: outside the window
+    kept = LocoJumpController(1, cfg).compute(lost, standing_inputs(1, late)[1])
     assert kept.forces[0, 2, 2] > cfg.f_min - 1e-3
+    never = LocoJumpController(1, ControllerConfig(early_lift_off_window=None)).compute(lost, ref)
+    assert never.forces[0, 2, 2] > cfg.f_min - 1e-3
 
 
 def test_torque_speed_envelope():

@@ -99,8 +99,8 @@ class ControllerConfig:
     raibert_stance_max: float = 0.24  # s, the trot's stance (period 0.4 x duty 0.6)
     reach_down: float = 0.03          # how far below its target a late (scheduled, not touching) foot reaches, m
     torque_speed_limit: bool = True
-    # s into a stance phase after which a landed foot that loses contact is taken out of the QP (None: never)
-    lift_off_after: float | None = 0.05
+    # s before a scheduled lift-off within which a foot that loses contact is taken out of the QP (None: never)
+    early_lift_off_window: float | None = 0.06
 
 
 def com_from_base(base_pos: torch.Tensor, base_rot: torch.Tensor, ang_vel_world: torch.Tensor,
@@ -184,13 +184,14 @@ class LocoJumpController:
             stance = stance & self.landed
 
         qp_stance = stance
-        if robot.foot_contact is not None and cfg.lift_off_after is not None:
-            # A foot that loses contact late in its stance has lifted off early: at the end of a push-off a
-            # leg that started far behind reaches its knee limit first. Its force is gone, so the QP must
-            # share the wrench among the others; asking it for force would leave that leg's moment missing
-            # (the roll that tipped the Go2 after trot -> jump). Early in the stance a loss of contact is a
-            # touchdown bounce, and the leg keeps its share.
-            lifted = stance & ~robot.foot_contact & (self.schedule.time_in_state > cfg.lift_off_after)
+        if robot.foot_contact is not None and cfg.early_lift_off_window is not None:
+            # A foot that loses contact just before its scheduled lift-off has lifted off early: at the end
+            # of a push-off a leg that started far behind reaches its knee limit first. Its force is gone,
+            # so the QP must share the wrench among the others; asking it for force would leave that leg's
+            # moment missing (the roll that tipped the Go2 after trot -> jump). Elsewhere in the stance a
+            # loss of contact is a bounce or a slip, and the leg keeps its share.
+            remaining = schedule.stance_duration - self.schedule.time_in_state
+            lifted = stance & ~robot.foot_contact & (remaining < cfg.early_lift_off_window)
             qp_stance = stance & ~lifted
 
         # Stance legs: the centroidal QP on the measured foot positions.
