@@ -53,22 +53,28 @@ def test_reset_subset_only_touches_those_worlds(sim):
         sim.reset_worlds(torch.tensor([0]), qpos=torch.zeros(1, 5))
 
 
-def test_terrain_box_under_one_world_carries_its_feet(sim):
-    sim.reset_worlds(torch.arange(4))
+def test_terrain_boxes_and_floor_height_act_per_world(sim):
+    """The unactuated Go2 settles on whatever is under it: a box top at 0 (worlds 0, 3), a 10 cm step
+    (world 2), or, with no box, the lowered floor 0.5 m down (world 1). The robot is dropped from 0.15 m
+    above each surface and simulated until it rests, so the heights tell the surfaces apart."""
     centers = torch.zeros(4, 1, 3)
     half = torch.tensor([1.0, 1.0, 0.05]).expand(4, 1, 3).clone()
-    centers[:, 0, 2] = -0.05           # top at z = 0: same as the floor
+    centers[:, 0, 2] = -0.05           # top at z = 0
     centers[2, 0, 2] = 0.10 - 0.05     # world 2: a 10 cm step under the robot
     valid = torch.ones(4, 1, dtype=torch.bool)
+    valid[1] = False                   # world 1: no box, only the floor
     sim.set_terrain(centers, half, valid, floor_height=-0.5)
-    raised = sim.stand_qpos.expand(4, -1).clone()
-    raised[2, 2] += 0.10
-    sim.reset_worlds(torch.arange(4), qpos=raised)
-    for _ in range(100):
+    surface = torch.tensor([0.0, -0.5, 0.10, 0.0])
+    start = sim.stand_qpos.expand(4, -1).clone()
+    start[:, 2] += surface + 0.15
+    sim.reset_worlds(torch.arange(4), qpos=start)
+    for _ in range(600):
         sim.step(1)
-    z = sim.base_pos[:, 2]
-    assert z[2] - z[0] == pytest.approx(0.10, abs=0.02)  # standing on the box top, not the lowered floor
-    assert z[0] > 0.1                                   # floor is lowered, but the box top holds it
+    feet_z = sim.foot_pos[..., 2]
+    radius = 0.022
+    assert torch.allclose(feet_z, (surface + radius).unsqueeze(1).expand(4, 4), atol=0.005)
+    rest = sim.base_pos[:, 2] - surface
+    assert torch.allclose(rest, rest[0].expand(4), atol=0.005)   # the same pose on every surface
     sim.set_terrain(centers, half, torch.zeros(4, 1, dtype=torch.bool), floor_height=0.0)
 
 

@@ -173,6 +173,9 @@ class Go2Sim:
         self.geom_friction = t(m.geom_friction)
         self.geom_aabb = t(m.geom_aabb)        # [N, ngeom, 2, 3]: local centre, half size
         self.geom_rbound = t(m.geom_rbound)
+        # Geoms of the world body are static in MuJoCo Warp: their world pose is computed once in
+        # put_data and never again from geom_pos, so moving terrain means writing these too.
+        self.geom_xpos = t(d.geom_xpos)        # [N, ngeom, 3]
         self.mass = float(self.mjm.body_subtreemass[self.base_body_id])
         self.dt = float(self.mjm.opt.timestep)
 
@@ -354,3 +357,6 @@ class Go2Sim:
             self.geom_pos[:, unused] = parked.to(self.geom_pos.dtype)
         floor = torch.as_tensor(floor_height, device=self.geom_pos.device, dtype=self.geom_pos.dtype)
         self.geom_pos[:, self.floor_geom_id, 2] = floor
+        # the world body sits at the origin with identity orientation: world pose = local pose
+        static = [*self.terrain_geom_ids, self.floor_geom_id]
+        self.geom_xpos[:, static] = self.geom_pos[:, static]
