@@ -76,11 +76,13 @@ class ControllerOutput(NamedTuple):
 class ControllerConfig:
     """Gains and limits; defaults are CAJun's where it has one (see ../shared/NOTES.md)."""
 
-    # CAJun: Kp_pos 0, Kd_vel 10, lin acc in [-30, 30] x [-30, 30] x [-10, 30]. The Go2's heavy legs and
-    # the landings of LocoJump need a stiff vertical: x/z position gains and a higher z ceiling catch
-    # the body after a touchdown (single pronk position MSE 0.0033 -> 0.0014 m^2 with these).
-    kp_pos: tuple[float, float, float] = (30.0, 0.0, 150.0)
-    kd_vel: tuple[float, float, float] = (10.0, 10.0, 25.0)
+    # CAJun: Kp_pos 0, Kd_vel 10, lin acc in [-30, 30] x [-30, 30] x [-10, 30]. CAJun re-plans from the
+    # measured state; LocoJump tracks an absolute reference, so position is fed back on every axis. The
+    # Go2's heavy legs and the landings need a stiff vertical and a higher z ceiling to catch the body
+    # after a touchdown, and x/y gains of 50 stop the post-landing slide and the sideways drift that a
+    # zero lateral gain leaves (single pronk position MSE 0.0018 -> 0.0008 m^2, one env, CPU).
+    kp_pos: tuple[float, float, float] = (50.0, 50.0, 150.0)
+    kd_vel: tuple[float, float, float] = (14.0, 14.0, 25.0)
     kp_rot: tuple[float, float, float] = (50.0, 50.0, 50.0)
     kd_rot: tuple[float, float, float] = (10.0, 10.0, 10.0)
     lin_acc_min: tuple[float, float, float] = (-30.0, -30.0, -10.0)
@@ -88,7 +90,10 @@ class ControllerConfig:
     ang_acc_max: float = 20.0
     mu: float = 0.6
     f_min: float = 10.0
-    f_max: float | None = None        # None: the planning model's torque-derived per-leg limit
+    f_max: float | None = None        # None: f_max_scale x the planning model's torque-derived per-leg limit
+    # That limit is the force a leg holds at the standing pose; with the joint-torque rows in the QP the
+    # real limit binds in every pose, so f_max is only a cap above it (MSE single pronk 0.00178 -> 0.00171).
+    f_max_scale: float = 1.35
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
     qp_reg: float = 1e-4
     qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
@@ -127,7 +132,7 @@ class LocoJumpController:
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
-            f_max=as_t(planning.f_max if cfg.f_max is None else cfg.f_max), weights=as_t(cfg.qp_weights),
+            f_max=as_t(cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max), weights=as_t(cfg.qp_weights),
             reg=cfg.qp_reg, kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
             kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
             ang_acc_max=cfg.ang_acc_max,
