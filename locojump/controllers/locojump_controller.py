@@ -79,10 +79,11 @@ class ControllerConfig:
     # CAJun: Kp_pos 0, Kd_vel 10, lin acc in [-30, 30] x [-30, 30] x [-10, 30]. CAJun re-plans from the
     # measured state; LocoJump tracks an absolute reference, so position is fed back on every axis. The
     # Go2's heavy legs and the landings need a stiff vertical and a higher z ceiling to catch the body
-    # after a touchdown, and x/y gains of 50 stop the post-landing slide and the sideways drift that a
-    # zero lateral gain leaves (single pronk position MSE 0.0018 -> 0.0008 m^2, one env, CPU).
-    kp_pos: tuple[float, float, float] = (50.0, 50.0, 150.0)
-    kd_vel: tuple[float, float, float] = (14.0, 14.0, 25.0)
+    # after a touchdown, and x/y gains of 40 stop the post-landing slide and the sideways drift that a
+    # zero lateral gain leaves (single pronk position MSE 0.0018 -> 0.0011 m^2). Stiffer (50, kd 14) was
+    # better still for one pronk but lost the double jump of trot_jump_transitions.
+    kp_pos: tuple[float, float, float] = (40.0, 40.0, 150.0)
+    kd_vel: tuple[float, float, float] = (12.0, 12.0, 25.0)
     kp_rot: tuple[float, float, float] = (50.0, 50.0, 50.0)
     kd_rot: tuple[float, float, float] = (10.0, 10.0, 10.0)
     lin_acc_min: tuple[float, float, float] = (-30.0, -30.0, -10.0)
@@ -91,9 +92,11 @@ class ControllerConfig:
     mu: float = 0.6
     f_min: float = 10.0
     f_max: float | None = None        # None: f_max_scale x the planning model's torque-derived per-leg limit
-    # That limit is the force a leg holds at the standing pose; with the joint-torque rows in the QP the
-    # real limit binds in every pose, so f_max is only a cap above it (MSE single pronk 0.00178 -> 0.00171).
-    f_max_scale: float = 1.35
+    # That limit is the force a leg holds at the standing pose; the joint-torque rows of the QP bind the
+    # real one in every pose. A higher cap (1.35) landed the single pronk a little better but let the
+    # diagonal that leaves the ground last push harder at take-off, which rolls the body in flight
+    # (trot_jump_transitions fell after its first landing), so the cap stays at the planning limit.
+    f_max_scale: float = 1.0
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
     qp_reg: float = 1e-4
     qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
