@@ -135,7 +135,8 @@ class LocoJumpController:
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
-            f_max=as_t(cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max), weights=as_t(cfg.qp_weights),
+            f_max=as_t(cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max),
+            weights=as_t(cfg.qp_weights),
             reg=cfg.qp_reg, kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
             kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
             ang_acc_max=cfg.ang_acc_max,
