@@ -90,12 +90,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--skip-qp", action="store_true", help="only the full controller step")
+    parser.add_argument("--cpu-repeats", type=int, default=None, help="CPU QP repeats (default 5)")
     args = parser.parse_args()
     cuda = torch.cuda.is_available() and not args.quick
     report = {"benchmark": "controller", "cpu": device_name("cpu"),
               "gpu": device_name("cuda:0") if cuda else None, "qp": None, "controller_step": []}
     if not args.skip_qp:
-        report["qp"] = controller_qp.run(quick=args.quick)
+        report["qp"] = controller_qp.run(quick=args.quick, cpu_repeats=args.cpu_repeats)
     sizes = [64] if args.quick else [1024, 4096, 16384]
     for B in sizes:
         if cuda:

@@ -119,9 +119,10 @@ def bench_cuda(data64, repeats: int) -> dict:
             **quality(data64, out)}
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, cpu_repeats: int | None = None) -> dict:
     sizes = [256] if quick else [1024, 4096, 16384]
     repeats = 2 if quick else 5
+    cpu_repeats = repeats if cpu_repeats is None else cpu_repeats
     cuda = torch.cuda.is_available() and not quick
     report: dict = {
         "problem": "Go2 stance-force QP, n=12, m=20, float32, solve_qp defaults (IPM + polish)",
@@ -136,7 +137,7 @@ def run(quick: bool = False) -> dict:
     report["proxsuite_seconds_per_instance"] = per_instance
     for B in sizes:
         data64 = instances(B)
-        row: dict = {"B": B, "cpu": bench_cpu(data64, repeats)}
+        row: dict = {"B": B, "cpu": bench_cpu(data64, cpu_repeats)}
         if cuda:
             row["cuda"] = bench_cuda(data64, repeats * 4)
         if per_instance is not None:
