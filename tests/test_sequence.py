@@ -99,6 +99,14 @@ def test_terrain_step_and_gap():
     x1 = ref.pos[int(j1["t_start"] / 0.002), 0]
     assert ter.height_at(x1)[0] == 0.0 and ter.height_at(x1 + 0.6)[0] == pytest.approx(0.1)
     assert ter.height_at(ref.pos[-1, 0])[0] == pytest.approx(0.1)   # heights persist
+    # the step edge clears the front feet in the stance and the rear feet at touchdown, both placed
+    # ahead of their nominal offsets by the Raibert lead at the jump's speed
+    m, v = CFG.model, j1["target"]["entry_speed"]
+    lead = min(v * CFG.foot_lead_time, CFG.foot_lead_max)
+    edge = ter.blocks[0, 1]
+    assert edge - (x1 + m.foot_x_front + lead) >= m.foot_radius + CFG.edge_margin - 1e-9
+    x_td = j1["target"]["p_d"][0]
+    assert (x_td + m.foot_x_rear + lead) - edge >= m.foot_radius + CFG.edge_margin - 1e-9
     (g0, g1), = ter.gaps()
     assert g1 - g0 == pytest.approx(0.3)
     x2 = ref.pos[int(np.ceil(j2["t_start"] / 0.002)), 0]

@@ -14,8 +14,9 @@ restarts from the touchdown position and forward speed (a stand from rest), and 
 velocity is simply dropped, which is the discontinuity the optimised transition removes.
 
 Terrain. A jump's `height` raises (or lowers) the ground for good; the edge sits midway between the
-front feet at take-off and the rear feet at touchdown (nominal stance offsets), which must be in that
-order. A `gap` starts at the front edge of the front feet at take-off and must end before
+front feet in the jump's stance and the rear feet at touchdown, each at its nominal stance offset plus
+the lead of the Raibert step at that speed (`ReferenceConfig.foot_lead_time`), which must be in that
+order with `edge_margin` to spare. A `gap` starts at the front edge of the front feet at take-off and must end before
 the touchdown COM position; the ground after it is at the jump's new height.
 """
 
@@ -65,6 +66,13 @@ class ReferenceConfig:
     # passed its feet by ~0.25 m and sits off the diagonal's support line (the roll-over after a landing).
     trot_lead_in: float | None = 0.1
     landing_settle: float = 0.06
+    # Where the feet really are around a step-up, for placing its edge: the swing legs put each foot
+    # v * foot_lead_time (at most foot_lead_max) ahead of its nominal stance offset (the controller's
+    # Raibert step: half of raibert_stance_max 0.24 s, clipped at LANDING_CLIP_X), and no foot may stand
+    # closer than edge_margin to the edge. With nominal offsets the front feet landed on the step.
+    foot_lead_time: float = 0.12
+    foot_lead_max: float = 0.15
+    edge_margin: float = 0.02
     trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
     terrain_margin: float = 1.0    # ground before the start and after the end, m
 
@@ -278,11 +286,17 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
         mode = "" if cfg.optimize_transitions else " (unoptimised: it starts from the raw landing)"
         raise SequenceError(f"{ps.where()}: jump{mode}: {e}") from e
     x0, x_td = pos[0], plan.p_d[0]
-    front_takeoff = x0 + m.foot_x_front + m.foot_radius
-    rear_touchdown = x_td + m.foot_x_rear - m.foot_radius
+    v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
+    # last ground under the front feet through the stance, first ground under the rear feet at touchdown
+    front_stance = x0 + m.foot_x_front + _foot_lead(v_entry, cfg) + m.foot_radius + cfg.edge_margin
+    rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
+    room = rear_touchdown - front_stance
     gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
     if gap > 0.0:
-        g0 = front_takeoff
+        # A gap lies under the flight (the sequence schema's meaning): from the nominal front feet at
+        # take-off to before the touchdown COM. Rear feet that land short of its far edge are the
+        # jump's problem, not the schema's, so this does not check them.
+        g0 = x0 + m.foot_x_front + m.foot_radius
         g1 = g0 + gap
         if g1 > x_td:
             raise SequenceError(
@@ -291,16 +305,21 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
                 f"allowed gaps for this distance are <= {max(x_td - g0, 0.0):.3f} m (or jump further)")
         terrain.gap(g0, g1, new_ground)
     elif abs(h) > 1e-12:
-        if rear_touchdown < front_takeoff:
+        if room < 0.0:
             raise SequenceError(
-                f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet took off: "
-                f"distance must be >= {front_takeoff - rear_touchdown + (x_td - x0):.3f} m")
-        terrain.step(0.5 * (front_takeoff + rear_touchdown), new_ground)
+                f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet stood: "
+                f"distance must be >= {ps.params['distance'] - room:.3f} m")
+        terrain.step(front_stance + 0.5 * room, new_ground)
     seg = pronk(pos, v0, plan.p_d, m, params, dt, ground=ground)
     seg.target.update({"distance": ps.params["distance"], "height": h, "gap": gap, "entry_speed": v_entry})
     pieces.append(_Piece(seg, None, ps.index))
     p_end, v_end = seg.end_state
     return p_end, v_end, new_ground
+
+
+def _foot_lead(speed: float, cfg: ReferenceConfig) -> float:
+    """How far ahead of its nominal stance offset a foot lands at this forward speed, m."""
+    return float(np.clip(speed * cfg.foot_lead_time, 0.0, cfg.foot_lead_max))
 
 
 # --------------------------------------------------------------------------------------------------
