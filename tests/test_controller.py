@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import torch
-from torch.utils._python_dispatch import TorchDispatchMode
+from graph_safety import OpRecorder, graph_unsafe
 
 from locojump.assets import go2_description
 from locojump.controllers.kinematics import Go2LegKinematics
@@ -121,16 +121,6 @@ def test_qp_torque_rows_keep_stance_torques_inside_the_envelope():
     assert ((raw > upper + 1e-3) | (raw < lower - 1e-3)).any()  # the rows are what made the difference
 
 
-class _OpRecorder(TorchDispatchMode):
-    def __init__(self) -> None:
-        super().__init__()
-        self.ops: list[str] = []
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        self.ops.append(str(func.overloadpacket))
-        return func(*args, **(kwargs or {}))
-
-
 def test_a_control_step_is_graph_capturable():
     """compute() must neither read the device (`_local_scalar_dense`, `nonzero`) nor copy host data to it
     (`lift_fresh`: torch.tensor of constants, Python scalars written by index), so that the whole step
@@ -141,9 +131,9 @@ def test_a_control_step_is_graph_capturable():
     recs = []
     for dz in (0.0, 0.03):
         inputs = standing_inputs(3, dz=dz)
-        rec = _OpRecorder()
+        rec = OpRecorder()
         with rec:
             controller.compute(*inputs)
         recs.append(rec.ops)
     assert recs[0] == recs[1]
-    assert not any(bad in op for op in recs[0] for bad in ("_local_scalar_dense", "nonzero", "lift_fresh"))
+    assert not graph_unsafe(recs[0])

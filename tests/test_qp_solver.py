@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from torch.utils._python_dispatch import TorchDispatchMode
+from graph_safety import OpRecorder, graph_unsafe
 
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, kkt_residual_parts, solve_qp
 
@@ -160,16 +160,6 @@ def test_warm_start_and_no_constraints():
     assert res.y.shape == (12, 0)
 
 
-class _OpRecorder(TorchDispatchMode):
-    def __init__(self) -> None:
-        super().__init__()
-        self.ops: list[str] = []
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        self.ops.append(str(func.overloadpacket))
-        return func(*args, **(kwargs or {}))
-
-
 @pytest.mark.parametrize("method", ["ipm", "admm"])
 def test_no_host_sync_and_data_independent_schedule(method):
     """The op sequence must not depend on the data (fixed iteration count, masked early exit) and
@@ -181,12 +171,12 @@ def test_no_host_sync_and_data_independent_schedule(method):
     kw = {"max_iter": 12} if method == "ipm" else {"max_iter": 40}
     recs = []
     for data in (easy, hard):
-        rec = _OpRecorder()
+        rec = OpRecorder()
         with rec:
             solve_qp(*data, method=method, **kw)
         recs.append(rec.ops)
     assert recs[0] == recs[1]
-    assert not any(bad in op for op in recs[0] for bad in ("_local_scalar_dense", "nonzero", "lift_fresh"))
+    assert not graph_unsafe(recs[0])
     assert len(recs[0]) > 100
 
 

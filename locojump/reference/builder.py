@@ -286,11 +286,6 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
         mode = "" if cfg.optimize_transitions else " (unoptimised: it starts from the raw landing)"
         raise SequenceError(f"{ps.where()}: jump{mode}: {e}") from e
     x0, x_td = pos[0], plan.p_d[0]
-    v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
-    # last ground under the front feet through the stance, first ground under the rear feet at touchdown
-    front_stance = x0 + m.foot_x_front + _foot_lead(v_entry, cfg) + m.foot_radius + cfg.edge_margin
-    rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
-    room = rear_touchdown - front_stance
     gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
     if gap > 0.0:
         # A gap lies under the flight (the sequence schema's meaning): from the nominal front feet at
@@ -305,6 +300,11 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
                 f"allowed gaps for this distance are <= {max(x_td - g0, 0.0):.3f} m (or jump further)")
         terrain.gap(g0, g1, new_ground)
     elif abs(h) > 1e-12:
+        v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
+        # last ground under the front feet through the stance, first ground under the rear feet at touchdown
+        front_stance = x0 + m.foot_x_front + _foot_lead(v_entry, cfg) + m.foot_radius + cfg.edge_margin
+        rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
+        room = rear_touchdown - front_stance
         if room < 0.0:
             raise SequenceError(
                 f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet stood: "
