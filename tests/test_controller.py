@@ -71,6 +71,33 @@ def test_swing_legs_get_no_force_and_a_late_leg_reaches_down():
     assert (out.foot_target[0, [1, 2], 2] < DESC.foot_radius).all()  # aiming below the ground
 
 
+def test_a_late_foot_reads_the_ground_where_it_will_land():
+    """The terrain under a swing foot is read at its (clipped) Raibert target, not further ahead: at
+    2 m/s the unclipped look-ahead lies past the target, and a late foot short of a step edge aimed at
+    the step's height and hovered above the ground it was over."""
+    v = torch.tensor([[2.0, 0.0, 0.0]])
+    swing = torch.ones(1, 50, 4, dtype=torch.bool)   # 0.5 s of horizon: a long stance ahead
+    swing[:, :, 1] = swing[:, :, 2] = False
+    stance = torch.ones(1, 50, 4, dtype=torch.bool)
+    late_contact = torch.tensor([[True, False, False, True]])
+
+    def late_target(ground):
+        controller = LocoJumpController(1)
+        robot, ref = standing_inputs(1, swing)
+        robot, ref = robot._replace(base_lin_vel=v), ref._replace(vel=v)
+        controller.compute(robot, ref, ground_height=ground)            # FR and RL lift off
+        out = controller.compute(robot._replace(foot_contact=late_contact), ref._replace(contact_horizon=stance),
+                                 ground_height=ground)                  # scheduled down, not touching
+        return out.foot_target[0, 1]                                    # FR
+
+    flat = late_target(lambda xy: torch.zeros(xy.shape[:-1]))
+    for edge_offset, height in ((0.01, 0.0), (-0.01, 0.1)):    # the edge just past / just short of the target
+        edge = float(flat[0]) + edge_offset
+        target = late_target(lambda xy, e=edge: torch.where(xy[..., 0] > e, 0.1, 0.0))
+        assert target[2].item() == pytest.approx(flat[2].item() + height, abs=1e-6)
+        assert target[0].item() == pytest.approx(flat[0].item(), abs=1e-6)
+
+
 def test_a_foot_that_lifts_off_early_leaves_the_qp():
     """A stance foot without contact within `early_lift_off_window` of its scheduled lift-off gets no
     force, and the other three carry the weight with no net moment; further from the lift-off (a bounce,

@@ -138,3 +138,20 @@ def test_stand_holds():
     seg = stand([0.3, 0.0, 0.3], 0.5)
     assert np.allclose(seg.pos, [0.3, 0.0, 0.3]) and not seg.vel.any() and seg.contact.all()
     assert len(seg.t) == 250
+
+
+def test_pronk_restep_lifts_the_given_legs_at_the_start_of_the_stance():
+    """`restep_legs` swing for the first `restep_time` of the stance and then stand; the motion is the
+    plain jump's (eq. (4) with all four phi_i) and a restep beyond half the stance is refused."""
+    v0, target = np.array([1.0, 0.0, 0.0]), np.array([0.6, 0.0, 0.40])
+    plain = pronk(P0, v0, target, M, dt=0.002)
+    legs = np.array([False, True, True, False])
+    seg = pronk(P0, v0, target, M, dt=0.002, restep_legs=legs, restep_time=0.1)
+    assert np.array_equal(seg.pos, plain.pos) and np.array_equal(seg.acc, plain.acc)
+    stepping = seg.t < 0.1
+    stance = seg.t < seg.plan.t_lo
+    assert not seg.contact[stepping][:, legs].any() and seg.contact[stepping][:, ~legs].all()
+    assert seg.contact[stance & ~stepping].all() and not seg.contact[~stance].any()
+    assert seg.target["restep_legs"] == legs.tolist() and seg.target["restep_time"] == 0.1
+    with pytest.raises(ValueError, match=r"restep_time must be in \(0, t_LO/2"):
+        pronk(P0, v0, target, M, restep_legs=legs, restep_time=0.2)

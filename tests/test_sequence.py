@@ -99,14 +99,17 @@ def test_terrain_step_and_gap():
     x1 = ref.pos[int(j1["t_start"] / 0.002), 0]
     assert ter.height_at(x1)[0] == 0.0 and ter.height_at(x1 + 0.6)[0] == pytest.approx(0.1)
     assert ter.height_at(ref.pos[-1, 0])[0] == pytest.approx(0.1)   # heights persist
-    # the step edge clears the front feet in the stance and the rear feet at touchdown, both placed
-    # ahead of their nominal offsets by the Raibert lead at the jump's speed
+    # the step edge lies midway in the span no foot needs: past the front feet in the stance and short
+    # of the rear feet at touchdown, each ahead of its nominal offset by the Raibert lead at its speed
     m, v = CFG.model, j1["target"]["entry_speed"]
-    lead = min(v * CFG.foot_lead_time, CFG.foot_lead_max)
+    front, rear = j1["target"]["foot_free_span"]
     edge = ter.blocks[0, 1]
-    assert edge - (x1 + m.foot_x_front + lead) >= m.foot_radius + CFG.edge_margin - 1e-9
-    x_td = j1["target"]["p_d"][0]
-    assert (x_td + m.foot_x_rear + lead) - edge >= m.foot_radius + CFG.edge_margin - 1e-9
+    assert edge == pytest.approx(0.5 * (front + rear)) and front < edge < rear
+    lead = min(v * CFG.foot_lead_time, CFG.foot_lead_max)
+    assert front - (x1 + m.foot_x_front + lead) >= m.foot_radius + CFG.edge_margin - 1e-9
+    x_td, v_td = j1["target"]["p_d"][0], j1["target"]["v_td"][0]
+    lead_td = min(v_td * CFG.foot_lead_time, CFG.foot_lead_max)
+    assert (x_td + m.foot_x_rear + lead_td) - rear == pytest.approx(m.foot_radius + CFG.edge_margin)
     (g0, g1), = ter.gaps()
     assert g1 - g0 == pytest.approx(0.3)
     x2 = ref.pos[int(np.ceil(j2["t_start"] / 0.002)), 0]
@@ -177,3 +180,73 @@ def test_sampler_deterministic():
     assert a == b and a != c
     for s in a:
         parse_sequence(s)
+
+
+def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
+    """A 0.6 m step-up would need 1.39 m/s with no stance acceleration; the trot runs into it at
+    `jump_entry_speed_max` and the stance's constant forward acceleration (within the friction share)
+    makes up the rest, landing on target. The diagonal pair that stood longest steps again at the jump's
+    start, and the step edge leaves room for that foot."""
+    seq = {"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.8},
+                          {"type": "jump", "distance": 0.6, "height": 0.1},
+                          {"type": "trot", "duration": 2.0, "speed": 0.8}]}
+    ref = build_reference(seq, 0.002, CFG)
+    _check_continuity(ref)
+    j = next(s for s in ref.segments if s["type"] == "jump")
+    tgt = j["target"]
+    k0 = int(np.ceil(j["t_start"] / 0.002 - 1e-9))
+    natural = 0.6 / (tgt["t_lo"] + tgt["t_fl"])
+    assert natural > CFG.jump_entry_speed_max + 0.2
+    m = CFG.model
+    t_lo, t_fl = tgt["t_lo"], tgt["t_fl"]
+    a_ground_min = ref.acc[k0:k0 + int(t_lo / 0.002), 2].min() + m.gravity
+    a_friction = CFG.jump_friction_use * m.mu * a_ground_min
+    # the cap, or the lowest speed from which friction still makes up the distance (x = v0 c0 + a c1)
+    lowest = (0.6 - a_friction * t_lo * (0.5 * t_lo + t_fl)) / (t_lo + t_fl)
+    assert tgt["entry_speed"] == pytest.approx(max(CFG.jump_entry_speed_max, lowest), rel=1e-3)
+    assert ref.vel[k0, 0] == pytest.approx(tgt["entry_speed"], abs=1e-3)
+    a_x = tgt["a_xy"][0]
+    assert 0.0 < a_x <= a_friction + 1e-3
+    assert np.allclose(ref.acc[k0:k0 + 100, 0], a_x)
+    assert tgt["p_d"][0] - ref.pos[k0, 0] == pytest.approx(0.6, abs=1e-6)
+    # the restepped pair is the one that landed earlier in the trot: it was down just before the other landed
+    legs = np.array(tgt["restep_legs"])
+    assert legs.sum() == 2 and (legs == [False, True, True, False]).all() or (legs == [True, False, False, True]).all()
+    before = ref.contact[k0 - 30]
+    assert before[legs].all() and not before[~legs].any()
+    n = int(round(CFG.jump_restep_time / 0.002))
+    assert not ref.contact[k0:k0 + n][:, legs].any() and ref.contact[k0:k0 + n][:, ~legs].all()
+    assert ref.contact[k0 + n + 1].all()
+    # the edge lies past the restepped front foot at its landing (Raibert lead over the rest of the stance)
+    edge = ref.terrain.blocks[0, 1]
+    t_s = CFG.jump_restep_time
+    v_s = ref.vel[k0 + n, 0]
+    lead = min(v_s * min(0.5 * (tgt["t_lo"] - t_s), CFG.foot_lead_time), CFG.foot_lead_max)
+    assert edge - (ref.pos[k0 + n, 0] + m.foot_x_front + lead) >= m.foot_radius + CFG.edge_margin - 1e-4
+    # without the cap the jump is entered at its natural speed; without the restep all four feet stay down
+    free = build_reference(seq, 0.002, ReferenceConfig(jump_entry_speed_max=None, jump_restep_time=None))
+    jf = next(s for s in free.segments if s["type"] == "jump")
+    assert jf["target"]["entry_speed"] == pytest.approx(natural, rel=1e-3) and abs(jf["target"]["a_xy"][0]) < 1e-9
+    kf = int(np.ceil(jf["t_start"] / 0.002 - 1e-9))
+    assert free.contact[kf:kf + int(jf["target"]["t_lo"] / 0.002)].all()
+
+
+def test_a_gap_lies_where_no_foot_stands():
+    """A gap that fits between the front feet's last stance and the rear feet's touchdown is centred there
+    (`rear_feet_clear`); a narrower foot-free span keeps the schema's meaning (under the flight, from the
+    front feet) and says that the rear feet land in it."""
+    def gap_jump(d):
+        ref = build_reference({"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.8},
+                                              {"type": "jump", "distance": d, "gap": 0.3},
+                                              {"type": "trot", "duration": 1.5, "speed": 0.8}]}, 0.002, CFG)
+        return ref, next(s for s in ref.segments if s["type"] == "jump")["target"]
+
+    ref, tgt = gap_jump(0.95)
+    (g0, g1), = ref.terrain.gaps()
+    front, rear = tgt["foot_free_span"]
+    assert tgt["rear_feet_clear"] and front <= g0 and g1 <= rear
+    assert g0 - front == pytest.approx(rear - g1)
+    assert g1 - g0 == pytest.approx(0.3)
+    ref, tgt = gap_jump(0.6)
+    (g0, g1), = ref.terrain.gaps()
+    assert not tgt["rear_feet_clear"] and g1 < tgt["p_d"][0]

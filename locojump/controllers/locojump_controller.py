@@ -22,7 +22,7 @@ from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
 from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from_forces
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
-from locojump.controllers.swing import SwingLegConfig, SwingLegController
+from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
 from locojump.reference.srb import planning_model_from_go2
 
 
@@ -166,6 +166,20 @@ class LocoJumpController:
             lower, upper = lower - robot.bias_torque, upper - robot.bias_torque
         return torque_map, lower, upper
 
+    def _predicted_landing_xy(self, base_pos: torch.Tensor, rot: torch.Tensor, ref_vel: torch.Tensor,
+                              swing_schedule: LegSchedule) -> torch.Tensor:
+        """[B,4,2] where each swing foot will land: Raibert's target from the hip at touchdown (moved on
+        at the reference velocity), with the swing controller's clamp and clip, so the ground height is
+        read where the foot really goes. An unclipped look-ahead read the top of a step the foot fell
+        short of, and the late front foot of a step-up jump then hovered at the step's height."""
+        swing_cfg = self.cfg.swing
+        shoulders = self.kinematics.shoulder_position_in_world(base_pos, rot)
+        remaining = (1.0 - swing_schedule.swing_progress) * swing_schedule.swing_duration
+        hip_at_touchdown = shoulders + ref_vel.unsqueeze(-2) * remaining.unsqueeze(-1)
+        landing = raibert_foothold(hip_at_touchdown, ref_vel, ref_vel, swing_schedule.stance_duration, 0.0,
+                                   k_v=0.0, clip_x=swing_cfg.landing_clip_x, clip_y=swing_cfg.landing_clip_y)
+        return landing[..., :2]
+
     def compute(self, robot: RobotState, ref: ReferenceCommand, delta_state: torch.Tensor | None = None,
                 delta_feet: torch.Tensor | None = None,
                 ground_height: Callable[[torch.Tensor], torch.Tensor] | None = None) -> ControllerOutput:
@@ -218,12 +232,6 @@ class LocoJumpController:
         # Swing legs: Raibert target (+ residual) on the terrain, smooth curve, IK, joint PD.
         in_flight = (~stance).all(dim=-1)
         clearance = torch.where(in_flight, cfg.flight_clearance, cfg.swing.clearance).to(self.dtype)
-        ground = None
-        if ground_height is not None:
-            shoulders = self.kinematics.shoulder_position_in_world(robot.base_pos, rot)
-            remaining = (1.0 - schedule.swing_progress) * schedule.swing_duration
-            ahead = shoulders[..., :2] + ref_vel[:, None, :2] * (remaining + 0.5 * schedule.stance_duration)[..., None]
-            ground = ground_height(ahead)
         # Late legs finish their swing (progress 1) and reach below the target until they touch.
         # The Raibert step uses at most `raibert_stance_max`: a diagonal stance that runs on into a jump
         # or a stand would otherwise put the feet so far ahead that the COM sits off the diagonal's
@@ -232,6 +240,9 @@ class LocoJumpController:
             contact=stance, swing_progress=torch.where(late, torch.ones_like(schedule.swing_progress),
                                                        schedule.swing_progress),
             stance_duration=schedule.stance_duration.clamp(max=cfg.raibert_stance_max))
+        ground = None
+        if ground_height is not None:
+            ground = ground_height(self._predicted_landing_xy(robot.base_pos, rot, ref_vel, swing_schedule))
         offset = torch.zeros(self.num_envs, 4, 3, dtype=self.dtype, device=self.device)
         offset[..., 2] = -cfg.reach_down * late
         if delta_feet is not None:

@@ -1,23 +1,28 @@
 """Turn a sequence into one continuous reference: primitives, automatic transitions, terrain.
 
 Junction rule. Every primitive states the forward speed it must start with: stand 0, jump its entry
-speed (the speed at which the jump needs no forward stance acceleration: distance / (t_LO + t_FL)),
-trot any (it ramps from what it gets). A trot ends at the next primitive's entry speed (its own
-speed when the next takes any, or at the end). A jump ends in flight, so after it an eq. (6)
-transition on all four feet takes the touchdown state to the next start state (stance height over the
-new ground, v_z = 0, the next entry speed; at rest after the last jump). A transition is also inserted
-where a stand or the initial speed does not match the next entry speed, except before a jump: there
-a short trot ramp (`approach`) steps up to the entry speed, so the jump's stance starts with the feet
-placed under the moving body (`approach_by_trot`). With
+speed, trot any (it ramps from what it gets). A jump's entry speed is the one at which it needs no
+forward stance acceleration (distance / (t_LO + t_FL)), capped at `jump_entry_speed_max`: above the
+cap its stance accelerates forward at eq. (3)'s constant rate, within a share of friction. A trot ends
+at the next primitive's entry speed (its own speed when the next takes any, or at the end). A jump ends
+in flight, so after it an eq. (6) transition on all four feet takes the touchdown state to the next
+start state (stance height over the new ground, v_z = 0, the next entry speed; at rest after the last
+jump). A transition is also inserted where a stand or the initial speed does not match the next entry
+speed, except before a jump: there a short trot ramp (`approach`) steps up to the entry speed, so the
+jump's stance starts with the feet placed under the moving body (`approach_by_trot`). A jump after a
+trot may re-step the diagonal pair the trot left behind (`jump_restep_time`). With
 `optimize_transitions=False` nothing is inserted after a landing (report Fig. 5): the next primitive
 restarts from the touchdown position and forward speed (a stand from rest), and the landing's vertical
 velocity is simply dropped, which is the discontinuity the optimised transition removes.
 
-Terrain. A jump's `height` raises (or lowers) the ground for good; the edge sits midway between the
-front feet in the jump's stance and the rear feet at touchdown, each at its nominal stance offset plus
-the lead of the Raibert step at that speed (`ReferenceConfig.foot_lead_time`), which must be in that
-order with `edge_margin` to spare. A `gap` starts at the front edge of the front feet at take-off and must end before
-the touchdown COM position; the ground after it is at the jump's new height.
+Terrain. Around every jump lies a span no foot needs: from the front feet in the jump's stance to the
+rear feet at touchdown, each at its nominal stance offset plus the lead of the Raibert step at that
+speed (`ReferenceConfig.foot_lead_time`), with `edge_margin` to spare at both ends. A jump's `height`
+raises (or lowers) the ground for good, with the edge midway in that span (which must not be empty). A
+`gap` is centred in the span when it fits (every foot clears it); otherwise it keeps the sequence
+schema's meaning, a gap under the flight from the front edge of the front feet at take-off to before
+the touchdown COM, and the jump's target says `rear_feet_clear: False`. The ground after a gap is at
+the jump's new height.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ from locojump.reference.junction import (
     transition_config_for,
     transition_segment,
 )
-from locojump.reference.pronk import PronkParams, flight_time, plan_pronk, pronk, stance_profile
+from locojump.reference.pronk import PronkParams, flight_time, horizontal_span, plan_pronk, pronk, stance_profile
 from locojump.reference.segment import CONTROL_DT, Segment
 from locojump.reference.sequence import PrimitiveSpec, SequenceError, SequenceSpec, as_spec
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
@@ -73,6 +78,21 @@ class ReferenceConfig:
     foot_lead_time: float = 0.12
     foot_lead_max: float = 0.15
     edge_margin: float = 0.02
+    # The fastest a trot runs into a jump (None: no cap). A jump whose natural entry speed (no forward
+    # acceleration in its stance) is higher starts at this speed, or at the lowest speed friction allows
+    # (`jump_friction_use` of mu times the stance's smallest vertical ground acceleration), and its
+    # stance makes up the rest with eq. (3)'s constant forward acceleration. Why: over a 0.27 s stance at
+    # the 1.39 m/s of a 0.6 m step-up the COM passes its planted feet by 0.37 m, beyond the rear legs' reach.
+    jump_entry_speed_max: float | None = 1.0
+    jump_friction_use: float = 0.9
+    # A jump that follows a trot starts when the second diagonal pair lands; the first pair has then stood
+    # for most of its stance and sits ~v * period / 2 behind it. Where that lag plus the jump's own stance
+    # travel exceeds `jump_restep_span`, that pair steps again at the jump's start and lands
+    # `jump_restep_time` into the stance (None: it always stays down). Measured: the single pronk
+    # (0.35 m) jumps well without; a 0.6 m step-up entered at 1 m/s (0.54 m) lost a rear foot out of
+    # reach mid-stance and rolled over.
+    jump_restep_time: float | None = 0.12
+    jump_restep_span: float = 0.4
     trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
     terrain_margin: float = 1.0    # ground before the start and after the end, m
 
@@ -146,7 +166,11 @@ def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Ref
         raise SequenceError(f"{spec.where()}: jump height {h} m is out of reach: with the pronk parameters "
                             f"(beta={pp.beta}, gamma={pp.gamma}, t_LO={pp.stance_time} s) the COM rises "
                             f"at most {apex:.3f} m above lift-off; allowed heights are <= {apex:.3f} m")
-    v_entry = d / (pp.stance_time + t_fl)
+    span, accel_span = horizontal_span(pp.stance_time, t_fl)
+    v_entry = d / span
+    if cfg.jump_entry_speed_max is not None and v_entry > cfg.jump_entry_speed_max:
+        a_friction = cfg.jump_friction_use * m.mu * st.a_ground_min
+        v_entry = max(cfg.jump_entry_speed_max, (d - a_friction * accel_span) / span)
     p_d = np.array([pos[0] + d, pos[1], z_lo + h])
     return v_entry, p_d, ground + h
 
@@ -285,41 +309,81 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
             raise
         mode = "" if cfg.optimize_transitions else " (unoptimised: it starts from the raw landing)"
         raise SequenceError(f"{ps.where()}: jump{mode}: {e}") from e
+    restep, restep_time = None, cfg.jump_restep_time or 0.0
+    if cfg.jump_restep_time is not None:
+        # the trailing pair stepped v * period / 2 further back; it steps again only when that and the
+        # jump's own stance travel together exceed what a planted leg spans
+        t_lo = params.stance_time
+        lag = abs(v0[0]) * 0.5 * cfg.trot.period
+        travel = abs(v0[0] * t_lo + 0.5 * plan.a_xy[0] * t_lo**2)
+        if lag + travel > cfg.jump_restep_span:
+            restep = _trailing_pair(pieces, cfg)
     x0, x_td = pos[0], plan.p_d[0]
     gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
+    v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
+    # The ground no foot needs: from the last ground under the front feet through the stance (a re-stepped
+    # front foot lands later and further on) to the first ground under the rear feet at touchdown.
+    front_x = m.foot_x_front + _foot_lead(v_entry, cfg)
+    if restep is not None:
+        t_s = restep_time
+        front_x = max(front_x, v0[0] * t_s + 0.5 * plan.a_xy[0] * t_s**2 + m.foot_x_front
+                      + _foot_lead(v0[0] + plan.a_xy[0] * t_s, cfg, params.stance_time - t_s))
+    front_stance = x0 + front_x + m.foot_radius + cfg.edge_margin
+    rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
+    room = rear_touchdown - front_stance
+    clears = True
     if gap > 0.0:
-        # A gap lies under the flight (the sequence schema's meaning): from the nominal front feet at
-        # take-off to before the touchdown COM. Rear feet that land short of its far edge are the
-        # jump's problem, not the schema's, so this does not check them.
-        g0 = x0 + m.foot_x_front + m.foot_radius
-        g1 = g0 + gap
-        if g1 > x_td:
-            raise SequenceError(
-                f"{ps.where()}: a gap of {gap} m starting at the front feet ({g0 - x0:.3f} m past the "
-                f"jump start) ends {g1 - x0:.3f} m ahead, past the touchdown at {x_td - x0:.3f} m; "
-                f"allowed gaps for this distance are <= {max(x_td - g0, 0.0):.3f} m (or jump further)")
-        terrain.gap(g0, g1, new_ground)
+        if gap <= room:
+            g0 = front_stance + 0.5 * (room - gap)   # centred in the foot-free span: every foot clears it
+        else:
+            # Still a gap under the flight (the sequence schema's meaning): from the nominal front feet
+            # at take-off to before the touchdown COM, but the rear feet land in it (`rear_feet_clear`
+            # False); the whole body crosses it from distance >= distance + gap - room.
+            g0 = x0 + m.foot_x_front + m.foot_radius
+            clears = False
+            if g0 + gap > x_td:
+                raise SequenceError(
+                    f"{ps.where()}: a gap of {gap} m starting at the front feet ({g0 - x0:.3f} m past the "
+                    f"jump start) ends {g0 + gap - x0:.3f} m ahead, past the touchdown at {x_td - x0:.3f} m; "
+                    f"allowed gaps for this distance are <= {max(x_td - g0, 0.0):.3f} m (or jump further)")
+        terrain.gap(g0, g0 + gap, new_ground)
     elif abs(h) > 1e-12:
-        v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
-        # last ground under the front feet through the stance, first ground under the rear feet at touchdown
-        front_stance = x0 + m.foot_x_front + _foot_lead(v_entry, cfg) + m.foot_radius + cfg.edge_margin
-        rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
-        room = rear_touchdown - front_stance
         if room < 0.0:
             raise SequenceError(
                 f"{ps.where()}: a {h} m step needs the rear feet to land past where the front feet stood: "
                 f"distance must be >= {ps.params['distance'] - room:.3f} m")
         terrain.step(front_stance + 0.5 * room, new_ground)
-    seg = pronk(pos, v0, plan.p_d, m, params, dt, ground=ground)
-    seg.target.update({"distance": ps.params["distance"], "height": h, "gap": gap, "entry_speed": v_entry})
+    try:
+        seg = pronk(pos, v0, plan.p_d, m, params, dt, ground=ground, restep_legs=restep, restep_time=restep_time)
+    except ValueError as e:
+        raise SequenceError(f"{ps.where()}: jump: {e} (ReferenceConfig.jump_restep_time)") from e
+    seg.target.update({"distance": ps.params["distance"], "height": h, "gap": gap, "entry_speed": v_entry,
+                       "rear_feet_clear": clears, "foot_free_span": [float(front_stance), float(rear_touchdown)]})
     pieces.append(_Piece(seg, None, ps.index))
     p_end, v_end = seg.end_state
     return p_end, v_end, new_ground
 
 
-def _foot_lead(speed: float, cfg: ReferenceConfig) -> float:
-    """How far ahead of its nominal stance offset a foot lands at this forward speed, m."""
-    return float(np.clip(speed * cfg.foot_lead_time, 0.0, cfg.foot_lead_max))
+def _trailing_pair(pieces: list[_Piece], cfg: ReferenceConfig) -> np.ndarray | None:
+    """[4] bool: the diagonal pair that a trot running into a jump left down longest, or None when the
+    jump does not follow a trot (or the gait has no four-foot overlap to end on)."""
+    if not pieces or pieces[-1].segment is None or pieces[-1].segment.type not in ("trot", "approach"):
+        return None
+    seg = pieces[-1].segment
+    overlap = (cfg.trot.duty - 0.5) * cfg.trot.period
+    if overlap <= 0.0:
+        return None
+    # A trot before a jump ends as its overlap ends: the pair that was down just before the overlap began
+    # is the one that landed half a period earlier.
+    clock_end = seg.target["clock_start"] + seg.duration
+    return trot_contacts(np.array([clock_end - overlap - 0.25 * min(overlap, seg.dt)]), cfg.trot)[0]
+
+
+def _foot_lead(speed: float, cfg: ReferenceConfig, stance: float | None = None) -> float:
+    """How far ahead of its nominal stance offset a foot lands at this forward speed, m (Raibert's
+    speed x stance / 2, the stance capped at 2 foot_lead_time; `stance` None: the capped one)."""
+    half_stance = cfg.foot_lead_time if stance is None else min(0.5 * stance, cfg.foot_lead_time)
+    return float(np.clip(speed * half_stance, 0.0, cfg.foot_lead_max))
 
 
 # --------------------------------------------------------------------------------------------------

@@ -116,8 +116,8 @@ class PronkPlan:
         return self.t_lo + self.t_fl
 
 
-def _horizontal_span(t_lo: float, t_fl: float) -> tuple[float, float]:
-    """x_td - x0 = v0 (t_lo + t_fl) + a * k with k = t_lo (t_lo / 2 + t_fl)."""
+def horizontal_span(t_lo: float, t_fl: float) -> tuple[float, float]:
+    """(c0, c1) of x_td - x0 = v0 (t_lo + t_fl) + a * k with k = t_lo (t_lo / 2 + t_fl)."""
     return t_lo + t_fl, t_lo * (0.5 * t_lo + t_fl)
 
 
@@ -146,7 +146,7 @@ def _reach_message(p0, v0, model: PlanningModel, params: PronkParams, ground: fl
         t_fl = flight_time(vz_lo, z_lo, z_lo + dz, model.gravity)
         if t_fl is None or a_max is None:
             continue
-        c0, c1 = _horizontal_span(st.t_lo, t_fl)
+        c0, c1 = horizontal_span(st.t_lo, t_fl)
         parts.append(f" At touchdown {dz:+.3f} m from lift-off height, forward distances "
                      f"[{speed * c0 - a_max[0] * c1:.3f}, {speed * c0 + a_max[1] * c1:.3f}] m.")
     if a_max is None:
@@ -201,7 +201,7 @@ def plan_pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningM
     t_fl = flight_time(vz_lo, z_lo, float(p_d[2]), model.gravity)
     if t_fl is None:
         raise fail(f"touchdown height {p_d[2]:.3f} m is above the apex (negative discriminant)")
-    c0, c1 = _horizontal_span(t_lo, t_fl)
+    c0, c1 = horizontal_span(t_lo, t_fl)
     a_xy = (p_d[:2] - p0[:2] - v0[:2] * c0) / c1
     a_ground_min = st.a_ground_min
     if np.hypot(*a_xy) > model.mu * a_ground_min + 1e-9:
@@ -241,12 +241,32 @@ def evaluate_pronk(plan: PronkPlan, t: np.ndarray, g: float):
 
 def pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningModel,
           params: PronkParams | None = None, dt: float = CONTROL_DT, t_offset: float = 0.0,
-          ground: float | None = None) -> Segment:
-    """The jump as a Segment: stance on all four feet to lift-off, then flight to touchdown at p_d."""
+          ground: float | None = None, restep_legs: np.ndarray | None = None,
+          restep_time: float = 0.0) -> Segment:
+    """The jump as a Segment: stance on all four feet to lift-off, then flight to touchdown at p_d.
+
+    `restep_legs` [4] bool (with `restep_time` in (0, t_LO / 2]): these legs swing at the start of the
+    stance and touch down `restep_time` into it (the diagonal pair a trot left far behind steps under
+    the body again). The vertical profile keeps eq. (4) with every phi_i = 1: in the first part of the
+    stance it asks for so little force (beta + gamma t / t_LO of the four legs' f_max) that the other
+    two legs carry it within their own f_max.
+    """
     plan = plan_pronk(p0, v0, p_d, model, params, ground)
+    restep = np.zeros(4, dtype=bool) if restep_legs is None else np.asarray(restep_legs, dtype=bool).reshape(4)
+    if restep.any() and not (np.isfinite(restep_time) and 0.0 < restep_time <= 0.5 * plan.t_lo):
+        raise ValueError(f"pronk restep_time must be in (0, t_LO/2 = {0.5 * plan.t_lo:.3f}] s, "
+                         f"got {restep_time}")
+
+    def evaluate(t: np.ndarray):
+        pos, vel, acc, contact = evaluate_pronk(plan, t, model.gravity)
+        if restep.any():
+            stepping = (np.asarray(t, dtype=float).reshape(-1) < restep_time)[:, None] & restep
+            contact = contact & ~stepping
+        return pos, vel, acc, contact
+
     target = {"p_d": plan.p_d.tolist(), "t_lo": plan.t_lo, "t_fl": plan.t_fl,
-              "v_lo": plan.v_lo.tolist(), "v_td": plan.v_td.tolist(), "a_xy": plan.a_xy.tolist()}
-    seg = Segment("jump", plan.duration, lambda t: evaluate_pronk(plan, t, model.gravity), target, dt,
-                  t_offset)
+              "v_lo": plan.v_lo.tolist(), "v_td": plan.v_td.tolist(), "a_xy": plan.a_xy.tolist(),
+              "restep_legs": restep.tolist(), "restep_time": float(restep_time if restep.any() else 0.0)}
+    seg = Segment("jump", plan.duration, evaluate, target, dt, t_offset)
     seg.plan = plan  # type: ignore[attr-defined]
     return seg
