@@ -19,13 +19,13 @@ import json
 import math
 import os
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from locojump.atomic import atomic_path, write_text_atomic
 from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.errors import LocoJumpError
@@ -168,20 +168,8 @@ class _Renderer:
         return self.renderer.render().copy()
 
 
-def _atomic_path(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    return Path(tmp)
-
-
 def write_json(path: Path, data: dict) -> None:
-    tmp = _atomic_path(path)
-    try:
-        tmp.write_text(json.dumps(data, indent=2))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_text_atomic(path, json.dumps(data, indent=2))
 
 
 def plot_result(result: EvaluationResult, path: Path) -> None:
@@ -216,27 +204,21 @@ def plot_result(result: EvaluationResult, path: Path) -> None:
     ax.set_yticks([0.5, 1.5, 2.5, 3.5], ["FL", "FR", "RL", "RR"])
     ax.set_xlabel("t [s]"), ax.set_title("contacts: reference (black), actual env 0 (blue)")
     fig.tight_layout()
-    tmp = _atomic_path(path)
     try:
-        fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
     finally:
-        tmp.unlink(missing_ok=True)
         plt.close(fig)
 
 
 def write_video(frames: list, path: Path, fps: float) -> None:
     import imageio.v2 as imageio
 
-    tmp = _atomic_path(path)
-    try:
+    with atomic_path(path) as tmp:
         try:
             imageio.mimwrite(tmp, frames, fps=fps, format=path.suffix.lstrip(".") or "mp4")
         except Exception as e:  # mp4 needs the ffmpeg plugin
             raise LocoJumpError(f"could not write {path.suffix} video ({e}); install imageio-ffmpeg or use .gif") from e
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,9 +38,12 @@ def test_examples_continuous(path):
     assert ref.segments[-1]["t_end"] == pytest.approx(len(ref.t) * 0.002, abs=0.0021)
     jumps = [s for s in ref.segments if s["type"] == "jump"]
     for s in jumps:
-        assert 0.2 <= s["target"]["distance"] <= 0.6 and s["target"]["height"] <= 0.10  # within the Go2's reach
+        assert 0.2 <= s["target"]["distance"] <= 0.8 and s["target"]["height"] <= 0.10  # within the Go2's reach
+        assert s["target"]["gap"] == 0.0 or s["target"]["rear_feet_clear"]   # every foot clears a gap
     if path.stem == "continuous_jumping":
         assert len(jumps) >= 4
+    if path.stem == "parkour":   # the issue's case: a 10 cm step up, then a 30 cm gap
+        assert [(s["target"]["height"], s["target"]["gap"]) for s in jumps][:2] == [(0.1, 0.0), (-0.1, 0.3)]
 
 
 def test_random_sequences_continuous():
@@ -209,6 +212,10 @@ def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
     assert 0.0 < a_x <= a_friction + 1e-3
     assert np.allclose(ref.acc[k0:k0 + 100, 0], a_x)
     assert tgt["p_d"][0] - ref.pos[k0, 0] == pytest.approx(0.6, abs=1e-6)
+    # it touches down at stance height over the step, which the gentle default eq. (4) ramp reaches
+    assert tgt["p_d"][2] == pytest.approx(0.1 + m.stance_height) and t_lo == CFG.pronk.stance_time
+    lift_off = ref.pos[k0 + int(round(t_lo / 0.002)), 2]
+    assert lift_off < tgt["p_d"][2] < lift_off + 0.1
     # the restepped pair is the one that landed earlier in the trot: it was down just before the other landed
     legs = np.array(tgt["restep_legs"])
     assert legs.sum() == 2 and (legs == [False, True, True, False]).all() or (legs == [True, False, False, True]).all()
@@ -224,11 +231,21 @@ def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
     lead = min(v_s * min(0.5 * (tgt["t_lo"] - t_s), CFG.foot_lead_time), CFG.foot_lead_max)
     assert edge - (ref.pos[k0 + n, 0] + m.foot_x_front + lead) >= m.foot_radius + CFG.edge_margin - 1e-4
     # without the cap the jump is entered at its natural speed; without the restep all four feet stay down
-    free = build_reference(seq, 0.002, ReferenceConfig(jump_entry_speed_max=None, jump_restep_time=None))
+    free = build_reference(seq, 0.002, ReferenceConfig(jump_entry_speed_max=None, jump_restep_time=None,
+                                                       step_up_touchdown_at_stance=False))
     jf = next(s for s in free.segments if s["type"] == "jump")
-    assert jf["target"]["entry_speed"] == pytest.approx(natural, rel=1e-3) and abs(jf["target"]["a_xy"][0]) < 1e-9
+    kf_lo = int(np.ceil(jf["t_start"] / 0.002 - 1e-9)) + int(round(jf["target"]["t_lo"] / 0.002))
+    assert jf["target"]["p_d"][2] == pytest.approx(free.pos[kf_lo, 2] + 0.1, abs=0.01)   # legs extended
+    natural_free = 0.6 / (jf["target"]["t_lo"] + jf["target"]["t_fl"])
+    assert jf["target"]["entry_speed"] == pytest.approx(natural_free, rel=1e-3) and abs(jf["target"]["a_xy"][0]) < 1e-9
     kf = int(np.ceil(jf["t_start"] / 0.002 - 1e-9))
     assert free.contact[kf:kf + int(jf["target"]["t_lo"] / 0.002)].all()
+    # a slow jump (0.3 m from a 0.6 m/s trot: lag + travel 0.27 m < jump_restep_span) keeps its feet down
+    slow = build_reference({"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.6},
+                                           {"type": "jump", "distance": 0.3},
+                                           {"type": "trot", "duration": 1.0, "speed": 0.6}]}, 0.002, CFG)
+    js = next(s for s in slow.segments if s["type"] == "jump")
+    assert not any(js["target"]["restep_legs"]) and js["target"]["restep_time"] == 0.0
 
 
 def test_a_gap_lies_where_no_foot_stands():

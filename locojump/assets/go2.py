@@ -24,8 +24,6 @@ The generated files are committed; this script is the source of truth.
 from __future__ import annotations
 
 import argparse
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +36,7 @@ from locojump.assets.go2_description import (
     to_json,
 )
 from locojump.assets.paths import GO2_RESOURCE_DIR
+from locojump.atomic import write_text_atomic
 
 ROTOR_INERTIA_SPIN_AXIS = 0.000111842  # URDF *_rotor links, about their spin axis
 GEAR_HIP_THIGH = 6.33
@@ -178,19 +177,6 @@ def scene_mjcf(robot_file: str = "go2.xml") -> str:
 """
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write to a temporary file next to the target, then rename: never a half-written model."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def generated_files(foot_friction: float = 0.8) -> dict[str, str]:
     """File name -> text of everything the generator writes."""
     if not foot_friction > 0:
@@ -202,7 +188,7 @@ def generated_files(foot_friction: float = 0.8) -> dict[str, str]:
 def generate(out_dir: Path = GO2_RESOURCE_DIR, foot_friction: float = 0.8) -> list[Path]:
     paths = []
     for name, text in generated_files(foot_friction).items():
-        write_atomic(Path(out_dir) / name, text)
+        write_text_atomic(Path(out_dir) / name, text)
         paths.append(Path(out_dir) / name)
     return paths
 

@@ -249,7 +249,8 @@ class LocoJumpController:
             offset = offset + delta_feet
         swing_cmd = self.swing.compute(
             robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel,
-            swing_schedule, ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=offset)
+            swing_schedule, ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=offset,
+            foot_pos_world=foot_world)
 
         torque = torch.where(stance.repeat_interleave(3, dim=-1), tau_stance, swing_cmd.torque)
         if robot.bias_torque is not None:

@@ -199,6 +199,7 @@ class SwingLegController:
         ground_height: torch.Tensor | float | None = None,
         clearance: torch.Tensor | float | None = None,
         target_offset: torch.Tensor | None = None,
+        foot_pos_world: torch.Tensor | None = None,
     ) -> SwingCommand:
         """One control step. Base state in the world frame: pos [B,3], rotation [B,3,3] (world <- base),
         linear and angular velocity [B,3]; q, dq [B,12] (or [B,4,3]); desired velocities world [B,3].
@@ -206,12 +207,14 @@ class SwingLegController:
         Stance legs record their foot as the next lift-off point. `ground_height` (float, [B] or [B,4])
         is where swing feet land; None lands them at the height they lifted off from. `clearance` (float
         or [B]) overrides the config's apex height (a pronk flight wants a low one); `target_offset`
-        [B,4,3] shifts the landing targets (the policy's foot residual).
+        [B,4,3] shifts the landing targets (the policy's foot residual); `foot_pos_world` [B,4,3] is the
+        feet's forward kinematics when the caller already has it.
         """
         cfg = self.config
         kin = self.kinematics
         q, dq = q.reshape(*q.shape[:-2], 12) if q.shape[-1] == 3 else q, dq.reshape(q.shape)
-        foot_world = kin.foot_position_in_world(base_pos, base_rotation, q)
+        foot_world = (kin.foot_position_in_world(base_pos, base_rotation, q) if foot_pos_world is None
+                      else foot_pos_world)
         if self.liftoff_pos is None:
             self.reset(foot_world)
         self.liftoff_pos.copy_(torch.where(schedule.contact.unsqueeze(-1), foot_world, self.liftoff_pos))

@@ -11,14 +11,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import random
 import re
 import sys
-import tempfile
 from datetime import datetime
 from pathlib import Path
 
+from locojump.atomic import write_text_atomic
 from locojump.errors import LocoJumpError
 from locojump.tasks import Task, register
 
@@ -38,18 +37,6 @@ def _train_stand(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- run folders
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write via a temp file and rename, so a crash never leaves half a config next to checkpoints."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-
-
 def new_run_dir(experiment_dir: Path, run_name: str) -> Path:
     """`<date_time>[_<run_name>]`, with a counter if that name is taken (two runs in one second)."""
     stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")

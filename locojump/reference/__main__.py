@@ -8,23 +8,17 @@ no half-written file. Bad input gives one error line on stderr and exit status 2
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from locojump.atomic import atomic_open
+
 
 def _write_npz(path: Path, arrays: dict) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as f:   # a file object: np.savez adds no second .npz suffix
+        np.savez(f, **arrays)
 
 
 def main(argv: list[str] | None = None) -> int:

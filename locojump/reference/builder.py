@@ -83,7 +83,8 @@ class ReferenceConfig:
     # (`jump_friction_use` of mu times the stance's smallest vertical ground acceleration), and its
     # stance makes up the rest with eq. (3)'s constant forward acceleration. Why: over a 0.27 s stance at
     # the 1.39 m/s of a 0.6 m step-up the COM passes its planted feet by 0.37 m, beyond the rear legs' reach.
-    jump_entry_speed_max: float | None = 1.0
+    # 0.8 m/s is the trot speed of the examples; the single pronk's own entry speed (0.78 m/s) is below it.
+    jump_entry_speed_max: float | None = 0.8
     jump_friction_use: float = 0.9
     # A jump that follows a trot starts when the second diagonal pair lands; the first pair has then stood
     # for most of its stance and sits ~v * period / 2 behind it. Where that lag plus the jump's own stance
@@ -91,8 +92,13 @@ class ReferenceConfig:
     # `jump_restep_time` into the stance (None: it always stays down). Measured: the single pronk
     # (0.35 m) jumps well without; a 0.6 m step-up entered at 1 m/s (0.54 m) lost a rear foot out of
     # reach mid-stance and rolled over.
-    jump_restep_time: float | None = 0.12
+    jump_restep_time: float | None = 0.08
     jump_restep_span: float = 0.4
+    # A step-up touches down with the COM at stance height over the step (False: at the lift-off height,
+    # legs extended). The flight then climbs 5 cm less than the full step, so the gentle eq. (4) ramp
+    # reaches it; with the steep one the Go2's knees reached their extension limit before lift-off and it
+    # took off with about 60 % of the vertical speed asked.
+    step_up_touchdown_at_stance: bool = True
     trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
     terrain_margin: float = 1.0    # ground before the start and after the end, m
 
@@ -160,7 +166,10 @@ def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Ref
     d, h = spec.params["distance"], spec.params.get("height", 0.0)
     st = stance_profile(pos, np.zeros(3), m, pp)
     z_lo, vz_lo = float(st.z(pp.stance_time)), float(st.vz(pp.stance_time))
-    t_fl = flight_time(vz_lo, z_lo, z_lo + h, m.gravity) if vz_lo > 0 else None
+    z_td = z_lo + h
+    if h > 0.0 and cfg.step_up_touchdown_at_stance:
+        z_td = min(z_td, ground + h + m.stance_height)
+    t_fl = flight_time(vz_lo, z_lo, z_td, m.gravity) if vz_lo > 0 else None
     if t_fl is None:
         apex = vz_lo**2 / (2 * m.gravity) if vz_lo > 0 else 0.0
         raise SequenceError(f"{spec.where()}: jump height {h} m is out of reach: with the pronk parameters "
@@ -171,7 +180,7 @@ def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Ref
     if cfg.jump_entry_speed_max is not None and v_entry > cfg.jump_entry_speed_max:
         a_friction = cfg.jump_friction_use * m.mu * st.a_ground_min
         v_entry = max(cfg.jump_entry_speed_max, (d - a_friction * accel_span) / span)
-    p_d = np.array([pos[0] + d, pos[1], z_lo + h])
+    p_d = np.array([pos[0] + d, pos[1], z_td])
     return v_entry, p_d, ground + h
 
 
@@ -246,7 +255,7 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
                 if ps.type == "trot" and cfg.trot_lead_in is not None:
                     lead = float(np.clip(cfg.trot_lead_in, 0.0, (1.0 - cfg.trot.duty) * cfg.trot.period))
                     # FL+RR's swing starts at clock duty * period; `lead` of it lies in the transition
-                    pieces[-1].gait_clock_end = cfg.trot.duty * cfg.trot.period + lead
+                    pieces[-1].gait_clock_end = _first_lift_off_clock(cfg.trot) + lead
             else:
                 vel = np.array([0.0 if ps.type == "stand" else vel[0], 0.0, 0.0])
             settled = True
@@ -420,6 +429,11 @@ def _assemble(plan: _Plan, solutions: list, dt: float, cfg: ReferenceConfig) -> 
                      pieces=segs)
 
 
+def _first_lift_off_clock(params: TrotParams) -> float:
+    """Gait clock at which the first diagonal pair (FL+RR) lifts off: the end of its stance."""
+    return params.duty * params.period
+
+
 def _lead_in_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float, clock_end: float,
                       cfg: ReferenceConfig) -> np.ndarray:
     """Contacts of a landing transition whose tail already follows the next trot's gait clock.
@@ -429,7 +443,7 @@ def _lead_in_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float,
     gets a shorter first swing rather than an early lift-off."""
     clock = clock_end + (local_t - duration)
     gait = trot_contacts(clock, cfg.trot)
-    started = (local_t >= cfg.landing_settle) & (clock >= cfg.trot.duty * cfg.trot.period)
+    started = (local_t >= cfg.landing_settle) & (clock >= _first_lift_off_clock(cfg.trot))
     return np.where(started[:, None], gait, contact)
 
 
