@@ -185,6 +185,23 @@ def test_sampler_deterministic():
         parse_sequence(s)
 
 
+def test_sampled_gaps_are_cleared_by_every_foot():
+    """With `gaps_clear_every_foot` (default) no sampled gap lies where a rear foot lands; without it the
+    same ranges do produce such gaps, so the filter is what keeps them out."""
+    from locojump.reference.builder import check_sequence
+
+    ranges = dict(p_height=0.0, p_gap=1.0, jump_distance=(0.4, 0.8), jump_gap=(0.1, 0.3),
+                  type_weights=(0.0, 0.5, 0.5))
+
+    def gap_jumps(seqs):
+        return [j for s in seqs for j in check_sequence(s, CFG) if j["gap"] > 0.0]
+
+    kept = gap_jumps(sample_sequences(12, seed=3, cfg=SamplerConfig(**ranges)))
+    assert kept and all(j["rear_feet_clear"] for j in kept)
+    unfiltered = gap_jumps(sample_sequences(12, seed=3, cfg=SamplerConfig(**ranges, gaps_clear_every_foot=False)))
+    assert any(not j["rear_feet_clear"] for j in unfiltered)
+
+
 def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
     """A 0.6 m step-up would need 1.39 m/s with no stance acceleration; the trot runs into it at
     `jump_entry_speed_max` and the stance's constant forward acceleration (within the friction share)

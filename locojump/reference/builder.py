@@ -485,6 +485,8 @@ def build_references(sequences: list, dt: float = CONTROL_DT, cfg: ReferenceConf
 
 
 def check_sequence(sequence: SequenceSpec | dict | str, cfg: ReferenceConfig | None = None,
-                   dt: float = CONTROL_DT) -> None:
-    """Raise SequenceError if a primitive of the sequence cannot be built (transitions not solved)."""
-    _plan(as_spec(sequence), dt, cfg or ReferenceConfig())
+                   dt: float = CONTROL_DT) -> list[dict]:
+    """Raise SequenceError if a primitive of the sequence cannot be built (transitions not solved);
+    otherwise return the `target` dict of each jump, in order (entry speed, touchdown, terrain flags)."""
+    plan = _plan(as_spec(sequence), dt, cfg or ReferenceConfig())
+    return [p.segment.target for p in plan.pieces if p.segment is not None and p.segment.type == "jump"]

@@ -1,8 +1,9 @@
 """Random sequences for training (report section III-A): primitives drawn from configurable ranges.
 
 The same seed gives the same sequences. A draw whose primitives cannot be built (out of reach, a
-trot too short for its ramps, a gap too wide for the jump) is redrawn, at most `max_retries` times per
-sequence; transitions are checked later, when the library solves them all in one batch.
+trot too short for its ramps, a gap too wide for the jump), or with a gap its jump's rear feet would
+land in (`gaps_clear_every_foot`), is redrawn, at most `max_retries` times per sequence; transitions
+are checked later, when the library solves them all in one batch.
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ class SamplerConfig:
     jump_distance: tuple[float, float] = (0.3, 0.6)
     jump_height: tuple[float, float] = (0.0, 0.10)
     p_height: float = 0.3     # chance that a jump is a step
-    jump_gap: tuple[float, float] = (0.1, 0.25)
+    jump_gap: tuple[float, float] = (0.05, 0.15)   # clearable by the longer jumps of jump_distance
     p_gap: float = 0.2        # chance that a (non-step) jump crosses a gap
+    # redraw a gap that the rear feet would land in (the jump too short for the body to cross it)
+    gaps_clear_every_foot: bool = True
     repeat: tuple[int, int] = (1, 3)
     max_retries: int = 50
 
@@ -82,8 +85,10 @@ def sample_sequences(n: int, seed: int, cfg: SamplerConfig | None = None, ref_cf
         for _ in range(cfg.max_retries):
             seq = draw_sequence(rng, cfg)
             try:
-                check_sequence(parse_sequence(seq), ref_cfg)
+                jumps = check_sequence(parse_sequence(seq), ref_cfg)
             except SequenceError:
+                continue
+            if cfg.gaps_clear_every_foot and any(j["gap"] > 0.0 and not j["rear_feet_clear"] for j in jumps):
                 continue
             out.append(seq)
             break
