@@ -38,7 +38,15 @@ from locojump.reference.junction import (
     transition_config_for,
     transition_segment,
 )
-from locojump.reference.pronk import PronkParams, flight_time, horizontal_span, plan_pronk, pronk, stance_profile
+from locojump.reference.pronk import (
+    PronkParams,
+    evaluate_pronk,
+    flight_time,
+    horizontal_span,
+    plan_pronk,
+    pronk,
+    stance_profile,
+)
 from locojump.reference.segment import CONTROL_DT, Segment
 from locojump.reference.sequence import PrimitiveSpec, SequenceError, SequenceSpec, as_spec
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
@@ -322,21 +330,20 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
     if cfg.jump_restep_time is not None:
         # the trailing pair stepped v * period / 2 further back; it steps again only when that and the
         # jump's own stance travel together exceed what a planted leg spans
-        t_lo = params.stance_time
         lag = abs(v0[0]) * 0.5 * cfg.trot.period
-        travel = abs(v0[0] * t_lo + 0.5 * plan.a_xy[0] * t_lo**2)
+        travel = abs(plan.p_lo[0] - plan.p0[0])
         if lag + travel > cfg.jump_restep_span:
             restep = _trailing_pair(pieces, cfg)
     x0, x_td = pos[0], plan.p_d[0]
     gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
-    v_td = float(v0[0] + plan.a_xy[0] * params.stance_time)   # forward speed at lift-off = at touchdown
+    v_td = float(plan.v_lo[0])   # forward speed at lift-off = at touchdown
     # The ground no foot needs: from the last ground under the front feet through the stance (a re-stepped
     # front foot lands later and further on) to the first ground under the rear feet at touchdown.
     front_x = m.foot_x_front + _foot_lead(v_entry, cfg)
     if restep is not None:
-        t_s = restep_time
-        front_x = max(front_x, v0[0] * t_s + 0.5 * plan.a_xy[0] * t_s**2 + m.foot_x_front
-                      + _foot_lead(v0[0] + plan.a_xy[0] * t_s, cfg, params.stance_time - t_s))
+        (p_s,), (v_s,), _, _ = evaluate_pronk(plan, np.array([restep_time]), m.gravity)
+        front_x = max(front_x, p_s[0] - x0 + m.foot_x_front
+                      + _foot_lead(v_s[0], cfg, plan.t_lo - restep_time))
     front_stance = x0 + front_x + m.foot_radius + cfg.edge_margin
     rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
     room = rear_touchdown - front_stance
