@@ -1,7 +1,7 @@
 """Track a reference sequence with the model-based controller (or a trained residual policy).
 
     python -m locojump.evaluate --sequence examples/sequences/parkour.yaml --policy zero \
-        --num_envs 16 --device cpu --json out.json [--plot out.png] [--video out.mp4]
+        --num_envs 16 --device cpu --json out.json [--plot out.png] [--video out.mp4] [--trace out.npz]
 
 Metrics (report's: position MSE = mean over time of ||p - p_ref||^2 of the COM, m^2), each the
 mean over envs unless named otherwise:
@@ -10,6 +10,9 @@ mean over envs unless named otherwise:
   the reference without falling); landing_errors (per jump: COM distance to the jump's target when the
   tracker passes its touchdown, m); max_torque_ratio (max |tau| / tau_max); qp_status_failures (QP
   solves not SOLVED, summed over envs and steps).
+
+`--trace` saves every physics step of every env (arrays [T, N, ...], see TRACE_FIELDS) for diagnosing a
+run: what the controller asked for, what the robot did, and the reference it tracked at that moment.
 """
 
 from __future__ import annotations
@@ -31,6 +34,13 @@ from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.errors import LocoJumpError
 
 FALL_TILT = math.radians(60.0)
+TRACE_FIELDS = {
+    "rpy": "base roll, pitch, yaw [T,N,3] rad", "rpy_ref": "reference rpy [T,N,3]",
+    "joint_pos": "[T,N,12] rad (FL FR RL RR x hip thigh calf)", "joint_vel": "[T,N,12] rad/s",
+    "torque": "[T,N,12] commanded N m, after all limits", "forces": "[T,N,4,3] QP ground forces, world, N",
+    "foot_pos": "[T,N,4,3] foot centres, world, m", "qp_status": "[T,N] QPStatus",
+    "ref_time": "[T,N] time along the reference the tracker stood at, s",
+}
 
 
 @dataclass
@@ -45,11 +55,24 @@ class EvaluationResult:
     contact: np.ndarray = field(repr=False)      # [T, N, 4]
     terrain: np.ndarray = field(repr=False)      # [n, 3] blocks of the sequence
     frames: list = field(default_factory=list, repr=False)
+    trace: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # TRACE_FIELDS, when asked for
+
+    def save_trace(self, path: Path) -> None:
+        """The per-step arrays (and t, com, com_ref, vel, vel_ref, contact, contact_ref) as one .npz."""
+        if not self.trace:
+            raise LocoJumpError("this evaluation kept no trace: run evaluate_sequence(..., trace=True)")
+        arrays = {"t": self.t, "com": self.com, "com_ref": self.com_ref, "vel": self.vel, "vel_ref": self.vel_ref,
+                  "contact": self.contact, "contact_ref": self.contact_ref, "terrain": self.terrain, **self.trace}
+        path = Path(path)
+        if path.suffix != ".npz":
+            raise LocoJumpError(f"trace files are .npz archives; got {path.name!r}")
+        with atomic_path(path) as tmp:
+            np.savez_compressed(tmp, **arrays)
 
 
 def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "auto", policy: str = "zero",
                       optimize_transitions: bool = True, video_every: int = 0, max_time_factor: float = 1.5,
-                      controller_cfg=None, reference_cfg=None) -> EvaluationResult:
+                      controller_cfg=None, reference_cfg=None, trace: bool = False) -> EvaluationResult:
     """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking."""
     from locojump.envs.device import resolve_device
     from locojump.envs.sim import SimConfig
@@ -82,6 +105,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     sq_vel, sq_rot, n_steps = torch.zeros_like(sq_pos), torch.zeros_like(sq_pos), torch.zeros_like(sq_pos)
     qp_failures, torque_ratio = 0, 0.0
     log = {k: [] for k in ("com", "com_ref", "vel", "vel_ref", "contact_ref", "contact")}
+    traced = {k: [] for k in TRACE_FIELDS} if trace else {}
     frames, renderer = [], None
     if video_every:
         renderer = _Renderer(sim)
@@ -115,6 +139,12 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         for key, value in (("com", out.com_pos), ("com_ref", ref.pos), ("vel", out.com_vel), ("vel_ref", ref.vel),
                            ("contact_ref", ref.contact_horizon[:, 0]), ("contact", sim.foot_contact())):
             log[key].append(value.detach().cpu().numpy().copy())
+        if trace:
+            for key, value in (("rpy", rpy), ("rpy_ref", ref.rpy), ("joint_pos", sim.joint_pos),
+                               ("joint_vel", sim.joint_vel), ("torque", out.torque), ("forces", out.forces),
+                               ("foot_pos", sim.foot_pos), ("qp_status", out.qp_status),
+                               ("ref_time", ptr_before * library.dt)):
+                traced[key].append(value.detach().cpu().numpy().copy())
         if renderer is not None and step % video_every == 0:
             frames.append(renderer.render(0))
         if bool((fallen | finished).all()):
@@ -136,7 +166,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     stack = {k: np.stack(v) for k, v in log.items()}
     return EvaluationResult(metrics, np.arange(len(stack["com"])) * library.dt, stack["com"], stack["com_ref"],
                             stack["vel"], stack["vel_ref"], stack["contact_ref"], stack["contact"],
-                            reference.terrain.blocks, frames)
+                            reference.terrain.blocks, frames, {k: np.stack(v) for k, v in traced.items()})
 
 
 class _Renderer:
@@ -230,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None)
     parser.add_argument("--video", type=Path, default=None)
+    parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
     parser.add_argument("--no-optimize-transitions", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -237,10 +268,13 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
         if not args.sequence.is_file():
             raise LocoJumpError(f"sequence file not found: {args.sequence}")
+        if args.trace is not None and args.trace.suffix != ".npz":
+            raise LocoJumpError(f"--trace must name a .npz file, got {args.trace}")
         fps = 30.0
         every = int(round(1.0 / (fps * 0.002))) if args.video else 0
         result = evaluate_sequence(args.sequence, args.num_envs, args.device, args.policy,
-                                   not args.no_optimize_transitions, video_every=every)
+                                   not args.no_optimize_transitions, video_every=every,
+                                   trace=args.trace is not None)
     except (LocoJumpError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -251,6 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         plot_result(result, args.plot)
     if args.video:
         write_video(result.frames, args.video, fps)
+    if args.trace:
+        result.save_trace(args.trace)
     return 0
 
 

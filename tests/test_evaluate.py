@@ -20,7 +20,7 @@ primitives:
 def trot_run(tmp_path_factory):
     path = tmp_path_factory.mktemp("seq") / "short_trot.yaml"
     path.write_text(SHORT_TROT)
-    return path, evaluate_sequence(path, num_envs=2, device="cpu")
+    return path, evaluate_sequence(path, num_envs=2, device="cpu", trace=True)
 
 
 def test_short_trot_is_tracked_within_the_reports_error(trot_run):
@@ -46,6 +46,49 @@ def test_cli_writes_json_and_plot(trot_run, tmp_path):
             "max_torque_ratio", "qp_status_failures"} <= metrics.keys()
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def test_trace_shows_the_controllers_forces_obey_its_qp_constraints(trot_run):
+    """In closed loop, every step's QP forces lie in the friction pyramid and the normal-force bounds, are
+    zero on legs the reference has in the air, and the commanded torques stay within the motor limits."""
+    import numpy as np
+
+    from locojump.assets.go2_description import go2_description
+    from locojump.controllers.locojump_controller import ControllerConfig
+    from locojump.reference.srb import planning_model_from_go2
+
+    _, result = trot_run
+    tr = result.trace
+    T, N = result.com.shape[:2]
+    assert tr["joint_pos"].shape == (T, N, 12) and tr["forces"].shape == (T, N, 4, 3)
+    assert tr["foot_pos"].shape == (T, N, 4, 3) and tr["qp_status"].shape == (T, N)
+    cfg = ControllerConfig()
+    f = tr["forces"].astype(np.float64)
+    f_max = cfg.f_max_scale * np.asarray(planning_model_from_go2(mu=cfg.mu).f_max)   # per leg [4] or one value
+    fz, tol = f[..., 2], 1e-3 * float(np.max(f_max))
+    assert (np.abs(f[..., :2]) <= cfg.mu * fz[..., None] + tol).all()
+    assert (fz <= f_max + tol).all()
+    swing = ~result.contact_ref
+    assert swing.any() and np.abs(f[swing]).max() <= tol
+    stance_fz = fz[result.contact_ref]
+    assert (stance_fz[stance_fz > tol] >= cfg.f_min - tol).all()
+    assert (np.abs(tr["torque"]) <= go2_description().torque_limits + 1e-4).all()
+    # the tracker moves along the reference: its clock never runs backwards
+    assert (np.diff(tr["ref_time"], axis=0) >= 0).all() and tr["ref_time"][-1].min() > 1.0
+
+
+def test_cli_writes_a_trace_archive(trot_run, tmp_path):
+    import numpy as np
+
+    path, _ = trot_run
+    out = tmp_path / "trace.npz"
+    assert main(["--sequence", str(path), "--num_envs", "1", "--device", "cpu", "--trace", str(out)]) == 0
+    with np.load(out) as z:
+        assert {"t", "com", "com_ref", "contact", "rpy", "torque", "forces", "joint_pos", "ref_time"} <= set(z.files)
+        assert z["torque"].shape[1:] == (1, 12) and z["t"].shape[0] == z["torque"].shape[0]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert main(["--sequence", str(path), "--device", "cpu", "--trace", str(tmp_path / "trace.txt")]) == 2
+    assert not (tmp_path / "trace.txt").exists()
 
 
 def test_cli_bad_input_is_one_clear_line(tmp_path):
