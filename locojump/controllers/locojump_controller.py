@@ -166,14 +166,13 @@ class LocoJumpController:
             lower, upper = lower - robot.bias_torque, upper - robot.bias_torque
         return torque_map, lower, upper
 
-    def _predicted_landing_xy(self, base_pos: torch.Tensor, rot: torch.Tensor, ref_vel: torch.Tensor,
+    def _predicted_landing_xy(self, shoulders: torch.Tensor, ref_vel: torch.Tensor,
                               swing_schedule: LegSchedule) -> torch.Tensor:
         """[B,4,2] where each swing foot will land: Raibert's target from the hip at touchdown (moved on
         at the reference velocity), with the swing controller's clamp and clip, so the ground height is
         read where the foot really goes. An unclipped look-ahead read the top of a step the foot fell
         short of, and the late front foot of a step-up jump then hovered at the step's height."""
         swing_cfg = self.cfg.swing
-        shoulders = self.kinematics.shoulder_position_in_world(base_pos, rot)
         remaining = (1.0 - swing_schedule.swing_progress) * swing_schedule.swing_duration
         hip_at_touchdown = shoulders + ref_vel.unsqueeze(-2) * remaining.unsqueeze(-1)
         landing = raibert_foothold(hip_at_touchdown, ref_vel, ref_vel, swing_schedule.stance_duration, 0.0,
@@ -240,9 +239,10 @@ class LocoJumpController:
             contact=stance, swing_progress=torch.where(late, torch.ones_like(schedule.swing_progress),
                                                        schedule.swing_progress),
             stance_duration=schedule.stance_duration.clamp(max=cfg.raibert_stance_max))
+        shoulders = self.kinematics.shoulder_position_in_world(robot.base_pos, rot)
         ground = None
         if ground_height is not None:
-            ground = ground_height(self._predicted_landing_xy(robot.base_pos, rot, ref_vel, swing_schedule))
+            ground = ground_height(self._predicted_landing_xy(shoulders, ref_vel, swing_schedule))
         offset = torch.zeros(self.num_envs, 4, 3, dtype=self.dtype, device=self.device)
         offset[..., 2] = -cfg.reach_down * late
         if delta_feet is not None:
@@ -250,7 +250,7 @@ class LocoJumpController:
         swing_cmd = self.swing.compute(
             robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel,
             swing_schedule, ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=offset,
-            foot_pos_world=foot_world)
+            foot_pos_world=foot_world, shoulder_pos_world=shoulders)
 
         torque = torch.where(stance.repeat_interleave(3, dim=-1), tau_stance, swing_cmd.torque)
         if robot.bias_torque is not None:

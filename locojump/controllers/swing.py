@@ -200,6 +200,7 @@ class SwingLegController:
         clearance: torch.Tensor | float | None = None,
         target_offset: torch.Tensor | None = None,
         foot_pos_world: torch.Tensor | None = None,
+        shoulder_pos_world: torch.Tensor | None = None,
     ) -> SwingCommand:
         """One control step. Base state in the world frame: pos [B,3], rotation [B,3,3] (world <- base),
         linear and angular velocity [B,3]; q, dq [B,12] (or [B,4,3]); desired velocities world [B,3].
@@ -207,8 +208,9 @@ class SwingLegController:
         Stance legs record their foot as the next lift-off point. `ground_height` (float, [B] or [B,4])
         is where swing feet land; None lands them at the height they lifted off from. `clearance` (float
         or [B]) overrides the config's apex height (a pronk flight wants a low one); `target_offset`
-        [B,4,3] shifts the landing targets (the policy's foot residual); `foot_pos_world` [B,4,3] is the
-        feet's forward kinematics when the caller already has it.
+        [B,4,3] shifts the landing targets (the policy's foot residual); `foot_pos_world` and
+        `shoulder_pos_world` [B,4,3] are the feet's forward kinematics and the shoulders' world positions
+        when the caller already has them.
         """
         cfg = self.config
         kin = self.kinematics
@@ -219,7 +221,8 @@ class SwingLegController:
             self.reset(foot_world)
         self.liftoff_pos.copy_(torch.where(schedule.contact.unsqueeze(-1), foot_world, self.liftoff_pos))
 
-        hip_world = kin.shoulder_position_in_world(base_pos, base_rotation)
+        hip_world = (kin.shoulder_position_in_world(base_pos, base_rotation) if shoulder_pos_world is None
+                     else shoulder_pos_world)
         lever = hip_world - base_pos.unsqueeze(-2)
         hip_vel = base_lin_vel.unsqueeze(-2) + torch.linalg.cross(base_ang_vel.unsqueeze(-2).expand_as(lever),
                                                                   lever)
