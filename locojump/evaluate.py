@@ -43,6 +43,14 @@ TRACE_FIELDS = {
 }
 
 
+def check_trace_path(path: Path) -> Path:
+    """`path` as a Path if it names a .npz archive (what a trace is written as), else a LocoJumpError."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise LocoJumpError(f"trace files are .npz archives; got {path.name!r}")
+    return path
+
+
 @dataclass
 class EvaluationResult:
     metrics: dict
@@ -63,10 +71,7 @@ class EvaluationResult:
             raise LocoJumpError("this evaluation kept no trace: run evaluate_sequence(..., trace=True)")
         arrays = {"t": self.t, "com": self.com, "com_ref": self.com_ref, "vel": self.vel, "vel_ref": self.vel_ref,
                   "contact": self.contact, "contact_ref": self.contact_ref, "terrain": self.terrain, **self.trace}
-        path = Path(path)
-        if path.suffix != ".npz":
-            raise LocoJumpError(f"trace files are .npz archives; got {path.name!r}")
-        with atomic_path(path) as tmp:
+        with atomic_path(check_trace_path(path)) as tmp:
             np.savez_compressed(tmp, **arrays)
 
 
@@ -268,8 +273,8 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
         if not args.sequence.is_file():
             raise LocoJumpError(f"sequence file not found: {args.sequence}")
-        if args.trace is not None and args.trace.suffix != ".npz":
-            raise LocoJumpError(f"--trace must name a .npz file, got {args.trace}")
+        if args.trace is not None:
+            check_trace_path(args.trace)   # before the run, not after minutes of it
         fps = 30.0
         every = int(round(1.0 / (fps * 0.002))) if args.video else 0
         result = evaluate_sequence(args.sequence, args.num_envs, args.device, args.policy,
