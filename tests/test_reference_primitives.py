@@ -155,3 +155,59 @@ def test_pronk_restep_lifts_the_given_legs_at_the_start_of_the_stance():
     assert seg.target["restep_legs"] == legs.tolist() and seg.target["restep_time"] == 0.1
     with pytest.raises(ValueError, match=r"restep_time must be in \(0, t_LO/2"):
         pronk(P0, v0, target, M, restep_legs=legs, restep_time=0.2)
+
+
+def test_trot_crouch_is_smooth_and_ends_lower_at_rest_vertically():
+    seg = trot([0.0, 0.0, M.stance_height], 0.8, 0.8, 0.8, 1.0, dt=0.002, crouch=0.04, crouch_time=0.4)
+    z, vz, az = seg.pos[:, 2], seg.vel[:, 2], seg.acc[:, 2]
+    before = seg.t < 0.6 - 1e-9
+    assert np.allclose(z[before], M.stance_height) and np.allclose(vz[before], 0.0)
+    p_end, v_end = seg.end_state
+    assert p_end[2] == pytest.approx(M.stance_height - 0.04) and v_end[2] == pytest.approx(0.0, abs=1e-12)
+    assert seg.evaluate(np.array([1.0]))[2][0, 2] == pytest.approx(0.0, abs=1e-9)   # and no acceleration
+    # v and a are the derivatives of p and v (trapezoidal rule), and z only goes down
+    assert np.allclose(np.diff(z), 0.5 * (vz[1:] + vz[:-1]) * 0.002, atol=1e-7)
+    assert np.allclose(np.diff(vz), 0.5 * (az[1:] + az[:-1]) * 0.002, atol=1e-6)
+    assert (np.diff(z) <= 1e-12).all()
+    assert seg.target["crouch"] == 0.04
+    with pytest.raises(ValueError, match="crouch time"):
+        trot([0, 0, 0.3], 0.8, 0.8, 0.8, 1.0, crouch=0.04, crouch_time=1.5)
+    with pytest.raises(ValueError, match="crouch depth"):
+        trot([0, 0, 0.3], 0.8, 0.8, 0.8, 1.0, crouch=-0.01, crouch_time=0.3)
+
+
+@pytest.mark.parametrize("behind", [0.0, 0.11, 0.2, 0.3])
+def test_reach_height_matches_pinocchio(behind):
+    """A leg with its knee at the extension limit and its foot `behind` m behind the thigh joint: with the
+    base level, the COM (at its standing-pose offset) stands reach_height above the ground it touches."""
+    import pinocchio as pin
+
+    from locojump import JOINT_NAMES
+    from locojump.assets.go2_description import load_pinocchio_go2
+
+    d = go2_description()
+    model, data, q = load_pinocchio_go2()
+    q[:3], q[3:7] = 0.0, [0.0, 0.0, 0.0, 1.0]
+    calf = model.joints[model.getJointId("FL_calf_joint")].idx_q
+    thigh = model.joints[model.getJointId("FL_thigh_joint")].idx_q
+    for name in JOINT_NAMES:   # the other legs do not matter; keep the hip straight
+        if name.startswith("FL_hip"):
+            q[model.joints[model.getJointId(name)].idx_q] = 0.0
+    q[calf] = d.joint_upper[2]
+    foot, thigh_frame = model.getFrameId("FL_foot"), model.getJointId("FL_thigh_joint")
+
+    def foot_minus_thigh(angle):
+        q[thigh] = angle
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        return data.oMf[foot].translation - data.oMi[thigh_frame].translation
+
+    lo, hi = -1.5, 1.5    # thigh angle: the foot moves back as it grows; bisect on its x offset
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if foot_minus_thigh(mid)[0] > -behind else (lo, mid)
+    rel = foot_minus_thigh(0.5 * (lo + hi))
+    assert rel[0] == pytest.approx(-behind, abs=1e-9)
+    thigh_z = data.oMi[thigh_frame].translation[2]
+    com_above_ground = d.com_offset_stand[2] - (thigh_z + rel[2]) + d.foot_radius
+    assert M.reach_height(behind) == pytest.approx(com_above_ground, abs=1e-6)

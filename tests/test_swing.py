@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 
 from locojump.assets import go2_description
@@ -14,6 +15,7 @@ from locojump.controllers.swing import (
     raibert_foothold,
     swing_joint_pd,
     swing_trajectory,
+    terrain_swing_shape,
 )
 
 DTYPE = torch.float64
@@ -208,3 +210,55 @@ def test_swing_controller_feeds_the_curve_velocity_forward():
     still = SwingLegController(num_envs=2, config=SwingLegConfig(track_swing_velocity=False), dtype=DTYPE)
     still.reset(feet)
     assert (still.compute(base_pos, rotation, zero, zero, q, dq, schedule, zero).dq_des == 0).all()
+
+
+def _swing_over(ground, x_start, x_target, clearance, obstacle_clearance=0.06, samples=8):
+    """Sample the swing curve of one foot from x_start to x_target over the ground profile `ground(x)`,
+    shaped by terrain_swing_shape from `samples` ground readings along its path."""
+    radius = 0.022
+    start = torch.tensor([[[x_start, 0.1, ground(x_start) + radius]]], dtype=DTYPE).expand(1, 4, 3)
+    target = torch.tensor([[[x_target, 0.1, ground(x_target) + radius]]], dtype=DTYPE).expand(1, 4, 3)
+    frac = (torch.arange(samples, dtype=DTYPE) + 0.5) / samples
+    xs = x_start + frac * (x_target - x_start)
+    path = torch.tensor([ground(float(x)) for x in xs], dtype=DTYPE).expand(1, 4, samples) + radius
+    apex_min, rise_end, fall_start = terrain_swing_shape(start[..., 2], target[..., 2], path, frac, clearance,
+                                                         obstacle_clearance)
+    s = torch.linspace(0, 1, 2001, dtype=DTYPE)[:, None].expand(2001, 4)
+    pos, vel = swing_trajectory(start.expand(2001, 4, 3), target.expand(2001, 4, 3), s, clearance,
+                                apex_min.expand(2001, 4), rise_end.expand(2001, 4), fall_start.expand(2001, 4))
+    return pos[:, 0], vel[:, 0], (apex_min[0, 0], rise_end[0, 0], fall_start[0, 0])
+
+
+def test_swing_over_flat_ground_is_the_plain_curve():
+    pos, _, (apex_min, rise_end, fall_start) = _swing_over(lambda x: 0.0, 0.0, 0.3, 0.03)
+    assert apex_min == -math.inf and rise_end == 0.5 and fall_start == 0.5
+    start = torch.tensor([[[0.0, 0.1, 0.022]]], dtype=DTYPE).expand(2001, 4, 3)
+    target = torch.tensor([[[0.3, 0.1, 0.022]]], dtype=DTYPE).expand(2001, 4, 3)
+    plain, _ = swing_trajectory(start, target, torch.linspace(0, 1, 2001, dtype=DTYPE)[:, None].expand(2001, 4), 0.03)
+    torch.testing.assert_close(pos, plain[:, 0])
+
+
+@pytest.mark.parametrize("edge", [0.25, 0.4, 0.55])
+def test_swing_clears_a_gap_edge_and_a_step_riser(edge):
+    """A pronk flight's low swing (3 cm) over the near edge of a step down at `edge` (0 -> -0.1 m), and a
+    trot step up a 0.1 m riser there: the foot's lowest point (centre - radius) never goes below the
+    ground, and it crosses the edge at least half the obstacle clearance above the higher side. (With
+    the plain curve the step-down foot starts falling halfway and crosses a late edge low.)"""
+    radius = 0.022
+
+    def down(x):
+        return 0.0 if x < edge else -0.1
+
+    def up(x):
+        return 0.0 if x < edge else 0.1
+
+    for ground, x0, x1 in ((down, 0.0, 0.7), (up, 0.0, 0.7)):
+        pos, vel, _ = _swing_over(ground, x0, x1, 0.03)
+        x, z = pos[:, 0], pos[:, 2] - radius
+        assert (z >= torch.tensor([ground(float(v)) for v in x], dtype=DTYPE) - 1e-9).all()
+        k = int(torch.searchsorted(x.contiguous(), torch.tensor(edge, dtype=DTYPE)))
+        assert min(z[k - 1], z[k]) >= 0.1 * (ground is up) + 0.03 - 1e-9
+        # ends where it should, continuous, with a consistent derivative
+        assert pos[-1, 2] == pytest.approx(ground(x1) + radius) and pos[0, 2] == pytest.approx(ground(x0) + radius)
+        dz = torch.diff(pos[:, 2]) / (1.0 / 2000)
+        torch.testing.assert_close(dz, 0.5 * (vel[1:, 2] + vel[:-1, 2]), atol=2e-3, rtol=0)

@@ -97,7 +97,11 @@ class ControllerConfig:
     # diagonal that leaves the ground last push harder at take-off, which rolls the body in flight
     # (trot_jump_transitions fell after its first landing), so the cap stays at the planning limit.
     f_max_scale: float = 1.0
-    qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
+    # SRB acceleration error weights (x, y, z, roll, pitch, yaw). Roll 100 and pitch 30 (were 10, 10):
+    # in a jump's four-foot stance the pair that landed last pushes less, and with roll at 10 the QP let
+    # the parkour gap jump's body roll 20 deg before lift-off (it landed on one side); single pronk
+    # position MSE 0.00122 -> 0.00103 m^2 with them.
+    qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 100.0, 30.0, 1.0)
     qp_reg: float = 1e-4
     qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
     qp_max_iter: int = 20           # interior point: 11-13 iterations on these problems
@@ -250,7 +254,7 @@ class LocoJumpController:
         swing_cmd = self.swing.compute(
             robot.base_pos, rot, robot.base_lin_vel, ang_vel_world, robot.joint_pos, robot.joint_vel,
             swing_schedule, ref_vel, ref_omega, ground_height=ground, clearance=clearance, target_offset=offset,
-            foot_pos_world=foot_world, shoulder_pos_world=shoulders)
+            foot_pos_world=foot_world, shoulder_pos_world=shoulders, path_ground_height=ground_height)
 
         torque = torch.where(stance.repeat_interleave(3, dim=-1), tau_stance, swing_cmd.torque)
         if robot.bias_torque is not None:

@@ -1,6 +1,7 @@
 """Swing legs: Raibert foot placement, a smooth swing curve, leg IK and a joint PD, batched in torch.
 
-The pure kernels (`raibert_foothold`, `swing_trajectory`, `swing_joint_pd`) keep no state. The thin
+The pure kernels (`raibert_foothold`, `swing_trajectory`, `terrain_swing_shape`, `swing_joint_pd`) keep
+no state. The thin
 `SwingLegController` composes them as CAJun's Raibert swing-leg controller does: foothold -> point on the
 swing curve -> IK -> joint PD; its one piece of state is where each foot lifted off, the start of its curve.
 All positions are in the world frame unless a name says base.
@@ -8,6 +9,7 @@ All positions are in the world frame unless a name says base.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -84,14 +86,20 @@ def swing_trajectory(
     target: torch.Tensor,
     progress: torch.Tensor,
     clearance: torch.Tensor | float,
+    apex_min: torch.Tensor | None = None,
+    rise_end: torch.Tensor | float = 0.5,
+    fall_start: torch.Tensor | float = 0.5,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Point on the swing curve and its derivative w.r.t. progress, both [B,4,3].
 
     xy moves from start to target along a smoothstep of the progress s in [0,1] (clamped). z rises on a
-    smoothstep from the start height to apex = max(start z, target z) + clearance over s in [0, 1/2],
-    then falls on another to the target height. Position and velocity are continuous; the vertical (and
-    horizontal) velocity is zero at lift-off, at the apex and at touch-down, and z never exceeds the apex.
-    Divide the derivative by the swing duration for a velocity in m/s.
+    smoothstep from the start height to apex = max(start z, target z) + clearance over s in [0, rise_end],
+    stays there until `fall_start`, then falls on another smoothstep to the target height (both 1/2 by
+    default: no plateau). `apex_min` [B,4], when given, raises the apex to at least that height (see
+`terrain_swing_shape`).
+    Position and velocity are continuous; the vertical (and horizontal) velocity is zero at lift-off, on
+    the apex and at touch-down, and z never exceeds the apex. Divide the derivative by the swing duration
+    for a velocity in m/s.
     """
     s = progress.clamp(0.0, 1.0)
     blend, dblend = _smoothstep(s)
@@ -99,14 +107,66 @@ def swing_trajectory(
     dxy = (target[..., :2] - start[..., :2]) * dblend.unsqueeze(-1)
     z0, z1 = start[..., 2], target[..., 2]
     apex = torch.maximum(z0, z1) + _per_leg(clearance, start)
-    rising = s < 0.5
-    u = torch.where(rising, 2.0 * s, 2.0 * s - 1.0)
-    half_blend, half_dblend = _smoothstep(u)
+    if apex_min is not None:
+        apex = torch.maximum(apex, apex_min)
+    rise_end, fall_start = _per_leg(rise_end, start), _per_leg(fall_start, start)
+    rising, falling = s < rise_end, s >= fall_start
+    u = torch.where(rising, s / rise_end,
+                    torch.where(falling, (s - fall_start) / (1.0 - fall_start), torch.zeros_like(s)))
+    rate = torch.where(rising, 1.0 / rise_end, torch.where(falling, 1.0 / (1.0 - fall_start), torch.zeros_like(s)))
+    part_blend, part_dblend = _smoothstep(u)
     z_from = torch.where(rising, z0, apex)
-    z_to = torch.where(rising, apex, z1)
-    z = z_from + (z_to - z_from) * half_blend
-    dz = (z_to - z_from) * half_dblend * 2.0
+    z_to = torch.where(rising, apex, torch.where(falling, z1, apex))
+    z = z_from + (z_to - z_from) * part_blend
+    dz = (z_to - z_from) * part_dblend * rate
     return torch.cat([xy, z.unsqueeze(-1)], -1), torch.cat([dxy, dz.unsqueeze(-1)], -1)
+
+
+def _progress_at_fraction(fraction: torch.Tensor) -> torch.Tensor:
+    """The progress s at which the smoothstep xy blend 3 s^2 - 2 s^3 has covered `fraction` of the path."""
+    return 0.5 - torch.sin(torch.asin((1.0 - 2.0 * fraction.clamp(0.0, 1.0)).clamp(-1.0, 1.0)) / 3.0)
+
+
+def terrain_swing_shape(
+    start_z: torch.Tensor,
+    target_ground_z: torch.Tensor,
+    path_ground_z: torch.Tensor,
+    path_fraction: torch.Tensor,
+    clearance: torch.Tensor | float,
+    obstacle_clearance: float,
+    tolerance: float = 0.005,
+    rise_min: float = 0.25,
+    fall_max: float = 0.8,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(apex_min, rise_end, fall_start), each [B,4], of `swing_trajectory` for a swing over uneven ground.
+
+    start_z [B,4]: foot centre at lift-off; target_ground_z [B,4]: ground + foot radius at the landing
+    point (not the target itself, which a late leg moves below the ground); path_ground_z [B,4,K]: ground
+    + foot radius at `path_fraction` [K] ((k + 1/2) / K, k < K) of the straight xy path from start to
+    landing. Where the path crosses ground above the start (a step up), the foot must be at its apex
+    before the sample before it; where it crosses ground above the landing (the near edge of a gap or of
+    a step down), it stays at the apex until the sample after it. The apex is then at least
+    max(clearance, `obstacle_clearance`) over the highest ground crossed. On flat ground nothing changes
+    (apex_min -inf, no plateau). Why: a pronk flight's low swing (3 cm) started its fall halfway along,
+    and the rear feet of the parkour gap jump struck the gap's near edge, pitching the body 30 deg
+    nose-down before touchdown.
+    """
+    clearance = _per_leg(clearance, start_z.unsqueeze(-1)).clamp(min=obstacle_clearance)
+    high_start = path_ground_z > (start_z + tolerance).unsqueeze(-1)
+    high_target = path_ground_z > (target_ground_z + tolerance).unsqueeze(-1)
+    step = 1.0 / path_fraction.numel()   # the spacing of the evenly spaced samples
+    ones, zeros = torch.ones_like(path_ground_z), torch.zeros_like(path_ground_z)
+    first_high = torch.where(high_start, path_fraction * ones, ones).amin(dim=-1)
+    last_high = torch.where(high_target, path_fraction * ones, zeros).amax(dim=-1)
+    obstacle = high_start.any(dim=-1) | high_target.any(dim=-1)
+    rise_end = torch.where(high_start.any(dim=-1),
+                           _progress_at_fraction(first_high - step).clamp(rise_min, 0.5),
+                           torch.full_like(start_z, 0.5))
+    fall_start = torch.where(high_target.any(dim=-1),
+                             _progress_at_fraction(last_high + step).clamp(0.5, fall_max),
+                             torch.full_like(start_z, 0.5))
+    apex_min = torch.where(obstacle, path_ground_z.amax(dim=-1) + clearance, torch.full_like(start_z, -torch.inf))
+    return apex_min, rise_end, fall_start
 
 
 def swing_joint_pd(
@@ -132,6 +192,9 @@ class SwingLegConfig:
     landing_clip_x: float = LANDING_CLIP_X
     landing_clip_y: float = LANDING_CLIP_Y
     landing_clearance: float = 0.0         # m the foot aims above the ground (CAJun's default is 0)
+    # over a step or a gap's edge: the apex clears the highest ground the path crosses by at least this
+    obstacle_clearance: float = 0.06
+    terrain_samples: int = 8               # points along the swing path where the ground is read
     track_swing_velocity: bool = True      # feed the curve's joint velocity forward (else dq_des = 0)
     jacobian_damping: float = 1e-3         # m, damping of the least-squares dq_des = J^+ v near singularity
     clip_to_torque_limits: bool = True
@@ -169,6 +232,9 @@ class SwingLegController:
         self.foot_radius = float(desc.foot_radius)
         self.torque_limits = torch.as_tensor(np.asarray(desc.torque_limits), dtype=dtype, device=device)
         self.num_envs = num_envs
+        # where along each swing path the ground is read (fractions of the xy path, evenly spaced)
+        samples = self.config.terrain_samples
+        self.path_fraction = (torch.arange(samples, dtype=dtype, device=device) + 0.5) / samples
         # where each foot lifted off (world); None until the first step or reset sets it
         self.liftoff_pos: torch.Tensor | None = None
 
@@ -201,6 +267,7 @@ class SwingLegController:
         target_offset: torch.Tensor | None = None,
         foot_pos_world: torch.Tensor | None = None,
         shoulder_pos_world: torch.Tensor | None = None,
+        path_ground_height: Callable[[torch.Tensor], torch.Tensor] | None = None,
     ) -> SwingCommand:
         """One control step. Base state in the world frame: pos [B,3], rotation [B,3,3] (world <- base),
         linear and angular velocity [B,3]; q, dq [B,12] (or [B,4,3]); desired velocities world [B,3].
@@ -210,7 +277,9 @@ class SwingLegController:
         or [B]) overrides the config's apex height (a pronk flight wants a low one); `target_offset`
         [B,4,3] shifts the landing targets (the policy's foot residual); `foot_pos_world` and
         `shoulder_pos_world` [B,4,3] are the feet's forward kinematics and the shoulders' world positions
-        when the caller already has them.
+        when the caller already has them. `path_ground_height(xy [B,L,2]) -> [B,L]` reads the terrain
+        along each swing path (with `ground_height` given), so the curve clears steps and gap edges
+        (`terrain_swing_shape`).
         """
         cfg = self.config
         kin = self.kinematics
@@ -240,7 +309,17 @@ class SwingLegController:
         if target_offset is not None:
             target = target + target_offset
         apex = cfg.clearance if clearance is None else clearance
-        foot_des, dfoot_ds = swing_trajectory(self.liftoff_pos, target, schedule.swing_progress, apex)
+        shape = {}
+        if path_ground_height is not None and ground_height is not None:
+            start, frac = self.liftoff_pos, self.path_fraction
+            xy = start[..., None, :2] + frac[:, None] * (target[..., None, :2] - start[..., None, :2])
+            batch, legs, samples = xy.shape[:3]
+            path_z = path_ground_height(xy.reshape(batch, legs * samples, 2)).reshape(batch, legs, samples)
+            apex_min, rise_end, fall_start = terrain_swing_shape(
+                start[..., 2], _per_leg(ground_height, start) + self.foot_radius, path_z + self.foot_radius,
+                frac, apex, cfg.obstacle_clearance)
+            shape = {"apex_min": apex_min, "rise_end": rise_end, "fall_start": fall_start}
+        foot_des, dfoot_ds = swing_trajectory(self.liftoff_pos, target, schedule.swing_progress, apex, **shape)
 
         rotation_t = base_rotation.transpose(-1, -2).unsqueeze(-3)  # [B,1,3,3] base <- world
         rel = foot_des - base_pos.unsqueeze(-2)

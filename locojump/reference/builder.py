@@ -10,15 +10,18 @@ start state (stance height over the new ground, v_z = 0, the next entry speed; a
 jump). A transition is also inserted where a stand or the initial speed does not match the next entry
 speed, except before a jump: there a short trot ramp (`approach`) steps up to the entry speed, so the
 jump's stance starts with the feet placed under the moving body (`approach_by_trot`). A jump after a
-trot may re-step the diagonal pair the trot left behind (`jump_restep_time`). With
+trot may re-step the diagonal pair the trot left behind (`jump_restep_time`), and the trot (or approach)
+into a jump crouches at its end when the pair planted at the jump's start could not otherwise reach the
+lift-off height over the stance travel (`jump_crouch_max`, `PlanningModel.reach_height`). With
 `optimize_transitions=False` nothing is inserted after a landing (report Fig. 5): the next primitive
 restarts from the touchdown position and forward speed (a stand from rest), and the landing's vertical
 velocity is simply dropped, which is the discontinuity the optimised transition removes.
 
 Terrain. Around every jump lies a span no foot needs: from the front feet in the jump's stance to the
 rear feet at touchdown, each at its nominal stance offset plus the lead of the Raibert step at that
-speed (`ReferenceConfig.foot_lead_time`), with `edge_margin` to spare at both ends. A jump's `height`
-raises (or lowers) the ground for good, with the edge midway in that span (which must not be empty). A
+speed (`ReferenceConfig.foot_lead_time`), with `edge_margin` to spare at both ends and `touchdown_margin`
+more before the rear feet's touchdown (the Go2 lands short of the SRB plan). A jump's `height` raises
+(or lowers) the ground for good, with the edge midway in that span (which must not be empty). A
 `gap` is centred in the span when it fits (every foot clears it); otherwise it keeps the sequence
 schema's meaning, a gap under the flight from the front edge of the front feet at take-off to before
 the touchdown COM, and the jump's target says `rear_feet_clear: False`. The ground after a gap is at
@@ -102,6 +105,20 @@ class ReferenceConfig:
     # reach mid-stance and rolled over.
     jump_restep_time: float | None = 0.08
     jump_restep_span: float = 0.4
+    # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
+    # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
+    # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,
+    # where a leg straight at its knee limit holds the COM at most PlanningModel.reach_height, less
+    # `reach_margin`. Eq. (4) then lifts off from lower down with the same vertical speed. Measured: the
+    # parkour gap jump (0.35 m of stance travel, the pair 0.22 m behind its hips) left the ground 40 ms
+    # early at about 0.85 of the vertical speed asked, and landed short with its rear feet in the gap.
+    jump_crouch_max: float | None = 0.06
+    jump_crouch_time: float = 0.4
+    reach_margin: float = 0.0
+    # The rear feet land up to this much behind where the SRB touchdown and the Raibert lead put them, so
+    # no step edge or gap may start closer. Measured on the gap jump: the take-off reaches ~0.9 of eq. (4)'s
+    # vertical speed, the COM lands 4-8 cm short and low, and the rear feet lag their swing curve.
+    touchdown_margin: float = 0.07
     # A step-up touches down with the COM at stance height over the step (False: at the lift-off height,
     # legs extended). The flight then climbs 5 cm less than the full step, so the gentle eq. (4) ramp
     # reaches it; with the steep one the Go2's knees reached their extension limit before lift-off and it
@@ -200,6 +217,45 @@ def _entry_speed(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Refer
     return None
 
 
+def _jump_crouch(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig) -> float:
+    """How far the trot into this jump crouches (ReferenceConfig.jump_crouch_max), m; 0 when the feet
+    planted at the stance's start reach the lift-off height anyway, or when the jump would need other
+    eq. (4) parameters from the crouched start.
+
+    A jump that does not climb is the same from lower down (eq. (4) is invariant to the start height
+    and its flight ends `height` below the lift-off), so the depth closes the reach gap exactly. A
+    step-up climbs further from a crouch, which shortens its flight and raises its entry speed and
+    stance travel; its depth is the one computed from the uncrouched plan (once: iterating does not
+    converge), halved if the crouched jump is out of reach, and narrows the gap without closing it."""
+    if not cfg.jump_crouch_max:
+        return 0.0
+    m = cfg.model
+    params = _pronk_params_for(spec, pos, ground, cfg)
+    try:
+        v_entry, p_d, _ = _jump_geometry(spec, pos, ground, cfg, params)
+        plan = plan_pronk(pos, np.array([v_entry, 0.0, 0.0]), p_d, m, params, ground=ground)
+    except ValueError:
+        return 0.0   # building the jump reports it
+    behind = abs(plan.p_lo[0] - plan.p0[0]) - _foot_lead(v_entry, cfg)
+    need = (plan.p_lo[2] - ground) - (float(m.reach_height(behind)) - cfg.reach_margin)
+    # the crouched stance's lowest point must stay within the planning model's height band
+    above_floor = stance_profile(pos, np.zeros(3), m, params).extrema_z()[0] - (ground + m.z_min)
+    depth = float(min(need, cfg.jump_crouch_max, above_floor))
+    for d in (depth, 0.5 * depth):
+        if d <= 1e-4:
+            break
+        low = pos - np.array([0.0, 0.0, d])
+        if _pronk_params_for(spec, low, ground, cfg) != params:
+            continue
+        try:
+            v_low, p_low, _ = _jump_geometry(spec, low, ground, cfg, params)
+            plan_pronk(low, np.array([v_low, 0.0, 0.0]), p_low, m, params, ground=ground)
+        except ValueError:
+            continue
+        return d
+    return 0.0
+
+
 def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
     m = cfg.model
     pos = np.array([0.0, 0.0, m.stance_height])
@@ -218,17 +274,18 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
         pieces.append(_Piece(None, TransitionRequest(pos.copy(), vel.copy(), pos_d, vel_d, ground), entry))
         pos, vel = pos_d, vel_d
 
-    def add_approach_trot(v_d: float, entry: int) -> None:
+    def add_approach_trot(v_d: float, entry: int, crouch: float) -> None:
         # Reaching a jump's entry speed with the feet planted (a transition) drags the COM ahead of
         # the rear feet before the jump's own stance even starts; stepping to speed places the feet.
         nonlocal pos, vel
         duration = duration_ending_on_four_feet(abs(v_d - vel[0]) / cfg.trot.accel + cfg.trot.period, cfg.trot)
-        seg = trot(pos, vel[0], v_d, v_d, duration, cfg.trot, dt)
+        seg = trot(pos, vel[0], v_d, v_d, duration, cfg.trot, dt, crouch=crouch,
+                   crouch_time=min(cfg.jump_crouch_time, duration))
         seg.type = "approach"
         pieces.append(_Piece(seg, None, entry))
         pos, vel = seg.end_state
 
-    def flush_trot(v_end: float | None, before_jump: bool = False) -> None:
+    def flush_trot(v_end: float | None, before_jump: bool = False, crouch: float = 0.0) -> None:
         nonlocal pos, vel, pending_trot
         ps = pending_trot
         if ps is None:
@@ -243,7 +300,7 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
             duration = duration_ending_on_four_feet(duration, cfg.trot, clock)
         try:
             seg = trot(pos, vel[0], v_cruise, v_cruise if v_end is None else v_end, duration, cfg.trot, dt,
-                       clock_start=clock)
+                       clock_start=clock, crouch=crouch, crouch_time=min(cfg.jump_crouch_time, duration))
         except ValueError as e:
             raise SequenceError(f"{ps.where()}: {e} (lengthen it or raise trot accel)") from e
         pieces.append(_Piece(seg, None, ps.index))
@@ -254,9 +311,17 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
             raise SequenceError(f"{ps.where()}: trot speed {ps.params['speed']} m/s is above the allowed "
                                 f"{cfg.trot_speed_max} m/s")
         start_pos = pos.copy() if settled else np.array([pos[0], pos[1], ground + m.stance_height])
+        crouch = 0.0
+        if ps.type == "jump" and settled:
+            # a jump that a trot (or an approach trot) runs into may start from a crouch at its end
+            r = _entry_speed(ps, start_pos, ground, cfg)
+            if pending_trot is not None or (cfg.approach_by_trot and abs(vel[0] - r) > 1e-9):
+                crouch = _jump_crouch(ps, start_pos, ground, cfg)
+                start_pos = start_pos - np.array([0.0, 0.0, crouch])
         r = _entry_speed(ps, start_pos, ground, cfg)
         if pending_trot is not None:
-            flush_trot(r, before_jump=ps.type == "jump")
+            flush_trot(r, before_jump=ps.type == "jump", crouch=crouch)
+            crouch = 0.0
         if not settled:
             if cfg.optimize_transitions:
                 add_transition(ps.params["speed"] if r is None else r, ps.index)
@@ -269,7 +334,7 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
             settled = True
         elif r is not None and abs(vel[0] - r) > 1e-9:
             if ps.type == "jump" and cfg.approach_by_trot:
-                add_approach_trot(r, ps.index)
+                add_approach_trot(r, ps.index, crouch)
             else:
                 add_transition(r, ps.index)
         if ps.type == "trot":
@@ -345,7 +410,8 @@ def _add_jump(ps: PrimitiveSpec, pos, vel, ground, cfg: ReferenceConfig, dt, pie
         front_x = max(front_x, p_s[0] - x0 + m.foot_x_front
                       + _foot_lead(v_s[0], cfg, plan.t_lo - restep_time))
     front_stance = x0 + front_x + m.foot_radius + cfg.edge_margin
-    rear_touchdown = x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
+    rear_touchdown = (x_td + m.foot_x_rear + _foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
+                      - cfg.touchdown_margin)
     room = rear_touchdown - front_stance
     clears = True
     if gap > 0.0:

@@ -37,6 +37,16 @@ class PlanningModel:
     foot_x_front: float         # front feet x relative to the COM at the standing pose, m
     foot_x_rear: float          # rear feet x relative to the COM at the standing pose (negative), m
     foot_radius: float          # m
+    leg_length_extended: float  # thigh joint to foot centre with the knee at its extension limit, m
+    com_above_thigh: float      # COM height above the thigh joints at the standing pose (negative: below), m
+
+    def reach_height(self, foot_behind_hip: float | np.ndarray) -> float | np.ndarray:
+        """Highest COM height above the ground that a leg still touching it allows, with its foot
+        `foot_behind_hip` (m, horizontal, either sign) from its thigh joint and the knee at its
+        extension limit. Why: a foot planted early in a jump's stance ends far behind its hip, and
+        the COM cannot lift off higher than this while that leg pushes."""
+        dx = np.minimum(np.abs(foot_behind_hip), self.leg_length_extended)
+        return np.sqrt(self.leg_length_extended**2 - dx * dx) + self.foot_radius + self.com_above_thigh
 
     @property
     def f_max_total(self) -> float:
@@ -112,4 +122,6 @@ def planning_model_from_go2(
         foot_x_front=float(np.mean(desc.stand_foot_pos_base[:2, 0]) - desc.com_offset_stand[0]),
         foot_x_rear=float(np.mean(desc.stand_foot_pos_base[2:, 0]) - desc.com_offset_stand[0]),
         foot_radius=desc.foot_radius,
+        leg_length_extended=l_ext,
+        com_above_thigh=float(desc.com_offset_stand[2] - np.mean(desc.hip_offsets[:, 2] + desc.thigh_offsets[:, 2])),
     )

@@ -1,4 +1,5 @@
-"""Trotting and standing primitives (report section II-C): forward motion only, body at constant height.
+"""Trotting and standing primitives (report section II-C): forward motion only, body at constant height
+(a trot into a jump may crouch at its end, see :func:`trot`).
 
 Trot: a trapezoidal forward-velocity profile (ramp from the start speed to the commanded speed at a
 bounded acceleration, cruise, ramp to the end speed) with the diagonal pairs FL+RR and FR+RL
@@ -117,10 +118,33 @@ def trot_contacts(t: np.ndarray, params: TrotParams) -> np.ndarray:
     return np.where(a[:, None], DIAGONAL_A, False) | np.where(b[:, None], DIAGONAL_B, False)
 
 
+def crouch_ramp(depth: float, ramp_time: float, duration: float):
+    """(dz, dvz, daz)(t): a quintic lowering by `depth` over the last `ramp_time` of `duration`, with
+    zero velocity and acceleration at both ends, so the reference stays continuous in p, v and a."""
+    if depth == 0.0:
+        return lambda t: (np.zeros_like(t), np.zeros_like(t), np.zeros_like(t))
+    if not (np.isfinite(depth) and depth > 0.0):
+        raise ValueError(f"trot crouch depth must be >= 0, got {depth}")
+    if not (np.isfinite(ramp_time) and 0.0 < ramp_time <= duration):
+        raise ValueError(f"trot crouch time must be in (0, duration = {duration:.3f}] s, got {ramp_time}")
+
+    def ramp(t: np.ndarray):
+        s = np.clip((t - (duration - ramp_time)) / ramp_time, 0.0, 1.0)
+        h = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+        dh = 30.0 * s**2 * (1.0 - s) ** 2 / ramp_time
+        ddh = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / ramp_time**2
+        return depth * h, depth * dh, depth * ddh
+    return ramp
+
+
 def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration: float,
          params: TrotParams | None = None, dt: float = CONTROL_DT, t_offset: float = 0.0,
-         clock_start: float = 0.0) -> Segment:
+         clock_start: float = 0.0, crouch: float = 0.0, crouch_time: float = 0.0) -> Segment:
     """Trot forward along x from p0 (held height and lateral position).
+
+    `crouch` > 0 lowers the body by that much over the last `crouch_time` of the trot (a quintic, so
+    p, v and a stay continuous): the wind-up of a jump whose planted feet could not otherwise reach its
+    lift-off height (see ReferenceConfig.jump_crouch_max).
 
     `clock_start` is the gait clock of :func:`trot_contacts` at the trot's start: 0 starts with both
     pairs down and FR+RL about to lift; a trot whose gait began earlier (inside a landing) passes the
@@ -129,6 +153,7 @@ def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration
     params = params or TrotParams()
     p0 = np.asarray(p0, dtype=float).reshape(3)
     prof = trapezoid(float(v_start), float(v_cruise), float(v_end), float(duration), params.accel)
+    lower = crouch_ramp(float(crouch), float(crouch_time), float(duration))
 
     def evaluate(t: np.ndarray):
         t = np.asarray(t, dtype=float).reshape(-1)
@@ -138,11 +163,15 @@ def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration
         vel[:, 0] = prof.velocity(t)
         acc = np.zeros((t.size, 3))
         acc[:, 0] = prof.acceleration(t)
+        dz, dvz, daz = lower(t)
+        pos[:, 2] -= dz
+        vel[:, 2] -= dvz
+        acc[:, 2] -= daz
         return pos, vel, acc, trot_contacts(t + clock_start, params)
 
     target = {"speed": float(v_cruise), "v_start": float(v_start), "v_end": float(v_end),
               "distance": float(prof.distance(np.array([duration]))[0]), "period": params.period,
-              "duty": params.duty, "clock_start": float(clock_start)}
+              "duty": params.duty, "clock_start": float(clock_start), "crouch": float(crouch)}
     seg = Segment("trot", float(duration), evaluate, target, dt, t_offset)
     seg.profile = prof  # type: ignore[attr-defined]
     return seg
