@@ -164,3 +164,14 @@ def test_a_control_step_is_graph_capturable():
         recs.append(rec.ops)
     assert recs[0] == recs[1]
     assert not graph_unsafe(recs[0])
+    # and with terrain: swing feet read the ground at their landing points and along their paths
+    step_edge = torch.zeros(3, 1)   # a 5 cm step at x = 0.1 (a device tensor: no host data in the step)
+
+    def ground(xy):
+        return torch.where(xy[..., 0] > step_edge + 0.1, step_edge + 0.05, step_edge)
+
+    inputs = standing_inputs(3)
+    rec = OpRecorder()
+    with rec:
+        controller.compute(*inputs, ground_height=ground)
+    assert not graph_unsafe(rec.ops)

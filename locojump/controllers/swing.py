@@ -33,8 +33,10 @@ SWING_CLEARANCE = 0.15 - FOOT_RADIUS
 
 def _per_leg(value: torch.Tensor | float, like: torch.Tensor) -> torch.Tensor:
     """Broadcast a float, [B] or [B,4] quantity to [B,4] like `like[..., 0]`."""
-    value = torch.as_tensor(value, dtype=like.dtype, device=like.device)
     target = like.shape[:-1]
+    if not torch.is_tensor(value):   # a fill, not as_tensor: no host-to-device copy (CUDA-graph capture)
+        return like.new_full(target, float(value))
+    value = value.to(dtype=like.dtype, device=like.device)
     if value.dim() == len(target) - 1 and value.dim() > 0:  # [B] -> [B,1]
         value = value.unsqueeze(-1)
     return value.expand(target)
