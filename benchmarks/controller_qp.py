@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 
 import numpy as np
@@ -48,7 +49,8 @@ def time_proxsuite(H, g, C, l, u) -> float | None:
     """Seconds per instance (setup + solve, one by one, in Newton units)."""
     try:
         import proxsuite
-    except ImportError:
+    except ImportError as e:   # say so: the JSON's null comparison would otherwise go unexplained
+        print(f"controller_qp: proxsuite not importable ({e}); no proxsuite comparison", file=sys.stderr)
         return None
     scale = 1.0 / (MASS * 9.81) ** 2
     Hn, gn, Cn, ln, un = (t.numpy() for t in (H, g, C, l, u))

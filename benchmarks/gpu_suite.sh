@@ -7,7 +7,9 @@ export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/wc} PYTHONUNBUFFERED=1 PYTHONPATH
 # The GPU image has no proxsuite; a cp312 wheel carried in .devwheels/px (pip download --no-deps
 # --python-version 3.12 proxsuite==0.8.0 -d .devwheels/px) lets the controller benchmark time it there.
 if ls .devwheels/px/*.whl >/dev/null 2>&1; then
-  pip install -q --no-deps --no-index --target /tmp/px .devwheels/px/*.whl && export PYTHONPATH="/tmp/px:$PYTHONPATH"
+  # a cmeel wheel puts the package under cmeel.prefix/lib/pythonX.Y/site-packages, not at the top
+  pip install -q --no-deps --no-index --target /tmp/px .devwheels/px/*.whl &&
+    export PYTHONPATH="$(echo /tmp/px/cmeel.prefix/lib/python3*/site-packages):$PYTHONPATH"
 fi
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 run() {  # name, timeout, command...
