@@ -1,9 +1,9 @@
 """Swing legs: Raibert foot placement, a smooth swing curve, leg IK and a joint PD, batched in torch.
 
 The pure kernels (`raibert_foothold`, `swing_trajectory`, `terrain_swing_shape`, `swing_joint_pd`) keep
-no state. The thin
-`SwingLegController` composes them as CAJun's Raibert swing-leg controller does: foothold -> point on the
-swing curve -> IK -> joint PD; its one piece of state is where each foot lifted off, the start of its curve.
+no state. The thin `SwingLegController` composes them as CAJun's Raibert swing-leg controller does:
+foothold -> point on the swing curve -> IK -> joint PD; its one piece of state is where each foot lifted
+off, the start of its curve.
 All positions are in the world frame unless a name says base.
 """
 
@@ -98,10 +98,9 @@ def swing_trajectory(
     smoothstep from the start height to apex = max(start z, target z) + clearance over s in [0, rise_end],
     stays there until `fall_start`, then falls on another smoothstep to the target height (both 1/2 by
     default: no plateau). `apex_min` [B,4], when given, raises the apex to at least that height (see
-`terrain_swing_shape`).
-    Position and velocity are continuous; the vertical (and horizontal) velocity is zero at lift-off, on
-    the apex and at touch-down, and z never exceeds the apex. Divide the derivative by the swing duration
-    for a velocity in m/s.
+    `terrain_swing_shape`). Position and velocity are continuous; the vertical (and horizontal) velocity
+    is zero at lift-off, on the apex and at touch-down, and z never exceeds the apex. Divide the
+    derivative by the swing duration for a velocity in m/s.
     """
     s = progress.clamp(0.0, 1.0)
     blend, dblend = _smoothstep(s)
@@ -160,14 +159,15 @@ def terrain_swing_shape(
     ones, zeros = torch.ones_like(path_ground_z), torch.zeros_like(path_ground_z)
     first_high = torch.where(high_start, path_fraction * ones, ones).amin(dim=-1)
     last_high = torch.where(high_target, path_fraction * ones, zeros).amax(dim=-1)
-    obstacle = high_start.any(dim=-1) | high_target.any(dim=-1)
-    rise_end = torch.where(high_start.any(dim=-1),
+    rises_over, falls_past = high_start.any(dim=-1), high_target.any(dim=-1)
+    rise_end = torch.where(rises_over,
                            _progress_at_fraction(first_high - step).clamp(rise_min, 0.5),
                            torch.full_like(start_z, 0.5))
-    fall_start = torch.where(high_target.any(dim=-1),
+    fall_start = torch.where(falls_past,
                              _progress_at_fraction(last_high + step).clamp(0.5, fall_max),
                              torch.full_like(start_z, 0.5))
-    apex_min = torch.where(obstacle, path_ground_z.amax(dim=-1) + clearance, torch.full_like(start_z, -torch.inf))
+    apex_min = torch.where(rises_over | falls_past, path_ground_z.amax(dim=-1) + clearance,
+                           torch.full_like(start_z, -torch.inf))
     return apex_min, rise_end, fall_start
 
 

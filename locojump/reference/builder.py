@@ -43,6 +43,7 @@ from locojump.reference.junction import (
 )
 from locojump.reference.pronk import (
     PronkParams,
+    PronkPlan,
     evaluate_pronk,
     flight_time,
     horizontal_span,
@@ -209,6 +210,13 @@ def _jump_geometry(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Ref
     return v_entry, p_d, ground + h
 
 
+def _plan_from_rest(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig,
+                    params: PronkParams) -> tuple[float, PronkPlan]:
+    """(entry speed, plan) of a jump started at pos at its own entry speed; ValueError when out of reach."""
+    v_entry, p_d, _ = _jump_geometry(spec, pos, ground, cfg, params)
+    return v_entry, plan_pronk(pos, np.array([v_entry, 0.0, 0.0]), p_d, cfg.model, params, ground=ground)
+
+
 def _entry_speed(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: ReferenceConfig) -> float | None:
     if spec.type == "stand":
         return 0.0
@@ -232,8 +240,7 @@ def _jump_crouch(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Refer
     m = cfg.model
     params = _pronk_params_for(spec, pos, ground, cfg)
     try:
-        v_entry, p_d, _ = _jump_geometry(spec, pos, ground, cfg, params)
-        plan = plan_pronk(pos, np.array([v_entry, 0.0, 0.0]), p_d, m, params, ground=ground)
+        v_entry, plan = _plan_from_rest(spec, pos, ground, cfg, params)
     except ValueError:
         return 0.0   # building the jump reports it
     behind = abs(plan.p_lo[0] - plan.p0[0]) - _foot_lead(v_entry, cfg)
@@ -248,8 +255,7 @@ def _jump_crouch(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Refer
         if _pronk_params_for(spec, low, ground, cfg) != params:
             continue
         try:
-            v_low, p_low, _ = _jump_geometry(spec, low, ground, cfg, params)
-            plan_pronk(low, np.array([v_low, 0.0, 0.0]), p_low, m, params, ground=ground)
+            _plan_from_rest(spec, low, ground, cfg, params)
         except ValueError:
             continue
         return d
@@ -311,14 +317,15 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> _Plan:
             raise SequenceError(f"{ps.where()}: trot speed {ps.params['speed']} m/s is above the allowed "
                                 f"{cfg.trot_speed_max} m/s")
         start_pos = pos.copy() if settled else np.array([pos[0], pos[1], ground + m.stance_height])
-        crouch = 0.0
-        if ps.type == "jump" and settled:
-            # a jump that a trot (or an approach trot) runs into may start from a crouch at its end
-            r = _entry_speed(ps, start_pos, ground, cfg)
-            if pending_trot is not None or (cfg.approach_by_trot and abs(vel[0] - r) > 1e-9):
-                crouch = _jump_crouch(ps, start_pos, ground, cfg)
-                start_pos = start_pos - np.array([0.0, 0.0, crouch])
         r = _entry_speed(ps, start_pos, ground, cfg)
+        crouch = 0.0
+        # a jump that a trot (or an approach trot) runs into may start from a crouch at its end
+        if ps.type == "jump" and settled and (pending_trot is not None or
+                                              (cfg.approach_by_trot and abs(vel[0] - r) > 1e-9)):
+            crouch = _jump_crouch(ps, start_pos, ground, cfg)
+            if crouch > 0.0:
+                start_pos = start_pos - np.array([0.0, 0.0, crouch])
+                r = _entry_speed(ps, start_pos, ground, cfg)
         if pending_trot is not None:
             flush_trot(r, before_jump=ps.type == "jump", crouch=crouch)
             crouch = 0.0
@@ -371,8 +378,7 @@ def _pronk_params_for(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: 
                              gamma=float((1 - w) * base.gamma + w * steep.gamma),
                              stance_time=float((1 - w) * base.stance_time + w * steep.stance_time))
         try:
-            v_entry, p_d, _ = _jump_geometry(spec, pos, ground, cfg, params)
-            plan_pronk(pos, np.array([v_entry, 0.0, 0.0]), p_d, cfg.model, params, ground=ground)
+            _plan_from_rest(spec, pos, ground, cfg, params)
             return params
         except ValueError:
             continue
