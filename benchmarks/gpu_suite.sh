@@ -18,9 +18,8 @@ run() {  # name, timeout, command...
   timeout "$limit" "$@" > "$OUT/$name.json" 2> "$OUT/$name.log"
   echo "$name rc=$? $(( $(date +%s) - start ))s" | tee -a "$OUT/summary.txt"
 }
-# pure torch first (no MuJoCo needed): graph capture of the QP and of a whole controller step
-run qp_cuda_tests 90 python -m pytest -q tests/test_qp_solver.py tests/test_controller.py -p no:cacheprovider
-run controller 200 python benchmarks/controller.py --cpu-repeats 2
-run sim_throughput 170 python benchmarks/sim_throughput.py --seconds 4
-run stand_demo_4096 120 python -m locojump.envs.stand_demo --num_envs 4096 --seconds 10 --device cuda
-run transition 50 python benchmarks/transition.py
+# the captured loop and the fused QP on CUDA first (correctness), then the throughput of the whole loop
+# (about 9 minutes in all, the most one GPU command may run; sim_throughput.py is measured alone)
+run cuda_tests 200 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py
+run env_throughput 300 python benchmarks/env_throughput.py --no-cpu
+run stance_qp 60 python benchmarks/stance_qp.py

@@ -3,3 +3,10 @@
 
 class LocoJumpError(RuntimeError):
     """An error the user can fix (bad argument, missing file, unavailable device)."""
+
+
+class SequenceError(LocoJumpError, ValueError):
+    """A sequence file or entry the reference generator cannot use; its message is one line that names
+    the entry (index, type, line in the file) and the field, and says what is allowed.
+
+    Also a ValueError: it was one before it joined LocoJumpError, and callers catch it as such."""

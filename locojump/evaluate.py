@@ -117,7 +117,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
 
     for step in range(max_steps):
         ptr_before = tracker.ptr.clone()
-        out = world.physics_step()
+        out = world.step(1)   # a CUDA graph replay on a GPU
         ref = world.last_reference
         active = ~(fallen | finished)
         rpy = matrix_to_rpy(quat_to_matrix(sim.base_quat))

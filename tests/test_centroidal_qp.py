@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from proxsuite_oracle import proxsuite_solve
 
 from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
@@ -50,28 +51,6 @@ def random_instances(B: int, seed: int) -> dict:
     )
 
 
-def proxsuite_forces(H, g, C, l, u, scale):
-    """proxsuite on the same problem in Newton units (objective times 1/scale, same minimiser)."""
-    proxsuite = pytest.importorskip("proxsuite")
-    H, g, C, l, u = (t.numpy() for t in (H, g, C, l, u))
-    B = g.shape[0]
-    xs, solved = np.zeros((B, 12)), np.zeros(B, dtype=bool)
-    for b in range(B):
-        e = l[b] == u[b]
-        ie = ~e & ~(np.isinf(l[b]) & np.isinf(u[b]))
-        qp = proxsuite.proxqp.dense.QP(12, int(e.sum()), int(ie.sum()))
-        qp.settings.eps_abs = 1e-9
-        qp.settings.eps_rel = 0.0
-        qp.settings.verbose = False
-        lo = np.where(np.isinf(l[b][ie]), -1e20, l[b][ie])
-        hi = np.where(np.isinf(u[b][ie]), 1e20, u[b][ie])
-        qp.init(H[b] / scale, g[b] / scale, C[b][e], l[b][e], C[b][ie], lo, hi)
-        qp.solve()
-        xs[b] = qp.results.x
-        solved[b] = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    return xs, solved
-
-
 @pytest.fixture(scope="module")
 def centroidal():
     inst = random_instances(1200, seed=0)
@@ -99,7 +78,7 @@ def test_float64_matches_proxsuite_and_kkt(centroidal):
     assert ((at_min & stance).any(-1)).float().mean() > 0.1
     assert ((~stance).any(-1)).float().mean() > 0.5
 
-    xs, solved = proxsuite_forces(H, g, C, l, u, 1.0 / (MASS * 9.81) ** 2)
+    xs, solved = proxsuite_solve(H, g, C, l, u, cost_scale=1.0 / (MASS * 9.81) ** 2)
     assert solved.mean() > 0.8  # compare only where proxsuite reports success
     x = res.x.numpy()
     err = np.abs(x - xs).max(1) / np.maximum(1.0, np.abs(xs).max(1))

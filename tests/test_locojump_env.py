@@ -71,7 +71,7 @@ def test_observation_layout_and_values(env):
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
     # standing at its reference's start state, the robot's base is at standing height
     assert 0.2 < float(obs["policy"][0, 0]) < 0.45                  # base height above the ground
-    assert env.reward_scales["tracking_pos"] == pytest.approx(1.5 * env.dt)
+    assert env.reward_scales["tracking_pos"] == pytest.approx(env.cfg.rewards.scales.tracking_pos * env.dt)
 
 
 def test_step_rewards_dones_extras_and_episode_length(env):
@@ -136,3 +136,60 @@ def test_zero_residual_is_the_model_based_controller():
     for _ in range(env.decimation):
         world.physics_step()
     assert not torch.allclose(world.sim.qpos, env.sim.qpos, atol=1e-5)
+
+
+def test_moving_the_target_onto_the_robot_earns_nothing(env):
+    """The residual that sets the refined target onto the robot, dx = x - x_ref (the exploit of a reward
+    on x_ref + dx), must not raise the reward over a zero residual in the same state: tracking is paid
+    against the reference itself and the residual only costs."""
+    env.reset()
+    env.step(torch.zeros(2, NUM_ACTIONS))
+    env.sim.qpos[:, 0:3] += torch.tensor([0.03, -0.02, 0.02])   # put the robot off its reference
+    env.sim.qvel[:, 0:3] += 0.2
+    env._update_robot_state()
+    errors = env._reference_errors()
+    assert float(errors["pos"].norm(dim=-1).min()) > 0.03      # room to cheat
+    cheat = torch.zeros(2, NUM_ACTIONS)
+    c = env.cfg.control
+    cheat[:, 0:3] = errors["pos"] / c.delta_pos
+    cheat[:, 3:6] = errors["rpy"] / c.delta_rpy
+    cheat[:, 6:9] = errors["lin_vel"] / c.delta_vel
+    cheat[:, 9:12] = errors["ang_vel"] / c.delta_omega
+
+    def reward_with(action: torch.Tensor) -> torch.Tensor:
+        env.raw_actions = action.clone()
+        env.actions = action.clamp(-c.action_clip, c.action_clip)
+        env._set_residual(env.actions)
+        env.last_actions = env.actions.clone()                 # no action-rate difference between the two
+        return env._compute_reward()
+
+    honest, cheating = reward_with(torch.zeros(2, NUM_ACTIONS)), reward_with(cheat)
+    assert (cheating < honest).all()
+    tracking = sum(env.reward_scales[k] for k in env.reward_scales if k.startswith("tracking_"))
+    assert tracking > 0 and "reference_pos" not in env.reward_scales
+
+
+def test_sim_faults_reset_only_those_worlds_and_are_counted():
+    """A world whose velocity turns NaN, or whose contact buffers overflow (flags as MuJoCo Warp sets
+    them), ends its episode and restarts, counted under Health/; the other world steps on untouched."""
+    import mujoco_warp as mjw
+
+    cfg = small_cfg()
+    cfg.reference.random_start = False          # no reference ends within these few steps
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=4)
+    env.step(torch.zeros(2, NUM_ACTIONS))
+    env.sim.qvel[0, 7] = float("nan")
+    _, _, dones, extras = env.step(torch.zeros(2, NUM_ACTIONS))
+    assert dones.tolist() == [True, False] and env.episode_length_buf.tolist() == [0, 2]
+    assert torch.isfinite(env.sim.qvel).all()                  # the NaN world was reset
+    assert float(extras["log"]["Health/nan_worlds"]) == 1.0
+    assert float(extras["log"]["Health/overflow_worlds"]) == 0.0
+    assert not env.fall_buf.any()                              # a fault is not the policy's fall
+
+    env.sim.overflow[1] = int(mjw._src.types.OverflowType.NARROWPHASE)
+    _, _, dones, extras = env.step(torch.zeros(2, NUM_ACTIONS))
+    assert dones.tolist() == [False, True] and env.episode_length_buf.tolist() == [1, 0]
+    assert float(extras["log"]["Health/overflow_worlds"]) == 1.0
+    assert int(env.sim.overflow.abs().sum()) == 0              # flags cleared: counted once
+    _, _, dones, _ = env.step(torch.zeros(2, NUM_ACTIONS))
+    assert not dones.any()

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from graph_safety import OpRecorder, graph_unsafe
+from proxsuite_oracle import proxsuite_solve
 
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, kkt_residual_parts, solve_qp
 
@@ -29,28 +30,6 @@ def random_qps(B: int, n: int, m: int, seed: int) -> tuple[np.ndarray, ...]:
     l[(rng.uniform(size=(B, m)) < 0.2) & ~eq] = -np.inf
     u[(rng.uniform(size=(B, m)) < 0.2) & ~eq] = np.inf
     return H, g, C, l, u
-
-
-def proxsuite_solve(H, g, C, l, u) -> tuple[np.ndarray, np.ndarray]:
-    """proxsuite dense, one instance at a time: equalities (l = u) as A x = b, the rest as C, l, u."""
-    proxsuite = pytest.importorskip("proxsuite")
-    B, n = g.shape
-    xs, solved = np.zeros((B, n)), np.zeros(B, dtype=bool)
-    for b in range(B):
-        e = l[b] == u[b]
-        free = np.isinf(l[b]) & np.isinf(u[b])
-        ie = ~e & ~free
-        qp = proxsuite.proxqp.dense.QP(n, int(e.sum()), int(ie.sum()))
-        qp.settings.eps_abs = 1e-9
-        qp.settings.eps_rel = 0.0
-        qp.settings.verbose = False
-        lo = np.where(np.isinf(l[b][ie]), -1e20, l[b][ie])
-        hi = np.where(np.isinf(u[b][ie]), 1e20, u[b][ie])
-        qp.init(H[b], g[b], C[b][e], l[b][e], C[b][ie], lo, hi)
-        qp.solve()
-        xs[b] = qp.results.x
-        solved[b] = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
-    return xs, solved
 
 
 @pytest.fixture(scope="module")

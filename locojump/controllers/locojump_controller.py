@@ -22,6 +22,7 @@ from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
 from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from_forces
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
+from locojump.controllers.stance_qp_kernel import FusedStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
 from locojump.reference.srb import planning_model_from_go2
 
@@ -104,7 +105,11 @@ class ControllerConfig:
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 100.0, 30.0, 1.0)
     qp_reg: float = 1e-4
     qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
-    qp_max_iter: int = 20           # interior point: 11-13 iterations on these problems
+    qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
+    # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
+    # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one
+    # is tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
+    qp_solver: str = "fused"
     # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
     swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
     flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
@@ -113,6 +118,15 @@ class ControllerConfig:
     torque_speed_limit: bool = True
     # s before a scheduled lift-off within which a foot that loses contact is taken out of the QP (None: never)
     early_lift_off_window: float | None = 0.06
+
+
+def _block_diagonal(blocks: torch.Tensor) -> torch.Tensor:
+    """[B,4,3,3] per-leg blocks -> the [B,12,12] block-diagonal map of the torch QP's torque rows."""
+    B = blocks.shape[0]
+    out = blocks.new_zeros(B, 4, 3, 4, 3)
+    for leg in range(4):  # 4 static blocks, not a loop over envs
+        out[:, leg, :, leg, :] = blocks[:, leg]
+    return out.reshape(B, 12, 12)
 
 
 def com_from_base(base_pos: torch.Tensor, base_rot: torch.Tensor, ang_vel_world: torch.Tensor,
@@ -136,6 +150,8 @@ class LocoJumpController:
         self.com_offset = as_t(desc.com_offset_stand)
         self.torque_max = as_t(desc.torque_limits)
         self.speed_max = as_t(desc.velocity_limits)
+        if cfg.qp_solver not in ("fused", "torch"):
+            raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
@@ -145,6 +161,12 @@ class LocoJumpController:
             kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
             ang_acc_max=cfg.ang_acc_max,
             solver_options={"max_iter": cfg.qp_max_iter})
+        self.stance_qp: FusedStanceQP | None = None
+        if cfg.qp_solver == "fused":
+            qp = self.qp
+            self.stance_qp = FusedStanceQP(num_envs, device=self.device, mass=qp.mass, mu=qp.mu, f_min=qp.f_min,
+                                           f_max=qp.f_max, weights=qp.weights, reg=qp.reg, gravity=qp.gravity)
+        self._last_qp_call: Callable[[], object] | None = None
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
         self.last_forces = torch.zeros(num_envs, 4, 3, dtype=dtype, device=self.device)
@@ -160,15 +182,42 @@ class LocoJumpController:
 
     def _torque_rows(self, jacobian: torch.Tensor, rot: torch.Tensor,
                      robot: RobotState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """tau = M f with M block-diagonal -J_leg^T R^T, and the envelope left after the bias torque."""
-        per_leg = -jacobian.transpose(-1, -2) @ rot.transpose(-1, -2).unsqueeze(1)   # [B,4,3,3]
-        torque_map = torch.zeros(self.num_envs, 12, 12, dtype=self.dtype, device=self.device)
-        for leg in range(4):  # 4 static blocks, not a loop over envs
-            torque_map[:, 3 * leg:3 * leg + 3, 3 * leg:3 * leg + 3] = per_leg[:, leg]
+        """tau_leg = M_leg f_leg with M_leg = -J_leg^T R^T ([B,4,3,3]), and the envelope left after the
+        bias torque ([B,12] lower, upper)."""
+        per_leg = -jacobian.transpose(-1, -2) @ rot.transpose(-1, -2).unsqueeze(1)
         lower, upper = available_torque(robot.joint_vel, self.torque_max, self.speed_max)
         if robot.bias_torque is not None:
             lower, upper = lower - robot.bias_torque, upper - robot.bias_torque
-        return torque_map, lower, upper
+        return per_leg, lower, upper
+
+    def _stance_forces(self, foot_rel: torch.Tensor, stance: torch.Tensor, com_pos: torch.Tensor,
+                       com_vel: torch.Tensor, rot: torch.Tensor, ang_vel_world: torch.Tensor,
+                       ref_pos: torch.Tensor, ref_vel: torch.Tensor, ref_acc: torch.Tensor, ref_rpy: torch.Tensor,
+                       ref_omega: torch.Tensor,
+                       torque_rows: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None,
+                       ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """PD law, then the stance QP with the configured solver: (forces [B,4,3], status [B], acc [B,6])."""
+        qp = self.qp
+        acc = qp.desired_acceleration(com_pos, com_vel, rot, ang_vel_world, ref_pos, ref_vel, ref_acc, ref_rpy,
+                                      ref_omega)
+        if self.stance_qp is None:
+            rows = None
+            if torque_rows is not None:
+                blocks, lower, upper = torque_rows
+                rows = (_block_diagonal(blocks), lower, upper)
+            sol = qp.solve(foot_rel, stance, acc, rot, ang_vel_world, x0=self.last_forces, torque_rows=rows)
+            return sol.forces, sol.status, acc
+        inertia = qp.inertia_world(rot)
+        blocks, lower, upper = torque_rows if torque_rows is not None else (None, None, None)
+        solve = self.stance_qp.solve
+        self._last_qp_call = lambda: solve(foot_rel, stance, acc, inertia, blocks, lower, upper)
+        forces, status = solve(foot_rel, stance, acc, inertia, blocks, lower, upper)
+        return forces, status, acc
+
+    def last_qp_call(self) -> Callable[[], object] | None:
+        """The last fused stance-QP solve as a call with its inputs bound (for benchmarks); None before
+        the first step or with the torch solver."""
+        return self._last_qp_call
 
     def _predicted_landing_xy(self, shoulders: torch.Tensor, ref_vel: torch.Tensor,
                               swing_schedule: LegSchedule) -> torch.Tensor:
@@ -226,9 +275,9 @@ class LocoJumpController:
         torque_rows = None
         if cfg.qp_torque_limits:
             torque_rows = self._torque_rows(jacobian, rot, robot)
-        forces, status, desired_acc = self.qp(
+        forces, status, desired_acc = self._stance_forces(
             foot_world - com_pos.unsqueeze(-2), qp_stance, com_pos, com_vel, rot, ang_vel_world,
-            ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, x0=self.last_forces, torque_rows=torque_rows)
+            ref_pos, ref_vel, ref.acc, ref_rpy, ref_omega, torque_rows)
         self.last_forces.copy_(forces)
         tau_stance = joint_torques_from_forces(jacobian, forces, rot)
 

@@ -183,7 +183,7 @@ def swing_joint_pd(
     return kp * (q_des - q) + kd * (dq_des - dq)
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen: task configs set its fields one by one, legged_gym style
 class SwingLegConfig:
     """Gains and shape of the swing. Joint gains are CAJun's swing-leg PD gains."""
 

@@ -5,6 +5,12 @@ can be written to the log dir (`to_dict`) and read back by play (`update_from_di
 instantiates the nested classes, so changing `cfg.env.num_envs` on one instance leaves the class
 defaults (and other instances) alone.
 
+The controller's, the reference builder's and the sampler's settings are their own dataclasses
+(`ControllerConfig`, `ReferenceConfig`, `SamplerConfig`), held here as members: their defaults are
+defined once, in those classes, and every field of them is saved with a run, so retuning a default
+later does not change how an old checkpoint replays. Their frozen parts (the planning model, the pronk
+and trot parameters) change with `dataclasses.replace`.
+
 Report section II.E: observation [x, r, x_1^ref .. x_nh^ref], action [dx_1^ref, dr], reward
 ||x - (x_1^ref + dx_1^ref)||_R. The PPO numbers are CAJun's (see /work/shared/NOTES.md).
 """
@@ -13,8 +19,13 @@ from __future__ import annotations
 
 import copy
 import inspect
+from dataclasses import fields, is_dataclass, replace
 from typing import Any
 
+import numpy as np
+
+from locojump.controllers.locojump_controller import ControllerConfig
+from locojump.reference.builder import ReferenceConfig
 from locojump.reference.sampler import SamplerConfig
 
 
@@ -37,6 +48,10 @@ def fields_of(section: object) -> dict[str, Any]:
     return _to_dict(section)
 
 
+def _is_dataclass_instance(value: object) -> bool:
+    return is_dataclass(value) and not isinstance(value, type)
+
+
 def _instantiate_members(obj: object) -> None:
     for name in dir(obj):
         if name.startswith("__"):
@@ -46,8 +61,44 @@ def _instantiate_members(obj: object) -> None:
             instance = value()
             setattr(obj, name, instance)
             _instantiate_members(instance)
-        elif isinstance(value, (list, dict)):
+        elif isinstance(value, (list, dict)) or _is_dataclass_instance(value):
             setattr(obj, name, copy.deepcopy(value))  # class-level mutables would be shared otherwise
+
+
+def _plain(value: Any) -> Any:
+    """A field value as YAML-safe data: dataclasses as dicts, tuples and arrays as lists."""
+    if _is_dataclass_instance(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return copy.deepcopy(value)
+
+
+def _restored(current: Any, value: Any, where: str) -> Any:
+    """`value` (plain data read back) in the type of the field's `current` value."""
+    if _is_dataclass_instance(current):
+        if not isinstance(value, dict):
+            raise KeyError(f"{where} must be a mapping of {type(current).__name__} fields, got {value!r}")
+        names = {f.name for f in fields(current)}
+        changes = {}
+        for key, item in value.items():
+            if key not in names:
+                raise KeyError(f"{where} has no field {key!r}")
+            changes[key] = _restored(getattr(current, key), item, f"{where}.{key}")
+        return replace(current, **changes)
+    if isinstance(current, tuple) and isinstance(value, (list, tuple)):
+        if len(current) == len(value):
+            return tuple(_restored(c, v, f"{where}[{i}]") for i, (c, v) in enumerate(zip(current, value)))
+        return tuple(value)
+    if isinstance(current, np.ndarray):
+        return np.asarray(value, dtype=current.dtype)
+    return value
 
 
 def _is_field(obj: object, name: str) -> bool:
@@ -60,12 +111,10 @@ def _to_dict(obj: object) -> dict[str, Any]:
         if not _is_field(obj, name):
             continue
         value = getattr(obj, name)
-        if hasattr(value, "__dict__") and not isinstance(value, type):
+        if hasattr(value, "__dict__") and not isinstance(value, type) and not _is_dataclass_instance(value):
             out[name] = _to_dict(value)
-        elif isinstance(value, tuple):
-            out[name] = list(value)
         else:
-            out[name] = copy.deepcopy(value)
+            out[name] = _plain(value)
     return out
 
 
@@ -74,12 +123,12 @@ def _update(obj: object, data: dict[str, Any], where: str) -> None:
         if not hasattr(obj, name) or not _is_field(obj, name):
             raise KeyError(f"{where} has no field {name!r}")
         current = getattr(obj, name)
-        if hasattr(current, "__dict__") and isinstance(value, dict):
+        if _is_dataclass_instance(current) or not hasattr(current, "__dict__"):
+            setattr(obj, name, _restored(current, value, f"{where}.{name}"))
+        elif isinstance(value, dict):
             _update(current, value, f"{where}.{name}")
-        elif isinstance(current, tuple):
-            setattr(obj, name, tuple(value))
         else:
-            setattr(obj, name, value)
+            raise KeyError(f"{where}.{name} is a section; expected a mapping, got {value!r}")
 
 
 class Go2LocoJumpCfg(BaseConfig):
@@ -111,20 +160,12 @@ class Go2LocoJumpCfg(BaseConfig):
         touchdown_window = 25
         contact_threshold = 5.0
 
-        class sampler:               # SamplerConfig fields (locojump/reference/sampler.py)
-            n_primitives = (2, 5)
-            type_weights = (0.15, 0.45, 0.40)   # stand, trot, jump
-            start_speed = (0.0, 0.0)
-            stand_duration = (0.3, 1.0)
-            trot_duration = (1.5, 3.0)
-            trot_speed = (0.3, 1.2)
-            jump_distance = (0.3, 0.6)
-            jump_height = (0.0, 0.10)
-            p_height = 0.3
-            jump_gap = (0.1, 0.25)
-            p_gap = 0.2
-            repeat = (1, 3)
-            max_retries = 50
+        # the random sequences of the library, and how each is turned into a reference
+        sampler = SamplerConfig()
+        builder = ReferenceConfig()
+
+    # the model-based controller the residual acts on (gains, QP weights and solver, swing legs)
+    controller = ControllerConfig()
 
     class control:
         """Residual scales: a policy output of 1 moves the reference (or a landing target) this much."""
@@ -140,16 +181,19 @@ class Go2LocoJumpCfg(BaseConfig):
         """Each term is `_reward_<name>` in locojump_env.py, multiplied by its scale and the policy dt."""
 
         class scales:
-            tracking_pos = 1.5       # exp(-||p - (p_ref + dp)||^2_R / sigma), report II.E
+            # exp(-||x - x_ref||^2_R / sigma) against the reference itself, never x_ref + dx (see the env)
+            tracking_pos = 2.5
             tracking_rpy = 0.5
             tracking_lin_vel = 1.0
             tracking_ang_vel = 0.5
-            reference_pos = 1.0      # same on the reference alone: the residual must not move the goal
             contact_match = 0.2      # fraction of feet whose contact agrees with the reference
             alive = 0.2
-            residual = -0.1          # ||a||^2 of the (clipped, unscaled) action
+            residual = -0.1          # ||a||^2 of the raw (unclipped, unscaled) action
             action_rate = -0.05      # ||a - a_prev||^2
-            torques = -1e-4          # sum tau^2, mean over the physics steps of the policy step
+            # sum tau^2, mean over the physics steps of the policy step. A jump's take-off needs
+            # sum tau^2 ~ 1e4 N^2 m^2: at -1e-4 that cost ~1/s, as much as the tracking it buys, and the
+            # cheapest policy jumped lower; at -1e-6 it only breaks ties between equal trackers.
+            torques = -1e-6
             qp_failure = -1.0        # fraction of the physics steps whose QP was not solved
             termination = -200.0     # falls (not time-outs or finished references)
 
@@ -196,8 +240,8 @@ class Go2LocoJumpCfg(BaseConfig):
             feet_rel_com = 0.005
 
     def sampler_config(self) -> SamplerConfig:
-        return SamplerConfig(**{k: tuple(v) if isinstance(v, list) else v
-                                for k, v in _to_dict(self.reference.sampler).items()})
+        """A validated copy of the sampler settings (`replace` runs its checks again after edits)."""
+        return replace(self.reference.sampler)
 
 
 class Go2LocoJumpPPOCfg(BaseConfig):
@@ -220,7 +264,10 @@ class Go2LocoJumpPPOCfg(BaseConfig):
         actor_hidden_dims = [512, 256, 128]
         critic_hidden_dims = [512, 256, 128]
         activation = "elu"
-        init_std = 0.5               # in units of the residual scales
+        # In units of the residual scales. 0.5 on 24 dimensions at 100 Hz was ~5 m/s^2 of noise on the z
+        # acceleration: the untrained policy then tracked far worse than the controller alone.
+        init_std = 0.1
+        zero_init_last_layer = True  # the untrained actor's mean is exactly 0: training starts at the controller
         obs_normalization = True
 
     class algorithm:

@@ -7,9 +7,12 @@ steps (500 Hz controller, 100 Hz policy).
 
 Observations are translation invariant: positions are relative to the robot's COM (or to the ground
 under the base), never absolute, so a policy trained on one stretch of floor works on any other.
-The reward follows the report: exp(-||x - (x_ref + dx_ref)||^2_R / sigma) per component, plus
-penalties; each term is a `_reward_<name>` method whose scale sits in `cfg.rewards.scales`
-(zero scales are skipped; all are multiplied by the policy dt, as in legged_gym).
+The reward tracks the reference itself, exp(-||x - x_ref||^2_R / sigma) per component, never the
+refined target x_ref + dx_ref: a reward on the refined target (the report's form) pays the policy for
+moving its own goal (dx = x - x_ref earns full tracking reward, and in flight dx does not even act on
+the robot). The residual is penalised as an input, on the raw, unclipped policy output. Each term is a
+`_reward_<name>` method whose scale sits in `cfg.rewards.scales` (zero scales are skipped; all are
+multiplied by the policy dt, as in legged_gym).
 
 rsl-rl never calls `reset()`: every env is reset in `__init__` and terminated envs are reset inside
 `step`, so the observation returned by `step` already belongs to the new episode of a reset env.
@@ -23,8 +26,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from locojump.controllers.locojump_controller import ControllerConfig, com_from_base
-from locojump.controllers.qp_solver import QPStatus
+from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
@@ -42,7 +44,8 @@ def wrap_angle(a: torch.Tensor) -> torch.Tensor:
 
 def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:
     """The random references of one run (deterministic in cfg.reference.seed)."""
-    return ReferenceLibrary.sample(size, cfg.reference.seed, cfg.sampler_config(), device=device)
+    return ReferenceLibrary.sample(size, cfg.reference.seed, cfg.sampler_config(), cfg=cfg.reference.builder,
+                                   device=device)
 
 
 def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
@@ -56,7 +59,7 @@ class Go2LocoJumpEnv(VecEnv):
     """`num_envs` Go2 robots tracking random references, with a learned residual on the controller."""
 
     def __init__(self, cfg: Go2LocoJumpCfg, device: str = "cpu", library: ReferenceLibrary | None = None,
-                 seed: int = 0, controller_cfg: ControllerConfig | None = None) -> None:
+                 seed: int = 0) -> None:
         self.cfg = cfg
         self.num_envs = int(cfg.env.num_envs)
         self.num_actions = NUM_ACTIONS
@@ -70,7 +73,7 @@ class Go2LocoJumpEnv(VecEnv):
             library = build_library(cfg, size, device)
         sim_cfg = SimConfig(num_envs=self.num_envs, device=device, nconmax=cfg.env.nconmax,
                             njmax=cfg.env.njmax, overflow=cfg.env.overflow)
-        self.world = TrackedGo2(library, sim_cfg, controller_cfg, tracking_config(cfg))
+        self.world = TrackedGo2(library, sim_cfg, cfg.controller, tracking_config(cfg))
         self.sim, self.tracker, self.controller = self.world.sim, self.world.tracker, self.world.controller
         self.device = self.world.device
         if abs(self.sim.dt - cfg.env.physics_dt) > 1e-12:
@@ -87,15 +90,17 @@ class Go2LocoJumpEnv(VecEnv):
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
+        self.raw_actions = torch.zeros_like(self.actions)   # before clipping: what the residual penalty sees
         self.last_actions = torch.zeros_like(self.actions)
-        self.delta_state = torch.zeros(n, 12, device=dev)
-        self.delta_feet = torch.zeros(n, 4, 3, device=dev)
+        self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
         model_friction = float(self.sim.geom_friction[0, self.sim.foot_geom_ids[0], 0])
         self.foot_friction = torch.full((n,), model_friction, device=dev)
-        self.torque_sq = torch.zeros(n, device=dev)
-        self.qp_failures = torch.zeros(n, device=dev)
+        self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
+        # worlds reset after a simulation fault since the start (device counters: no host sync per step)
+        self.fault_counts = {name: torch.zeros((), dtype=torch.long, device=dev)
+                             for name in ("nan_worlds", "overflow_worlds")}
         self._prepare_scales()
         self.extras: dict = {}
 
@@ -103,6 +108,7 @@ class Go2LocoJumpEnv(VecEnv):
         self._update_robot_state()
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.reference_end_buf = torch.zeros_like(self.fall_buf)
+        self.nan_buf, self.overflow_buf = torch.zeros_like(self.fall_buf), torch.zeros_like(self.fall_buf)
         self.tracking_sq_errors = self._tracking_sq_errors()
         self.obs_buf = self._build_observations()
 
@@ -135,14 +141,10 @@ class Go2LocoJumpEnv(VecEnv):
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Hold the residual for `decimation` controller steps, then reward, terminate, reset, observe."""
         clip = self.cfg.control.action_clip
-        self.actions = torch.clamp(actions.to(self.device), -clip, clip)
+        self.raw_actions = actions.to(self.device)
+        self.actions = torch.clamp(self.raw_actions, -clip, clip)
         self._set_residual(self.actions)
-        self.torque_sq.zero_()
-        self.qp_failures.zero_()
-        for _ in range(self.decimation):
-            out = self.world.physics_step(self.delta_state, self.delta_feet)
-            self.torque_sq += (out.torque ** 2).sum(-1) / self.decimation
-            self.qp_failures += (out.qp_status != QPStatus.SOLVED).float() / self.decimation
+        self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
         self.episode_steps += 1
         self._update_robot_state()
@@ -176,6 +178,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_length_buf[env_ids] = 0
         self.episode_steps[env_ids] = 0
         self.actions[env_ids] = 0.0
+        self.raw_actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
         self.delta_state[env_ids] = 0.0
         self.delta_feet[env_ids] = 0.0
@@ -196,8 +199,7 @@ class Go2LocoJumpEnv(VecEnv):
     def _set_residual(self, actions: torch.Tensor) -> None:
         """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets."""
         scaled = actions * self.action_scale
-        self.delta_state = scaled[:, :12]
-        self.delta_feet = scaled[:, 12:].reshape(-1, 4, 3)
+        self.world.set_residual(scaled[:, :12], scaled[:, 12:])
 
     # ------------------------------------------------------------------ state
     def _update_robot_state(self) -> None:
@@ -215,35 +217,39 @@ class Go2LocoJumpEnv(VecEnv):
         ground = self.world.ground_height(sim.base_pos[:, None, :2]).squeeze(-1)
         self.base_height = sim.base_pos[:, 2] - ground
 
-    def _target(self) -> dict[str, torch.Tensor]:
-        """The refined reference x_1^ref + dx_1^ref the report's reward compares with."""
-        s, d = self.ref_state, self.delta_state
-        return {"pos": s[:, POS] + d[:, 0:3], "rpy": s[:, RPY] + d[:, 3:6],
-                "lin_vel": s[:, VEL] + d[:, 6:9], "ang_vel": s[:, OMEGA] + d[:, 9:12]}
-
-    def _errors(self, target: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        return {"pos": self.com_pos - target["pos"], "rpy": wrap_angle(self.rpy - target["rpy"]),
-                "lin_vel": self.com_vel - target["lin_vel"],
-                "ang_vel": self.ang_vel_world - target["ang_vel"]}
+    def _reference_errors(self) -> dict[str, torch.Tensor]:
+        """Robot minus reference (COM position and velocity, rpy wrapped, world angular velocity)."""
+        s = self.ref_state
+        return {"pos": self.com_pos - s[:, POS], "rpy": wrap_angle(self.rpy - s[:, RPY]),
+                "lin_vel": self.com_vel - s[:, VEL], "ang_vel": self.ang_vel_world - s[:, OMEGA]}
 
     # ------------------------------------------------------------------ terminations
     def _check_termination(self) -> None:
-        finite = torch.isfinite(self.sim.qpos).all(-1) & torch.isfinite(self.sim.qvel).all(-1)
+        """Falls, finished references and time-outs, plus simulation faults: a world whose state is not
+        finite or whose contact/constraint buffers overflowed (contacts were dropped, so what follows is
+        not physics) ends its episode and is reset, counted in `fault_counts`; the others go on."""
+        sim = self.sim
+        self.nan_buf = ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
+        self.overflow_buf = sim.buffer_overflow() & ~self.nan_buf
+        fault = self.nan_buf | self.overflow_buf
+        sim.clear_overflow(fault)
+        self.fault_counts["nan_worlds"] += self.nan_buf.sum()
+        self.fault_counts["overflow_worlds"] += self.overflow_buf.sum()
         tilt = (self.rpy[:, 0].abs() > self.fall_tilt) | (self.rpy[:, 1].abs() > self.fall_tilt)
-        fall = tilt | ~finite | (self.base_height < self.cfg.termination.min_base_height)
+        fall = tilt | (self.base_height < self.cfg.termination.min_base_height)
         if self.cfg.termination.base_contact:
-            fall |= self.sim.base_touches_ground()
-        self.fall_buf = fall
-        self.reference_end_buf = self.tracker.done & ~fall
-        time_out = (self.episode_length_buf >= self.max_episode_length) & ~fall
+            fall |= sim.base_touches_ground()
+        self.fall_buf = fall & ~fault
+        self.reference_end_buf = self.tracker.done & ~fall & ~fault
+        time_out = (self.episode_length_buf >= self.max_episode_length) & ~fall & ~fault
         if self.cfg.termination.reference_end_is_time_out:
             time_out |= self.reference_end_buf
         self.time_out_buf = time_out
-        self.reset_buf = fall | self.reference_end_buf | time_out
+        self.reset_buf = self.fall_buf | fault | self.reference_end_buf | time_out
 
     # ------------------------------------------------------------------ rewards
     def _compute_reward(self) -> torch.Tensor:
-        self._reward_errors = self._errors(self._target())
+        self._reward_errors = self._reference_errors()
         reward = torch.zeros(self.num_envs, device=self.device)
         for name, scale in self.reward_scales.items():
             raw = getattr(self, f"_reward_{name}")()
@@ -268,10 +274,6 @@ class Go2LocoJumpEnv(VecEnv):
     def _reward_tracking_ang_vel(self) -> torch.Tensor:
         return self._tracking("ang_vel", self._reward_errors["ang_vel"])
 
-    def _reward_reference_pos(self) -> torch.Tensor:
-        """COM tracking of the reference itself: without it, dx = x - x_ref earns full tracking reward."""
-        return self._tracking("pos", self.com_pos - self.ref_state[:, POS])
-
     def _reward_contact_match(self) -> torch.Tensor:
         return (self.foot_contact == self.ref_contact).float().mean(-1)
 
@@ -279,7 +281,8 @@ class Go2LocoJumpEnv(VecEnv):
         return torch.ones(self.num_envs, device=self.device)
 
     def _reward_residual(self) -> torch.Tensor:
-        return (self.actions ** 2).sum(-1)
+        """||a||^2 of the raw output: on the clipped one nothing pulls the policy back from beyond the clip."""
+        return (self.raw_actions ** 2).sum(-1)
 
     def _reward_action_rate(self) -> torch.Tensor:
         return ((self.actions - self.last_actions) ** 2).sum(-1)
@@ -383,6 +386,7 @@ class Go2LocoJumpEnv(VecEnv):
         out = {f"Metrics/{k}_error": v.sqrt().mean() for k, v in self.tracking_sq_errors.items()}
         out["Metrics/residual_norm"] = self.actions.norm(dim=-1).mean()
         out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
+        out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
 
     def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -392,6 +396,7 @@ class Go2LocoJumpEnv(VecEnv):
                for name, sums in self.episode_sums.items()}
         out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
         out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
+        out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
         timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]
         out["Episode_Termination/time_out"] = timed.float().mean()
         out["Episode/length_s"] = duration.mean()

@@ -143,6 +143,10 @@ class Go2Sim:
         if min(self.foot_site_ids + touch) < 0:
             raise ValueError("model lacks the Go2 foot sites or touch sensors (FL_foot, FL_touch, ...)")
         self.touch_adr = np.array([mjm.sensor_adr[i] for i in touch])
+        # Index tensors on the device, made once: indexing with a list or numpy array copies host data on
+        # every call, which a captured CUDA graph refuses.
+        self._foot_site_index = torch.tensor(self.foot_site_ids, device=self.device)
+        self._touch_index = torch.as_tensor(self.touch_adr, device=self.device)
         self.base_body_id = name2id(mjm, mujoco.mjtObj.mjOBJ_BODY, "base")
         self.floor_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.base_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "base_collision")
@@ -220,12 +224,12 @@ class Go2Sim:
     @property
     def foot_pos(self) -> torch.Tensor:
         """Foot sphere centres [N, 4, 3], world frame, legs FL FR RL RR."""
-        return self.site_xpos[:, self.foot_site_ids]
+        return self.site_xpos.index_select(1, self._foot_site_index)
 
     @property
     def foot_contact_force(self) -> torch.Tensor:
         """Normal contact force on each foot [N, 4], N (touch sensors around the foot spheres)."""
-        return self.sensordata[:, self.touch_adr]
+        return self.sensordata.index_select(1, self._touch_index)
 
     def foot_contact(self, threshold: float = 1.0) -> torch.Tensor:
         """Per-foot contact flag [N, 4]: normal force above `threshold` newtons."""
@@ -245,7 +249,8 @@ class Go2Sim:
 
     # ------------------------------------------------------------------ stepping
     def step(self, substeps: int = 1) -> None:
-        """Advance every world by `substeps` physics steps (a captured graph where possible)."""
+        """Advance every world by `substeps` physics steps (a captured graph where possible), then check
+        the overflow flags."""
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         wp, mjw = self._wp, self._mjw
@@ -258,7 +263,37 @@ class Go2Sim:
                 if graph is None:
                     graph = self._graphs[substeps] = self._capture(substeps)
                 wp.capture_launch(graph)
-        self._check_overflow()
+        self.check_overflow()
+
+    def step_raw(self) -> None:
+        """One physics step with no check and no host sync, for a step that is itself being captured.
+
+        On CUDA it launches on warp's current stream: the caller (`TrackedGo2`) makes that torch's
+        stream, so that a `torch.cuda.graph` around it records MuJoCo Warp's kernels next to the
+        controller's torch ops. On the CPU it replays warp's CPU graph of one step. Call
+        `check_overflow` (or read `buffer_overflow`) once per policy step.
+        """
+        wp, mjw = self._wp, self._mjw
+        with wp.ScopedDevice(self.wp_device):
+            if self.wp_device.is_cuda or not self.cfg.use_graph:
+                mjw.step(self.m, self.d)
+                return
+            graph = self._graphs.get(1)
+            if graph is None:
+                graph = self._graphs[1] = self._capture(1)
+            wp.capture_launch(graph)
+
+    def buffer_overflow(self) -> torch.Tensor:
+        """[N] bool: the world dropped contacts or constraint rows since the flags were last cleared."""
+        mask, _ = _overflow_bits()
+        return (self.overflow & mask) != 0
+
+    def clear_overflow(self, worlds: torch.Tensor | None = None) -> None:
+        """Clear the overflow flags of the given worlds (a [N] bool mask; all by default)."""
+        if worlds is None:
+            self.overflow.zero_()
+        else:
+            self.overflow.masked_fill_(worlds, 0)
 
     def _capture(self, substeps: int):
         """Record `substeps` steps as a graph without moving the state.
@@ -283,10 +318,11 @@ class Go2Sim:
         with self._wp.ScopedDevice(self.wp_device):
             self._mjw.forward(self.m, self.d)
 
-    def _check_overflow(self) -> None:
+    def check_overflow(self) -> None:
+        """Raise or warn (SimConfig.overflow) if any world overflowed, then clear the flags."""
         mask, names = _overflow_bits()
         bad = (self.overflow & mask) != 0
-        count = int(bad.sum())  # one sync per env step: the price of never being silent
+        count = int(bad.sum())  # one sync per call: the price of never being silent
         if count == 0:
             return
         flags = int(np.bitwise_or.reduce(self.overflow[bad].cpu().numpy()))  # rare path: host is fine

@@ -142,9 +142,23 @@ def _train_locojump(args: argparse.Namespace, env_cfg=None, train_cfg=None) -> i
     if resume_from is not None:
         print(f"resuming from {resume_from}")
         runner.load(str(resume_from), map_location=device)
+    elif train_cfg.policy.zero_init_last_layer:
+        zero_last_layer(runner.alg.actor)
     runner.learn(iterations, init_at_random_ep_len=runner_cfg.init_at_random_ep_len)
     print(f"run saved in {log_dir}")
     return 0
+
+
+def zero_last_layer(actor) -> None:
+    """Zero the weights and bias of the actor's output layer, so that the untrained policy's mean residual
+    is exactly 0 and training starts at the model-based controller (a default-initialised actor's mean
+    was 0.08 on average, up to 0.37, in units of the residual scales)."""
+    import torch
+
+    linear = [m for m in actor.mlp.modules() if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        linear[-1].weight.zero_()
+        linear[-1].bias.zero_()
 
 
 def _load_run_configs(run_dir: Path):

@@ -3,10 +3,17 @@
 `physics_step` is one 500 Hz step of the data flow reference -> tracker -> controller -> sim; the
 residual policy (envs/locojump_env.py) and the model-based evaluation (locojump/evaluate.py) both
 drive the robots through it, the policy holding its residual for several physics steps.
+
+`step(k)` runs k of them with the residual held in `delta_state` / `delta_feet`. On CUDA the k steps
+are one captured CUDA graph (controller torch ops, the fused stance QP and MuJoCo Warp's kernels
+together), replayed on every later call: an eager controller step launches hundreds of tiny kernels
+and was launch-bound (0.84 s per policy step whatever the env count). Everything a step reads or
+writes from one replay to the next lives in tensors made once and written in place.
 """
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 
 import torch
@@ -18,6 +25,7 @@ from locojump.controllers.locojump_controller import (
     ReferenceCommand,
     RobotState,
 )
+from locojump.controllers.qp_solver import QPStatus
 from locojump.envs.sim import Go2Sim, SimConfig
 from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
@@ -30,6 +38,7 @@ class TrackingConfig:
     horizon_spacing: int = 5
     touchdown_window: int = 25     # steps the tracker may hold or skip for a late/early touchdown
     contact_threshold: float = 5.0  # N of normal force for a foot to count as touching
+    cuda_graph: bool = True        # on CUDA, capture `step(k)` once and replay it
 
 
 class TrackedGo2:
@@ -56,6 +65,17 @@ class TrackedGo2:
                              f"{n_boxes} boxes")
         self.last_output: ControllerOutput | None = None
         self.last_reference: ReferenceCommand | None = None  # what the last physics_step tracked
+        n, dev = self.num_envs, self.device
+        # The residual held between policy steps; the policy writes it in place (`set_residual`).
+        self.delta_state = torch.zeros(n, 12, device=dev)
+        self.delta_feet = torch.zeros(n, 4, 3, device=dev)
+        # Per-env means over the physics steps of the last `step(k)`, for rewards and logs.
+        self.torque_sq_mean = torch.zeros(n, device=dev)   # sum of tau^2 over the joints, N^2 m^2
+        self.qp_failure_rate = torch.zeros(n, device=dev)  # fraction of QP solves not SOLVED
+        self.use_cuda_graph = self.device.type == "cuda" and self.tracking.cuda_graph
+        self._graphs: dict[int, torch.cuda.CUDAGraph] = {}
+        self._graph_pool = None
+        self._eager_steps_done: set[int] = set()
 
     # ------------------------------------------------------------------ terrain
     def env_terrain(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -102,11 +122,78 @@ class TrackedGo2:
 
     def physics_step(self, delta_state: torch.Tensor | None = None,
                      delta_feet: torch.Tensor | None = None) -> ControllerOutput:
-        """Controller -> torques -> one physics step -> tracker progress."""
+        """Controller -> torques -> one physics step -> tracker progress. No host sync."""
         ref = self.last_reference = self.reference_command()
         out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
         self.sim.ctrl.copy_(out.torque)
-        self.sim.step(1)
+        self.sim.step_raw()
         self.tracker.advance(1, self.sim.foot_contact(self.tracking.contact_threshold))
         self.last_output = out
+        return out
+
+    def set_residual(self, delta_state: torch.Tensor, delta_feet: torch.Tensor) -> None:
+        """Hold this residual ([N,12] reference state, [N,4,3] landing targets) for the coming steps."""
+        self.delta_state.copy_(delta_state)
+        self.delta_feet.copy_(delta_feet.reshape(self.delta_feet.shape))
+
+    def step(self, substeps: int, check_overflow: bool = True) -> ControllerOutput:
+        """`substeps` physics steps holding the residual; fills `torque_sq_mean` and `qp_failure_rate`.
+        With `check_overflow` the simulator's overflow flags are then checked (the one host read of the
+        call); the RL env reads them per world instead and resets the worlds that overflowed."""
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if not self.use_cuda_graph:
+            out = self._steps(substeps)
+        elif substeps not in self._eager_steps_done:
+            # The first call runs eagerly: it loads every kernel and initialises torch's lazy state,
+            # which must not happen during capture. Capture itself records and moves no state.
+            out = self._steps(substeps)
+            self._eager_steps_done.add(substeps)
+        else:
+            graph = self._graphs.get(substeps)
+            if graph is None:
+                graph = self._graphs[substeps] = self._capture(substeps)
+            graph.replay()
+            out = self.last_output
+        if check_overflow:
+            self.sim.check_overflow()
+        return out
+
+    def _steps(self, substeps: int) -> ControllerOutput:
+        """Eager steps; on CUDA warp launches on torch's stream, so all kernels keep one order."""
+        import warp as wp
+
+        context = contextlib.nullcontext()
+        if self.device.type == "cuda":
+            context = wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)))
+        with context:
+            return self._steps_on_current_stream(substeps)
+
+    def _capture(self, substeps: int) -> torch.cuda.CUDAGraph:
+        """Record `_steps(substeps)` as one CUDA graph, registered with warp as an external capture so
+        that MuJoCo Warp's conditional solver loop (`wp.capture_while`) is recorded as graph nodes."""
+        import warp as wp
+
+        graph = torch.cuda.CUDAGraph()
+        capture_stream = torch.cuda.Stream(device=self.device)
+        warp_stream = wp.stream_from_torch(capture_stream)
+        capture_stream.wait_stream(torch.cuda.current_stream(self.device))
+        if self._graph_pool is None:
+            self._graph_pool = torch.cuda.graph_pool_handle()
+        with wp.ScopedDevice(self.sim.wp_device), wp.ScopedStream(warp_stream), \
+                torch.cuda.graph(graph, pool=self._graph_pool, stream=capture_stream):
+            wp.capture_begin(force_module_load=False, external=True)
+            try:
+                self._steps_on_current_stream(substeps)
+            finally:
+                wp.capture_end()
+        return graph
+
+    def _steps_on_current_stream(self, substeps: int) -> ControllerOutput:
+        self.torque_sq_mean.zero_()
+        self.qp_failure_rate.zero_()
+        for _ in range(substeps):
+            out = self.physics_step(self.delta_state, self.delta_feet)
+            self.torque_sq_mean.add_((out.torque ** 2).sum(-1), alpha=1.0 / substeps)
+            self.qp_failure_rate.add_((out.qp_status != QPStatus.SOLVED).float(), alpha=1.0 / substeps)
         return out

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from locojump.atomic import atomic_open
+from locojump.atomic import atomic_open, atomic_path
+from locojump.errors import LocoJumpError
 
 
 def _write_npz(path: Path, arrays: dict) -> None:
@@ -38,19 +39,28 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not (np.isfinite(args.dt) and args.dt > 0):
             raise SequenceError(f"--dt must be a positive number of seconds, got {args.dt}")
-        if not args.out.parent.is_dir():
-            raise SequenceError(f"output folder {args.out.parent} does not exist")
+        for flag, path in (("--out", args.out), ("--plot", args.plot)):
+            # checked before building: atomic_path would create a missing folder, and a typo in it
+            # should not cost a build
+            if path is not None and not path.parent.is_dir():
+                raise SequenceError(f"{flag}: output folder {path.parent} does not exist")
         spec = load_sequence(args.sequence)
         cfg = ReferenceConfig(optimize_transitions=not args.no_optimize_transitions)
         ref = build_reference(spec, args.dt, cfg)
-        _write_npz(args.out, ref.arrays())
-        if args.plot is not None:
-            from locojump.reference.plot import plot_reference
+        # both files or neither: the npz is renamed into place only once the plot is written too
+        with atomic_path(args.out) as tmp_out:
+            _write_npz(tmp_out, ref.arrays())
+            if args.plot is not None:
+                from locojump.reference.plot import plot_reference
 
-            plot_reference(ref, args.plot)
-    except (SequenceError, ValueError, OSError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        where = "" if str(args.sequence) in msg else f"{args.sequence}: "
+                with atomic_path(args.plot) as tmp_plot:
+                    try:
+                        plot_reference(ref, tmp_plot)
+                    except ValueError as e:   # matplotlib: an unknown format (suffix)
+                        raise SequenceError(f"--plot {args.plot}: {e}") from e
+    except (LocoJumpError, ValueError, OSError) as e:   # SequenceError is both a LocoJumpError and a ValueError
+        msg = " ".join(str(e).split()) or type(e).__name__   # one line, whatever the message holds
+        where = "" if str(args.sequence) in msg or msg.startswith("--") else f"{args.sequence}: "
         print(f"error: {where}{msg}", file=sys.stderr)
         return 2
     print(f"wrote {args.out} ({len(ref.t)} steps, {ref.t[-1]:.3f} s, {len(ref.segments)} segments)")

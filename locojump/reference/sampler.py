@@ -15,7 +15,7 @@ import numpy as np
 from locojump.reference.sequence import SequenceError, parse_sequence
 
 
-@dataclass(frozen=True)
+@dataclass  # not frozen: task configs set its fields one by one, legged_gym style
 class SamplerConfig:
     n_primitives: tuple[int, int] = (2, 5)          # inclusive range
     type_weights: tuple[float, float, float] = (0.15, 0.45, 0.40)   # stand, trot, jump

@@ -80,8 +80,9 @@ class ReferenceTracker:
         held = late.any(-1)
         floor = target - (self.window - self.lag).clamp(min=0)
         new_ptr = torch.where(held, torch.maximum(torch.minimum(hold_at, target), floor), target)
-        self.pending = held & (new_ptr == hold_at)
-        self.lag = torch.where(self.pending, self.lag + (target - new_ptr), torch.zeros_like(self.lag))
+        # State written in place, never rebound: a captured CUDA graph holds these addresses.
+        self.pending.copy_(held & (new_ptr == hold_at))
+        self.lag.copy_(torch.where(self.pending, self.lag + (target - new_ptr), torch.zeros_like(self.lag)))
 
         k = self._clamped(new_ptr)
         ref_c = self.contact[self.ref, k]
@@ -90,7 +91,7 @@ class ReferenceTracker:
         early = ~ref_c & foot & in_reach
         skip_to = torch.where(early, nxt2, torch.full_like(nxt2, big)).amin(-1)
         skip = early.any(-1) & ~held
-        self.ptr = torch.where(skip, skip_to, new_ptr)
+        self.ptr.copy_(torch.where(skip, skip_to, new_ptr))
 
     def reset(self, env_ids: Tensor, random_start: bool = False, generator: torch.Generator | None = None,
               new_reference: bool = True) -> None:

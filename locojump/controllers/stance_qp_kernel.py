@@ -1,0 +1,1014 @@
+"""The stance-force QP of :func:`~locojump.controllers.centroidal_qp.build_centroidal_qp` as one fused Warp
+kernel: one thread per environment builds its QP from the raw data and solves it, in float64.
+
+Why: :func:`~locojump.controllers.qp_solver.solve_qp` is batched torch, ~17,000 tiny ops per call, so it is
+launch-bound (155 ms eager per step on an H100). The problem is tiny (12 forces, at most 48 one-sided rows)
+and every constraint acts on one leg, so one thread solves it alone in microseconds; the whole batch is
+then one kernel launch, capturable in a CUDA graph, with no host synchronisation.
+
+The problem, per environment (exactly the one ``build_centroidal_qp`` builds, without the gyroscopic
+term): forces f [4 legs x (x, y, z)], world frame,
+
+    minimise  (||A f - b||_Q^2 + reg ||f||^2) / (m g)^2,
+    A f = (sum f_i, sum r_i x f_i),   b = (m (a_lin + g e_z), I_world a_ang),   Q = diag(weights),
+
+    stance leg i:  |f_x| <= mu f_z,  |f_y| <= mu f_z,  f_min_i <= f_z <= f_max_i,
+                   optionally min(lower, 0) <= M_i f_i <= max(upper, 0)   (joint torques, M_i = -J_i^T R^T),
+    swing leg i:   f_i = 0 (its three variables are eliminated; the result is exactly 0).
+
+Algorithm (:func:`solve_stance_qp`):
+
+1. Scaling: forces in units of m g, the objective divided by its largest curvature, every row normalised,
+   so that one set of tolerances fits every instance. Stance legs are compacted (a trot solves 6 variables)
+   and only the rows with a finite bound are kept (<= 12 per stance leg: 4 friction, 2 normal force,
+   6 joint torque), each stored once as (unit normal, bound).
+2. Mehrotra predictor-corrector primal-dual interior point on these one-sided rows. The Newton matrix is
+   H + C^T W C with C^T W C block-diagonal (3 x 3 per leg, each row acts on one leg), factored by a dense
+   Cholesky of the packed lower triangle; the gradient comes from the 6 x 12 wrench map
+   (2 A^T Q (A f - b) + 2 reg f), not from H.
+3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``): the equality QP of
+   the guessed active set is solved by an augmented Lagrangian and the guess corrected until the answer is
+   feasible with multipliers >= 0 (see :func:`_polish`); if it never succeeds the interior point runs on
+   to ``tol``. Each thread exits as soon as it is done.
+
+Why float64 inside, float32 outside: the Hessian's curvatures span ~1e6 (``reg`` alone acts on the
+6-dimensional null space of A), and a float32 interior point stalls before weakly active rows are told
+apart; one-thread-per-env is latency-bound, so float64 costs little even on a GPU. Why an interior point
+rather than an active-set method alone: 6-15 Newton steps whatever the conditioning or degeneracy (three
+friction rows and a torque row meeting at one point), with no combinatorial worst case; the polish then
+makes the answer exact on the active set it identified.
+
+Status values are those of :class:`~locojump.controllers.qp_solver.QPStatus`: SOLVED (1), MAX_ITER (2, the
+last iterate), PRIMAL_INFEASIBLE (3: f_min > f_max on a stance leg, forces 0; or a Farkas certificate of one
+leg's rows at the end of the budget, the last iterate), INVALID_INPUT (6: NaN/inf in the data, NaN in the
+torque bounds, or mass <= 0, mu < 0, reg < 0, a negative weight; forces 0). The forces are always finite.
+
+Use from torch through :class:`FusedStanceQP`; from a larger Warp kernel call :func:`solve_stance_qp`
+(see its docstring for the argument types).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+import warp as wp
+
+from locojump.controllers.centroidal_qp import CAJUN_WEIGHTS, GRAVITY, ROWS_PER_LEG
+from locojump.controllers.qp_solver import QPStatus
+
+__all__ = [
+    "NUM_DUALS",
+    "FusedStanceQP",
+    "StanceQPParams",
+    "StanceQPSolution",
+    "make_stance_qp_params",
+    "mat43f",
+    "mat123f",
+    "solve_stance_qp",
+    "stance_qp_kernel",
+    "vec6f",
+    "vec12f",
+    "vec32f",
+]
+
+NUM_DUALS = 4 * ROWS_PER_LEG + 12
+"""Multipliers returned per environment: the rows of ``build_centroidal_qp`` with its 12 torque rows."""
+
+# ---- Warp types of the interface (float32) and of the internals (float64) ----
+vec6f = wp.types.vector(length=6, dtype=wp.float32)
+vec12f = wp.types.vector(length=12, dtype=wp.float32)
+vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
+mat43f = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
+mat123f = wp.types.matrix(shape=(12, 3), dtype=wp.float32)
+
+vec4d = wp.types.vector(length=4, dtype=wp.float64)
+vec12d = wp.types.vector(length=12, dtype=wp.float64)
+vec48d = wp.types.vector(length=48, dtype=wp.float64)
+vec48i = wp.types.vector(length=48, dtype=wp.int32)
+vec78d = wp.types.vector(length=78, dtype=wp.float64)  # packed lower triangle of a 12 x 12 matrix
+mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
+mat483d = wp.types.matrix(shape=(48, 3), dtype=wp.float64)
+
+_SOLVED = wp.constant(int(QPStatus.SOLVED))
+_MAX_ITER = wp.constant(int(QPStatus.MAX_ITER))
+_PRIMAL_INFEASIBLE = wp.constant(int(QPStatus.PRIMAL_INFEASIBLE))
+_INVALID_INPUT = wp.constant(int(QPStatus.INVALID_INPUT))
+
+# Kinds of one-sided row (``rid``), per stance leg.
+_FX_UP = wp.constant(0)  # f_x - mu f_z <= 0
+_FX_LO = wp.constant(1)  # -f_x - mu f_z <= 0
+_FY_UP = wp.constant(2)  # f_y - mu f_z <= 0
+_FY_LO = wp.constant(3)  # -f_y - mu f_z <= 0
+_FZ_UP = wp.constant(4)  # f_z <= f_max
+_FZ_LO = wp.constant(5)  # -f_z <= -f_min
+_TAU_UP = wp.constant(6)  # 6 + c: tau_c <= upper_c
+_TAU_LO = wp.constant(9)  # 9 + c: -tau_c <= -lower_c
+
+_TAU_STEP = wp.constant(wp.float64(0.995))
+"""Fraction to the boundary of the interior point step."""
+_S0 = wp.constant(wp.float64(1.0))
+"""Smallest initial slack (in units of m g, the scaled force); the multipliers start at 1."""
+_TORQUE_ROW_MIN = wp.constant(wp.float64(1e-9))
+"""A torque-map row shorter than this (m) is no constraint (0 is inside the widened bounds)."""
+_CERT_TOL = wp.constant(wp.float64(1e-6))
+"""Relative size of |sum_j lam_j a_j| and -sum_j lam_j beta_j in the per-leg Farkas certificate."""
+_RHO = wp.constant(wp.float64(1e3))
+"""Penalty of the augmented-Lagrangian polish. Larger converges faster (error x ~1 / (1 + _RHO / 4) per
+iteration) but floors the multipliers' accuracy at ~1e-16 _RHO, which the reg-only curvature (~1e-5)
+amplifies in the forces; 1e3 reaches that floor in 3-4 iterations."""
+_POLISH_ITERS = wp.constant(5)
+"""Augmented-Lagrangian iterations per active-set guess of the polish."""
+_NEG_FLOOR = wp.constant(wp.float64(1e-13))
+"""Smallest tolerance on a negative polish multiplier (the rounding of _RHO-scaled updates)."""
+_POLISH_PASSES = wp.constant(6)
+"""Active-set guesses per polish attempt (each adds the rows the previous answer violated and drops those
+with a negative multiplier)."""
+_POLISH_ATTEMPTS = wp.constant(4)
+"""Polish attempts (one per interior point iteration once the loose test passes) before giving up."""
+
+
+@wp.struct
+class StanceQPParams:
+    """Constants of the stance QP, shared by all environments (make one with :func:`make_stance_qp_params`)."""
+
+    mass: wp.float32
+    """Body mass, kg (> 0)."""
+    gravity: wp.float32
+    """Magnitude of gravity, m/s^2; g_vec = (0, 0, -gravity)."""
+    mu: wp.float32
+    """Friction coefficient of the pyramid (>= 0)."""
+    f_min: wp.vec4
+    """Normal-force lower bound per leg, N (-inf: none)."""
+    f_max: wp.vec4
+    """Normal-force upper bound per leg, N (+inf: none)."""
+    weights: vec6f
+    """Diagonal of Q on (force x, y, z, torque x, y, z), >= 0."""
+    reg: wp.float32
+    """Weight of ||f||^2 (>= 0; > 0 makes the minimiser unique)."""
+    max_iter: wp.int32
+    """Interior point iteration budget (each thread stops as soon as it is done)."""
+    tol: wp.float32
+    """Relative tolerance on stationarity, feasibility and complementarity of the scaled problem."""
+    polish_tol: wp.float32
+    """The active-set polish is tried once the interior point's residuals are below this (>= tol)."""
+
+
+@wp.struct
+class StanceQPSolution:
+    """Result of :func:`solve_stance_qp` for one environment."""
+
+    forces: mat43f
+    """Ground-reaction forces, row = leg (FL, FR, RL, RR), world frame, N. Swing legs exactly 0."""
+    duals: vec32f
+    """Multipliers in the row order and sign convention of ``build_centroidal_qp`` (20 rows, then its 12
+    torque rows, zero when these are not used), for its default cost scale 1 / (m g)^2: stationarity reads
+    H f + g + C^T y = 0, y > 0 at an upper bound, y < 0 at a lower bound."""
+    status: wp.int32
+    """A :class:`~locojump.controllers.qp_solver.QPStatus` value."""
+    iterations: wp.int32
+    """Interior point iterations done."""
+
+
+# ---------------------------------------------------------------------------------------------------
+# float64 helpers (all loops have run-time bounds: the generated code stays small whatever the calling
+# module's max_unroll, and a trot or a leg without torque rows does less work)
+# ---------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def _ti(i: int, j: int) -> int:
+    """Index of entry (i, j), j <= i, of a packed lower triangle (row i starts at i (i + 1) / 2)."""
+    return ((i * (i + 1)) >> 1) + j
+
+
+@wp.func
+def _cholesky_packed(M: vec78d, n: int):
+    """L L^T = M for the leading n x n block of a packed symmetric matrix, in place. Returns (L, ok); ok = 0
+    if a pivot is not positive and finite (L is then garbage and the caller stops)."""
+    ok = wp.int32(1)
+    bj = wp.int32(0)  # start of row j
+    for j in range(n):
+        d = M[bj + j]
+        for k in range(j):
+            d = d - M[bj + k] * M[bj + k]
+        if not (d > wp.float64(0.0)) or not wp.isfinite(d):
+            ok = 0
+            d = wp.float64(1.0)
+        d = wp.sqrt(d)
+        M[bj + j] = d
+        inv = wp.float64(1.0) / d
+        bi = bj + j + 1  # start of row i = j + 1
+        for i in range(j + 1, n):
+            v = M[bi + j]
+            for k in range(j):
+                v = v - M[bi + k] * M[bj + k]
+            M[bi + j] = v * inv
+            bi = bi + i + 1
+        bj = bj + j + 1
+    return M, ok
+
+
+@wp.func
+def _cholesky_solve(L: vec78d, b: vec12d, n: int) -> vec12d:
+    """x with L L^T x = b on the leading n entries (forward then backward substitution)."""
+    y = b
+    bi = wp.int32(0)  # start of row i
+    for i in range(n):
+        v = y[i]
+        for k in range(i):
+            v = v - L[bi + k] * y[k]
+        y[i] = v / L[bi + i]
+        bi = bi + i + 1
+    for ii in range(n):
+        i = n - 1 - ii
+        v = y[i]
+        bk = _ti(i + 1, 0)  # start of row k = i + 1
+        for k in range(i + 1, n):
+            v = v - L[bk + i] * y[k]
+            bk = bk + k + 1
+        y[i] = v / L[_ti(i, i)]
+    return y
+
+
+@wp.func
+def _leg(v: vec12d, p: int) -> wp.vec3d:
+    return wp.vec3d(v[3 * p], v[3 * p + 1], v[3 * p + 2])
+
+
+@wp.func
+def _inf_norm3(v: wp.vec3d) -> wp.float64:
+    return wp.max(wp.abs(v[0]), wp.max(wp.abs(v[1]), wp.abs(v[2])))
+
+
+@wp.func
+def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
+    """min(alpha, largest a with v + a dv >= 0)."""
+    if dv < wp.float64(0.0):
+        return wp.min(alpha, -v / dv)
+    return alpha
+
+
+@wp.func
+def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64, bl: wp.vec3d,
+              ba: wp.vec3d) -> vec12d:
+    """Gradient of the scaled objective, 2 kappa (A^T Q (A x - b) + reg x), through the 6 x 12 wrench map."""
+    fsum = wp.vec3d()
+    tsum = wp.vec3d()
+    for p in range(n_st):
+        xl = _leg(x, p)
+        fsum = fsum + xl
+        tsum = tsum + wp.cross(r[p], xl)
+    el = wp.cw_mul(wl_q, fsum - bl)
+    ea = wp.cw_mul(wa_q, tsum - ba)
+    out = vec12d()
+    for p in range(n_st):
+        gl = el + wp.cross(ea, r[p]) + kreg * _leg(x, p)  # S_p^T ea = ea x r_p
+        for c in range(3):
+            out[3 * p + c] = gl[c]
+    return out
+
+
+@wp.func
+def _hessian(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64) -> vec78d:
+    """Packed scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables: block (p, q) is
+    2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p)."""
+    M = vec78d()
+    for p in range(n_st):
+        sp_t = wp.transpose(wp.skew(r[p]))
+        for q in range(p + 1):
+            blk = wp.diag(wl_q) + sp_t @ wp.diag(wa_q) @ wp.skew(r[q])
+            if p == q:
+                blk = blk + wp.diag(wp.vec3d(kreg, kreg, kreg))
+            for ca in range(3):
+                for cb in range(3):
+                    if p != q or cb <= ca:
+                        M[_ti(3 * p + ca, 3 * q + cb)] = blk[ca, cb]
+    return M
+
+
+@wp.func
+def _newton_matrix(H0: vec78d, n_st: int, arow: mat483d, wts: vec48d, off: wp.vec4i, cnt: wp.vec4i) -> vec78d:
+    """H0 + C^T diag(wts) C: each row acts on one leg, so it only adds to that leg's 3 x 3 diagonal block."""
+    M = H0
+    for p in range(n_st):
+        blk = wp.mat33d()
+        for k in range(off[p], off[p] + cnt[p]):
+            a = arow[k]
+            blk = blk + wts[k] * wp.outer(a, a)
+        for ca in range(3):
+            for cb in range(ca + 1):
+                idx = _ti(3 * p + ca, 3 * p + cb)
+                M[idx] = M[idx] + blk[ca, cb]
+    return M
+
+
+@wp.func
+def _polish(x: vec12d, s: vec48d, lam: vec48d, H0: vec78d, n_st: int, r: mat43d, wl_q: wp.vec3d,
+            wa_q: wp.vec3d, kreg: wp.float64, bl: wp.vec3d, ba: wp.vec3d, arow: mat483d, brow: vec48d,
+            off: wp.vec4i, cnt: wp.vec4i, tol: wp.float64):
+    """Active-set polish of an interior point iterate. Returns (x, lam, ok).
+
+    Why: the interior point alone stops at a complementarity of ~tol, and the reg-only curvature (~1e-5
+    scaled) of A's null space turns a leftover multiplier of 1e-9 into a force error of ~1e-4 relative; for
+    the same reason a row can be active with a multiplier of ~1e-6 while its slack is still large, so the
+    usual guess (active where lam > s) can miss it. The equality QP of a guessed active set has the exact
+    answer. It is solved by an augmented Lagrangian (penalty _RHO on the active rows, one factorisation per
+    guess, steps in residual form), which copes with dependent active rows. Up to _POLISH_PASSES guesses
+    are tried, each adding the rows the previous answer violates and dropping those with a negative
+    multiplier. The answer is accepted only if it is stationary and primal feasible to tol and its
+    multipliers are >= 0 (to tol kreg: see tol_neg).
+    """
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    nv = 3 * n_st
+    wts = vec48d()
+    lp = vec48d()
+    for p in range(n_st):
+        for k in range(off[p], off[p] + cnt[p]):
+            if lam[k] > s[k]:
+                wts[k] = _RHO
+                lp[k] = lam[k]
+    xp = x
+    for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
+        L, ok = _cholesky_packed(_newton_matrix(H0, n_st, arow, wts, off, cnt), nv)
+        if ok == 0:
+            return x, lam, 0
+        for _t in range(wp.int32(_POLISH_ITERS)):
+            # minimise the augmented Lagrangian for the current multipliers (one exact Newton step) ...
+            gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+            rhs = vec12d()
+            for p in range(n_st):
+                xl = _leg(xp, p)
+                v = wp.vec3d()
+                for k in range(off[p], off[p] + cnt[p]):
+                    if wts[k] > zero:
+                        a = arow[k]
+                        v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
+                for c in range(3):
+                    rhs[3 * p + c] = -gvec[3 * p + c] - v[c]
+            xp = xp + _cholesky_solve(L, rhs, nv)
+            # ... then update them
+            for p in range(n_st):
+                xl = _leg(xp, p)
+                for k in range(off[p], off[p] + cnt[p]):
+                    if wts[k] > zero:
+                        lp[k] = lp[k] + _RHO * (wp.dot(arow[k], xl) - brow[k])
+        # acceptance: stationarity, then primal feasibility of every row and the sign of the multipliers
+        gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+        n_rd = zero
+        n_grad = zero
+        n_ctl = zero
+        n_x = zero
+        for p in range(n_st):
+            ctl = wp.vec3d()
+            for k in range(off[p], off[p] + cnt[p]):
+                if wts[k] > zero:
+                    ctl = ctl + lp[k] * arow[k]
+            gl = _leg(gvec, p)
+            n_rd = wp.max(n_rd, _inf_norm3(gl + ctl))
+            n_grad = wp.max(n_grad, _inf_norm3(gl))
+            n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
+            n_x = wp.max(n_x, _inf_norm3(_leg(xp, p)))
+        if not wp.isfinite(xp) or not wp.isfinite(lp) or n_rd > tol * (one + wp.max(n_grad, n_ctl)):
+            return x, lam, 0
+        tol_p = tol * (one + n_x)
+        # a multiplier of -eps moves x by up to eps / kreg along the reg-only directions: judge its sign on
+        # that scale, floored at the rounding of the _RHO-scaled updates
+        tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
+        changed = wp.int32(0)
+        for p in range(n_st):
+            xl = _leg(xp, p)
+            for k in range(off[p], off[p] + cnt[p]):
+                if wts[k] > zero:
+                    if lp[k] < -tol_neg:  # pulls the wrong way: not active
+                        wts[k] = zero
+                        lp[k] = zero
+                        changed = 1
+                elif wp.dot(arow[k], xl) - brow[k] > tol_p:  # violated: active
+                    wts[k] = _RHO
+                    changed = 1
+        if changed == 0:
+            for p in range(n_st):
+                for k in range(off[p], off[p] + cnt[p]):
+                    lp[k] = wp.max(lp[k], zero)
+            return xp, lp, 1
+    return x, lam, 0
+
+
+# ---------------------------------------------------------------------------------------------------
+# the solver for one environment
+# ---------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def solve_stance_qp(
+    params: StanceQPParams,
+    foot_pos_rel: mat43f,
+    contact: wp.vec4i,
+    acc_lin: wp.vec3,
+    acc_ang: wp.vec3,
+    inertia_world: wp.mat33,
+    use_torque_rows: wp.int32,
+    torque_blocks: mat123f,
+    torque_lower: vec12f,
+    torque_upper: vec12f,
+) -> StanceQPSolution:
+    """Build and solve the stance-force QP of one environment (callable from any Warp kernel).
+
+    Args:
+        params: the constants (:class:`StanceQPParams`).
+        foot_pos_rel: ``mat43f`` (``wp.types.matrix((4, 3), wp.float32)``), row = leg FL, FR, RL, RR:
+            foot position minus COM, world frame, m.
+        contact: ``wp.vec4i``, nonzero for a stance leg.
+        acc_lin: desired COM acceleration without gravity, world frame (``desired_acc[:3]``).
+        acc_ang: desired angular acceleration, world frame (``desired_acc[3:]``).
+        inertia_world: inertia about the COM in the world frame, R I_body R^T.
+        use_torque_rows: nonzero to add the joint-torque rows (else the three next arguments are unused).
+        torque_blocks: ``mat123f`` (``wp.types.matrix((12, 3), wp.float32)``): rows 3 i .. 3 i + 2 are the
+            3 x 3 block M_i of leg i with tau_i = M_i f_i (M_i = -J_i^T R^T: the diagonal blocks of
+            ``build_centroidal_qp``'s torque_map).
+        torque_lower, torque_upper: ``vec12f`` joint-torque bounds (leg-major, as torque_map's rows); they
+            are widened to contain 0 (min(lower, 0), max(upper, 0)); +-inf means no bound, NaN is invalid.
+
+    Returns:
+        :class:`StanceQPSolution` (forces, duals, status, iterations).
+    """
+    sol = StanceQPSolution()
+    sol.forces = mat43f()
+    sol.duals = vec32f()
+    sol.status = _INVALID_INPUT
+    sol.iterations = 0
+
+    # ---- validation: INVALID_INPUT leaves zero forces ----
+    w = params.weights
+    valid = wp.isfinite(params.mass) and params.mass > 0.0
+    valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
+    valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
+    valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
+    valid = valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+    valid = valid and wp.isfinite(foot_pos_rel) and wp.isfinite(acc_lin) and wp.isfinite(acc_ang)
+    valid = valid and wp.isfinite(inertia_world)
+    if use_torque_rows != 0:
+        valid = valid and wp.isfinite(torque_blocks)
+        valid = valid and not wp.isnan(torque_lower) and not wp.isnan(torque_upper)
+    if not valid:
+        return sol
+
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    two = wp.float64(2.0)
+
+    # ---- scaling: forces in units of F = m g, objective with unit largest curvature ----
+    m = wp.float64(params.mass)
+    g = wp.float64(params.gravity)
+    F = m * wp.max(g, one)
+    invF = one / F
+    bl = (m * invF) * (wp.vec3d(acc_lin) + wp.vec3d(zero, zero, g))
+    ba = invF * (wp.mat33d(inertia_world) @ wp.vec3d(acc_ang))
+    ql = wp.vec3d(wp.float64(w[0]), wp.float64(w[1]), wp.float64(w[2]))
+    qa = wp.vec3d(wp.float64(w[3]), wp.float64(w[4]), wp.float64(w[5]))
+    reg = wp.float64(params.reg)
+    r_all = mat43d(foot_pos_rel)
+    fmax = params.f_max
+    fmin = params.f_min
+
+    # ---- stance legs, compacted: legs[p] is the leg of stance index p ----
+    legs = wp.vec4i()
+    r = mat43d()
+    n_st = wp.int32(0)
+    hdiag = zero
+    for leg in range(4):
+        if contact[leg] != 0:
+            if fmin[leg] > fmax[leg]:
+                sol.status = _PRIMAL_INFEASIBLE
+                return sol
+            legs[n_st] = leg
+            pr = r_all[leg]
+            r[n_st] = pr
+            n_st += 1
+            # diagonal of 2 (Q_lin + S^T Q_ang S + reg I), S = skew(r)
+            hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
+            hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
+            hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
+            hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+    nv = 3 * n_st
+    kappa = one
+    if hdiag > zero:
+        kappa = one / hdiag
+    k2 = two * kappa
+    wl_q = k2 * ql  # 2 kappa Q_lin
+    wa_q = k2 * qa  # 2 kappa Q_ang
+    kreg = k2 * reg
+    H0 = _hessian(n_st, r, wl_q, wa_q, kreg)
+
+    # ---- rows with a finite bound, per stance leg: unit normal arow[k], bound brow[k], kind rid[k] ----
+    muv = wp.float64(params.mu)
+    c1 = one / wp.sqrt(one + muv * muv)
+    c2 = muv * c1
+    arow = mat483d()
+    brow = vec48d()
+    rid = vec48i()
+    off = wp.vec4i()
+    cnt = wp.vec4i()
+    tnorm = vec12d()  # length of each torque-map row (its multiplier is unscaled by it)
+    n_rows = wp.int32(0)
+    for p in range(n_st):
+        leg = legs[p]
+        off[p] = n_rows
+        arow[n_rows] = wp.vec3d(c1, zero, -c2)
+        rid[n_rows] = _FX_UP
+        arow[n_rows + 1] = wp.vec3d(-c1, zero, -c2)
+        rid[n_rows + 1] = _FX_LO
+        arow[n_rows + 2] = wp.vec3d(zero, c1, -c2)
+        rid[n_rows + 2] = _FY_UP
+        arow[n_rows + 3] = wp.vec3d(zero, -c1, -c2)
+        rid[n_rows + 3] = _FY_LO
+        n_rows += 4
+        if wp.isfinite(fmax[leg]):
+            arow[n_rows] = wp.vec3d(zero, zero, one)
+            brow[n_rows] = wp.float64(fmax[leg]) * invF
+            rid[n_rows] = _FZ_UP
+            n_rows += 1
+        if wp.isfinite(fmin[leg]):
+            arow[n_rows] = wp.vec3d(zero, zero, -one)
+            brow[n_rows] = -wp.float64(fmin[leg]) * invF
+            rid[n_rows] = _FZ_LO
+            n_rows += 1
+        if use_torque_rows != 0:
+            for c in range(3):
+                row = wp.vec3d(torque_blocks[3 * leg + c])
+                nrm = wp.length(row)
+                if nrm > _TORQUE_ROW_MIN:
+                    tnorm[3 * p + c] = nrm
+                    up = wp.max(torque_upper[3 * leg + c], 0.0)
+                    lo = wp.min(torque_lower[3 * leg + c], 0.0)
+                    if wp.isfinite(up):
+                        arow[n_rows] = row / nrm
+                        brow[n_rows] = wp.float64(up) * invF / nrm
+                        rid[n_rows] = _TAU_UP + c
+                        n_rows += 1
+                    if wp.isfinite(lo):
+                        arow[n_rows] = -row / nrm
+                        brow[n_rows] = -wp.float64(lo) * invF / nrm
+                        rid[n_rows] = _TAU_LO + c
+                        n_rows += 1
+        cnt[p] = n_rows - off[p]
+
+    # ---- initial point: the stance legs share the weight, slacks >= _S0, multipliers 1 ----
+    x = vec12d()
+    s = vec48d()
+    lam = vec48d()
+    for p in range(n_st):
+        z0 = wp.max(bl[2], zero) / wp.float64(n_st)
+        leg = legs[p]
+        if wp.isfinite(fmax[leg]):
+            z0 = wp.min(z0, wp.float64(fmax[leg]) * invF)
+        if wp.isfinite(fmin[leg]):
+            z0 = wp.max(z0, wp.float64(fmin[leg]) * invF)
+        x[3 * p + 2] = z0
+        xl = _leg(x, p)
+        for k in range(off[p], off[p] + cnt[p]):
+            s[k] = wp.max(brow[k] - wp.dot(arow[k], xl), _S0)
+            lam[k] = one
+    inv_rows = one / wp.float64(wp.max(n_rows, 1))
+    tol = wp.float64(params.tol)
+    polish_tol = wp.max(wp.float64(params.polish_tol), tol)
+
+    converged = wp.int32(0)
+    iters = wp.int32(0)
+    attempts = wp.int32(0)
+    rp = vec48d()  # primal residual C x + s - beta
+    wts = vec48d()  # lam / s
+    corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff
+    for it in range(params.max_iter + 1):
+        iters = it
+        # ---- residuals: r_d = grad + C^T lam, r_p, complementarity ----
+        rd = _gradient(x, n_st, r, wl_q, wa_q, kreg, bl, ba)
+        n_grad = zero
+        n_ctl = zero
+        n_rd = zero
+        n_x = zero
+        prim = zero
+        comp = zero
+        mu_sum = zero
+        for p in range(n_st):
+            xl = _leg(x, p)
+            ctl = wp.vec3d()
+            for k in range(off[p], off[p] + cnt[p]):
+                a = arow[k]
+                ctl = ctl + lam[k] * a
+                rpk = wp.dot(a, xl) + s[k] - brow[k]
+                rp[k] = rpk
+                prim = wp.max(prim, wp.abs(rpk))
+                comp = wp.max(comp, wp.min(s[k], lam[k]))
+                mu_sum = mu_sum + s[k] * lam[k]
+                wts[k] = lam[k] / s[k]
+            gl = _leg(rd, p)
+            rdl = gl + ctl
+            for c in range(3):
+                rd[3 * p + c] = rdl[c]
+            n_rd = wp.max(n_rd, _inf_norm3(rdl))
+            n_grad = wp.max(n_grad, _inf_norm3(gl))
+            n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
+            n_x = wp.max(n_x, _inf_norm3(xl))
+        d_scale = one + wp.max(n_grad, n_ctl)
+        p_scale = one + n_x
+        if n_rows > 0 and attempts < _POLISH_ATTEMPTS:
+            if n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale and comp <= polish_tol:
+                attempts += 1
+                xp, lp, pok = _polish(x, s, lam, H0, n_st, r, wl_q, wa_q, kreg, bl, ba, arow, brow, off, cnt, tol)
+                if pok != 0:
+                    x = xp
+                    lam = lp
+                    converged = 1
+                    break
+        if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
+            converged = 1
+            break
+        if it == params.max_iter:
+            break
+        mu = mu_sum * inv_rows
+
+        # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s ----
+        L, ok = _cholesky_packed(_newton_matrix(H0, n_st, arow, wts, off, cnt), nv)
+        if ok == 0:
+            break
+
+        # predictor (affine scaling): r_c = s lam
+        rhs = vec12d()
+        for p in range(n_st):
+            v = wp.vec3d()
+            for k in range(off[p], off[p] + cnt[p]):
+                v = v + (lam[k] * (rp[k] - s[k]) / s[k]) * arow[k]
+            for c in range(3):
+                rhs[3 * p + c] = -rd[3 * p + c] - v[c]
+        dx = _cholesky_solve(L, rhs, nv)
+        alpha = one
+        for p in range(n_st):
+            dxl = _leg(dx, p)
+            for k in range(off[p], off[p] + cnt[p]):
+                ds = -rp[k] - wp.dot(arow[k], dxl)
+                dl = -lam[k] - lam[k] * ds / s[k]
+                corr[k] = ds
+                alpha = _step_limit(s[k], ds, alpha)
+                alpha = _step_limit(lam[k], dl, alpha)
+        mu_aff = zero
+        for k in range(n_rows):
+            ds = corr[k]
+            dl = -lam[k] - lam[k] * ds / s[k]
+            mu_aff = mu_aff + (s[k] + alpha * ds) * (lam[k] + alpha * dl)
+            corr[k] = ds * dl
+        mu_aff = mu_aff * inv_rows
+        sigma = zero
+        if mu > zero:
+            sigma = wp.min(wp.max(mu_aff / mu, zero), one)
+            sigma = sigma * sigma * sigma
+        smu = sigma * mu
+
+        # corrector: r_c = s lam + ds_aff dlam_aff - sigma mu
+        for p in range(n_st):
+            v = wp.vec3d()
+            for k in range(off[p], off[p] + cnt[p]):
+                rc = s[k] * lam[k] + corr[k] - smu
+                v = v + ((lam[k] * rp[k] - rc) / s[k]) * arow[k]
+            for c in range(3):
+                rhs[3 * p + c] = -rd[3 * p + c] - v[c]
+        dx = _cholesky_solve(L, rhs, nv)
+        alpha = one
+        for p in range(n_st):
+            dxl = _leg(dx, p)
+            for k in range(off[p], off[p] + cnt[p]):
+                ds = -rp[k] - wp.dot(arow[k], dxl)
+                dl = (smu - corr[k] - lam[k] * (s[k] + ds)) / s[k]
+                rp[k] = ds  # the step's slack part, reused below
+                corr[k] = dl
+                alpha = _step_limit(s[k], ds, alpha)
+                alpha = _step_limit(lam[k], dl, alpha)
+        alpha = wp.min(one, _TAU_STEP * alpha)
+        if not wp.isfinite(alpha) or not wp.isfinite(dx):
+            break
+        for k in range(n_rows):
+            s[k] = s[k] + alpha * rp[k]
+            lam[k] = lam[k] + alpha * corr[k]
+        x = x + alpha * dx
+
+    # ---- status ----
+    status = int(_MAX_ITER)
+    if converged != 0:
+        status = int(_SOLVED)
+    else:
+        # Farkas certificate of one leg: lam >= 0 with sum_j lam_j a_j ~ 0 and sum_j lam_j beta_j < 0
+        for p in range(n_st):
+            v = wp.vec3d()
+            lmax = zero
+            lb = zero
+            for k in range(off[p], off[p] + cnt[p]):
+                v = v + lam[k] * arow[k]
+                lmax = wp.max(lmax, lam[k])
+                lb = lb + lam[k] * brow[k]
+            if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
+                status = int(_PRIMAL_INFEASIBLE)
+    sol.status = status
+    sol.iterations = iters
+
+    # ---- unscale: forces, and the multipliers of build_centroidal_qp's rows ----
+    inv_kF = one / (kappa * F)
+    fsum = wp.vec3d()
+    tsum = wp.vec3d()
+    for p in range(n_st):
+        xl = _leg(x, p)
+        fsum = fsum + xl
+        tsum = tsum + wp.cross(r[p], xl)
+    el = wp.cw_mul(wl_q, fsum - bl)
+    ea = wp.cw_mul(wa_q, tsum - ba)
+    forces = mat43f()
+    duals = vec32f()
+    for leg in range(4):
+        if contact[leg] == 0:
+            # swing leg: build_centroidal_qp's rows f_x = 0, f_y = 0, f_z = 0 carry minus the gradient
+            grad = inv_kF * (el + wp.cross(ea, r_all[leg]))
+            duals[5 * leg + 0] = wp.float32(-grad[0])
+            duals[5 * leg + 2] = wp.float32(-grad[1])
+            duals[5 * leg + 4] = wp.float32(-grad[2])
+    yf = inv_kF * c1  # friction rows were divided by sqrt(1 + mu^2)
+    for p in range(n_st):
+        leg = legs[p]
+        forces[leg] = wp.vec3(F * _leg(x, p))
+        for k in range(off[p], off[p] + cnt[p]):
+            j = rid[k]
+            lk = lam[k]
+            if j == _FX_UP or j == _FY_UP:
+                duals[5 * leg + j] = wp.float32(yf * lk)
+            elif j == _FX_LO or j == _FY_LO:
+                duals[5 * leg + j] = wp.float32(-yf * lk)
+            elif j == _FZ_UP:
+                duals[5 * leg + 4] = duals[5 * leg + 4] + wp.float32(inv_kF * lk)
+            elif j == _FZ_LO:
+                duals[5 * leg + 4] = duals[5 * leg + 4] - wp.float32(inv_kF * lk)
+            elif j < _TAU_LO:
+                c = j - _TAU_UP
+                duals[20 + 3 * leg + c] = duals[20 + 3 * leg + c] + wp.float32(inv_kF * lk / tnorm[3 * p + c])
+            else:
+                c = j - _TAU_LO
+                duals[20 + 3 * leg + c] = duals[20 + 3 * leg + c] - wp.float32(inv_kF * lk / tnorm[3 * p + c])
+    if not wp.isfinite(forces) or not wp.isfinite(duals):
+        forces = mat43f()
+        duals = vec32f()
+        if status == _SOLVED:
+            sol.status = _MAX_ITER
+    sol.forces = forces
+    sol.duals = duals
+    return sol
+
+
+@wp.kernel(enable_backward=False)
+def stance_qp_kernel(
+    params: StanceQPParams,
+    foot_pos_rel: wp.array2d(dtype=wp.vec3),
+    contact: wp.array2d(dtype=wp.bool),
+    desired_acc: wp.array2d(dtype=wp.float32),
+    inertia_world: wp.array(dtype=wp.mat33),
+    use_torque_rows: wp.int32,
+    torque_blocks: wp.array2d(dtype=wp.mat33),
+    torque_lower: wp.array2d(dtype=wp.float32),
+    torque_upper: wp.array2d(dtype=wp.float32),
+    forces: wp.array2d(dtype=wp.vec3),
+    status: wp.array(dtype=wp.int64),
+    iterations: wp.array(dtype=wp.int32),
+    duals: wp.array2d(dtype=wp.float32),
+):
+    """One thread per environment b: forces[b] [4] vec3, status[b], iterations[b], duals[b] [32].
+
+    Inputs: foot_pos_rel [B,4] vec3, contact [B,4] bool, desired_acc [B,6], inertia_world [B] mat33; torque
+    rows (read only when use_torque_rows != 0): torque_blocks [B,4] mat33, torque_lower/upper [B,12].
+    """
+    b = wp.tid()
+    feet = mat43f()
+    legs = wp.vec4i()
+    for leg in range(4):
+        feet[leg] = foot_pos_rel[b, leg]
+        if contact[b, leg]:
+            legs[leg] = 1
+    acc_lin = wp.vec3(desired_acc[b, 0], desired_acc[b, 1], desired_acc[b, 2])
+    acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
+    blocks = mat123f()
+    lower = vec12f()
+    upper = vec12f()
+    if use_torque_rows != 0:
+        for leg in range(4):
+            blk = torque_blocks[b, leg]
+            for c in range(3):
+                blocks[3 * leg + c] = blk[c]
+        for i in range(12):
+            lower[i] = torque_lower[b, i]
+            upper[i] = torque_upper[b, i]
+    sol = solve_stance_qp(params, feet, legs, acc_lin, acc_ang, inertia_world[b], use_torque_rows, blocks,
+                          lower, upper)
+    for leg in range(4):
+        forces[b, leg] = sol.forces[leg]
+    status[b] = wp.int64(sol.status)
+    iterations[b] = sol.iterations
+    for i in range(NUM_DUALS):
+        duals[b, i] = sol.duals[i]
+
+
+# ---------------------------------------------------------------------------------------------------
+# torch-facing wrapper
+# ---------------------------------------------------------------------------------------------------
+
+
+def _per_leg_floats(value: float | Sequence[float] | torch.Tensor, name: str) -> tuple[float, ...]:
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu().double().flatten().tolist()
+    if isinstance(value, (int, float)):
+        return (float(value),) * 4
+    out = tuple(float(v) for v in value)
+    if len(out) != 4:
+        raise ValueError(f"{name} must be a scalar or 4 values (one per leg), got {len(out)}")
+    return out
+
+
+def make_stance_qp_params(
+    mass: float,
+    mu: float = 0.6,
+    f_min: float | Sequence[float] | torch.Tensor = 10.0,
+    f_max: float | Sequence[float] | torch.Tensor = 130.0,
+    weights: Sequence[float] | torch.Tensor = CAJUN_WEIGHTS,
+    reg: float = 1e-4,
+    gravity: float = GRAVITY,
+    max_iter: int = 50,
+    tol: float = 1e-9,
+    polish_tol: float = 1e-4,
+) -> StanceQPParams:
+    """A :class:`StanceQPParams` from Python values (the defaults of ``build_centroidal_qp``), validated.
+
+    Why validate here: the kernel flags bad constants per environment as INVALID_INPUT, but a wrong
+    configuration is a programming error better reported once, at construction.
+    """
+    fmin = _per_leg_floats(f_min, "f_min")
+    fmax = _per_leg_floats(f_max, "f_max")
+    if isinstance(weights, torch.Tensor):
+        weights = weights.detach().cpu().double().flatten().tolist()
+    w = tuple(float(v) for v in weights)
+    if len(w) != 6:
+        raise ValueError(f"weights must have 6 entries, got {len(w)}")
+    if not (math.isfinite(mass) and mass > 0.0):
+        raise ValueError(f"mass must be positive, got {mass}")
+    if not (math.isfinite(mu) and mu >= 0.0):
+        raise ValueError(f"mu must be >= 0, got {mu}")
+    if not (math.isfinite(reg) and reg >= 0.0):
+        raise ValueError(f"reg must be >= 0, got {reg}")
+    if not all(math.isfinite(v) and v >= 0.0 for v in w):
+        raise ValueError(f"weights must be finite and >= 0, got {w}")
+    if any(math.isnan(v) for v in fmin + fmax):
+        raise ValueError("f_min and f_max must not be NaN")
+    if max_iter < 1:
+        raise ValueError(f"max_iter must be >= 1, got {max_iter}")
+    p = StanceQPParams()
+    p.mass = float(mass)
+    p.gravity = float(gravity)
+    p.mu = float(mu)
+    p.f_min = wp.vec4(*fmin)
+    p.f_max = wp.vec4(*fmax)
+    p.weights = vec6f(*w)
+    p.reg = float(reg)
+    p.max_iter = int(max_iter)
+    p.tol = float(tol)
+    p.polish_tol = float(polish_tol)
+    return p
+
+
+def _default_block_dim(device: torch.device, num_envs: int) -> int:
+    """Threads per block on CUDA: small enough that the batch spreads over every SM (the kernel is
+    latency-bound, one long-running thread per env), a multiple of the warp size."""
+    if device.type != "cuda":
+        return 1
+    sms = torch.cuda.get_device_properties(device).multi_processor_count
+    per_sm = -(-num_envs // sms)
+    return int(min(128, max(32, 32 * -(-per_sm // 32))))
+
+
+class FusedStanceQP:
+    """Solves the stance QP of ``num_envs`` environments with one launch of :data:`stance_qp_kernel`.
+
+    The results are written in place into preallocated tensors (``forces`` [B,4,3] float32, ``status`` [B]
+    int64, ``iterations`` [B] int32, ``duals`` [B,32] float32), so :meth:`solve` allocates no tensor (for
+    float32 contiguous inputs on the right device), does no host synchronisation and no host-to-device copy,
+    and can be captured in a CUDA graph: on CUDA it launches on torch's current stream. The module is
+    compiled and loaded in ``__init__`` (capture would refuse a module load).
+
+    The constants are those of :func:`make_stance_qp_params`; ``block_dim`` (CUDA threads per block)
+    defaults to a size that spreads the batch over all SMs.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        device: str | torch.device = "cpu",
+        *,
+        mass: float,
+        mu: float = 0.6,
+        f_min: float | Sequence[float] | torch.Tensor = 10.0,
+        f_max: float | Sequence[float] | torch.Tensor = 130.0,
+        weights: Sequence[float] | torch.Tensor = CAJUN_WEIGHTS,
+        reg: float = 1e-4,
+        gravity: float = GRAVITY,
+        max_iter: int = 50,
+        tol: float = 1e-9,
+        polish_tol: float = 1e-4,
+        block_dim: int | None = None,
+    ) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and self.device.index is None:
+            self.device = torch.device("cuda", torch.cuda.current_device())
+        self.params = make_stance_qp_params(mass, mu, f_min, f_max, weights, reg, gravity, max_iter, tol,
+                                            polish_tol)
+        wp.init()
+        self.wp_device = wp.device_from_torch(self.device)
+        self.block_dim = _default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
+        B, dev = num_envs, self.device
+        self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
+        self.status = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
+        self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
+        self._wp_out = [
+            wp.from_torch(self.forces, dtype=wp.vec3),
+            wp.from_torch(self.status),
+            wp.from_torch(self.iterations),
+            wp.from_torch(self.duals),
+        ]
+        # stand-ins for the torque rows when they are not used (never read by the kernel)
+        self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
+        self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """Compile (or load from the kernel cache) and load the module for this device and block size."""
+        wp.load_module(stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+
+    def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
+        if tuple(t.shape) != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
+        if t.dtype != dtype or t.device != self.device or not t.is_contiguous():
+            t = t.to(device=self.device, dtype=dtype).contiguous()  # a copy: pass float32 to avoid it
+        return t
+
+    def solve(
+        self,
+        foot_pos_rel: torch.Tensor,
+        contact: torch.Tensor,
+        desired_acc: torch.Tensor,
+        inertia_world: torch.Tensor,
+        torque_map_blocks: torch.Tensor | None = None,
+        torque_lower: torch.Tensor | None = None,
+        torque_upper: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Solve all environments; returns ``(forces [B,4,3] float32, status [B] int64)``, the preallocated
+        tensors ``self.forces`` and ``self.status`` (overwritten by the next call; clone to keep).
+
+        Args:
+            foot_pos_rel: [B,4,3] foot minus COM, world frame.
+            contact: [B,4] bool, True for stance legs.
+            desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
+            inertia_world: [B,3,3] inertia about the COM, world frame.
+            torque_map_blocks: optional [B,4,3,3], block i maps leg i's force to its joint torques
+                (-J_i^T R^T); with it torque_lower and torque_upper [B,12] are required.
+        """
+        B = self.num_envs
+        feet = self._input(foot_pos_rel, (B, 4, 3), "foot_pos_rel")
+        cont = self._input(contact, (B, 4), "contact", torch.bool)
+        acc = self._input(desired_acc, (B, 6), "desired_acc")
+        inertia = self._input(inertia_world, (B, 3, 3), "inertia_world")
+        if torque_map_blocks is not None:
+            if torque_lower is None or torque_upper is None:
+                raise ValueError("torque_map_blocks needs torque_lower and torque_upper")
+            blocks = wp.from_torch(self._input(torque_map_blocks, (B, 4, 3, 3), "torque_map_blocks"),
+                                   dtype=wp.mat33)
+            lower = wp.from_torch(self._input(torque_lower, (B, 12), "torque_lower"))
+            upper = wp.from_torch(self._input(torque_upper, (B, 12), "torque_upper"))
+            use_torque = 1
+        else:
+            blocks, lower, upper, use_torque = self._no_blocks, self._no_bounds, self._no_bounds, 0
+        inputs = [
+            self.params,
+            wp.from_torch(feet, dtype=wp.vec3),
+            wp.from_torch(cont),
+            wp.from_torch(acc),
+            wp.from_torch(inertia, dtype=wp.mat33),
+            use_torque,
+            blocks,
+            lower,
+            upper,
+            *self._wp_out,
+        ]
+        stream = None
+        if self.device.type == "cuda":
+            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        wp.launch(stance_qp_kernel, dim=B, inputs=inputs, device=self.wp_device, stream=stream,
+                  block_dim=self.block_dim)
+        return self.forces, self.status

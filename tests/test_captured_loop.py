@@ -1,0 +1,66 @@
+"""The captured control loop steps the same robots as the eager one.
+
+On the CPU the physics step replays warp's CPU graph (APIC); on CUDA the whole `TrackedGo2.step(k)`
+(controller torch ops, the fused stance QP and MuJoCo Warp's kernels) is one torch CUDA graph. Each is
+compared with plain eager stepping from the same start, and the graph's state must be the one the
+rest of the program sees (tensors written in place, never rebound)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from locojump.envs.sim import SimConfig
+from locojump.envs.tracking import TrackedGo2, TrackingConfig
+from locojump.reference.library import ReferenceLibrary
+
+SEQUENCE = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.6},
+                           {"type": "jump", "distance": 0.3}]}
+
+
+def _world(library: ReferenceLibrary, device: str, use_graph: bool, envs: int = 3) -> TrackedGo2:
+    world = TrackedGo2(library, SimConfig(num_envs=envs, device=device, use_graph=use_graph),
+                       tracking=TrackingConfig(cuda_graph=use_graph))
+    world.reset()
+    return world
+
+
+def _run(world: TrackedGo2, policy_steps: int, decimation: int = 5) -> dict[str, torch.Tensor]:
+    gen = torch.Generator(device=world.device).manual_seed(1)
+    states = []
+    for _ in range(policy_steps):
+        delta = 0.02 * torch.randn(world.num_envs, 12, generator=gen, device=world.device)
+        feet = 0.01 * torch.randn(world.num_envs, 4, 3, generator=gen, device=world.device)
+        world.set_residual(delta, feet)
+        world.step(decimation)
+        states.append(torch.cat([world.sim.qpos, world.sim.qvel], dim=-1).clone())
+    return {"states": torch.stack(states), "ptr": world.tracker.ptr.clone(),
+            "torque_sq": world.torque_sq_mean.clone()}
+
+
+@pytest.fixture(scope="module")
+def library() -> ReferenceLibrary:
+    return ReferenceLibrary.build([SEQUENCE], device="cpu")
+
+
+@pytest.mark.slow
+def test_cpu_graph_replay_matches_eager_physics(library):
+    graphed = _run(_world(library, "cpu", use_graph=True), policy_steps=12)
+    eager = _run(_world(library, "cpu", use_graph=False), policy_steps=12)
+    torch.testing.assert_close(graphed["states"], eager["states"], atol=1e-5, rtol=1e-5)
+    assert torch.equal(graphed["ptr"], eager["ptr"])
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_graph_replay_matches_eager_loop(library):
+    gpu_library = ReferenceLibrary.build([SEQUENCE], device="cuda")
+    world = _world(gpu_library, "cuda", use_graph=True)
+    state_ptr = world.sim.qpos.data_ptr()
+    graphed = _run(world, policy_steps=10)
+    assert world._graphs, "the loop was not captured"
+    assert world.sim.qpos.data_ptr() == state_ptr
+    eager = _run(_world(gpu_library, "cuda", use_graph=False), policy_steps=10)
+    # MuJoCo Warp's GPU contact solver sums with atomics (not bit-reproducible): close, not equal
+    torch.testing.assert_close(graphed["states"], eager["states"], atol=2e-3, rtol=2e-3)
+    assert torch.equal(graphed["ptr"], eager["ptr"])
+    torch.testing.assert_close(graphed["torque_sq"], eager["torque_sq"], rtol=1e-2, atol=1.0)
