@@ -16,14 +16,21 @@ from locojump.errors import LocoJumpError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--task", required=True, help="task name (see locojump/tasks.py)")
+    from locojump.tasks import task_table
+
+    parser = argparse.ArgumentParser(
+        prog="play.py", description=__doc__.splitlines()[0],
+        epilog="registered tasks:\n" + task_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", required=True, help="task name (listed below)")
     parser.add_argument("--load_run", required=True, help="run folder name under <log_root>/<task>/, or -1")
     parser.add_argument("--checkpoint", type=int, default=-1, help="model_<K>.pt; -1: the latest")
     parser.add_argument("--num_envs", type=int, default=None, help="default: the task's play size")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
-    parser.add_argument("--log_root", default="logs")
+    parser.add_argument("--log_root", default="logs", help="root of the run folders (default: logs)")
+    parser.add_argument("--experiment_name", default=None,
+                        help="log folder under --log_root (default: the task name)")
     parser.add_argument("--export", action="store_true", help="also write TorchScript and ONNX policies")
+    parser.add_argument("--headless", action="store_true", help="accepted for legged_gym scripts; there is no viewer")
     return parser
 
 

@@ -10,3 +10,8 @@ class SequenceError(LocoJumpError, ValueError):
     the entry (index, type, line in the file) and the field, and says what is allowed.
 
     Also a ValueError: it was one before it joined LocoJumpError, and callers catch it as such."""
+
+
+class TrainingInterrupted(Exception):
+    """Raised from an env's step once a stop was requested (SIGINT during training): the rollout stops
+    between two policy updates, where the weights are consistent and can be saved."""

@@ -1,11 +1,13 @@
 """Task registry: `train.py --task NAME` and `play.py` look tasks up here.
 
-A task names its config class and the function that runs it, so adding one is one `register` call
-next to its config.
+A task names its entry points as "module:function" strings, imported only when the task runs, so
+`--help` and a bad task name answer before torch and warp load, and the training modules never import
+this one (no import cycle). Adding a task is one entry in `_BUILTIN` or one `register` call.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -16,11 +18,29 @@ from locojump.errors import LocoJumpError
 class Task:
     name: str
     description: str
-    train: Callable[..., int]          # train(args) -> exit code
-    play: Callable[..., int] | None = None
+    train_entry: str                   # "module:function", function(args) -> exit code
+    play_entry: str | None = None
+
+    def train(self, *args, **kwargs) -> int:
+        return _resolve(self.train_entry)(*args, **kwargs)
+
+    @property
+    def play(self) -> Callable[..., int] | None:
+        return None if self.play_entry is None else _resolve(self.play_entry)
+
+
+def _resolve(entry: str) -> Callable[..., int]:
+    module, _, function = entry.partition(":")
+    return getattr(importlib.import_module(module), function)
 
 
 _TASKS: dict[str, Task] = {}
+_BUILTIN = (
+    Task("go2_stand", "Go2 standing on joint PD + gravity compensation (no learning)",
+         "locojump.training.stand_task:train"),
+    Task("go2_locojump", "Residual PPO on the centroidal-QP controller tracking random references",
+         "locojump.training.locojump_task:train", "locojump.training.locojump_task:play"),
+)
 
 
 def register(task: Task) -> None:
@@ -29,20 +49,20 @@ def register(task: Task) -> None:
     _TASKS[task.name] = task
 
 
+for _task in _BUILTIN:
+    register(_task)
+
+
 def get_task(name: str) -> Task:
-    _load_builtin_tasks()
     if name not in _TASKS:
         raise LocoJumpError(f"unknown task {name!r}; registered tasks: {', '.join(sorted(_TASKS))}")
     return _TASKS[name]
 
 
 def task_names() -> list[str]:
-    _load_builtin_tasks()
     return sorted(_TASKS)
 
 
-def _load_builtin_tasks() -> None:
-    # Imported lazily so that `--help` and bad names answer before torch/warp load.
-    if _TASKS:
-        return
-    from locojump.envs import task_registry  # noqa: F401  (registers the built-in tasks)
+def task_table() -> str:
+    """One line per registered task, for --help."""
+    return "\n".join(f"  {t.name:<16} {t.description}" for t in sorted(_TASKS.values(), key=lambda t: t.name))

@@ -167,3 +167,47 @@ def test_library_from_sampled_sequences_batched():
         assert lib.contact[i, 0].all() and torch.allclose(lib.states[i, 0, VEL], torch.zeros(3), atol=1e-6)
         assert torch.isfinite(lib.states[i, :L]).all()
     assert lib.terrain_mask.any(1).all()
+
+
+def _trot_contacts(T=400, period=40, seed=0):
+    """A diagonal trot with a flight gap and random-length phases, so holds and skips both happen."""
+    rng = np.random.default_rng(seed)
+    c = np.ones((T, 4), bool)
+    t = 0
+    while t < T:
+        half = int(rng.integers(period // 4, period // 2))
+        c[t:t + half, [0, 3]] = False
+        c[t + half:t + 2 * half, [1, 2]] = False
+        if rng.random() < 0.3:
+            c[t + 2 * half:t + 2 * half + 5] = False          # a short flight
+        t += 2 * half + 5
+    return c
+
+
+def test_warp_kernel_advance_is_the_torch_rule():
+    """The Warp twin of `advance` (one launch per physics step) against the torch ops, step by step, on
+    three references and random foot contacts (late, early and on-time touchdowns, flights)."""
+    contacts = [_trot_contacts(400, seed=s) for s in range(3)]
+    lib = ReferenceLibrary.from_references([_ref(c, 10.0 * i) for i, c in enumerate(contacts)])
+    n = 12
+    torch_rule = ReferenceTracker(lib, n, "cpu", touchdown_window=7, kernel=False)
+    kernel = ReferenceTracker(lib, n, "cpu", touchdown_window=7, kernel=True)
+    gen = torch.Generator().manual_seed(3)
+    ids = torch.arange(n)
+    for tr in (torch_rule, kernel):
+        tr.reset(ids, random_start=True, generator=torch.Generator().manual_seed(1))
+    assert torch.equal(torch_rule.ref, kernel.ref) and torch.equal(torch_rule.ptr, kernel.ptr)
+    holds = skips = 0
+    for step in range(300):
+        ref_now = torch_rule.contact[torch_rule.ref, torch_rule._clamped(torch_rule.ptr)]
+        # feet follow the reference, but a quarter of them are wrong at any step
+        foot = ref_now ^ (torch.rand(n, 4, generator=gen) < 0.25)
+        before = torch_rule.ptr.clone()
+        steps = 1 + step % 5
+        torch_rule.advance(steps, foot)
+        kernel.advance(steps, foot)
+        assert torch.equal(torch_rule.ptr, kernel.ptr), step
+        assert torch.equal(torch_rule.lag, kernel.lag) and torch.equal(torch_rule.pending, kernel.pending)
+        holds += int((torch_rule.ptr < before + steps).sum())
+        skips += int((torch_rule.ptr > before + steps).sum())
+    assert holds > 50 and skips > 50

@@ -70,8 +70,8 @@ def test_resume_continues_from_the_checkpoint(trained_run, capsys):
     assert _train(root, "--resume", "--load_run", run.name, "--checkpoint", "1", "--max_iterations", "1") == 0
     assert f"resuming from {run / 'model_1.pt'}" in capsys.readouterr().out
     new = [p for p in (root / "go2_locojump").iterdir() if p.name != run.name]
-    # rsl-rl reruns the loaded iteration: a fresh start would have saved model_0.pt instead
-    assert len(new) == 1 and sorted(p.name for p in new[0].glob("model_*.pt")) == ["model_1.pt"]
+    # resuming from model_1 continues at iteration 2 (rsl-rl alone would rerun 1)
+    assert len(new) == 1 and sorted(p.name for p in new[0].glob("model_*.pt")) == ["model_2.pt"]
 
 
 def test_play_prints_metrics_and_exports(trained_run, capsys):
@@ -99,3 +99,101 @@ def test_bad_run_and_checkpoint_are_one_line_errors(trained_run, capsys):
     rc = train_script.main(["--task", "go2_locojump", "--resume", "--load_run", "nope", "--device", "cpu",
                             "--log_root", str(root)])
     assert rc == 2 and "existing runs" in capsys.readouterr().err
+
+
+def _copy_run(run: Path, name: str) -> Path:
+    other = run.parent / name
+    other.mkdir()
+    for cfg in ("env_cfg.yaml", "train_cfg.yaml", "rsl_rl_cfg.json"):
+        (other / cfg).write_bytes((run / cfg).read_bytes())
+    return other
+
+
+def test_corrupted_and_foreign_checkpoints_are_one_line_errors(trained_run, capsys):
+    import torch
+
+    root, run = trained_run
+    bad = _copy_run(run, "truncated_run")
+    (bad / "model_1.pt").write_bytes((run / "model_1.pt").read_bytes()[:1000])
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", bad.name, "--device", "cpu",
+                           "--num_envs", "2", "--log_root", str(root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "not a readable checkpoint" in err
+
+    other = _copy_run(run, "other_task_run")
+    state = torch.load(run / "model_1.pt", weights_only=True)
+    first = "mlp.0.weight"
+    state["actor_state_dict"][first] = torch.zeros(512, 17)       # an actor for another observation size
+    torch.save(state, other / "model_1.pt")
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", other.name, "--device", "cpu",
+                           "--num_envs", "2", "--log_root", str(root)])
+    err = capsys.readouterr().err.strip().splitlines()      # rsl-rl printed its models before the check
+    assert rc == 2 and err[-1].startswith("error:") and sum(line.startswith("error:") for line in err) == 1
+    assert "does not fit this task" in err[-1] and "(512, 17)" in err[-1]
+
+
+def test_resume_restores_models_normalisers_and_optimiser(trained_run):
+    """What a resume matches exactly: every parameter and normaliser statistic of the actor and critic,
+    the optimiser state and the iteration (continued at N + 1). rsl-rl's action sampling and the env's
+    own random streams start afresh, so a resumed run is not bit-identical to an uninterrupted one."""
+    import torch
+
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import LocoJumpRunner, read_checkpoint
+
+    _, run = trained_run
+    env_cfg, train_cfg = load_run_configs(run)
+    env = Go2LocoJumpEnv(env_cfg, "cpu")
+    runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device="cpu")
+    runner.resume(str(run / "model_1.pt"))
+    saved, now = read_checkpoint(run / "model_1.pt"), runner.alg.save()
+    assert runner.current_learning_iteration == 2
+    for key in ("actor_state_dict", "critic_state_dict"):
+        assert saved[key].keys() == now[key].keys()
+        assert any("normalizer" in k for k in now[key])
+        for name, value in saved[key].items():
+            assert torch.equal(value, now[key][name]), (key, name)
+    opt_saved, opt_now = saved["optimizer_state_dict"], now["optimizer_state_dict"]
+    assert opt_saved["state"].keys() == opt_now["state"].keys() and opt_now["state"]
+    for k, v in opt_saved["state"].items():
+        assert all(torch.equal(v[s], opt_now["state"][k][s]) for s in v)
+
+
+SIGINT_DRIVER = """
+import sys
+sys.path.insert(0, {tests!r})
+from test_train_play import _small_cfgs, train_script
+from locojump.tasks import get_task
+args = train_script.build_parser().parse_args(["--task", "go2_locojump", "--device", "cpu", "--num_envs", "2",
+                                               "--log_root", sys.argv[1], "--max_iterations", "100000"])
+env_cfg, train_cfg = _small_cfgs()
+train_cfg.runner.save_interval = 1
+sys.exit(get_task("go2_locojump").train(args, env_cfg=env_cfg, train_cfg=train_cfg))
+"""
+
+
+@pytest.mark.slow
+def test_ctrl_c_saves_a_final_checkpoint_and_exits_130(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    driver = SIGINT_DRIVER.format(tests=str(ROOT / "tests"))
+    proc = subprocess.Popen([sys.executable, "-c", driver, str(tmp_path)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list(tmp_path.glob("go2_locojump/*/model_1.pt")):
+        time.sleep(0.5)
+    assert list(tmp_path.glob("go2_locojump/*/model_1.pt")), "training did not start"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "saved" in err and "Traceback" not in err
+    (run,) = (tmp_path / "go2_locojump").iterdir()
+    from locojump.training.runner import read_checkpoint
+    from locojump.training.runs import checkpoints
+
+    last = max(checkpoints(run))
+    assert read_checkpoint(run / f"model_{last}.pt")["iter"] == last >= 1

@@ -94,7 +94,7 @@ def _restored(current: Any, value: Any, where: str) -> Any:
         return replace(current, **changes)
     if isinstance(current, tuple) and isinstance(value, (list, tuple)):
         if len(current) == len(value):
-            return tuple(_restored(c, v, f"{where}[{i}]") for i, (c, v) in enumerate(zip(current, value)))
+            return tuple(_restored(c, v, f"{where}[{i}]") for i, (c, v) in enumerate(zip(current, value, strict=True)))
         return tuple(value)
     if isinstance(current, np.ndarray):
         return np.asarray(value, dtype=current.dtype)

@@ -31,6 +31,7 @@ from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
+from locojump.errors import TrainingInterrupted
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
 NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
@@ -103,6 +104,7 @@ class Go2LocoJumpEnv(VecEnv):
                              for name in ("nan_worlds", "overflow_worlds")}
         self._prepare_scales()
         self.extras: dict = {}
+        self.stop_requested = False     # set by the trainer's SIGINT handler: the next step raises
 
         self.reset_idx(torch.arange(n, device=dev))
         self._update_robot_state()
@@ -140,9 +142,11 @@ class Go2LocoJumpEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Hold the residual for `decimation` controller steps, then reward, terminate, reset, observe."""
+        if self.stop_requested:
+            raise TrainingInterrupted("stop requested")
         clip = self.cfg.control.action_clip
-        self.raw_actions = actions.to(self.device)
-        self.actions = torch.clamp(self.raw_actions, -clip, clip)
+        self.raw_actions.copy_(actions)                      # buffers written in place, never rebound
+        torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
         self._set_residual(self.actions)
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
@@ -153,7 +157,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
         self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics()}
         done_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
-        self.last_actions = self.actions.clone()
+        self.last_actions.copy_(self.actions)
         if done_ids.numel() > 0:
             self.extras["log"].update(self._episode_metrics(done_ids))
             self.reset_idx(done_ids)

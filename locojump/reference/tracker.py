@@ -28,7 +28,10 @@ from locojump.reference.library import ReferenceLibrary
 
 class ReferenceTracker:
     def __init__(self, library: ReferenceLibrary, num_envs: int, device: str | torch.device | None = None,
-                 horizon_steps: int = 10, horizon_spacing: int = 5, touchdown_window: int = 25) -> None:
+                 horizon_steps: int = 10, horizon_spacing: int = 5, touchdown_window: int = 25,
+                 kernel: bool = True) -> None:
+        """`kernel`: advance with the Warp twin of the rule (tracker_kernel.py, one launch instead of ~40
+        ops per physics step); False keeps the torch ops below, which the kernel is tested against."""
         if num_envs < 1 or horizon_steps < 1 or horizon_spacing < 1 or touchdown_window < 0:
             raise ValueError("ReferenceTracker needs num_envs, horizon_steps, horizon_spacing >= 1 and "
                              f"touchdown_window >= 0, got {num_envs}, {horizon_steps}, {horizon_spacing}, "
@@ -47,6 +50,12 @@ class ReferenceTracker:
         self.lag = torch.zeros(num_envs, dtype=torch.int64, device=self.device)
         self.pending = torch.zeros(num_envs, dtype=torch.bool, device=self.device)  # waiting on a touchdown
         self._offsets = self.spacing * torch.arange(1, self.n_h + 1, device=self.device)
+        self._kernel = None
+        if kernel:
+            from locojump.reference.tracker_kernel import TrackerAdvanceKernel
+
+            self._kernel = TrackerAdvanceKernel(self.ref, self.lengths, self.next_td, self.contact, self.ptr,
+                                                self.lag, self.pending, self.window)
 
     @property
     def done(self) -> Tensor:
@@ -69,6 +78,9 @@ class ReferenceTracker:
 
     def advance(self, steps: int, foot_contact: Tensor) -> None:
         """Move every pointer `steps` forward under the hold/skip rule of the module docstring."""
+        if self._kernel is not None:
+            self._kernel(steps, foot_contact)
+            return
         foot = foot_contact.to(self.device, torch.bool)
         big = self.t_max
         target = self.ptr + int(steps)

@@ -1,0 +1,117 @@
+"""rsl-rl's OnPolicyRunner with checkpoints that survive a kill, a full disk and a bad file.
+
+* `save` writes a temporary file next to `model_<it>.pt` and renames it (locojump.atomic): a process
+  killed at any moment leaves either the old set of checkpoints or the new one, never a truncated file
+  that `--resume` or `play` would pick up. A disk-full or permission error is one `LocoJumpError` line.
+* `load` reads with `weights_only=True` (no code runs from a checkpoint), and says in one line what is
+  wrong with a file that is not a checkpoint, or one whose observation or action size is not the task's.
+* `resume` continues at the iteration after the loaded one (rsl-rl alone runs the loaded one again).
+* TorchScript and ONNX exports are written atomically too.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from locojump.atomic import atomic_path
+from locojump.errors import LocoJumpError
+
+
+def save_checkpoint(state: dict, path: Path) -> None:
+    """torch.save through a temporary file in the same folder; the previous file stays if this fails."""
+    try:
+        with atomic_path(Path(path)) as tmp:
+            torch.save(state, tmp)
+    except OSError as e:
+        raise LocoJumpError(f"could not save checkpoint {path}: {e.strerror or e}; the previous checkpoints "
+                            "are intact") from e
+
+
+def read_checkpoint(path: Path, map_location: str | torch.device | None = None) -> dict:
+    """A checkpoint's dict, loaded without running code from it; one clear error for a bad file."""
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except FileNotFoundError as e:
+        raise LocoJumpError(f"checkpoint {path} does not exist") from e
+    except Exception as e:  # noqa: BLE001  (torch raises many kinds for a truncated or foreign file)
+        raise LocoJumpError(f"{path} is not a readable checkpoint ({type(e).__name__}); it may be truncated "
+                            "or not a model_<it>.pt of this package") from e
+    missing = [k for k in ("actor_state_dict", "iter") if not isinstance(state, dict) or k not in state]
+    if missing:
+        raise LocoJumpError(f"{path} is not a policy checkpoint: it lacks {', '.join(missing)}")
+    return state
+
+
+def zero_last_layer(actor: torch.nn.Module) -> None:
+    """Zero the weights and bias of the actor's output layer, so that the untrained policy's mean residual
+    is exactly 0 and training starts at the model-based controller (a default-initialised actor's mean
+    was 0.08 on average, up to 0.37, in units of the residual scales)."""
+    linear = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]
+    with torch.no_grad():
+        linear[-1].weight.zero_()
+        linear[-1].bias.zero_()
+
+
+class LocoJumpRunner(OnPolicyRunner):
+    """OnPolicyRunner with atomic, safely loaded checkpoints (see the module docstring)."""
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        state = self.alg.save()
+        state["iter"] = self.current_learning_iteration
+        state["infos"] = infos
+        save_checkpoint(state, Path(path))
+        self.logger.save_model(path, self.current_learning_iteration)
+
+    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
+             map_location: str | None = None) -> dict:
+        state = read_checkpoint(Path(path), map_location)
+        self._check_shapes(state, Path(path))
+        load_iteration = self.alg.load(state, load_cfg, strict)
+        if load_iteration:
+            self.current_learning_iteration = state["iter"]
+        return state["infos"]
+
+    def resume(self, path: str, map_location: str | None = None) -> None:
+        """Load everything (models, normalisers, optimiser) and continue at the next iteration."""
+        self.load(path, map_location=map_location)
+        self.current_learning_iteration += 1
+
+    def _check_shapes(self, state: dict, path: Path) -> None:
+        """The checkpoint's actor must take this task's observation and give its actions."""
+        for key, model in (("actor_state_dict", self.alg.actor), ("critic_state_dict", self.alg.critic)):
+            saved = state.get(key)
+            if not isinstance(saved, dict):
+                continue
+            for name, tensor in model.state_dict().items():
+                if name in saved and tuple(saved[name].shape) != tuple(tensor.shape):
+                    raise LocoJumpError(
+                        f"{path} does not fit this task: {key.split('_')[0]} parameter {name} is "
+                        f"{tuple(saved[name].shape)} in the checkpoint but {tuple(tensor.shape)} here "
+                        f"(observations {self.env.get_observations()['policy'].shape[-1]}, actions "
+                        f"{self.env.num_actions}); was it trained with another task or version?")
+
+    def _export_atomically(self, export, path: str, filename: str, **kwargs) -> None:
+        """Export into a temporary folder next to `path`, then move the file(s) in (ONNX may write a
+        separate .onnx.data file beside the model)."""
+        os.makedirs(path, exist_ok=True)
+        tmp = tempfile.mkdtemp(dir=path, prefix=".export.")
+        try:
+            export(tmp, filename, **kwargs)
+            for name in sorted(os.listdir(tmp)):
+                os.replace(os.path.join(tmp, name), os.path.join(path, name))
+        except OSError as e:
+            raise LocoJumpError(f"could not export the policy to {path}: {e.strerror or e}") from e
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def export_policy_to_jit(self, path: str, filename: str = "policy.pt") -> None:
+        self._export_atomically(super().export_policy_to_jit, path, filename)
+
+    def export_policy_to_onnx(self, path: str, filename: str = "policy.onnx", verbose: bool = False) -> None:
+        self._export_atomically(super().export_policy_to_onnx, path, filename, verbose=verbose)
