@@ -11,8 +11,9 @@ Per env count (one JSON object per line as it is measured, so a cut-off run keep
   * one controller step and one stance-QP solve, each replayed from a captured CUDA graph;
   * peak GPU memory (torch's allocator, and the device-wide use including warp's buffers);
   * with --ppo, one PPO iteration (collection + learning) of rsl-rl at that env count x 24 steps.
-The CPU row times one controller step for 16 envs with the fused stance QP and with the torch solver
-(`ControllerConfig.qp_solver = "torch"`, what every step used before the fused kernel).
+The CPU row times one controller step for 16 envs: the Warp kernel, the torch composition with the
+fused QP, and the torch composition with the torch QP (`backend="torch", qp_solver="torch"`, what every
+step ran before the fused kernels).
 """
 
 from __future__ import annotations
@@ -70,10 +71,10 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
     return time_calls(graph.replay, device, repeats)
 
 
-def make_env(num_envs: int, device: str, library, qp_solver: str = "fused") -> Go2LocoJumpEnv:
+def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused") -> Go2LocoJumpEnv:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
-    cfg.controller.qp_solver = qp_solver
+    cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
     return Go2LocoJumpEnv(cfg, device, library=library)
 
 
@@ -97,14 +98,19 @@ def physics_limit(num_envs: int, device: str, substeps: int, repeats: int) -> fl
 
 
 def controller_and_qp_times(env: Go2LocoJumpEnv, repeats: int) -> dict:
-    """One controller step and one stance-QP solve on the env's current state, graph-replayed."""
+    """One controller step on the env's current state, replayed from a captured CUDA graph: the Warp
+    kernel the loop runs, and the torch composition it replaced (with the fused QP inside); and the fused
+    stance QP alone."""
     world, device = env.world, str(env.device)
     robot, ref = world.robot_state(), world.reference_command()
-    controller = world.controller
-    compute = lambda: controller.compute(robot, ref, world.delta_state, world.delta_feet,  # noqa: E731
-                                         world.ground_height)
-    out = {"controller_step_ms": 1e3 * time_graph(compute, device, repeats)}
-    qp_call = controller.last_qp_call()
+    torch_step = lambda: world.controller.compute(robot, ref, world.delta_state, world.delta_feet,  # noqa: E731
+                                                  world.ground_height)
+    out = {"controller_step_ms_torch": 1e3 * time_graph(torch_step, device, repeats)}
+    if world.warp_controller is not None:
+        warp_step = lambda: world.warp_controller.step_tracked(world, world.delta_state,  # noqa: E731
+                                                               world.delta_feet, write_ctrl=False)
+        out["controller_step_ms"] = 1e3 * time_graph(warp_step, device, repeats)
+    qp_call = world.controller.last_qp_call()
     if qp_call is not None:
         out["stance_qp_ms"] = 1e3 * time_graph(qp_call, device, repeats)
     return out
@@ -152,13 +158,20 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
 
 
 def cpu_row(num_envs: int, library, repeats: int) -> dict:
+    """The controller step for `num_envs` on the CPU: the Warp kernel, the torch composition with the fused
+    QP, and the torch composition with the torch QP (what every step ran before the fused kernels)."""
     row: dict = {"num_envs": num_envs, "device": device_name("cpu")}
-    for solver in ("fused", "torch"):
-        env = make_env(num_envs, "cpu", library, qp_solver=solver)
-        env.step(torch.zeros(num_envs, NUM_ACTIONS))
-        row[f"controller_step_ms_{solver}_qp"] = controller_and_qp_times(env, repeats)["controller_step_ms"]
-        if solver == "fused":
-            row["policy_steps_per_s_zero"] = policy_steps_per_s(env, max(2, repeats // 2), random_actions=False)
+    env = make_env(num_envs, "cpu", library)
+    env.step(torch.zeros(num_envs, NUM_ACTIONS))
+    times = controller_and_qp_times(env, repeats)
+    row["controller_step_ms_warp"] = times["controller_step_ms"]
+    row["controller_step_ms_torch_fused_qp"] = times["controller_step_ms_torch"]
+    row["stance_qp_ms"] = times["stance_qp_ms"]
+    row["policy_steps_per_s_zero"] = policy_steps_per_s(env, max(4, repeats), random_actions=False)
+    env = make_env(num_envs, "cpu", library, backend="torch", qp_solver="torch")
+    env.step(torch.zeros(num_envs, NUM_ACTIONS))
+    row["controller_step_ms_torch_torch_qp"] = controller_and_qp_times(env, max(2, repeats // 4))[
+        "controller_step_ms_torch"]
     return row
 
 

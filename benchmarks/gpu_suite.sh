@@ -11,6 +11,8 @@ if ls .devwheels/px/*.whl >/dev/null 2>&1; then
   pip install -q --no-deps --no-index --target /tmp/px .devwheels/px/*.whl &&
     export PYTHONPATH="$(echo /tmp/px/cmeel.prefix/lib/python3*/site-packages):$PYTHONPATH"
 fi
+# proxsuite from the device wheels (cmeel layout) for the QP tests' oracle
+for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
 run() {  # name, timeout, command...
   local name=$1 limit=$2; shift 2
@@ -20,6 +22,7 @@ run() {  # name, timeout, command...
 }
 # the captured loop and the fused QP on CUDA first (correctness), then the throughput of the whole loop
 # (about 9 minutes in all, the most one GPU command may run; sim_throughput.py is measured alone)
-run cuda_tests 200 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py
+run cuda_tests 150 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py
 run env_throughput 300 python benchmarks/env_throughput.py --no-cpu
-run stance_qp 60 python benchmarks/stance_qp.py
+run warp_controller 50 python benchmarks/warp_controller.py --no-cpu
+run stance_qp 40 python benchmarks/stance_qp.py

@@ -110,6 +110,11 @@ class ControllerConfig:
     # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one
     # is tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
     qp_solver: str = "fused"
+    # "warp": the whole step (reference lookup, schedule, PD law, fused QP, swing legs, limits) is one Warp
+    # kernel, one thread per env (warp_controller.py), on the CPU and CUDA alike. "torch": this module's
+    # composition of the torch kernels, the readable reference the Warp kernel is tested against step by
+    # step; on a GPU its ~600 small ops per step are launch-bound even inside a CUDA graph.
+    backend: str = "warp"
     # CAJun's swing PD (kp 30, kd 1) was tuned for Go1's lighter legs; the Go2's lag behind the curve.
     swing: SwingLegConfig = field(default_factory=lambda: SwingLegConfig(kp=60.0, kd=2.0, clearance=0.07))
     flight_clearance: float = 0.03    # swing apex during a pronk flight (all four legs in the air), m
@@ -150,6 +155,8 @@ class LocoJumpController:
         self.com_offset = as_t(desc.com_offset_stand)
         self.torque_max = as_t(desc.torque_limits)
         self.speed_max = as_t(desc.velocity_limits)
+        if cfg.backend not in ("warp", "torch"):
+            raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
         if cfg.qp_solver not in ("fused", "torch"):
             raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
         self.qp = CentroidalQPController(

@@ -24,12 +24,19 @@ Algorithm (:func:`solve_stance_qp`):
    6 joint torque), each stored once as (unit normal, bound).
 2. Mehrotra predictor-corrector primal-dual interior point on these one-sided rows. The Newton matrix is
    H + C^T W C with C^T W C block-diagonal (3 x 3 per leg, each row acts on one leg), factored by a dense
-   Cholesky of the packed lower triangle; the gradient comes from the 6 x 12 wrench map
-   (2 A^T Q (A f - b) + 2 reg f), not from H.
+   Cholesky of the packed lower triangle, unrolled for 3, 6, 9 or 12 variables; the gradient comes from the
+   6 x 12 wrench map (2 A^T Q (A f - b) + 2 reg f), not from H. An iteration makes three passes over the
+   rows (residuals with the Newton blocks and the predictor's right-hand side; the predictor's step with
+   mu_aff and the corrector's right-hand side; the corrector's step) and one update.
 3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``): the equality QP of
    the guessed active set is solved by an augmented Lagrangian and the guess corrected until the answer is
-   feasible with multipliers >= 0 (see :func:`_polish`); if it never succeeds the interior point runs on
-   to ``tol``. Each thread exits as soon as it is done.
+   feasible with multipliers >= 0 (see the comments in :func:`solve_stance_qp`); if it never succeeds the
+   interior point runs on to ``tol``. A leg whose rows contradict each other is caught by a Farkas
+   certificate of its multipliers after a few iterations (PRIMAL_INFEASIBLE). Each thread exits as soon as
+   it is done.
+
+A kernel that calls :func:`solve_stance_qp` should be declared ``@wp.kernel(enable_backward=False)``: the
+solver has no useful gradient, and its adjoint code would triple the compile time.
 
 Why float64 inside, float32 outside: the Hessian's curvatures span ~1e6 (``reg`` alone acts on the
 6-dimensional null space of A), and a float32 interior point stalls before weakly active rows are told
@@ -83,12 +90,12 @@ vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
 mat43f = wp.types.matrix(shape=(4, 3), dtype=wp.float32)
 mat123f = wp.types.matrix(shape=(12, 3), dtype=wp.float32)
 
-vec4d = wp.types.vector(length=4, dtype=wp.float64)
 vec12d = wp.types.vector(length=12, dtype=wp.float64)
 vec48d = wp.types.vector(length=48, dtype=wp.float64)
 vec48i = wp.types.vector(length=48, dtype=wp.int32)
 vec78d = wp.types.vector(length=78, dtype=wp.float64)  # packed lower triangle of a 12 x 12 matrix
 mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
+mat123d = wp.types.matrix(shape=(12, 3), dtype=wp.float64)
 mat483d = wp.types.matrix(shape=(48, 3), dtype=wp.float64)
 
 _SOLVED = wp.constant(int(QPStatus.SOLVED))
@@ -114,11 +121,13 @@ _TORQUE_ROW_MIN = wp.constant(wp.float64(1e-9))
 """A torque-map row shorter than this (m) is no constraint (0 is inside the widened bounds)."""
 _CERT_TOL = wp.constant(wp.float64(1e-6))
 """Relative size of |sum_j lam_j a_j| and -sum_j lam_j beta_j in the per-leg Farkas certificate."""
+_FARKAS_FROM = wp.constant(6)
+"""Interior point iteration from which a primal infeasible iterate is tested for a Farkas certificate."""
 _RHO = wp.constant(wp.float64(1e3))
 """Penalty of the augmented-Lagrangian polish. Larger converges faster (error x ~1 / (1 + _RHO / 4) per
 iteration) but floors the multipliers' accuracy at ~1e-16 _RHO, which the reg-only curvature (~1e-5)
 amplifies in the forces; 1e3 reaches that floor in 3-4 iterations."""
-_POLISH_ITERS = wp.constant(5)
+_POLISH_ITERS = wp.constant(4)
 """Augmented-Lagrangian iterations per active-set guess of the polish."""
 _NEG_FLOOR = wp.constant(wp.float64(1e-13))
 """Smallest tolerance on a negative polish multiplier (the rounding of _RHO-scaled updates)."""
@@ -172,8 +181,9 @@ class StanceQPSolution:
 
 
 # ---------------------------------------------------------------------------------------------------
-# float64 helpers (all loops have run-time bounds: the generated code stays small whatever the calling
-# module's max_unroll, and a trot or a leg without torque rows does less work)
+# float64 helpers. Loops over legs and rows have run-time bounds (the generated code stays small whatever
+# the calling module's max_unroll, and a trot or a leg without torque rows does less work); the 12 x 12
+# Cholesky and its solves are unrolled with wp.static, which does not depend on max_unroll either.
 # ---------------------------------------------------------------------------------------------------
 
 
@@ -183,52 +193,54 @@ def _ti(i: int, j: int) -> int:
     return ((i * (i + 1)) >> 1) + j
 
 
+def _tri(i: int, j: int) -> int:
+    """Index of entry (i, j), j <= i, of a packed lower triangle (Python, for wp.static indices)."""
+    return i * (i + 1) // 2 + j
+
+
 @wp.func
-def _cholesky_packed(M: vec78d, n: int):
-    """L L^T = M for the leading n x n block of a packed symmetric matrix, in place. Returns (L, ok); ok = 0
-    if a pivot is not positive and finite (L is then garbage and the caller stops)."""
+def _cholesky_packed(M: vec78d):
+    """L L^T = M for a packed symmetric 12 x 12 matrix. Returns (L, ok), L packed with the reciprocals of its
+    diagonal in place of the diagonal (the solves multiply; a float64 division costs ~10 operations on a
+    GPU); ok = 0 if a pivot is not positive and finite (L is then garbage and the caller stops).
+
+    Why fully unrolled (wp.static loops, constant indices): with run-time indices the factorisation costs
+    ~2.5x more on the CPU (every access through memory), and on a GPU constant indices let the compiler keep
+    the factor in registers instead of local memory. Why always 12 x 12 (the variables of swing legs are
+    identity rows, see _hessian): one code path for every thread of a warp, whatever its stance legs.
+    """
     ok = wp.int32(1)
-    bj = wp.int32(0)  # start of row j
-    for j in range(n):
-        d = M[bj + j]
-        for k in range(j):
-            d = d - M[bj + k] * M[bj + k]
+    for j in range(wp.static(12)):
+        d = M[wp.static(_tri(j, j))]
+        for k in range(wp.static(j)):
+            d = d - M[wp.static(_tri(j, k))] * M[wp.static(_tri(j, k))]
         if not (d > wp.float64(0.0)) or not wp.isfinite(d):
-            ok = 0
+            ok = wp.int32(0)
             d = wp.float64(1.0)
-        d = wp.sqrt(d)
-        M[bj + j] = d
-        inv = wp.float64(1.0) / d
-        bi = bj + j + 1  # start of row i = j + 1
-        for i in range(j + 1, n):
-            v = M[bi + j]
-            for k in range(j):
-                v = v - M[bi + k] * M[bj + k]
-            M[bi + j] = v * inv
-            bi = bi + i + 1
-        bj = bj + j + 1
+        inv = wp.float64(1.0) / wp.sqrt(d)
+        M[wp.static(_tri(j, j))] = inv
+        for i in range(wp.static(j + 1), 12):
+            v = M[wp.static(_tri(i, j))]
+            for k in range(wp.static(j)):
+                v = v - M[wp.static(_tri(i, k))] * M[wp.static(_tri(j, k))]
+            M[wp.static(_tri(i, j))] = v * inv
     return M, ok
 
 
 @wp.func
-def _cholesky_solve(L: vec78d, b: vec12d, n: int) -> vec12d:
-    """x with L L^T x = b on the leading n entries (forward then backward substitution)."""
+def _cholesky_solve(L: vec78d, b: vec12d) -> vec12d:
+    """x with L L^T x = b (forward then backward substitution, unrolled; L from _cholesky_packed)."""
     y = b
-    bi = wp.int32(0)  # start of row i
-    for i in range(n):
+    for i in range(wp.static(12)):
         v = y[i]
-        for k in range(i):
-            v = v - L[bi + k] * y[k]
-        y[i] = v / L[bi + i]
-        bi = bi + i + 1
-    for ii in range(n):
-        i = n - 1 - ii
-        v = y[i]
-        bk = _ti(i + 1, 0)  # start of row k = i + 1
-        for k in range(i + 1, n):
-            v = v - L[bk + i] * y[k]
-            bk = bk + k + 1
-        y[i] = v / L[_ti(i, i)]
+        for k in range(wp.static(i)):
+            v = v - L[wp.static(_tri(i, k))] * y[k]
+        y[i] = v * L[wp.static(_tri(i, i))]
+    for ii in range(wp.static(12)):
+        v = y[wp.static(11 - ii)]
+        for k in range(wp.static(12 - ii), 12):
+            v = v - L[wp.static(_tri(k, 11 - ii))] * y[k]
+        y[wp.static(11 - ii)] = v * L[wp.static(_tri(11 - ii, 11 - ii))]
     return y
 
 
@@ -245,8 +257,8 @@ def _inf_norm3(v: wp.vec3d) -> wp.float64:
 @wp.func
 def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
     """min(alpha, largest a with v + a dv >= 0)."""
-    if dv < wp.float64(0.0):
-        return wp.min(alpha, -v / dv)
+    if v + alpha * dv < wp.float64(0.0):  # divide only where the row limits the step
+        return -v / dv
     return alpha
 
 
@@ -273,8 +285,11 @@ def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, k
 @wp.func
 def _hessian(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64) -> vec78d:
     """Packed scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables: block (p, q) is
-    2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p)."""
+    2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p); the variables after the 3 n_st
+    stance ones (none when four legs are down) get identity rows, so their steps are exactly 0."""
     M = vec78d()
+    for i in range(3 * n_st, 12):
+        M[_ti(i, i)] = wp.float64(1.0)
     for p in range(n_st):
         sp_t = wp.transpose(wp.skew(r[p]))
         for q in range(p + 1):
@@ -286,115 +301,6 @@ def _hessian(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.floa
                     if p != q or cb <= ca:
                         M[_ti(3 * p + ca, 3 * q + cb)] = blk[ca, cb]
     return M
-
-
-@wp.func
-def _newton_matrix(H0: vec78d, n_st: int, arow: mat483d, wts: vec48d, off: wp.vec4i, cnt: wp.vec4i) -> vec78d:
-    """H0 + C^T diag(wts) C: each row acts on one leg, so it only adds to that leg's 3 x 3 diagonal block."""
-    M = H0
-    for p in range(n_st):
-        blk = wp.mat33d()
-        for k in range(off[p], off[p] + cnt[p]):
-            a = arow[k]
-            blk = blk + wts[k] * wp.outer(a, a)
-        for ca in range(3):
-            for cb in range(ca + 1):
-                idx = _ti(3 * p + ca, 3 * p + cb)
-                M[idx] = M[idx] + blk[ca, cb]
-    return M
-
-
-@wp.func
-def _polish(x: vec12d, s: vec48d, lam: vec48d, H0: vec78d, n_st: int, r: mat43d, wl_q: wp.vec3d,
-            wa_q: wp.vec3d, kreg: wp.float64, bl: wp.vec3d, ba: wp.vec3d, arow: mat483d, brow: vec48d,
-            off: wp.vec4i, cnt: wp.vec4i, tol: wp.float64):
-    """Active-set polish of an interior point iterate. Returns (x, lam, ok).
-
-    Why: the interior point alone stops at a complementarity of ~tol, and the reg-only curvature (~1e-5
-    scaled) of A's null space turns a leftover multiplier of 1e-9 into a force error of ~1e-4 relative; for
-    the same reason a row can be active with a multiplier of ~1e-6 while its slack is still large, so the
-    usual guess (active where lam > s) can miss it. The equality QP of a guessed active set has the exact
-    answer. It is solved by an augmented Lagrangian (penalty _RHO on the active rows, one factorisation per
-    guess, steps in residual form), which copes with dependent active rows. Up to _POLISH_PASSES guesses
-    are tried, each adding the rows the previous answer violates and dropping those with a negative
-    multiplier. The answer is accepted only if it is stationary and primal feasible to tol and its
-    multipliers are >= 0 (to tol kreg: see tol_neg).
-    """
-    zero = wp.float64(0.0)
-    one = wp.float64(1.0)
-    nv = 3 * n_st
-    wts = vec48d()
-    lp = vec48d()
-    for p in range(n_st):
-        for k in range(off[p], off[p] + cnt[p]):
-            if lam[k] > s[k]:
-                wts[k] = _RHO
-                lp[k] = lam[k]
-    xp = x
-    for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
-        L, ok = _cholesky_packed(_newton_matrix(H0, n_st, arow, wts, off, cnt), nv)
-        if ok == 0:
-            return x, lam, 0
-        for _t in range(wp.int32(_POLISH_ITERS)):
-            # minimise the augmented Lagrangian for the current multipliers (one exact Newton step) ...
-            gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
-            rhs = vec12d()
-            for p in range(n_st):
-                xl = _leg(xp, p)
-                v = wp.vec3d()
-                for k in range(off[p], off[p] + cnt[p]):
-                    if wts[k] > zero:
-                        a = arow[k]
-                        v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
-                for c in range(3):
-                    rhs[3 * p + c] = -gvec[3 * p + c] - v[c]
-            xp = xp + _cholesky_solve(L, rhs, nv)
-            # ... then update them
-            for p in range(n_st):
-                xl = _leg(xp, p)
-                for k in range(off[p], off[p] + cnt[p]):
-                    if wts[k] > zero:
-                        lp[k] = lp[k] + _RHO * (wp.dot(arow[k], xl) - brow[k])
-        # acceptance: stationarity, then primal feasibility of every row and the sign of the multipliers
-        gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
-        n_rd = zero
-        n_grad = zero
-        n_ctl = zero
-        n_x = zero
-        for p in range(n_st):
-            ctl = wp.vec3d()
-            for k in range(off[p], off[p] + cnt[p]):
-                if wts[k] > zero:
-                    ctl = ctl + lp[k] * arow[k]
-            gl = _leg(gvec, p)
-            n_rd = wp.max(n_rd, _inf_norm3(gl + ctl))
-            n_grad = wp.max(n_grad, _inf_norm3(gl))
-            n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
-            n_x = wp.max(n_x, _inf_norm3(_leg(xp, p)))
-        if not wp.isfinite(xp) or not wp.isfinite(lp) or n_rd > tol * (one + wp.max(n_grad, n_ctl)):
-            return x, lam, 0
-        tol_p = tol * (one + n_x)
-        # a multiplier of -eps moves x by up to eps / kreg along the reg-only directions: judge its sign on
-        # that scale, floored at the rounding of the _RHO-scaled updates
-        tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
-        changed = wp.int32(0)
-        for p in range(n_st):
-            xl = _leg(xp, p)
-            for k in range(off[p], off[p] + cnt[p]):
-                if wts[k] > zero:
-                    if lp[k] < -tol_neg:  # pulls the wrong way: not active
-                        wts[k] = zero
-                        lp[k] = zero
-                        changed = 1
-                elif wp.dot(arow[k], xl) - brow[k] > tol_p:  # violated: active
-                    wts[k] = _RHO
-                    changed = 1
-        if changed == 0:
-            for p in range(n_st):
-                for k in range(off[p], off[p] + cnt[p]):
-                    lp[k] = wp.max(lp[k], zero)
-            return xp, lp, 1
-    return x, lam, 0
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -493,7 +399,6 @@ def solve_stance_qp(
             hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
             hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
             hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
-    nv = 3 * n_st
     kappa = one
     if hdiag > zero:
         kappa = one / hdiag
@@ -577,15 +482,22 @@ def solve_stance_qp(
     polish_tol = wp.max(wp.float64(params.polish_tol), tol)
 
     converged = wp.int32(0)
+    infeasible = wp.int32(0)
     iters = wp.int32(0)
     attempts = wp.int32(0)
-    rp = vec48d()  # primal residual C x + s - beta
-    wts = vec48d()  # lam / s
-    corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff
+    rp = vec48d()  # primal residual C x + s - beta, then the corrector's slack step
+    inv_s = vec48d()  # 1 / s (a product is cheaper than a float64 division, on a GPU by far)
+    corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff, then the corrector's multiplier step
+    lp = vec48d()  # the polish's multipliers
+    dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p
+    # (Everything is written out in this one function: a helper taking these arrays by value would get
+    # its own copies of them in local memory on a GPU.)
     for it in range(params.max_iter + 1):
         iters = it
-        # ---- residuals: r_d = grad + C^T lam, r_p, complementarity ----
+        # ---- one pass over the rows: residuals r_d = grad + C^T lam and r_p = C x + s - beta,
+        # complementarity, the Newton matrix's diagonal blocks and the predictor's right-hand side ----
         rd = _gradient(x, n_st, r, wl_q, wa_q, kreg, bl, ba)
+        rhs = vec12d()
         n_grad = zero
         n_ctl = zero
         n_rd = zero
@@ -596,93 +508,212 @@ def solve_stance_qp(
         for p in range(n_st):
             xl = _leg(x, p)
             ctl = wp.vec3d()
+            vp = wp.vec3d()
+            blk = wp.mat33d()
             for k in range(off[p], off[p] + cnt[p]):
                 a = arow[k]
-                ctl = ctl + lam[k] * a
-                rpk = wp.dot(a, xl) + s[k] - brow[k]
+                sk = s[k]
+                lk = lam[k]
+                ctl = ctl + lk * a
+                rpk = wp.dot(a, xl) + sk - brow[k]
                 rp[k] = rpk
                 prim = wp.max(prim, wp.abs(rpk))
-                comp = wp.max(comp, wp.min(s[k], lam[k]))
-                mu_sum = mu_sum + s[k] * lam[k]
-                wts[k] = lam[k] / s[k]
+                comp = wp.max(comp, wp.min(sk, lk))
+                mu_sum = mu_sum + sk * lk
+                isk = one / sk
+                wk = lk * isk
+                inv_s[k] = isk
+                blk = blk + wk * wp.outer(a, a)
+                vp = vp + (wk * (rpk - sk)) * a  # predictor (r_c = s lam): lam (r_p - s) / s
             gl = _leg(rd, p)
             rdl = gl + ctl
             for c in range(3):
                 rd[3 * p + c] = rdl[c]
+                rhs[3 * p + c] = -rdl[c] - vp[c]
+                dblk[3 * p + c] = blk[c]
             n_rd = wp.max(n_rd, _inf_norm3(rdl))
             n_grad = wp.max(n_grad, _inf_norm3(gl))
             n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
             n_x = wp.max(n_x, _inf_norm3(xl))
         d_scale = one + wp.max(n_grad, n_ctl)
         p_scale = one + n_x
+
+        # ---- active-set polish, once the interior point is loosely converged ----
+        # Why: the interior point alone stops at a complementarity of ~tol, and the reg-only curvature
+        # (~1e-5 scaled) of A's null space turns a leftover multiplier of 1e-9 into a force error of ~1e-4
+        # relative; for the same reason a row can be active with a multiplier of ~1e-6 while its slack is
+        # still large, so the usual guess (active where lam > s) can miss it. The equality QP of a guessed
+        # active set has the exact answer: it is solved by an augmented Lagrangian (penalty _RHO on the
+        # active rows, one factorisation per guess, steps in residual form), which copes with dependent
+        # active rows. Up to _POLISH_PASSES guesses are tried, each adding the rows the previous answer
+        # violates and dropping those with a negative multiplier. The answer is accepted only if it is
+        # stationary and primal feasible to tol and its multipliers are >= 0 (to tol kreg: see tol_neg).
+        # corr is free here (the predictor below recomputes it) and holds the active rows' penalties.
         if n_rows > 0 and attempts < _POLISH_ATTEMPTS:
             if n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale and comp <= polish_tol:
                 attempts += 1
-                xp, lp, pok = _polish(x, s, lam, H0, n_st, r, wl_q, wa_q, kreg, bl, ba, arow, brow, off, cnt, tol)
-                if pok != 0:
+                for k in range(n_rows):
+                    corr[k] = zero
+                    lp[k] = zero
+                    if lam[k] > s[k]:
+                        corr[k] = _RHO
+                        lp[k] = lam[k]
+                xp = x
+                accepted = wp.int32(0)
+                for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
+                    Mp = H0
+                    for p in range(n_st):
+                        blk = wp.mat33d()
+                        for k in range(off[p], off[p] + cnt[p]):
+                            blk = blk + corr[k] * wp.outer(arow[k], arow[k])
+                        for ca in range(3):
+                            for cb in range(ca + 1):
+                                idx = _ti(3 * p + ca, 3 * p + cb)
+                                Mp[idx] = Mp[idx] + blk[ca, cb]
+                    Lp, okp = _cholesky_packed(Mp)
+                    if okp == 0:
+                        break
+                    for _t in range(wp.int32(_POLISH_ITERS)):
+                        # minimise the augmented Lagrangian for the current multipliers (one exact Newton
+                        # step), then update them
+                        gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+                        rhs_p = vec12d()
+                        for p in range(n_st):
+                            xl = _leg(xp, p)
+                            v = wp.vec3d()
+                            for k in range(off[p], off[p] + cnt[p]):
+                                if corr[k] > zero:
+                                    a = arow[k]
+                                    v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
+                            for c in range(3):
+                                rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
+                        xp = xp + _cholesky_solve(Lp, rhs_p)
+                        for p in range(n_st):
+                            xl = _leg(xp, p)
+                            for k in range(off[p], off[p] + cnt[p]):
+                                if corr[k] > zero:
+                                    lp[k] = lp[k] + _RHO * (wp.dot(arow[k], xl) - brow[k])
+                    # acceptance: stationarity, then primal feasibility of every row and the multipliers' sign
+                    gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+                    p_rd = zero
+                    p_grad = zero
+                    p_ctl = zero
+                    p_x = zero
+                    for p in range(n_st):
+                        ctl = wp.vec3d()
+                        for k in range(off[p], off[p] + cnt[p]):
+                            if corr[k] > zero:
+                                ctl = ctl + lp[k] * arow[k]
+                        gl = _leg(gvec, p)
+                        p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
+                        p_grad = wp.max(p_grad, _inf_norm3(gl))
+                        p_ctl = wp.max(p_ctl, _inf_norm3(ctl))
+                        p_x = wp.max(p_x, _inf_norm3(_leg(xp, p)))
+                    if not wp.isfinite(xp) or not wp.isfinite(lp) or p_rd > tol * (one + wp.max(p_grad, p_ctl)):
+                        break
+                    tol_p = tol * (one + p_x)
+                    # a multiplier of -eps moves x by up to eps / kreg along the reg-only directions: judge
+                    # its sign on that scale, floored at the rounding of the _RHO-scaled updates
+                    tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
+                    changed = wp.int32(0)
+                    for p in range(n_st):
+                        xl = _leg(xp, p)
+                        for k in range(off[p], off[p] + cnt[p]):
+                            if corr[k] > zero:
+                                if lp[k] < -tol_neg:  # pulls the wrong way: not active
+                                    corr[k] = zero
+                                    lp[k] = zero
+                                    changed = 1
+                            elif wp.dot(arow[k], xl) - brow[k] > tol_p:  # violated: active
+                                corr[k] = _RHO
+                                changed = 1
+                    if changed == 0:
+                        accepted = 1
+                        break
+                if accepted != 0:
                     x = xp
-                    lam = lp
+                    for k in range(n_rows):
+                        lam[k] = wp.max(lp[k], zero)
                     converged = 1
                     break
         if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
             converged = 1
             break
+        # ---- Farkas certificate of one leg: lam >= 0 with sum_j lam_j a_j ~ 0 and sum_j lam_j beta_j < 0.
+        # The rows of different legs are independent, so the problem is infeasible exactly when one leg's
+        # are; the multipliers of such a leg grow along a certificate, so more iterations cannot help ----
+        if it >= _FARKAS_FROM and prim > polish_tol * p_scale:
+            for p in range(n_st):
+                v = wp.vec3d()
+                lmax = zero
+                lb = zero
+                for k in range(off[p], off[p] + cnt[p]):
+                    v = v + lam[k] * arow[k]
+                    lmax = wp.max(lmax, lam[k])
+                    lb = lb + lam[k] * brow[k]
+                if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
+                    infeasible = 1
+            if infeasible != 0:
+                break
         if it == params.max_iter:
             break
         mu = mu_sum * inv_rows
 
-        # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s ----
-        L, ok = _cholesky_packed(_newton_matrix(H0, n_st, arow, wts, off, cnt), nv)
+        # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s; predictor (affine scaling) first ----
+        M = H0
+        for p in range(n_st):
+            for ca in range(3):
+                for cb in range(ca + 1):
+                    idx = _ti(3 * p + ca, 3 * p + cb)
+                    M[idx] = M[idx] + dblk[3 * p + ca, cb]
+        L, ok = _cholesky_packed(M)
         if ok == 0:
             break
-
-        # predictor (affine scaling): r_c = s lam
-        rhs = vec12d()
-        for p in range(n_st):
-            v = wp.vec3d()
-            for k in range(off[p], off[p] + cnt[p]):
-                v = v + (lam[k] * (rp[k] - s[k]) / s[k]) * arow[k]
-            for c in range(3):
-                rhs[3 * p + c] = -rd[3 * p + c] - v[c]
-        dx = _cholesky_solve(L, rhs, nv)
+        dx = _cholesky_solve(L, rhs)
+        # its step length, with the sums for mu_aff and the corrector's right-hand side, which is
+        # -r_d - sum_j a_j (lam r_p - r_c) / s with r_c = s lam + ds dlam - sigma mu: the part without
+        # sigma (v1) and the factor of sigma mu (v2) are summed now, sigma is known after the pass
         alpha = one
+        s2 = zero  # sum ds dlam
+        v2 = vec12d()
         for p in range(n_st):
             dxl = _leg(dx, p)
+            v1l = wp.vec3d()
+            v2l = wp.vec3d()
             for k in range(off[p], off[p] + cnt[p]):
-                ds = -rp[k] - wp.dot(arow[k], dxl)
-                dl = -lam[k] - lam[k] * ds / s[k]
-                corr[k] = ds
-                alpha = _step_limit(s[k], ds, alpha)
-                alpha = _step_limit(lam[k], dl, alpha)
-        mu_aff = zero
-        for k in range(n_rows):
-            ds = corr[k]
-            dl = -lam[k] - lam[k] * ds / s[k]
-            mu_aff = mu_aff + (s[k] + alpha * ds) * (lam[k] + alpha * dl)
-            corr[k] = ds * dl
-        mu_aff = mu_aff * inv_rows
+                a = arow[k]
+                sk = s[k]
+                lk = lam[k]
+                isk = inv_s[k]
+                ds = -rp[k] - wp.dot(a, dxl)
+                dl = -lk - lk * isk * ds
+                alpha = _step_limit(sk, ds, alpha)
+                alpha = _step_limit(lk, dl, alpha)
+                c2 = ds * dl
+                corr[k] = c2
+                s2 = s2 + c2
+                v1l = v1l + ((lk * (rp[k] - sk) - c2) * isk) * a
+                v2l = v2l + isk * a
+            for c in range(3):
+                rhs[3 * p + c] = -rd[3 * p + c] - v1l[c]
+                v2[3 * p + c] = v2l[c]
+        # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
+        mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
         sigma = zero
         if mu > zero:
             sigma = wp.min(wp.max(mu_aff / mu, zero), one)
             sigma = sigma * sigma * sigma
         smu = sigma * mu
 
-        # corrector: r_c = s lam + ds_aff dlam_aff - sigma mu
-        for p in range(n_st):
-            v = wp.vec3d()
-            for k in range(off[p], off[p] + cnt[p]):
-                rc = s[k] * lam[k] + corr[k] - smu
-                v = v + ((lam[k] * rp[k] - rc) / s[k]) * arow[k]
-            for c in range(3):
-                rhs[3 * p + c] = -rd[3 * p + c] - v[c]
-        dx = _cholesky_solve(L, rhs, nv)
+        # ---- corrector, its step length, the update ----
+        dx = _cholesky_solve(L, rhs - smu * v2)
         alpha = one
         for p in range(n_st):
             dxl = _leg(dx, p)
             for k in range(off[p], off[p] + cnt[p]):
                 ds = -rp[k] - wp.dot(arow[k], dxl)
-                dl = (smu - corr[k] - lam[k] * (s[k] + ds)) / s[k]
-                rp[k] = ds  # the step's slack part, reused below
+                dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
+                rp[k] = ds
                 corr[k] = dl
                 alpha = _step_limit(s[k], ds, alpha)
                 alpha = _step_limit(lam[k], dl, alpha)
@@ -695,21 +726,11 @@ def solve_stance_qp(
         x = x + alpha * dx
 
     # ---- status ----
-    status = int(_MAX_ITER)
+    status = wp.int32(_MAX_ITER)
     if converged != 0:
-        status = int(_SOLVED)
-    else:
-        # Farkas certificate of one leg: lam >= 0 with sum_j lam_j a_j ~ 0 and sum_j lam_j beta_j < 0
-        for p in range(n_st):
-            v = wp.vec3d()
-            lmax = zero
-            lb = zero
-            for k in range(off[p], off[p] + cnt[p]):
-                v = v + lam[k] * arow[k]
-                lmax = wp.max(lmax, lam[k])
-                lb = lb + lam[k] * brow[k]
-            if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
-                status = int(_PRIMAL_INFEASIBLE)
+        status = wp.int32(_SOLVED)
+    elif infeasible != 0:
+        status = wp.int32(_PRIMAL_INFEASIBLE)
     sol.status = status
     sol.iterations = iters
 

@@ -26,6 +26,7 @@ from locojump.controllers.locojump_controller import (
     RobotState,
 )
 from locojump.controllers.qp_solver import QPStatus
+from locojump.controllers.warp_controller import WarpLocoJumpController
 from locojump.envs.sim import Go2Sim, SimConfig
 from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
@@ -65,6 +66,15 @@ class TrackedGo2:
                              f"{n_boxes} boxes")
         self.last_output: ControllerOutput | None = None
         self.last_reference: ReferenceCommand | None = None  # what the last physics_step tracked
+        # The controller step as one Warp kernel (the default), or the torch composition above
+        self.warp_controller: WarpLocoJumpController | None = None
+        if self.controller.cfg.backend == "warp":
+            self.warp_controller = WarpLocoJumpController.from_tracked(self)
+            tracked, schedule = self.warp_controller.reference, self.warp_controller.output.schedule
+            # its outputs are tensors written in place: one ReferenceCommand over them serves every step
+            self._warp_reference = ReferenceCommand(
+                tracked.pos, tracked.vel, tracked.acc, tracked.rpy, tracked.omega, schedule.contact.unsqueeze(1),
+                self.tracking.horizon_spacing * self.sim.dt)
         n, dev = self.num_envs, self.device
         # The residual held between policy steps; the policy writes it in place (`set_residual`).
         self.delta_state = torch.zeros(n, 12, device=dev)
@@ -106,7 +116,11 @@ class TrackedGo2:
         qvel = torch.zeros(len(ids), self.sim.qvel.shape[1], device=self.device)
         qvel[:, 0:3] = state[:, VEL]
         self.sim.reset_worlds(ids, qpos, qvel)
-        self.controller.reset(ids, self.sim.foot_pos[ids].clone())
+        feet = self.sim.foot_pos[ids].clone()
+        if self.warp_controller is not None:
+            self.warp_controller.reset(ids, feet)
+        else:
+            self.controller.reset(ids, feet)
 
     # ------------------------------------------------------------------ stepping
     def reference_command(self) -> ReferenceCommand:
@@ -123,9 +137,13 @@ class TrackedGo2:
     def physics_step(self, delta_state: torch.Tensor | None = None,
                      delta_feet: torch.Tensor | None = None) -> ControllerOutput:
         """Controller -> torques -> one physics step -> tracker progress. No host sync."""
-        ref = self.last_reference = self.reference_command()
-        out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
-        self.sim.ctrl.copy_(out.torque)
+        if self.warp_controller is not None:   # one kernel; it writes the torques into sim.ctrl itself
+            out = self.warp_controller.step_tracked(self, delta_state, delta_feet, write_ctrl=True)
+            self.last_reference = self._warp_reference
+        else:
+            ref = self.last_reference = self.reference_command()
+            out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
+            self.sim.ctrl.copy_(out.torque)
         self.sim.step_raw()
         self.tracker.advance(1, self.sim.foot_contact(self.tracking.contact_threshold))
         self.last_output = out
