@@ -5,8 +5,9 @@
 
 Metrics (report's: position MSE = mean over time of ||p - p_ref||^2 of the COM, m^2), each the
 mean over envs unless named otherwise:
-  position_mse, velocity_mse, orientation_mse (rpy error, rad^2); falls (envs whose trunk touched the
-  ground or whose roll or pitch passed 60 deg); completed (fraction of envs that reached the end of
+  position_mse, velocity_mse, orientation_mse (rpy error, wrapped, rad^2); falls (envs whose trunk
+  touched the ground, whose roll or pitch passed 60 deg or whose base came within 5 cm of the ground:
+  locojump.metrics, the same definitions the RL env uses); completed (fraction of envs that reached the end of
   the reference without falling); landing_errors (per jump: COM distance to the jump's target when the
   tracker passes its touchdown, m); max_torque_ratio (max |tau| / tau_max); qp_status_failures (QP
   solves not SOLVED, summed over envs and steps).
@@ -19,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from dataclasses import dataclass, field
@@ -32,8 +32,9 @@ from locojump.atomic import atomic_path, write_text_atomic
 from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.errors import LocoJumpError
+from locojump.metrics import FallCriteria, tracking_sq_errors
+from locojump.metrics import fallen as is_fall
 
-FALL_TILT = math.radians(60.0)
 TRACE_FIELDS = {
     "rpy": "base roll, pitch, yaw [T,N,3] rad", "rpy_ref": "reference rpy [T,N,3]",
     "joint_pos": "[T,N,12] rad (FL FR RL RR x hip thigh calf)", "joint_vel": "[T,N,12] rad/s",
@@ -77,7 +78,8 @@ class EvaluationResult:
 
 def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "auto", policy: str = "zero",
                       optimize_transitions: bool = True, video_every: int = 0, max_time_factor: float = 1.5,
-                      controller_cfg=None, reference_cfg=None, trace: bool = False) -> EvaluationResult:
+                      controller_cfg=None, reference_cfg=None, trace: bool = False,
+                      fall_criteria: FallCriteria | None = None) -> EvaluationResult:
     """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking."""
     from locojump.envs.device import resolve_device
     from locojump.envs.sim import SimConfig
@@ -97,6 +99,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     world.reset()
 
     sim, tracker = world.sim, world.tracker
+    criteria = FallCriteria() if fall_criteria is None else fall_criteria
     length = int(library.lengths[0])
     max_steps = int(length * max_time_factor)
     torque_max = world.controller.torque_max
@@ -104,9 +107,9 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
                   for s in reference.segments if s["type"] == "jump"]
     landing = [None] * len(jump_steps)
 
-    fallen = torch.zeros(num_envs, dtype=torch.bool, device=sim.qpos.device)
-    finished = torch.zeros_like(fallen)
-    sq_pos = torch.zeros(num_envs, dtype=torch.float64, device=fallen.device)
+    fell = torch.zeros(num_envs, dtype=torch.bool, device=sim.qpos.device)
+    finished = torch.zeros_like(fell)
+    sq_pos = torch.zeros(num_envs, dtype=torch.float64, device=fell.device)
     sq_vel, sq_rot, n_steps = torch.zeros_like(sq_pos), torch.zeros_like(sq_pos), torch.zeros_like(sq_pos)
     qp_failures, torque_ratio = 0, 0.0
     log = {k: [] for k in ("com", "com_ref", "vel", "vel_ref", "contact_ref", "contact")}
@@ -119,11 +122,10 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         ptr_before = tracker.ptr.clone()
         out = world.step(1)   # a CUDA graph replay on a GPU
         ref = world.last_reference
-        active = ~(fallen | finished)
+        active = ~(fell | finished)
         rpy = matrix_to_rpy(quat_to_matrix(sim.base_quat))
-        err_pos = ((out.com_pos - ref.pos) ** 2).sum(-1)
-        err_vel = ((out.com_vel - ref.vel) ** 2).sum(-1)
-        err_rot = ((rpy - ref.rpy) ** 2).sum(-1)
+        errors = tracking_sq_errors(out.com_pos, out.com_vel, rpy, ref.pos, ref.vel, ref.rpy)
+        err_pos, err_vel, err_rot = errors["position"], errors["velocity"], errors["orientation"]
         sq_pos += torch.where(active, err_pos, 0.0).double()
         sq_vel += torch.where(active, err_vel, 0.0).double()
         sq_rot += torch.where(active, err_rot, 0.0).double()
@@ -135,14 +137,16 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
             if crossing.any():
                 if landing[j] is None:
                     landing[j] = torch.full((num_envs,), float("nan"), dtype=torch.float64)
-                goal = torch.as_tensor(target, dtype=out.com_pos.dtype, device=fallen.device)
+                goal = torch.as_tensor(target, dtype=out.com_pos.dtype, device=fell.device)
                 dist = (out.com_pos - goal).norm(dim=-1)
                 landing[j][crossing.cpu()] = dist[crossing].double().cpu()
-        tilt = (rpy[:, 0].abs() > FALL_TILT) | (rpy[:, 1].abs() > FALL_TILT)
-        fallen |= active & (sim.base_touches_ground() | tilt)
-        finished |= ~fallen & tracker.done
+        base_height = sim.base_pos[:, 2] - world.ground_height(sim.base_pos[:, None, :2]).squeeze(-1)
+        touching = sim.base_touches_ground() if criteria.base_contact else None
+        fell |= active & is_fall(criteria, rpy, base_height, touching)
+        finished |= ~fell & tracker.done
+        contact = sim.foot_contact(world.tracking.contact_threshold)
         for key, value in (("com", out.com_pos), ("com_ref", ref.pos), ("vel", out.com_vel), ("vel_ref", ref.vel),
-                           ("contact_ref", ref.contact_horizon[:, 0]), ("contact", sim.foot_contact())):
+                           ("contact_ref", ref.contact_horizon[:, 0]), ("contact", contact)):
             log[key].append(value.detach().cpu().numpy().copy())
         if trace:
             for key, value in (("rpy", rpy), ("rpy_ref", ref.rpy), ("joint_pos", sim.joint_pos),
@@ -152,7 +156,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
                 traced[key].append(value.detach().cpu().numpy().copy())
         if renderer is not None and step % video_every == 0:
             frames.append(renderer.render(0))
-        if bool((fallen | finished).all()):
+        if bool((fell | finished).all()):
             break
 
     landing_errors = [float(np.nanmean(e.numpy())) if e is not None and np.isfinite(e.numpy()).any() else None
@@ -164,7 +168,7 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         "reference_duration_s": length * library.dt, "simulated_s": (step + 1) * library.dt,
         "position_mse": float((sq_pos / n).mean()), "velocity_mse": float((sq_vel / n).mean()),
         "orientation_mse": float((sq_rot / n).mean()),
-        "falls": int(fallen.sum()), "completed": float(finished.float().mean()),
+        "falls": int(fell.sum()), "completed": float(finished.float().mean()),
         "landing_errors": landing_errors, "max_torque_ratio": torque_ratio,
         "qp_status_failures": qp_failures, "overflow_worlds": sim.overflow_count,
     }

@@ -901,14 +901,17 @@ def make_stance_qp_params(
     return p
 
 
+_CUDA_BLOCK_DIM = 32
+"""CUDA threads per block. Why one warp: the kernel is latency-bound (one long-running thread per env, 255
+registers each, so at most 8 warps fit on an SM anyway), and single-warp blocks spread any batch evenly
+over all SMs (16384 envs: ~4 warps on each of an H100's 132 SMs; 1024 envs: 32 SMs busy instead of 4 with
+256-thread blocks). One size for every batch also means one compiled variant of the module (Warp builds
+one per block size)."""
+
+
 def _default_block_dim(device: torch.device, num_envs: int) -> int:
-    """Threads per block on CUDA: small enough that the batch spreads over every SM (the kernel is
-    latency-bound, one long-running thread per env), a multiple of the warp size."""
-    if device.type != "cuda":
-        return 1
-    sms = torch.cuda.get_device_properties(device).multi_processor_count
-    per_sm = -(-num_envs // sms)
-    return int(min(128, max(32, 32 * -(-per_sm // 32))))
+    """Threads per block: _CUDA_BLOCK_DIM on CUDA; on the CPU the launch is a serial loop (1)."""
+    return _CUDA_BLOCK_DIM if device.type == "cuda" else 1
 
 
 class FusedStanceQP:
@@ -921,7 +924,7 @@ class FusedStanceQP:
     compiled and loaded in ``__init__`` (capture would refuse a module load).
 
     The constants are those of :func:`make_stance_qp_params`; ``block_dim`` (CUDA threads per block)
-    defaults to a size that spreads the batch over all SMs.
+    defaults to one warp (see _CUDA_BLOCK_DIM).
     """
 
     def __init__(

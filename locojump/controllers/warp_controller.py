@@ -526,7 +526,7 @@ def _store_leg3(a: wp.array3d(dtype=wp.float32), b: int, leg: int, v: wp.vec3):
 # ---------------------------------------------------------------------------------------------------
 
 
-@wp.kernel
+@wp.kernel(enable_backward=False)
 def controller_step_kernel(
     p: ControllerParams,
     qp: StanceQPParams,

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from locojump.controllers.locojump_controller import ControllerConfig
+from locojump.metrics import FallCriteria
 from locojump.reference.builder import ReferenceConfig
 from locojump.reference.sampler import SamplerConfig
 
@@ -210,11 +211,9 @@ class Go2LocoJumpCfg(BaseConfig):
             ang_vel = 1.0            # 1 rad/s
 
     class termination:
-        max_tilt_deg = 60.0          # roll or pitch beyond this is a fall
-        base_contact = True          # the trunk touching the ground is a fall
-        # m of base above the ground under it: the trunk (half height 0.057) is down, or fell into a gap,
-        # where the pit floor would catch it only 0.5 m lower
-        min_base_height = 0.05
+        # what a fall is (locojump.metrics.FallCriteria: tilt, base height, trunk contact); evaluate and
+        # play measure falls with the same criteria
+        fall = FallCriteria()
         reference_end_is_time_out = True  # a finished reference truncates (bootstraps), it is not a failure
 
     class domain_rand:

@@ -32,15 +32,11 @@ from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.errors import TrainingInterrupted
+from locojump.metrics import fallen, tracking_sq_errors, wrap_angle
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
 NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
 GRAVITY = 9.81
-
-
-def wrap_angle(a: torch.Tensor) -> torch.Tensor:
-    """Angles to (-pi, pi], so a yaw error of 2 pi - eps reads as -eps."""
-    return torch.atan2(torch.sin(a), torch.cos(a))
 
 
 def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:
@@ -134,7 +130,6 @@ class Go2LocoJumpEnv(VecEnv):
                                  for k in ("pos", "rpy", "lin_vel", "ang_vel")}
         self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k))
                                for k in ("pos", "rpy", "lin_vel", "ang_vel")}
-        self.fall_tilt = math.radians(self.cfg.termination.max_tilt_deg)
 
     # ------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
@@ -239,10 +234,9 @@ class Go2LocoJumpEnv(VecEnv):
         sim.clear_overflow(fault)
         self.fault_counts["nan_worlds"] += self.nan_buf.sum()
         self.fault_counts["overflow_worlds"] += self.overflow_buf.sum()
-        tilt = (self.rpy[:, 0].abs() > self.fall_tilt) | (self.rpy[:, 1].abs() > self.fall_tilt)
-        fall = tilt | (self.base_height < self.cfg.termination.min_base_height)
-        if self.cfg.termination.base_contact:
-            fall |= sim.base_touches_ground()
+        criteria = self.cfg.termination.fall
+        touching = sim.base_touches_ground() if criteria.base_contact else None
+        fall = fallen(criteria, self.rpy, self.base_height, touching)
         self.fall_buf = fall & ~fault
         self.reference_end_buf = self.tracker.done & ~fall & ~fault
         time_out = (self.episode_length_buf >= self.max_episode_length) & ~fall & ~fault
@@ -381,9 +375,7 @@ class Go2LocoJumpEnv(VecEnv):
     def _tracking_sq_errors(self) -> dict[str, torch.Tensor]:
         """Squared errors [N] against the reference itself (not the refined target), as evaluation reports."""
         ref = self.ref_state
-        return {"position": ((self.com_pos - ref[:, POS]) ** 2).sum(-1),
-                "velocity": ((self.com_vel - ref[:, VEL]) ** 2).sum(-1),
-                "orientation": (wrap_angle(self.rpy - ref[:, RPY]) ** 2).sum(-1)}
+        return tracking_sq_errors(self.com_pos, self.com_vel, self.rpy, ref[:, POS], ref[:, VEL], ref[:, RPY])
 
     def _step_metrics(self) -> dict[str, torch.Tensor]:
         """Mean over envs of this step's tracking errors (m, m/s, rad), residual size and QP failures."""

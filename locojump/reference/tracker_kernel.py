@@ -11,7 +11,7 @@ import torch
 import warp as wp
 
 
-@wp.kernel
+@wp.kernel(enable_backward=False)
 def tracker_advance_kernel(
     steps: wp.int64,
     window: wp.int64,
