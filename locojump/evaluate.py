@@ -34,6 +34,7 @@ from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.errors import LocoJumpError
 from locojump.metrics import FallCriteria, tracking_sq_errors
 from locojump.metrics import fallen as is_fall
+from locojump.progress import Ticker
 
 TRACE_FIELDS = {
     "rpy": "base roll, pitch, yaw [T,N,3] rad", "rpy_ref": "reference rpy [T,N,3]",
@@ -118,7 +119,9 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     if video_every:
         renderer = _Renderer(sim)
 
+    ticker = Ticker(f"evaluate {Path(str(sequence)).name}")
     for step in range(max_steps):
+        ticker.tick(step * library.dt, length * library.dt, " s of reference")
         ptr_before = tracker.ptr.clone()
         out = world.step(1)   # a CUDA graph replay on a GPU
         ref = world.last_reference
@@ -261,16 +264,18 @@ def write_video(frames: list, path: Path, fps: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Model-based tracking of a LocoJump sequence")
-    parser.add_argument("--sequence", required=True, type=Path)
+    parser = argparse.ArgumentParser(prog="python -m locojump.evaluate",
+                                     description="Model-based tracking of a LocoJump sequence")
+    parser.add_argument("--sequence", required=True, type=Path, help="sequence YAML file (examples/sequences/)")
     parser.add_argument("--policy", default="zero", help="zero: the QP controller alone")
-    parser.add_argument("--num_envs", type=int, default=16)
-    parser.add_argument("--device", default="auto")
-    parser.add_argument("--json", type=Path, default=None)
-    parser.add_argument("--plot", type=Path, default=None)
-    parser.add_argument("--video", type=Path, default=None)
+    parser.add_argument("--num_envs", type=int, default=16, help="robots tracking the same reference")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default: auto)")
+    parser.add_argument("--json", type=Path, default=None, help="write the metrics to this JSON file")
+    parser.add_argument("--plot", type=Path, default=None, help="write the tracking plot (PNG, PDF, SVG)")
+    parser.add_argument("--video", type=Path, default=None, help="write a video of env 0 (.mp4 or .gif)")
     parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
-    parser.add_argument("--no-optimize-transitions", action="store_true")
+    parser.add_argument("--no-optimize-transitions", action="store_true",
+                        help="join primitives without the eq. (6) transition NLP")
     args = parser.parse_args(argv)
     try:
         if args.num_envs < 1:

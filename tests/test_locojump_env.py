@@ -193,3 +193,38 @@ def test_sim_faults_reset_only_those_worlds_and_are_counted():
     assert int(env.sim.overflow.abs().sum()) == 0              # flags cleared: counted once
     _, _, dones, _ = env.step(torch.zeros(2, NUM_ACTIONS))
     assert not dones.any()
+
+
+def test_same_seed_same_library_observations_and_rewards():
+    """On the CPU one seed gives the same reference library, first observations and rewards."""
+    runs = []
+    for _ in range(2):
+        cfg = small_cfg()
+        env = Go2LocoJumpEnv(cfg, "cpu", seed=11)
+        obs0 = env.get_observations()["policy"].clone()
+        gen = torch.Generator().manual_seed(2)
+        rewards = [env.step(0.3 * torch.randn(2, NUM_ACTIONS, generator=gen))[1].clone() for _ in range(3)]
+        runs.append((env.tracker.states.clone(), env.tracker.ref.clone(), obs0, torch.stack(rewards)))
+    (s0, r0, o0, w0), (s1, r1, o1, w1) = runs
+    assert torch.equal(s0, s1) and torch.equal(r0, r1)
+    assert torch.equal(o0, o1) and torch.equal(w0, w1)
+
+
+@pytest.mark.slow
+def test_soak_random_policy_200k_env_steps():
+    """A long run under random residuals: it never crashes, every reward stays finite, and the fault
+    counters report what happened (faulty worlds are reset, not fatal)."""
+    cfg = small_cfg()
+    cfg.env.num_envs = 16
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=5)
+    gen = torch.Generator().manual_seed(0)
+    steps = 200_000 // cfg.env.num_envs
+    resets = 0
+    for _ in range(steps):
+        _, reward, dones, extras = env.step(torch.randn(16, NUM_ACTIONS, generator=gen))
+        assert torch.isfinite(reward).all()
+        resets += int(dones.sum())
+    log = extras["log"]
+    print(f"soak: {steps * 16} env steps, {resets} resets, nan worlds {float(log['Health/nan_worlds'])}, "
+          f"overflow worlds {float(log['Health/overflow_worlds'])}")
+    assert resets > 0 and torch.isfinite(env.sim.qpos).all()

@@ -197,3 +197,19 @@ def test_ctrl_c_saves_a_final_checkpoint_and_exits_130(tmp_path):
 
     last = max(checkpoints(run))
     assert read_checkpoint(run / f"model_{last}.pt")["iter"] == last >= 1
+
+
+def test_a_run_that_cannot_start_leaves_no_run_folder(trained_run):
+    import torch
+
+    from locojump.errors import LocoJumpError
+
+    root, run = trained_run
+    other = _copy_run(run, "foreign_for_resume")
+    state = torch.load(run / "model_1.pt", weights_only=True)
+    state["actor_state_dict"]["mlp.0.weight"] = torch.zeros(512, 17)
+    torch.save(state, other / "model_1.pt")
+    before = sorted(p.name for p in (root / "go2_locojump").iterdir())
+    with pytest.raises(LocoJumpError, match="does not fit this task"):
+        _train(root, "--resume", "--load_run", other.name, "--checkpoint", "1", "--max_iterations", "1")
+    assert sorted(p.name for p in (root / "go2_locojump").iterdir()) == before

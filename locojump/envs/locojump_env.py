@@ -33,6 +33,7 @@ from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.errors import TrainingInterrupted
 from locojump.metrics import fallen, tracking_sq_errors, wrap_angle
+from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
 NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
@@ -41,6 +42,7 @@ GRAVITY = 9.81
 
 def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:
     """The random references of one run (deterministic in cfg.reference.seed)."""
+    note(f"sampling {size} random references (seed {cfg.reference.seed}) ...")
     return ReferenceLibrary.sample(size, cfg.reference.seed, cfg.sampler_config(), cfg=cfg.reference.builder,
                                    device=device)
 

@@ -29,6 +29,7 @@ from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.warp_controller import WarpLocoJumpController
 from locojump.envs.sim import Go2Sim, SimConfig
 from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
+from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 from locojump.reference.tracker import ReferenceTracker
 
@@ -47,6 +48,8 @@ class TrackedGo2:
 
     def __init__(self, library: ReferenceLibrary, sim_cfg: SimConfig, controller_cfg: ControllerConfig | None = None,
                  tracking: TrackingConfig | None = None):
+        note("loading the simulator and controller kernels (a first run compiles them into WARP_CACHE_PATH: "
+             "about a minute on a CPU) ...")
         self.sim = Go2Sim(sim_cfg)
         self.num_envs = sim_cfg.num_envs
         self.device = self.sim.qpos.device

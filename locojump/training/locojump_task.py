@@ -15,6 +15,7 @@ import argparse
 import contextlib
 import json
 import random
+import shutil
 import signal
 import sys
 import time
@@ -22,6 +23,7 @@ from pathlib import Path
 
 from locojump.atomic import write_text_atomic
 from locojump.errors import LocoJumpError, TrainingInterrupted
+from locojump.progress import Ticker
 from locojump.training.runs import (
     ENV_CFG_FILE,
     RSL_RL_CFG_FILE,
@@ -101,17 +103,20 @@ def train(args: argparse.Namespace, env_cfg=None, train_cfg=None) -> int:
     seed_everything(train_cfg.seed)
     env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
     log_dir = new_run_dir(experiment_dir, runner_cfg.run_name)
-    rsl_rl_cfg = train_cfg.to_rsl_rl_dict()
-    write_text_atomic(log_dir / ENV_CFG_FILE, yaml.safe_dump(env_cfg.to_dict(), sort_keys=False))
-    write_text_atomic(log_dir / TRAIN_CFG_FILE, yaml.safe_dump(train_cfg.to_dict(), sort_keys=False))
-    write_text_atomic(log_dir / RSL_RL_CFG_FILE, json.dumps(rsl_rl_cfg, indent=2))
-
-    runner = LocoJumpRunner(env, rsl_rl_cfg, str(log_dir), device=device)
-    if resume_from is not None:
-        print(f"resuming from {resume_from}")
-        runner.resume(str(resume_from), map_location=device)
-    elif train_cfg.policy.zero_init_last_layer:
-        zero_last_layer(runner.alg.actor.mlp)
+    try:                               # a run that fails to start leaves no half-made folder behind
+        rsl_rl_cfg = train_cfg.to_rsl_rl_dict()
+        write_text_atomic(log_dir / ENV_CFG_FILE, yaml.safe_dump(env_cfg.to_dict(), sort_keys=False))
+        write_text_atomic(log_dir / TRAIN_CFG_FILE, yaml.safe_dump(train_cfg.to_dict(), sort_keys=False))
+        write_text_atomic(log_dir / RSL_RL_CFG_FILE, json.dumps(rsl_rl_cfg, indent=2))
+        runner = LocoJumpRunner(env, rsl_rl_cfg, str(log_dir), device=device)
+        if resume_from is not None:
+            print(f"resuming from {resume_from}")
+            runner.resume(str(resume_from), map_location=device)
+        elif train_cfg.policy.zero_init_last_layer:
+            zero_last_layer(runner.alg.actor.mlp)
+    except BaseException:
+        shutil.rmtree(log_dir, ignore_errors=True)
+        raise
     start = time.perf_counter()
     try:
         with _stop_on_sigint(env):
@@ -197,7 +202,9 @@ def run_episode(env, policy) -> dict:
     start = time.perf_counter()
     obs = env.get_observations()
     steps_taken = 0
+    ticker = Ticker("play")
     for _ in range(int(env.max_episode_length)):
+        ticker.tick(steps_taken * env.dt, env.max_episode_length * env.dt, " s of episode")
         with torch.inference_mode():
             actions = policy(obs)
         obs, reward, dones, _ = env.step(actions)
