@@ -19,8 +19,9 @@ import time
 import numpy as np
 import torch
 
-from locojump.controllers.centroidal_qp import build_centroidal_qp, rpy_to_matrix
+from locojump.controllers.centroidal_qp import build_centroidal_qp
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
+from locojump.controllers.rotations import rpy_to_matrix
 
 MASS = 15.0
 

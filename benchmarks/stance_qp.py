@@ -29,9 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import device_name, emit  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
-from locojump.controllers.centroidal_qp import build_centroidal_qp, rpy_to_matrix, solve_centroidal_qp  # noqa: E402
+from locojump.controllers.centroidal_qp import build_centroidal_qp, solve_centroidal_qp  # noqa: E402
 from locojump.controllers.kinematics import Go2LegKinematics  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
+from locojump.controllers.rotations import rpy_to_matrix  # noqa: E402
 from locojump.controllers.stance_qp_kernel import FusedStanceQP  # noqa: E402
 
 DESC = go2_description()

@@ -13,12 +13,11 @@ from locojump.controllers.centroidal_qp import (
     CentroidalQPController,
     build_centroidal_qp,
     desired_acceleration,
-    rotation_error,
-    rpy_to_matrix,
     solve_centroidal_qp,
     wrench_matrix,
 )
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
+from locojump.controllers.rotations import rotation_error, rpy_to_matrix
 
 MASS = 15.0
 INERTIA = torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64))

@@ -10,9 +10,10 @@ from graph_safety import OpRecorder, graph_unsafe
 from proxsuite_oracle import proxsuite_solve
 
 from locojump.assets import go2_description
-from locojump.controllers.centroidal_qp import ROWS_PER_LEG, build_centroidal_qp, rpy_to_matrix, solve_centroidal_qp
+from locojump.controllers.centroidal_qp import ROWS_PER_LEG, build_centroidal_qp, solve_centroidal_qp
 from locojump.controllers.kinematics import Go2LegKinematics
 from locojump.controllers.qp_solver import QPStatus, kkt_residual_parts, solve_qp
+from locojump.controllers.rotations import rpy_to_matrix
 from locojump.controllers.stance_qp_kernel import (
     NUM_DUALS,
     FusedStanceQP,

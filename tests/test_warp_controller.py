@@ -44,7 +44,6 @@ from graph_safety import OpRecorder
 from locojump.assets.go2_description import go2_description
 from locojump.controllers import swing as swing_module
 from locojump.controllers.centroidal_qp import desired_acceleration as torch_desired_acceleration
-from locojump.controllers.centroidal_qp import rotation_error as torch_rotation_error
 from locojump.controllers.gait import contact_timing_from_horizon
 from locojump.controllers.gait import progress_from_times as torch_progress_from_times
 from locojump.controllers.kinematics import (
@@ -56,6 +55,7 @@ from locojump.controllers.kinematics import (
 from locojump.controllers.limits import available_torque as torch_available_torque
 from locojump.controllers.locojump_controller import ControllerConfig
 from locojump.controllers.rotations import quat_to_matrix as torch_quat_to_matrix
+from locojump.controllers.rotations import rotation_error as torch_rotation_error
 from locojump.controllers.swing import raibert_foothold as torch_raibert
 from locojump.controllers.swing import swing_trajectory as torch_swing_trajectory
 from locojump.controllers.swing import terrain_swing_shape as torch_terrain_swing_shape

@@ -27,7 +27,9 @@ from dataclasses import dataclass, field, fields
 import torch
 from torch import Tensor
 
+from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.qp_solver import QPResult, solve_qp
+from locojump.controllers.rotations import as_rotation_matrix, rotation_error
 
 __all__ = [
     "CAJUN_WEIGHTS",
@@ -36,13 +38,10 @@ __all__ = [
     "ROWS_PER_LEG",
     "build_centroidal_qp",
     "desired_acceleration",
-    "rotation_error",
-    "rpy_to_matrix",
     "solve_centroidal_qp",
     "wrench_matrix",
 ]
 
-GRAVITY = 9.81
 CAJUN_WEIGHTS = (1.0, 1.0, 10.0, 10.0, 10.0, 1.0)
 """Q = diag(wx, wy, wz, w_roll, w_pitch, w_yaw) of CAJun's stance QP."""
 ROWS_PER_LEG = 5
@@ -238,56 +237,6 @@ def solve_centroidal_qp(
     return forces, res.status
 
 
-def rpy_to_matrix(rpy: Tensor) -> Tensor:
-    """[...,3] roll, pitch, yaw -> [...,3,3] rotation R = Rz(yaw) Ry(pitch) Rx(roll) (body to world)."""
-    r, p, y = rpy.unbind(-1)
-    cr, sr, cp, sp, cy, sy = r.cos(), r.sin(), p.cos(), p.sin(), y.cos(), y.sin()
-    row0 = torch.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], dim=-1)
-    row1 = torch.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], dim=-1)
-    row2 = torch.stack([-sp, cp * sr, cp * cr], dim=-1)
-    return torch.stack([row0, row1, row2], dim=-2)
-
-
-def _as_matrix(rot: Tensor) -> Tensor:
-    """[B,3,3] rotation matrices pass through; [B,3] is read as roll-pitch-yaw (by rank, since a batch of
-    three rpy vectors is also 3 x 3)."""
-    return rot if rot.dim() == 3 else rpy_to_matrix(rot)
-
-
-def rotation_error(rot: Tensor, rot_ref: Tensor) -> Tensor:
-    """World-frame rotation vector e with exp([e]x) R = R_ref, i.e. log(R_ref R^T); [B,3].
-
-    Why not an rpy difference: it is frame-consistent (a world-frame angular acceleration along e turns R
-    toward R_ref), has no wrap-around at +-pi in yaw and no gimbal singularity. For small errors it
-    equals the rpy difference mapped to world-frame angular velocity. Accepts rotation matrices [B,3,3]
-    or rpy [B,3] for either argument.
-    """
-    R = _as_matrix(rot)
-    Rr = _as_matrix(rot_ref)
-    Re = Rr @ R.transpose(-1, -2)
-    vee = torch.stack(
-        [Re[..., 2, 1] - Re[..., 1, 2], Re[..., 0, 2] - Re[..., 2, 0], Re[..., 1, 0] - Re[..., 0, 1]], dim=-1
-    )
-    cos = (Re.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0) * 0.5
-    sin2 = vee.norm(dim=-1)  # 2 sin(theta)
-    theta = torch.atan2(0.5 * sin2, cos)  # accurate over [0, pi], unlike acos near 0 and pi
-    small = sin2 < 1e-7
-    ratio = theta / torch.where(small, torch.ones_like(sin2), sin2)
-    e = torch.where(small.unsqueeze(-1), 0.5 * vee, ratio.unsqueeze(-1) * vee)
-    # near pi vee ~ 2 sin(theta) a is ill-conditioned: take the axis from the symmetric part,
-    # (Re + Re^T) / 2 = cos(theta) I + (1 - cos(theta)) a a^T, and only its sign from vee
-    near_pi = cos < -0.9
-    eye3 = torch.eye(3, dtype=Re.dtype, device=Re.device)
-    one_m_cos = torch.where(near_pi, 1.0 - cos, torch.ones_like(cos)).unsqueeze(-1).unsqueeze(-1)
-    aat = (0.5 * (Re + Re.transpose(-1, -2)) - cos.unsqueeze(-1).unsqueeze(-1) * eye3) / one_m_cos
-    k = aat.diagonal(dim1=-2, dim2=-1).argmax(dim=-1, keepdim=True)
-    col = torch.gather(aat, -1, k.unsqueeze(-2).expand(*aat.shape[:-1], 1)).squeeze(-1)
-    axis = col / col.norm(dim=-1, keepdim=True).clamp(min=1e-12)
-    sign = torch.where((axis * vee).sum(-1, keepdim=True) < 0, -1.0, 1.0).to(Re.dtype)
-    e_pi = sign * theta.unsqueeze(-1) * axis
-    return torch.where(near_pi.unsqueeze(-1), e_pi, e)
-
-
 def desired_acceleration(
     com_pos: Tensor,
     com_vel: Tensor,
@@ -369,7 +318,7 @@ class CentroidalQPController:
 
     def inertia_world(self, base_rot: Tensor) -> Tensor:
         """R I_body R^T, [B,3,3]."""
-        R = _as_matrix(base_rot)
+        R = as_rotation_matrix(base_rot)
         I_b = torch.as_tensor(self.inertia_body, dtype=R.dtype, device=R.device)
         return R @ I_b @ R.transpose(-1, -2)
 

@@ -186,7 +186,7 @@ def quat_to_matrix(quat: wp.vec4) -> wp.mat33:
 
 @wp.func
 def rpy_to_matrix(rpy: wp.vec3) -> wp.mat33:
-    """centroidal_qp.rpy_to_matrix: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    """rotations.rpy_to_matrix: R = Rz(yaw) Ry(pitch) Rx(roll)."""
     cr = wp.cos(rpy[0])
     sr = wp.sin(rpy[0])
     cp = wp.cos(rpy[1])
@@ -202,7 +202,7 @@ def rpy_to_matrix(rpy: wp.vec3) -> wp.mat33:
 
 @wp.func
 def rotation_error(rot: wp.mat33, rot_ref: wp.mat33) -> wp.vec3:
-    """centroidal_qp.rotation_error: world-frame log(R_ref R^T), with its near-pi branch (the axis from the
+    """rotations.rotation_error: world-frame log(R_ref R^T), with its near-pi branch (the axis from the
     symmetric part, the sign from the skew part)."""
     Re = rot_ref @ wp.transpose(rot)
     vee = wp.vec3(Re[2, 1] - Re[1, 2], Re[0, 2] - Re[2, 0], Re[1, 0] - Re[0, 1])

@@ -26,6 +26,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
@@ -37,7 +38,6 @@ from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
 NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
-GRAVITY = 9.81
 
 
 def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:

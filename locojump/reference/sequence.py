@@ -330,10 +330,3 @@ def as_spec(sequence: SequenceSpec | dict | str | Path) -> SequenceSpec:
     if isinstance(sequence, (str, Path)):
         return load_sequence(sequence)
     return parse_sequence(sequence)
-
-
-def build_reference(sequence: SequenceSpec | dict | str | Path, dt: float = 0.002, cfg: Any = None):
-    """See `locojump.reference.builder.build_reference` (kept here as the sequence's entry point)."""
-    from locojump.reference.builder import build_reference as _build
-
-    return _build(sequence, dt, cfg)

@@ -33,9 +33,6 @@ class Terrain:
         return [(float(b[i, 1]), float(b[i + 1, 0])) for i in range(len(b) - 1)
                 if b[i + 1, 0] > b[i, 1] + 1e-12]
 
-    def to_list(self) -> list[list[float]]:
-        return self.blocks.tolist()
-
 
 class TerrainBuilder:
     """Accumulates ground along the path: start at height 0 from `x_start`, change height at edges,
