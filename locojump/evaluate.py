@@ -263,7 +263,7 @@ def write_video(frames: list, path: Path, fps: float) -> None:
             raise LocoJumpError(f"could not write {path.suffix} video ({e}); install imageio-ffmpeg or use .gif") from e
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m locojump.evaluate",
                                      description="Model-based tracking of a LocoJump sequence")
     parser.add_argument("--sequence", required=True, type=Path, help="sequence YAML file (examples/sequences/)")
@@ -276,7 +276,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
     parser.add_argument("--no-optimize-transitions", action="store_true",
                         help="join primitives without the eq. (6) transition NLP")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         if args.num_envs < 1:
             raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")

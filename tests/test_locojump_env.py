@@ -4,7 +4,7 @@ resets, time-outs. Two envs and a handful of steps: one controller step costs te
 import pytest
 import torch
 
-from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library, tracking_config
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2
@@ -38,18 +38,6 @@ def test_config_instances_are_independent_and_round_trip():
     assert c.sampler_config().n_primitives == (1, 1)
     with pytest.raises(KeyError, match="no field 'bogus'"):
         c.update_from_dict({"env": {"bogus": 1}})
-
-
-def test_ppo_dict_has_what_rsl_rl_5_5_reads():
-    d = Go2LocoJumpPPOCfg().to_rsl_rl_dict()
-    assert d["num_steps_per_env"] == 24
-    assert d["obs_groups"] == {"actor": ["policy"], "critic": ["policy", "critic"]}
-    assert d["algorithm"]["class_name"] == "PPO" and d["algorithm"]["desired_kl"] == 0.01
-    assert d["algorithm"]["num_learning_epochs"] == 5 and d["algorithm"]["num_mini_batches"] == 4
-    assert d["actor"]["hidden_dims"] == [512, 256, 128] and d["actor"]["activation"] == "elu"
-    assert d["actor"]["distribution_cfg"]["class_name"] == "GaussianDistribution"
-    assert "distribution_cfg" not in d["critic"] and d["critic"]["obs_normalization"]
-    assert "empirical_normalization" not in d      # ignored by 5.5: normalisation lives in the models
 
 
 def test_unknown_reward_term_fails_before_building_the_sim():

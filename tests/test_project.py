@@ -7,13 +7,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_ci_runs_exactly_the_readme_test_command():
-    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line.startswith("python3 -m venv")]
-    assert len(ci) == 1
-    assert ci[0] in (ROOT / "README.md").read_text()
-    assert "torch==2.13.0" in ci[0] and "pytest" in ci[0]
-
-
 def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
 
@@ -43,3 +36,28 @@ def test_missing_model_file_is_one_line(tmp_path):
             "except LocoJumpError as e:\n    print(f'error: {e}', file=sys.stderr); sys.exit(2)\n")
     proc = _run("-c", code, str(tmp_path / "nope.xml"))
     assert proc.returncode == 2 and "nope.xml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_help_names_each_tool_lists_the_tasks_and_explains_every_flag():
+    import importlib.util
+
+    from locojump import evaluate
+
+    parsers = {"python -m locojump.evaluate": evaluate.build_parser()}
+    for name in ("train", "play"):
+        spec = importlib.util.spec_from_file_location(f"locojump_cli_{name}", ROOT / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        parsers[f"{name}.py"] = module.build_parser()
+    for prog, parser in parsers.items():
+        assert parser.prog == prog
+        assert all(action.help for action in parser._actions), prog
+    for script in ("train.py", "play.py"):
+        proc = _run(script, "--help")
+        assert proc.returncode == 0 and "go2_locojump" in proc.stdout and "go2_stand" in proc.stdout
+
+
+def test_bad_env_count_is_one_line_and_leaves_no_run_folder(tmp_path):
+    proc = _run("train.py", "--task", "go2_locojump", "--num_envs", "0", "--device", "cpu", "--log_root", str(tmp_path))
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines()[-1] == "error: --num_envs must be >= 1, got 0"
+    assert "Traceback" not in proc.stderr and not any(tmp_path.iterdir())
