@@ -15,11 +15,15 @@ import json
 import platform
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
-from locojump.controllers.centroidal_qp import build_centroidal_qp
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import time_cuda_graph  # noqa: E402
+
+from locojump.controllers.centroidal_qp import build_centroidal_qp  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
 from locojump.controllers.rotations import rpy_to_matrix
 
@@ -102,17 +106,7 @@ def bench_cuda(data64, repeats: int) -> dict:
     graph = torch.cuda.CUDAGraph()
     with torch.cuda.graph(graph):
         out = solve_qp(*static)
-    for _ in range(3):
-        graph.replay()
-    torch.cuda.synchronize()
-    start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-    times = []
-    for _ in range(repeats):
-        start.record()
-        graph.replay()
-        end.record()
-        torch.cuda.synchronize()
-        times.append(start.elapsed_time(end) / 1e3)
+    times = time_cuda_graph(graph, repeats)
     t0 = time.perf_counter()
     eager = solve_qp(*static)
     torch.cuda.synchronize()

@@ -26,7 +26,7 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # warp's start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import device_name, emit  # noqa: E402
+from common import device_name, emit, time_cuda_graph  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
 from locojump.controllers.centroidal_qp import build_centroidal_qp, solve_centroidal_qp  # noqa: E402
@@ -138,16 +138,7 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
     graph = torch.cuda.CUDAGraph()
     with torch.cuda.graph(graph):
         qp.solve(*dev)
-    for _ in range(3):
-        graph.replay()
-    start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
-    times = []
-    for _ in range(repeats):
-        start.record()
-        graph.replay()
-        end.record()
-        torch.cuda.synchronize()
-        times.append(start.elapsed_time(end) / 1e3)
+    times = time_cuda_graph(graph, repeats)
     return {"B": B, "block_dim": qp.block_dim, "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
             "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp)}

@@ -927,31 +927,16 @@ class FusedStanceQP:
     defaults to one warp (see _CUDA_BLOCK_DIM).
     """
 
-    def __init__(
-        self,
-        num_envs: int,
-        device: str | torch.device = "cpu",
-        *,
-        mass: float,
-        mu: float = 0.6,
-        f_min: float | Sequence[float] | torch.Tensor = 10.0,
-        f_max: float | Sequence[float] | torch.Tensor = 130.0,
-        weights: Sequence[float] | torch.Tensor = CAJUN_WEIGHTS,
-        reg: float = 1e-4,
-        gravity: float = GRAVITY,
-        max_iter: int = 50,
-        tol: float = 1e-9,
-        polish_tol: float = 1e-4,
-        block_dim: int | None = None,
-    ) -> None:
+    def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
+                 **constants: float | Sequence[float] | torch.Tensor) -> None:
+        """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = num_envs
         self.device = torch.device(device)
         if self.device.type == "cuda" and self.device.index is None:
             self.device = torch.device("cuda", torch.cuda.current_device())
-        self.params = make_stance_qp_params(mass, mu, f_min, f_max, weights, reg, gravity, max_iter, tol,
-                                            polish_tol)
+        self.params = make_stance_qp_params(**constants)
         wp.init()
         self.wp_device = wp.device_from_torch(self.device)
         self.block_dim = _default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
