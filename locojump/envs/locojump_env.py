@@ -340,12 +340,8 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _observation_horizon(self) -> tuple[torch.Tensor, torch.Tensor]:
         """n_h reference states and contacts, `horizon_spacing` steps apart, held at the reference's end."""
-        tr, ref_cfg = self.tracker, self.cfg.reference
-        offsets = ref_cfg.horizon_spacing * torch.arange(1, ref_cfg.horizon_steps + 1, device=self.device)
-        last = (tr.lengths[tr.ref] - 1).unsqueeze(-1)
-        k = torch.minimum(tr.ptr.unsqueeze(-1) + offsets, last)
-        r = tr.ref.unsqueeze(-1).expand_as(k)
-        return tr.states[r, k], tr.contact[r, k]
+        ref_cfg = self.cfg.reference
+        return self.tracker.horizon(ref_cfg.horizon_steps, ref_cfg.horizon_spacing)
 
     def _add_noise(self, terms: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         noise = self.cfg.noise

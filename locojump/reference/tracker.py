@@ -70,9 +70,14 @@ class ReferenceTracker:
         k = self._clamped(self.ptr)
         return {"state": self.states[self.ref, k], "contact": self.contact[self.ref, k], "step": k}
 
-    def horizon(self) -> tuple[Tensor, Tensor]:
-        """(states [B,n_h,15], contact [B,n_h,4]) at ptr + spacing * (1..n_h), held at the last step."""
-        k = self._clamped(self.ptr[:, None] + self._offsets[None, :])
+    def horizon(self, steps: int | None = None, spacing: int | None = None) -> tuple[Tensor, Tensor]:
+        """(states [B,n,15], contact [B,n,4]) at ptr + spacing * (1..n), held at the reference's last step;
+        n and spacing default to the tracker's (the controller's contact horizon)."""
+        if steps is None and spacing is None:
+            offsets = self._offsets
+        else:
+            offsets = (spacing or self.spacing) * torch.arange(1, (steps or self.n_h) + 1, device=self.device)
+        k = self._clamped(self.ptr[:, None] + offsets[None, :])
         r = self.ref[:, None].expand_as(k)
         return self.states[r, k], self.contact[r, k]
 
