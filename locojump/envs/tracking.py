@@ -14,6 +14,7 @@ writes from one replay to the next lives in tensors made once and written in pla
 from __future__ import annotations
 
 import contextlib
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -173,9 +174,17 @@ class TrackedGo2:
         else:
             graph = self._graphs.get(substeps)
             if graph is None:
-                graph = self._graphs[substeps] = self._capture(substeps)
-            graph.replay()
-            out = self.last_output
+                try:
+                    graph = self._graphs[substeps] = self._capture(substeps)
+                except RuntimeError as e:  # a driver or library that refuses the capture: run eagerly
+                    warnings.warn(f"CUDA graph capture of the control loop failed ({e}); stepping eagerly, "
+                                  "which is much slower", RuntimeWarning, stacklevel=2)
+                    self.use_cuda_graph = False
+                    torch.cuda.synchronize(self.device)
+                    out = self._steps(substeps)
+            if graph is not None:
+                graph.replay()
+                out = self.last_output
         if check_overflow:
             self.sim.check_overflow()
         return out
