@@ -267,7 +267,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m locojump.evaluate",
                                      description="Model-based tracking of a LocoJump sequence")
     parser.add_argument("--sequence", required=True, type=Path, help="sequence YAML file (examples/sequences/)")
-    parser.add_argument("--policy", default="zero", help="zero: the QP controller alone")
+    parser.add_argument("--policy", default="zero",
+                        help="zero: the QP controller alone (default); run: the policy of --load_run")
+    parser.add_argument("--load_run", default=None,
+                        help="evaluate this trained run's policy (a folder under --log_root/<experiment>; -1: latest)")
+    parser.add_argument("--checkpoint", type=int, default=-1, help="with --load_run: model_<K>.pt; -1: the latest")
+    parser.add_argument("--paired", action="store_true",
+                        help="with --load_run: also run the zero residual on the same reference, side by side")
+    parser.add_argument("--log_root", default="logs", help="root of the run folders (default: logs)")
+    parser.add_argument("--experiment_name", default=None, help="log folder under --log_root (default: the task)")
     parser.add_argument("--num_envs", type=int, default=16, help="robots tracking the same reference")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default: auto)")
     parser.add_argument("--json", type=Path, default=None, help="write the metrics to this JSON file")
@@ -279,6 +287,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _evaluate_run(args: argparse.Namespace) -> int:
+    """--load_run: the trained policy (and with --paired the zero residual beside it) through the RL env."""
+    from locojump.evaluate_policy import evaluate_run_on_sequence, resolve_run
+
+    if args.video or args.plot or args.trace:
+        raise LocoJumpError("--video, --plot and --trace are for the model-based run (--policy zero) so far")
+    run_dir, checkpoint = resolve_run(args.load_run or "-1", args.checkpoint, Path(args.log_root),
+                                      args.experiment_name)
+    metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
+                                       paired=args.paired)
+    print(json.dumps(metrics, indent=2))
+    if args.json:
+        write_json(args.json, metrics)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -288,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"sequence file not found: {args.sequence}")
         if args.trace is not None:
             check_trace_path(args.trace)   # before the run, not after minutes of it
+        if args.load_run is not None or args.policy == "run":
+            return _evaluate_run(args)
         fps = 30.0
         every = int(round(1.0 / (fps * 0.002))) if args.video else 0
         result = evaluate_sequence(args.sequence, args.num_envs, args.device, args.policy,

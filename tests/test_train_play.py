@@ -213,3 +213,35 @@ def test_a_run_that_cannot_start_leaves_no_run_folder(trained_run):
     with pytest.raises(LocoJumpError, match="does not fit this task"):
         _train(root, "--resume", "--load_run", other.name, "--checkpoint", "1", "--max_iterations", "1")
     assert sorted(p.name for p in (root / "go2_locojump").iterdir()) == before
+
+
+SHORT_TROT = "primitives:\n  - {type: stand, duration: 0.2}\n  - {type: trot, duration: 1.0, speed: 0.5}\n"
+
+
+def test_evaluate_a_run_paired_with_the_zero_residual(trained_run, tmp_path, capsys):
+    """`evaluate --load_run R --paired` gives evaluate's metrics for the zero residual and the policy on
+    the same reference from the same start. With the actor's output layer zeroed the policy IS the zero
+    residual, so the two halves must agree exactly."""
+    import torch
+
+    from locojump.evaluate import main as evaluate_main
+
+    root, run = trained_run
+    zeroed = _copy_run(run, "zeroed_policy")
+    state = torch.load(run / "model_1.pt", weights_only=True)
+    last = max(k for k in state["actor_state_dict"] if k.startswith("mlp.") and k.endswith(".weight"))
+    state["actor_state_dict"][last].zero_()
+    state["actor_state_dict"][last.replace("weight", "bias")].zero_()
+    torch.save(state, zeroed / "model_1.pt")
+    seq = tmp_path / "trot.yaml"
+    seq.write_text(SHORT_TROT)
+    out = tmp_path / "paired.json"
+    rc = evaluate_main(["--sequence", str(seq), "--load_run", zeroed.name, "--log_root", str(root), "--paired",
+                        "--num_envs", "2", "--device", "cpu", "--json", str(out)])
+    assert rc == 0
+    metrics = json.loads(out.read_text())
+    assert json.loads(capsys.readouterr().out) == metrics            # stdout is the JSON alone
+    zero, policy = metrics["zero"], metrics["policy"]
+    assert {"position_mse", "velocity_mse", "orientation_mse", "falls", "completed", "landing_errors"} <= set(zero)
+    assert zero == policy and zero["num_envs"] == 2
+    assert zero["falls"] == 0 and zero["completed"] == 1.0 and 0 < zero["position_mse"] < 0.0032
