@@ -74,7 +74,7 @@ def test_resume_continues_from_the_checkpoint(trained_run, capsys):
     assert len(new) == 1 and sorted(p.name for p in new[0].glob("model_*.pt")) == ["model_2.pt"]
 
 
-def test_play_prints_metrics_and_exports(trained_run, capsys):
+def test_play_prints_metrics_and_exports(trained_run, capsys, caplog):
     root, run = trained_run
     rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu",
                            "--num_envs", "2", "--log_root", str(root), "--export"])
@@ -85,6 +85,8 @@ def test_play_prints_metrics_and_exports(trained_run, capsys):
     assert metrics["mean_episode_length_s"] <= 0.08 + 1e-9 and metrics["position_mse"] >= 0
     assert {"policy.pt", "policy.onnx"} <= set(metrics["exported"])
     assert (run / "exported" / "policy.pt").is_file()
+    # torch.onnx logs one warning per torchvision op when torchvision is missing; the export silences them
+    assert "torchvision" not in caplog.text and "torchvision" not in capsys.readouterr().err
 
 
 def test_bad_run_and_checkpoint_are_one_line_errors(trained_run, capsys):

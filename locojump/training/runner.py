@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import tempfile
@@ -114,4 +115,12 @@ class LocoJumpRunner(OnPolicyRunner):
         self._export_atomically(super().export_policy_to_jit, path, filename)
 
     def export_policy_to_onnx(self, path: str, filename: str = "policy.onnx", verbose: bool = False) -> None:
-        self._export_atomically(super().export_policy_to_onnx, path, filename, verbose=verbose)
+        # torch.onnx's exporter registers torchvision's detection ops when it loads, and without torchvision
+        # (not a dependency: the policy is an MLP) it logs one warning per op: four lines of noise per export
+        registry = logging.getLogger("torch.onnx._internal.exporter._registration")
+        level = registry.level
+        registry.setLevel(logging.ERROR)
+        try:
+            self._export_atomically(super().export_policy_to_onnx, path, filename, verbose=verbose)
+        finally:
+            registry.setLevel(level)
