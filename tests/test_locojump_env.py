@@ -216,3 +216,24 @@ def test_soak_random_policy_200k_env_steps():
     print(f"soak: {steps * 16} env steps, {resets} resets, nan worlds {float(log['Health/nan_worlds'])}, "
           f"overflow worlds {float(log['Health/overflow_worlds'])}")
     assert resets > 0 and torch.isfinite(env.sim.qpos).all()
+
+
+def test_a_real_contact_overflow_with_a_tiny_nconmax_resets_the_worlds_it_hit():
+    """nconmax 4 per world (pooled: 8 contacts, the standing feet of two robots) and one robot's trunk put
+    on the ground: MuJoCo Warp drops contacts and flags the worlds; those end their episode, are counted
+    and reset, and stepping goes on without a further overflow."""
+    cfg = small_cfg(nconmax=4)
+    cfg.reference.random_start = False
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=4)
+    env.step(torch.zeros(2, NUM_ACTIONS))
+    env.sim.qpos[1, 2] = 0.12
+    env.sim.forward()
+    _, _, dones, extras = env.step(torch.zeros(2, NUM_ACTIONS))
+    hit = env.overflow_buf.clone()
+    assert hit.any() and float(extras["log"]["Health/overflow_worlds"]) == float(hit.sum())
+    assert torch.equal(dones, hit | env.fall_buf | env.time_out_buf)
+    assert (env.episode_length_buf[hit] == 0).all() and not env.fall_buf[hit].any()
+    for _ in range(3):
+        _, reward, _, extras = env.step(torch.zeros(2, NUM_ACTIONS))
+        assert not env.overflow_buf.any() and torch.isfinite(reward).all()
+    assert float(extras["log"]["Health/overflow_worlds"]) == float(hit.sum())
