@@ -247,3 +247,20 @@ def test_evaluate_a_run_paired_with_the_zero_residual(trained_run, tmp_path, cap
     assert {"position_mse", "velocity_mse", "orientation_mse", "falls", "completed", "landing_errors"} <= set(zero)
     assert zero == policy and zero["num_envs"] == 2
     assert zero["falls"] == 0 and zero["completed"] == 1.0 and 0 < zero["position_mse"] < 0.0032
+
+
+def test_a_run_with_a_bad_saved_config_or_no_checkpoints_is_one_line(trained_run, capsys):
+    root, run = trained_run
+    stale = _copy_run(run, "stale_config_run")
+    (stale / "model_1.pt").write_bytes((run / "model_1.pt").read_bytes())
+    cfg = yaml.safe_load((stale / "env_cfg.yaml").read_text())
+    cfg["controller"]["kp_pso"] = [1.0, 1.0, 1.0]                 # a key this version does not know
+    (stale / "env_cfg.yaml").write_text(yaml.safe_dump(cfg))
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", stale.name, "--device", "cpu",
+                           "--log_root", str(root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "kp_pso" in err and "Traceback" not in err
+    empty = _copy_run(run, "no_checkpoints_run")
+    rc = play_script.main(["--task", "go2_locojump", "--load_run", empty.name, "--log_root", str(root)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "has no checkpoints" in err
