@@ -263,17 +263,24 @@ def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
 
 
 @wp.func
-def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64, bl: wp.vec3d,
-              ba: wp.vec3d) -> vec12d:
-    """Gradient of the scaled objective, 2 kappa (A^T Q (A x - b) + reg x), through the 6 x 12 wrench map."""
+def _weighted_wrench_error(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
+                           ba: wp.vec3d):
+    """Q (A x - b) split into its force and moment parts: the wrench the stance legs' forces x make about
+    the COM, minus the one asked for, weighted."""
     fsum = wp.vec3d()
     tsum = wp.vec3d()
     for p in range(n_st):
         xl = _leg(x, p)
         fsum = fsum + xl
         tsum = tsum + wp.cross(r[p], xl)
-    el = wp.cw_mul(wl_q, fsum - bl)
-    ea = wp.cw_mul(wa_q, tsum - ba)
+    return wp.cw_mul(wl_q, fsum - bl), wp.cw_mul(wa_q, tsum - ba)
+
+
+@wp.func
+def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64, bl: wp.vec3d,
+              ba: wp.vec3d) -> vec12d:
+    """Gradient of the scaled objective, 2 kappa (A^T Q (A x - b) + reg x), through the 6 x 12 wrench map."""
+    el, ea = _weighted_wrench_error(x, n_st, r, wl_q, wa_q, bl, ba)
     out = vec12d()
     for p in range(n_st):
         gl = el + wp.cross(ea, r[p]) + kreg * _leg(x, p)  # S_p^T ea = ea x r_p
@@ -736,14 +743,7 @@ def solve_stance_qp(
 
     # ---- unscale: forces, and the multipliers of build_centroidal_qp's rows ----
     inv_kF = one / (kappa * F)
-    fsum = wp.vec3d()
-    tsum = wp.vec3d()
-    for p in range(n_st):
-        xl = _leg(x, p)
-        fsum = fsum + xl
-        tsum = tsum + wp.cross(r[p], xl)
-    el = wp.cw_mul(wl_q, fsum - bl)
-    ea = wp.cw_mul(wa_q, tsum - ba)
+    el, ea = _weighted_wrench_error(x, n_st, r, wl_q, wa_q, bl, ba)
     forces = mat43f()
     duals = vec32f()
     for leg in range(4):
