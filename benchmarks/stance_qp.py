@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import device_name, emit, time_cuda_graph  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
-from locojump.controllers.centroidal_qp import build_centroidal_qp, solve_centroidal_qp  # noqa: E402
+from locojump.controllers.centroidal_qp import build_centroidal_qp, solve_centroidal_qp, torque_map_from_blocks  # noqa: E402
 from locojump.controllers.kinematics import Go2LegKinematics  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
 from locojump.controllers.rotations import rpy_to_matrix  # noqa: E402
@@ -76,10 +76,7 @@ def instances(B: int, seed: int = 0) -> dict[str, torch.Tensor]:
 def reference_qp(data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
     """build_centroidal_qp of the (float32) instances, in float64."""
     d = {k: v.double() if v.is_floating_point() else v for k, v in data.items()}
-    B = d["contact"].shape[0]
-    tmap = torch.zeros(B, 12, 12, dtype=torch.float64)
-    for leg in range(4):
-        tmap[:, 3 * leg:3 * leg + 3, 3 * leg:3 * leg + 3] = d["torque_map_blocks"][:, leg]
+    tmap = torque_map_from_blocks(d["torque_map_blocks"])
     c = CONSTANTS
     return build_centroidal_qp(d["foot_pos_rel"], d["contact"], d["desired_acc"], c["mass"], d["inertia_world"],
                                c["mu"], c["f_min"], torch.tensor(c["f_max"], dtype=torch.float64), c["weights"],

@@ -10,7 +10,12 @@ from graph_safety import OpRecorder, graph_unsafe
 from proxsuite_oracle import proxsuite_solve
 
 from locojump.assets import go2_description
-from locojump.controllers.centroidal_qp import ROWS_PER_LEG, build_centroidal_qp, solve_centroidal_qp
+from locojump.controllers.centroidal_qp import (
+    ROWS_PER_LEG,
+    build_centroidal_qp,
+    solve_centroidal_qp,
+    torque_map_from_blocks,
+)
 from locojump.controllers.kinematics import Go2LegKinematics
 from locojump.controllers.qp_solver import QPStatus, kkt_residual_parts, solve_qp
 from locojump.controllers.rotations import rpy_to_matrix
@@ -87,14 +92,6 @@ def stance_instances(B: int, seed: int) -> dict:
                 torque_map_blocks=blocks, torque_lower=lower, torque_upper=upper)
 
 
-def block_diagonal(blocks: torch.Tensor) -> torch.Tensor:
-    """[B,4,3,3] per-leg blocks -> the [B,12,12] torque_map of build_centroidal_qp."""
-    out = torch.zeros(blocks.shape[0], 12, 12, dtype=blocks.dtype)
-    for leg in range(4):
-        out[:, 3 * leg:3 * leg + 3, 3 * leg:3 * leg + 3] = blocks[:, leg]
-    return out
-
-
 def float32_rounded(inst: dict) -> dict:
     """The instances as the kernel sees them (float32), back in float64 for the references. Why: the
     reg-only curvature (~1e-8 per N) of A's null space turns a data rounding of 6e-8 into a force change
@@ -107,7 +104,7 @@ def build(inst: dict, torque: bool = True, **overrides) -> tuple[torch.Tensor, .
     kw = dict(mass=MASS, mu=MU, f_min=F_MIN, f_max=torch.tensor(F_MAX, dtype=D64), weights=WEIGHTS, reg=REG)
     kw.update(overrides)
     if torque:
-        kw.update(torque_map=block_diagonal(inst["torque_map_blocks"]), torque_lower=inst["torque_lower"],
+        kw.update(torque_map=torque_map_from_blocks(inst["torque_map_blocks"]), torque_lower=inst["torque_lower"],
                   torque_upper=inst["torque_upper"])
     return build_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"],
                                inertia_world=inst["inertia_world"], **kw)
@@ -261,7 +258,7 @@ def test_agrees_with_solve_centroidal_qp(torque_case):
     inst, _, qp, _ = torque_case
     forces, status = solve_centroidal_qp(
         inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], MASS, inst["inertia_world"], MU, F_MIN,
-        torch.tensor(F_MAX, dtype=D64), WEIGHTS, REG, torque_map=block_diagonal(inst["torque_map_blocks"]),
+        torch.tensor(F_MAX, dtype=D64), WEIGHTS, REG, torque_map=torque_map_from_blocks(inst["torque_map_blocks"]),
         torque_lower=inst["torque_lower"], torque_upper=inst["torque_upper"])
     assert (status == QPStatus.SOLVED).all()
     assert rel_err(qp.forces.reshape(-1, 12).double(), forces.reshape(-1, 12)).max() <= 1e-4

@@ -39,6 +39,7 @@ __all__ = [
     "build_centroidal_qp",
     "desired_acceleration",
     "solve_centroidal_qp",
+    "torque_map_from_blocks",
     "wrench_matrix",
 ]
 
@@ -81,6 +82,16 @@ def _coefficient(value: float | Sequence[float] | Tensor, like: Tensor) -> float
     if isinstance(value, (int, float)):
         return float(value)
     return torch.as_tensor(value, dtype=like.dtype, device=like.device)
+
+
+def torque_map_from_blocks(blocks: Tensor) -> Tensor:
+    """[B,4,3,3] per-leg blocks M_leg (tau_leg = M_leg f_leg) -> the block-diagonal [B,12,12] `torque_map`
+    of :func:`build_centroidal_qp`."""
+    B = blocks.shape[0]
+    out = blocks.new_zeros(B, 4, 3, 4, 3)
+    for leg in range(4):  # 4 static blocks, not a loop over envs
+        out[:, leg, :, leg, :] = blocks[:, leg]
+    return out.reshape(B, 12, 12)
 
 
 def build_centroidal_qp(

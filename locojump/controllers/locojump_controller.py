@@ -17,14 +17,14 @@ import numpy as np
 import torch
 
 from locojump.assets.go2_description import go2_description
-from locojump.controllers.centroidal_qp import CentroidalQPController
+from locojump.controllers.centroidal_qp import CentroidalQPController, torque_map_from_blocks
 from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
 from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from_forces
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
-from locojump.reference.srb import planning_model_from_go2
+from locojump.reference.srb import PlanningModel, planning_model_from_go2
 
 
 class RobotState(NamedTuple):
@@ -125,13 +125,9 @@ class ControllerConfig:
     early_lift_off_window: float | None = 0.06
 
 
-def _block_diagonal(blocks: torch.Tensor) -> torch.Tensor:
-    """[B,4,3,3] per-leg blocks -> the [B,12,12] block-diagonal map of the torch QP's torque rows."""
-    B = blocks.shape[0]
-    out = blocks.new_zeros(B, 4, 3, 4, 3)
-    for leg in range(4):  # 4 static blocks, not a loop over envs
-        out[:, leg, :, leg, :] = blocks[:, leg]
-    return out.reshape(B, 12, 12)
+def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:
+    """The QP's per-leg f_max: the config's, or f_max_scale x the planning model's torque-derived limit."""
+    return cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max
 
 
 def com_from_base(base_pos: torch.Tensor, base_rot: torch.Tensor, ang_vel_world: torch.Tensor,
@@ -162,17 +158,15 @@ class LocoJumpController:
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
-            f_max=as_t(cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max),
+            f_max=as_t(stance_force_max(cfg, planning)),
             weights=as_t(cfg.qp_weights),
             reg=cfg.qp_reg, kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
             kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
             ang_acc_max=cfg.ang_acc_max,
             solver_options={"max_iter": cfg.qp_max_iter})
-        self.stance_qp: FusedStanceQP | None = None
-        if cfg.qp_solver == "fused":
-            qp = self.qp
-            self.stance_qp = FusedStanceQP(num_envs, device=self.device, mass=qp.mass, mu=qp.mu, f_min=qp.f_min,
-                                           f_max=qp.f_max, weights=qp.weights, reg=qp.reg, gravity=qp.gravity)
+        # Built at the first compute(): with the Warp backend (the default) this composition is only the
+        # oracle, and loading the QP module here would add a kernel compile to every start-up.
+        self._stance_qp: FusedStanceQP | None = None
         self._last_qp_call: Callable[[], object] | None = None
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
@@ -207,11 +201,11 @@ class LocoJumpController:
         qp = self.qp
         acc = qp.desired_acceleration(com_pos, com_vel, rot, ang_vel_world, ref_pos, ref_vel, ref_acc, ref_rpy,
                                       ref_omega)
-        if self.stance_qp is None:
+        if self.cfg.qp_solver == "torch":
             rows = None
             if torque_rows is not None:
                 blocks, lower, upper = torque_rows
-                rows = (_block_diagonal(blocks), lower, upper)
+                rows = (torque_map_from_blocks(blocks), lower, upper)
             sol = qp.solve(foot_rel, stance, acc, rot, ang_vel_world, x0=self.last_forces, torque_rows=rows)
             return sol.forces, sol.status, acc
         inertia = qp.inertia_world(rot)
@@ -220,6 +214,16 @@ class LocoJumpController:
         self._last_qp_call = lambda: solve(foot_rel, stance, acc, inertia, blocks, lower, upper)
         forces, status = solve(foot_rel, stance, acc, inertia, blocks, lower, upper)
         return forces, status, acc
+
+    @property
+    def stance_qp(self) -> FusedStanceQP:
+        """The fused stance QP of this controller's constants (built on first use)."""
+        if self._stance_qp is None:
+            qp = self.qp
+            self._stance_qp = FusedStanceQP(self.num_envs, device=self.device, mass=qp.mass, mu=qp.mu,
+                                            f_min=qp.f_min, f_max=qp.f_max, weights=qp.weights, reg=qp.reg,
+                                            gravity=qp.gravity)
+        return self._stance_qp
 
     def last_qp_call(self) -> Callable[[], object] | None:
         """The last fused stance-QP solve as a call with its inputs bound (for benchmarks); None before

@@ -909,7 +909,7 @@ over all SMs (16384 envs: ~4 warps on each of an H100's 132 SMs; 1024 envs: 32 S
 one per block size)."""
 
 
-def _default_block_dim(device: torch.device, num_envs: int) -> int:
+def default_block_dim(device: torch.device, num_envs: int) -> int:
     """Threads per block: _CUDA_BLOCK_DIM on CUDA; on the CPU the launch is a serial loop (1)."""
     return _CUDA_BLOCK_DIM if device.type == "cuda" else 1
 
@@ -939,7 +939,7 @@ class FusedStanceQP:
         self.params = make_stance_qp_params(**constants)
         wp.init()
         self.wp_device = wp.device_from_torch(self.device)
-        self.block_dim = _default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
+        self.block_dim = default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
         B, dev = num_envs, self.device
         self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
         self.status = torch.zeros(B, dtype=torch.int64, device=dev)

@@ -39,9 +39,10 @@ import warp as wp
 
 from locojump.assets.go2_description import go2_description
 from locojump.controllers.gait import LegSchedule
-from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput
+from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput, stance_force_max
 from locojump.controllers.stance_qp_kernel import (
     StanceQPParams,
+    default_block_dim,
     make_stance_qp_params,
     mat43f,
     mat123f,
@@ -854,20 +855,10 @@ def make_controller_params(cfg: ControllerConfig, horizon_steps: int, horizon_sp
     p.jacobian_damping_sq = float(sw.jacobian_damping) ** 2
     p.clip_to_torque_limits = int(sw.clip_to_torque_limits)
     # FusedStanceQP(mass, mu, f_min, f_max, weights, reg, gravity) as LocoJumpController builds it
-    f_max = f32(cfg.f_max_scale * planning.f_max if cfg.f_max is None else np.broadcast_to(cfg.f_max, (4,)))
+    f_max = f32(np.broadcast_to(stance_force_max(cfg, planning), (4,)))
     qp = make_stance_qp_params(float(desc.mass), mu=cfg.mu, f_min=cfg.f_min, f_max=[float(v) for v in f_max],
                                weights=[float(v) for v in f32(cfg.qp_weights)], reg=cfg.qp_reg)
     return p, qp
-
-
-def _block_dim(device: torch.device, num_envs: int) -> int:
-    """CUDA threads per block: the kernel is latency-bound (one long thread per env), so the batch is spread
-    over every SM, in multiples of the warp size (as FusedStanceQP does)."""
-    if device.type != "cuda":
-        return 1
-    sms = torch.cuda.get_device_properties(device).multi_processor_count
-    per_sm = -(-num_envs // sms)
-    return int(min(128, max(32, 32 * -(-per_sm // 32))))
 
 
 class WarpLocoJumpController:
@@ -906,7 +897,7 @@ class WarpLocoJumpController:
                                                              control_dt)
         wp.init()
         self.wp_device = wp.device_from_torch(dev)
-        self.block_dim = _block_dim(dev, B) if block_dim is None else int(block_dim)
+        self.block_dim = default_block_dim(dev, B) if block_dim is None else int(block_dim)
 
         # reference library (kept as tensors so that the warp views stay valid)
         self.ref_states = library.states.to(dev, torch.float32).contiguous()

@@ -253,34 +253,29 @@ class Go2Sim:
         the overflow flags."""
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
-        wp, mjw = self._wp, self._mjw
-        with wp.ScopedDevice(self.wp_device):
-            if not self.cfg.use_graph:
-                for _ in range(substeps):
-                    mjw.step(self.m, self.d)
-            else:
-                graph = self._graphs.get(substeps)
-                if graph is None:
-                    graph = self._graphs[substeps] = self._capture(substeps)
-                wp.capture_launch(graph)
+        self._advance(substeps, self.cfg.use_graph)
         self.check_overflow()
 
     def step_raw(self) -> None:
         """One physics step with no check and no host sync, for a step that is itself being captured.
 
-        On CUDA it launches on warp's current stream: the caller (`TrackedGo2`) makes that torch's
-        stream, so that a `torch.cuda.graph` around it records MuJoCo Warp's kernels next to the
-        controller's torch ops. On the CPU it replays warp's CPU graph of one step. Call
+        On CUDA it launches on warp's current stream and never replays a warp graph: the caller
+        (`TrackedGo2`) makes that stream torch's, so that a `torch.cuda.graph` around it records MuJoCo
+        Warp's kernels next to the controller's. On the CPU it replays warp's CPU graph of one step. Call
         `check_overflow` (or read `buffer_overflow`) once per policy step.
         """
+        self._advance(1, self.cfg.use_graph and not self.wp_device.is_cuda)
+
+    def _advance(self, substeps: int, use_graph: bool) -> None:
         wp, mjw = self._wp, self._mjw
         with wp.ScopedDevice(self.wp_device):
-            if self.wp_device.is_cuda or not self.cfg.use_graph:
-                mjw.step(self.m, self.d)
+            if not use_graph:
+                for _ in range(substeps):
+                    mjw.step(self.m, self.d)
                 return
-            graph = self._graphs.get(1)
+            graph = self._graphs.get(substeps)
             if graph is None:
-                graph = self._graphs[1] = self._capture(1)
+                graph = self._graphs[substeps] = self._capture(substeps)
             wp.capture_launch(graph)
 
     def buffer_overflow(self) -> torch.Tensor:
