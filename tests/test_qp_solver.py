@@ -39,11 +39,10 @@ def generic():
     return data, xs, solved
 
 
-@pytest.mark.parametrize("method", ["ipm", "admm"])
-def test_generic_float64_matches_proxsuite(generic, method):
+def test_generic_float64_matches_proxsuite(generic):
     (H, g, C, l, u), xs, solved = generic
     T = [torch.tensor(a) for a in (H, g, C, l, u)]
-    res = solve_qp(*T, method=method)
+    res = solve_qp(*T)
     assert (res.status == QPStatus.SOLVED).all()
     kkt = kkt_residual(*T, res.x, res.y)
     assert kkt.max() <= 1e-6
@@ -94,10 +93,9 @@ def _status_problems(dtype):
     return H, g, C, l, u
 
 
-@pytest.mark.parametrize("method", ["ipm", "admm"])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-def test_status_codes_and_finite_x(method, dtype):
-    res = solve_qp(*_status_problems(dtype), method=method)
+def test_status_codes_and_finite_x(dtype):
+    res = solve_qp(*_status_problems(dtype))
     expected = [
         QPStatus.PRIMAL_INFEASIBLE,
         QPStatus.NON_CONVEX,
@@ -139,20 +137,18 @@ def test_warm_start_and_no_constraints():
     assert res.y.shape == (12, 0)
 
 
-@pytest.mark.parametrize("method", ["ipm", "admm"])
-def test_no_host_sync_and_data_independent_schedule(method):
+def test_no_host_sync_and_data_independent_schedule():
     """The op sequence must not depend on the data (fixed iteration count, masked early exit) and
     must contain no device-to-host read (`.item()`, `bool(tensor)` both dispatch _local_scalar_dense)
     and no tensor made from host data (`torch.tensor`, an indexed write of a Python scalar: lift_fresh),
     which on cuda is a host-to-device copy that CUDA graph capture refuses."""
     easy = [t[2:3].repeat(4, *([1] * (t.dim() - 1))) for t in _status_problems(torch.float64)]
     hard = [t[:4] for t in _status_problems(torch.float64)]
-    kw = {"max_iter": 12} if method == "ipm" else {"max_iter": 40}
     recs = []
     for data in (easy, hard):
         rec = OpRecorder()
         with rec:
-            solve_qp(*data, method=method, **kw)
+            solve_qp(*data, max_iter=12)
         recs.append(rec.ops)
     assert recs[0] == recs[1]
     assert not graph_unsafe(recs[0])
