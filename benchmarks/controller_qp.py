@@ -23,7 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import time_cuda_graph  # noqa: E402
 
-from locojump.controllers.centroidal_qp import build_centroidal_qp  # noqa: E402
+from locojump.controllers.centroidal_qp import CentroidalQPParams, build_centroidal_qp  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
 from locojump.controllers.rotations import rpy_to_matrix
 
@@ -47,7 +47,8 @@ def instances(B: int, seed: int = 0) -> tuple[torch.Tensor, ...]:
     acc = lo + (hi - lo) * U(B, 6)
     R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=torch.float64))
     inertia = R @ torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64)) @ R.mT
-    return build_centroidal_qp(feet, contact, acc, MASS, inertia, 0.6, 10.0, 80.0 + 70.0 * U(B, 4))
+    return build_centroidal_qp(feet, contact, acc, inertia,
+                               CentroidalQPParams(mass=MASS, mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4)))
 
 
 def time_proxsuite(H, g, C, l, u) -> float | None:

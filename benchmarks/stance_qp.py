@@ -29,7 +29,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import device_name, emit, time_cuda_graph  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
-from locojump.controllers.centroidal_qp import build_centroidal_qp, solve_centroidal_qp, torque_map_from_blocks  # noqa: E402
+from locojump.controllers.centroidal_qp import (  # noqa: E402
+    CentroidalQPParams,
+    TorqueRows,
+    build_centroidal_qp,
+    solve_centroidal_qp,
+    torque_map_from_blocks,
+)
 from locojump.controllers.kinematics import Go2LegKinematics  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
 from locojump.controllers.rotations import rpy_to_matrix  # noqa: E402
@@ -76,12 +82,14 @@ def instances(B: int, seed: int = 0) -> dict[str, torch.Tensor]:
 def reference_qp(data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
     """build_centroidal_qp of the (float32) instances, in float64."""
     d = {k: v.double() if v.is_floating_point() else v for k, v in data.items()}
-    tmap = torque_map_from_blocks(d["torque_map_blocks"])
-    c = CONSTANTS
-    return build_centroidal_qp(d["foot_pos_rel"], d["contact"], d["desired_acc"], c["mass"], d["inertia_world"],
-                               c["mu"], c["f_min"], torch.tensor(c["f_max"], dtype=torch.float64), c["weights"],
-                               c["reg"], torque_map=tmap, torque_lower=d["torque_lower"],
-                               torque_upper=d["torque_upper"])
+    params = CentroidalQPParams(**{**CONSTANTS, "f_max": torch.tensor(CONSTANTS["f_max"], dtype=torch.float64)})
+    return build_centroidal_qp(d["foot_pos_rel"], d["contact"], d["desired_acc"], d["inertia_world"], params,
+                               torque_rows=torque_rows(d))
+
+
+def torque_rows(data: dict[str, torch.Tensor]) -> TorqueRows:
+    """The instances' joint-torque rows as the torch QP takes them."""
+    return TorqueRows(torque_map_from_blocks(data["torque_map_blocks"]), data["torque_lower"], data["torque_upper"])
 
 
 def quality(data: dict[str, torch.Tensor], qp: FusedStanceQP) -> dict:
@@ -144,23 +152,19 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
 def bench_torch_cpu(B: int, repeats: int) -> dict:
     """The torch solver on the same problems (float32 inputs, the controller's max_iter)."""
     data = instances(B)
-    tmap = torch.zeros(B, 12, 12)
-    for leg in range(4):
-        tmap[:, 3 * leg:3 * leg + 3, 3 * leg:3 * leg + 3] = data["torque_map_blocks"][:, leg]
-    c = CONSTANTS
+    rows = torque_rows(data)
+    params = CentroidalQPParams(**{**CONSTANTS, "f_max": torch.tensor(CONSTANTS["f_max"]),
+                                   "weights": torch.tensor(CONSTANTS["weights"])})
 
     def solve():
-        return solve_centroidal_qp(data["foot_pos_rel"], data["contact"], data["desired_acc"], c["mass"],
-                                   data["inertia_world"], c["mu"], c["f_min"], torch.tensor(c["f_max"]),
-                                   torch.tensor(c["weights"]), c["reg"], torque_map=tmap,
-                                   torque_lower=data["torque_lower"], torque_upper=data["torque_upper"],
-                                   max_iter=20)
+        return solve_centroidal_qp(data["foot_pos_rel"], data["contact"], data["desired_acc"], data["inertia_world"],
+                                   params, torque_rows=rows, max_iter=20)
 
     solve()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        _, status = solve()
+        status = solve().status
         times.append(time.perf_counter() - t0)
     return {"B": B, "seconds": min(times), "seconds_median": float(np.median(times)),
             "solved_fraction": float((status == QPStatus.SOLVED).double().mean())}

@@ -11,6 +11,7 @@ from proxsuite_oracle import proxsuite_solve
 from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
     CentroidalQPController,
+    CentroidalQPParams,
     build_centroidal_qp,
     desired_acceleration,
     solve_centroidal_qp,
@@ -45,8 +46,8 @@ def random_instances(B: int, seed: int) -> dict:
     acc[: B // 4] *= 0.2
     R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=D64))
     return dict(
-        foot_pos_rel=feet, contact=contact, desired_acc=acc, mass=MASS, inertia_world=R @ INERTIA @ R.mT,
-        mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4),
+        foot_pos_rel=feet, contact=contact, desired_acc=acc, inertia_world=R @ INERTIA @ R.mT,
+        params=CentroidalQPParams(mass=MASS, mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4)),
     )
 
 
@@ -95,14 +96,15 @@ def test_float32_kkt(centroidal):
 
 def test_solution_physics(centroidal):
     inst, _ = centroidal
-    forces, status = solve_centroidal_qp(**inst)
-    assert (status == QPStatus.SOLVED).all()
+    sol = solve_centroidal_qp(**inst)
+    forces = sol.forces
+    assert (sol.status == QPStatus.SOLVED).all()
     stance = inst["contact"]
     assert (forces[~stance] == 0.0).all()  # swing legs: exactly zero
     f = forces[stance]
     fz = f[:, 2]
     assert (fz >= 10.0 - 1e-6).all()
-    assert (fz <= inst["f_max"][stance] + 1e-6).all()
+    assert (fz <= inst["params"].f_max[stance] + 1e-6).all()
     assert (f[:, 0].abs() <= 0.6 * fz + 1e-6).all() and (f[:, 1].abs() <= 0.6 * fz + 1e-6).all()
 
 
@@ -116,8 +118,9 @@ def test_modest_acceleration_is_tracked_exactly():
                      1.0 * (torch.rand(B, 3, generator=gen, dtype=D64) - 0.5)], dim=-1)
     contact = torch.ones(B, 4, dtype=torch.bool)
     I_w = INERTIA.expand(B, 3, 3)
-    forces, status = solve_centroidal_qp(feet, contact, acc, MASS, I_w, f_max=200.0, reg=1e-8)
-    assert (status == QPStatus.SOLVED).all()
+    sol = solve_centroidal_qp(feet, contact, acc, I_w, CentroidalQPParams(mass=MASS, f_max=200.0, reg=1e-8))
+    forces = sol.forces
+    assert (sol.status == QPStatus.SOLVED).all()
     A = wrench_matrix(feet)
     b = torch.cat([MASS * (acc[:, :3] + torch.tensor([0.0, 0.0, 9.81], dtype=D64)),
                    torch.einsum("bij,bj->bi", I_w, acc[:, 3:])], dim=-1)
@@ -138,8 +141,9 @@ def test_flight_phase_and_swing_rows_are_well_posed():
     eq = (l == u)
     # swing legs: three equality rows (f_x, f_y, f_z = 0) and two free zero rows per leg
     assert eq.view(8, 4, ROWS_PER_LEG).sum(-1)[:4].eq(3).all()
-    forces, status = solve_centroidal_qp(**inst)
-    assert (status == QPStatus.SOLVED).all()
+    sol = solve_centroidal_qp(**inst)
+    forces = sol.forces
+    assert (sol.status == QPStatus.SOLVED).all()
     assert (forces[:4] == 0).all()
     assert (forces[4:, 1:] == 0).all() and (forces[4:, 0, 2] >= 10.0 - 1e-6).all()
 
@@ -182,7 +186,7 @@ def test_rotation_error_is_world_frame_log():
 
 def test_controller_class_end_to_end():
     B = 32
-    ctrl = CentroidalQPController(mass=MASS, inertia_body=INERTIA, f_max=150.0)
+    ctrl = CentroidalQPController(params=CentroidalQPParams(mass=MASS, f_max=150.0), inertia_body=INERTIA)
     feet = NOMINAL_FEET.expand(B, 4, 3)
     contact = torch.ones(B, 4, dtype=torch.bool)
     contact[::2, 1] = False

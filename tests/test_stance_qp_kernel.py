@@ -12,6 +12,8 @@ from proxsuite_oracle import proxsuite_solve
 from locojump.assets import go2_description
 from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
+    CentroidalQPParams,
+    TorqueRows,
     build_centroidal_qp,
     solve_centroidal_qp,
     torque_map_from_blocks,
@@ -101,13 +103,19 @@ def float32_rounded(inst: dict) -> dict:
 
 def build(inst: dict, torque: bool = True, **overrides) -> tuple[torch.Tensor, ...]:
     """build_centroidal_qp of an instance set, with the constants of this file."""
+    return build_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], inst["inertia_world"],
+                               qp_params(**overrides), torque_rows=torque_rows(inst) if torque else None)
+
+
+def qp_params(**overrides) -> CentroidalQPParams:
+    """The torch QP's constants: this file's, overridable."""
     kw = dict(mass=MASS, mu=MU, f_min=F_MIN, f_max=torch.tensor(F_MAX, dtype=D64), weights=WEIGHTS, reg=REG)
-    kw.update(overrides)
-    if torque:
-        kw.update(torque_map=torque_map_from_blocks(inst["torque_map_blocks"]), torque_lower=inst["torque_lower"],
-                  torque_upper=inst["torque_upper"])
-    return build_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"],
-                               inertia_world=inst["inertia_world"], **kw)
+    return CentroidalQPParams(**{**kw, **overrides})
+
+
+def torque_rows(inst: dict) -> TorqueRows:
+    """The instances' joint-torque rows as build_centroidal_qp takes them."""
+    return TorqueRows(torque_map_from_blocks(inst["torque_map_blocks"]), inst["torque_lower"], inst["torque_upper"])
 
 
 ARG_NAMES = ("foot_pos_rel", "contact", "desired_acc", "inertia_world", "torque_map_blocks", "torque_lower",
@@ -256,12 +264,10 @@ def test_agrees_with_the_torch_solver(case, request):
 def test_agrees_with_solve_centroidal_qp(torque_case):
     """The whole torch path (build_centroidal_qp + solve_qp, float64, swing legs zeroed) on the same data."""
     inst, _, qp, _ = torque_case
-    forces, status = solve_centroidal_qp(
-        inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], MASS, inst["inertia_world"], MU, F_MIN,
-        torch.tensor(F_MAX, dtype=D64), WEIGHTS, REG, torque_map=torque_map_from_blocks(inst["torque_map_blocks"]),
-        torque_lower=inst["torque_lower"], torque_upper=inst["torque_upper"])
-    assert (status == QPStatus.SOLVED).all()
-    assert rel_err(qp.forces.reshape(-1, 12).double(), forces.reshape(-1, 12)).max() <= 1e-4
+    sol = solve_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], inst["inertia_world"],
+                              qp_params(), torque_rows=torque_rows(inst))
+    assert (sol.status == QPStatus.SOLVED).all()
+    assert rel_err(qp.forces.reshape(-1, 12).double(), sol.forces.reshape(-1, 12)).max() <= 1e-4
 
 
 def test_swing_legs_are_exactly_zero_and_bounds_hold(torque_case):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -34,8 +35,10 @@ from locojump.controllers.rotations import as_rotation_matrix, rotation_error
 __all__ = [
     "CAJUN_WEIGHTS",
     "CentroidalQPController",
+    "CentroidalQPParams",
     "CentroidalQPSolution",
     "ROWS_PER_LEG",
+    "TorqueRows",
     "build_centroidal_qp",
     "desired_acceleration",
     "solve_centroidal_qp",
@@ -94,23 +97,51 @@ def torque_map_from_blocks(blocks: Tensor) -> Tensor:
     return out.reshape(B, 12, 12)
 
 
+@dataclass(frozen=True)
+class CentroidalQPParams:
+    """Constants of the stance-force QP, shared by all environments (defaults: CAJun's)."""
+
+    mass: float
+    """Body mass in kg."""
+    mu: float = 0.6
+    """Friction coefficient of the pyramid |f_x| <= mu f_z, |f_y| <= mu f_z."""
+    f_min: float | Sequence[float] | Tensor = 10.0
+    """Normal-force lower bound of stance legs, scalar, [4] or [B,4]."""
+    f_max: float | Sequence[float] | Tensor = 130.0
+    """Normal-force upper bound of stance legs, scalar, [4] or [B,4]."""
+    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS
+    """Diagonal of Q on (force x, y, z, torque x, y, z)."""
+    reg: float = 1e-4
+    """Weight of ||f||^2; makes the Hessian positive definite (rank(A) = 6 < 12)."""
+    gravity: float = GRAVITY
+    """Magnitude of gravity (g_vec = (0, 0, -gravity))."""
+    cost_scale: float | None = None
+    """Multiplies the objective; None: 1 / (mass * gravity)^2 (see the module docstring)."""
+
+
+class TorqueRows(NamedTuple):
+    """Joint-torque rows of the stance QP: with tau = torque_map @ f the forces keep lower <= tau <= upper.
+
+    Why: the force bound f_max is only a proxy for the torque limits; with the real ones the QP
+    redistributes force instead of asking a saturated leg for more.
+    """
+
+    torque_map: Tensor
+    """[B,12,12], e.g. block-diagonal -J^T R^T per leg (see :func:`torque_map_from_blocks`)."""
+    lower: Tensor
+    """[B,12] the motor limits minus any torque added outside the QP."""
+    upper: Tensor
+    """[B,12]"""
+
+
 def build_centroidal_qp(
     foot_pos_rel: Tensor,
     contact: Tensor,
     desired_acc: Tensor,
-    mass: float,
     inertia_world: Tensor,
-    mu: float = 0.6,
-    f_min: float | Sequence[float] | Tensor = 10.0,
-    f_max: float | Sequence[float] | Tensor = 130.0,
-    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS,
-    reg: float = 1e-4,
-    gravity: float = GRAVITY,
+    params: CentroidalQPParams,
     base_ang_vel: Tensor | None = None,
-    cost_scale: float | None = None,
-    torque_map: Tensor | None = None,
-    torque_lower: Tensor | None = None,
-    torque_upper: Tensor | None = None,
+    torque_rows: TorqueRows | None = None,
 ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
     """Build the stance-force QP ``min 1/2 f^T H f + g^T f  s.t.  l <= C f <= u`` (12 forces, 20 rows).
 
@@ -118,26 +149,17 @@ def build_centroidal_qp(
         foot_pos_rel: [B,4,3] foot minus COM, world frame.
         contact: [B,4] bool, True for stance legs.
         desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
-        mass: body mass in kg.
         inertia_world: [B,3,3] (or [3,3]) inertia about the COM, world frame (R I_body R^T).
-        mu: friction coefficient of the pyramid |f_x| <= mu f_z, |f_y| <= mu f_z.
-        f_min, f_max: normal-force bounds of stance legs, scalar, [4] or [B,4] (CAJun: 10 N, 130 N).
-        weights: diagonal of Q on (force x, y, z, torque x, y, z).
-        reg: weight of ||f||^2; makes the Hessian positive definite (rank(A) = 6 < 12).
-        gravity: magnitude of gravity (g_vec = (0, 0, -gravity)).
+        params: the QP's constants.
         base_ang_vel: optional [B,3] world-frame angular velocity; if given, w x (I w) is added to the
             desired torque.
-        cost_scale: multiplies the objective; default 1 / (mass * gravity)^2 (see the module docstring).
-        torque_map, torque_lower, torque_upper: optional joint-torque rows. With tau = torque_map @ f
-            ([B,12,12], e.g. block-diagonal -J^T R^T per leg) the forces must keep
-            torque_lower <= tau <= torque_upper ([B,12]; pass the motor limits minus any torque added
-            outside the QP). Why: the force bound f_max is only a proxy for the torque limits; with the
-            real ones the QP redistributes force instead of asking a saturated leg for more. The bounds
-            are widened to contain 0, so f = 0 (and the swing rows) always stays feasible.
+        torque_rows: optional joint-torque rows, 12 more rows after the 20 of the legs. Their bounds are
+            widened to contain 0, so f = 0 (and the swing rows) always stays feasible.
 
     Returns:
         (H [B,12,12], g [B,12], C [B,20(+12),12], l, u) in the dtype of ``foot_pos_rel``.
     """
+    mass, mu, gravity, reg = params.mass, params.mu, params.gravity, params.reg
     B = foot_pos_rel.shape[0]
     dtype, device = foot_pos_rel.dtype, foot_pos_rel.device
     contact = contact.to(torch.bool)
@@ -151,8 +173,8 @@ def build_centroidal_qp(
         w = base_ang_vel.to(dtype)
         b_ang = b_ang + torch.linalg.cross(w, torch.einsum("bij,bj->bi", I_w, w))
     b = torch.cat([b_lin, b_ang], dim=-1)
-    Q = torch.broadcast_to(_coefficient(weights, acc), (6,))
-    scale = 1.0 / (mass * gravity) ** 2 if cost_scale is None else float(cost_scale)
+    Q = torch.broadcast_to(_coefficient(params.weights, acc), (6,))
+    scale = 1.0 / (mass * gravity) ** 2 if params.cost_scale is None else float(params.cost_scale)
     eye = torch.eye(12, dtype=dtype, device=device)
     At = A.transpose(-1, -2)
     H = 2.0 * scale * (At @ (Q.view(1, 6, 1) * A) + reg * eye)
@@ -168,8 +190,8 @@ def build_centroidal_qp(
     eye4 = torch.eye(4, dtype=dtype, device=device)
     C = torch.einsum("blrk,lj->blrjk", blocks, eye4).reshape(B, 4 * ROWS_PER_LEG, 12)
 
-    fmin = _per_leg(f_min, B, foot_pos_rel)
-    fmax = _per_leg(f_max, B, foot_pos_rel)
+    fmin = _per_leg(params.f_min, B, foot_pos_rel)
+    fmax = _per_leg(params.f_max, B, foot_pos_rel)
     zeros = torch.zeros(B, 4, dtype=dtype, device=device)
     ninf = torch.full_like(zeros, -inf)
     pinf = torch.full_like(zeros, inf)
@@ -180,12 +202,10 @@ def build_centroidal_qp(
     c3 = contact.view(B, 4, 1)
     l = torch.where(c3, l_st, l_sw).reshape(B, 4 * ROWS_PER_LEG)
     u = torch.where(c3, u_st, u_sw).reshape(B, 4 * ROWS_PER_LEG)
-    if torque_map is not None:
-        if torque_lower is None or torque_upper is None:
-            raise ValueError("torque_map needs torque_lower and torque_upper")
-        C = torch.cat([C, torque_map.to(dtype)], dim=1)
-        l = torch.cat([l, torch.clamp(torque_lower.to(dtype), max=0.0)], dim=1)
-        u = torch.cat([u, torch.clamp(torque_upper.to(dtype), min=0.0)], dim=1)
+    if torque_rows is not None:
+        C = torch.cat([C, torque_rows.torque_map.to(dtype)], dim=1)
+        l = torch.cat([l, torch.clamp(torque_rows.lower.to(dtype), max=0.0)], dim=1)
+        u = torch.cat([u, torch.clamp(torque_rows.upper.to(dtype), min=0.0)], dim=1)
     return H, g, C, l, u
 
 
@@ -205,22 +225,13 @@ def solve_centroidal_qp(
     foot_pos_rel: Tensor,
     contact: Tensor,
     desired_acc: Tensor,
-    mass: float,
     inertia_world: Tensor,
-    mu: float = 0.6,
-    f_min: float | Sequence[float] | Tensor = 10.0,
-    f_max: float | Sequence[float] | Tensor = 130.0,
-    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS,
-    reg: float = 1e-4,
-    gravity: float = GRAVITY,
+    params: CentroidalQPParams,
     base_ang_vel: Tensor | None = None,
+    torque_rows: TorqueRows | None = None,
     x0: Tensor | None = None,
-    return_result: bool = False,
-    torque_map: Tensor | None = None,
-    torque_lower: Tensor | None = None,
-    torque_upper: Tensor | None = None,
     **solver_options: float | int | bool,
-) -> tuple[Tensor, Tensor] | CentroidalQPSolution:
+) -> CentroidalQPSolution:
     """Build and solve the stance-force QP; see :func:`build_centroidal_qp` for the arguments.
 
     Swing-leg forces are set to exactly zero after the solve (the solver already makes them zero to
@@ -228,24 +239,16 @@ def solve_centroidal_qp(
 
     Args:
         x0: optional warm start, [B,12] or [B,4,3] forces (e.g. the previous control step's).
-        return_result: return a :class:`CentroidalQPSolution` instead of ``(forces, status)``.
         **solver_options: forwarded to :func:`~locojump.controllers.qp_solver.solve_qp`.
-
-    Returns:
-        ``(forces [B,4,3], status [B])``, or a :class:`CentroidalQPSolution`.
     """
-    H, g, C, l, u = build_centroidal_qp(
-        foot_pos_rel, contact, desired_acc, mass, inertia_world, mu, f_min, f_max, weights, reg, gravity,
-        base_ang_vel, None, torque_map, torque_lower, torque_upper,
-    )
+    H, g, C, l, u = build_centroidal_qp(foot_pos_rel, contact, desired_acc, inertia_world, params, base_ang_vel,
+                                        torque_rows)
     B = foot_pos_rel.shape[0]
     if x0 is not None:
         x0 = x0.reshape(B, 12).to(H.dtype)
     res = solve_qp(H, g, C, l, u, x0=x0, **solver_options)
     forces = res.x.reshape(B, 4, 3) * contact.to(torch.bool).unsqueeze(-1)
-    if return_result:
-        return CentroidalQPSolution(forces=forces, status=res.status, result=res)
-    return forces, res.status
+    return CentroidalQPSolution(forces=forces, status=res.status, result=res)
 
 
 def desired_acceleration(
@@ -305,18 +308,12 @@ class CentroidalQPController:
     """Configuration plus the two pure steps: PD law -> stance-force QP. Holds no state between calls.
 
     ``inertia_body`` is the body-frame inertia about the COM; it is rotated into the world frame with the
-    current base orientation at every call. The default mass/inertia are placeholders of the right order
-    for a Go2 (15 kg) and should be replaced by the values of the robot model in use.
+    current base orientation at every call. The default mass (``params``) and inertia are placeholders of
+    the right order for a Go2 (15 kg) and should be replaced by the values of the robot model in use.
     """
 
-    mass: float = 15.0
+    params: CentroidalQPParams = field(default_factory=lambda: CentroidalQPParams(mass=15.0))
     inertia_body: Sequence[Sequence[float]] | Tensor = field(default_factory=_default_inertia)
-    mu: float = 0.6
-    f_min: float | Sequence[float] | Tensor = 10.0
-    f_max: float | Sequence[float] | Tensor = 130.0
-    weights: Sequence[float] | Tensor = CAJUN_WEIGHTS
-    reg: float = 1e-4
-    gravity: float = GRAVITY
     kp_pos: float | Sequence[float] | Tensor = 0.0
     kd_vel: float | Sequence[float] | Tensor = 10.0
     kp_rot: float | Sequence[float] | Tensor = 50.0
@@ -361,19 +358,14 @@ class CentroidalQPController:
         base_rot: Tensor,
         base_ang_vel: Tensor | None = None,
         x0: Tensor | None = None,
-        torque_rows: tuple[Tensor, Tensor, Tensor] | None = None,
+        torque_rows: TorqueRows | None = None,
     ) -> CentroidalQPSolution:
-        """Stance forces for a given desired acceleration (world frame, see the module conventions).
-        `torque_rows` = (torque_map, torque_lower, torque_upper) adds joint-torque limits."""
-        tmap, tlo, tup = torque_rows if torque_rows is not None else (None, None, None)
-        out = solve_centroidal_qp(
-            foot_pos_rel, contact, desired_acc, self.mass, self.inertia_world(base_rot), self.mu,
-            self.f_min, self.f_max, self.weights, self.reg, self.gravity,
-            base_ang_vel if self.gyroscopic else None, x0=x0, return_result=True,
-            torque_map=tmap, torque_lower=tlo, torque_upper=tup, **self.solver_options,
+        """Stance forces for a given desired acceleration (world frame, see the module conventions);
+        `torque_rows` adds joint-torque limits."""
+        return solve_centroidal_qp(
+            foot_pos_rel, contact, desired_acc, self.inertia_world(base_rot), self.params,
+            base_ang_vel if self.gyroscopic else None, torque_rows, x0=x0, **self.solver_options,
         )
-        assert isinstance(out, CentroidalQPSolution)
-        return out
 
     def __call__(
         self,
@@ -390,7 +382,7 @@ class CentroidalQPController:
         ref_ang_vel: Tensor,
         ref_ang_acc: Tensor | None = None,
         x0: Tensor | None = None,
-        torque_rows: tuple[Tensor, Tensor, Tensor] | None = None,
+        torque_rows: TorqueRows | None = None,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """PD law then QP. Returns (forces [B,4,3], status [B], desired_acc [B,6])."""
         acc = self.desired_acceleration(

@@ -17,7 +17,12 @@ import numpy as np
 import torch
 
 from locojump.assets.go2_description import go2_description
-from locojump.controllers.centroidal_qp import CentroidalQPController, torque_map_from_blocks
+from locojump.controllers.centroidal_qp import (
+    CentroidalQPController,
+    CentroidalQPParams,
+    TorqueRows,
+    torque_map_from_blocks,
+)
 from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
 from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from_forces
 from locojump.controllers.limits import available_torque, torque_speed_limits
@@ -157,12 +162,12 @@ class LocoJumpController:
             raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
-            mass=desc.mass, inertia_body=as_t(desc.com_inertia_stand), mu=cfg.mu, f_min=cfg.f_min,
-            f_max=as_t(stance_force_max(cfg, planning)),
-            weights=as_t(cfg.qp_weights),
-            reg=cfg.qp_reg, kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
-            kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min), lin_acc_max=as_t(cfg.lin_acc_max),
-            ang_acc_max=cfg.ang_acc_max,
+            params=CentroidalQPParams(mass=desc.mass, mu=cfg.mu, f_min=cfg.f_min,
+                                      f_max=as_t(stance_force_max(cfg, planning)), weights=as_t(cfg.qp_weights),
+                                      reg=cfg.qp_reg),
+            inertia_body=as_t(desc.com_inertia_stand), kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel),
+            kp_rot=as_t(cfg.kp_rot), kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min),
+            lin_acc_max=as_t(cfg.lin_acc_max), ang_acc_max=cfg.ang_acc_max,
             solver_options={"max_iter": cfg.qp_max_iter})
         # Built at the first compute(): with the Warp backend (the default) this composition is only the
         # oracle, and loading the QP module here would add a kernel compile to every start-up.
@@ -205,7 +210,7 @@ class LocoJumpController:
             rows = None
             if torque_rows is not None:
                 blocks, lower, upper = torque_rows
-                rows = (torque_map_from_blocks(blocks), lower, upper)
+                rows = TorqueRows(torque_map_from_blocks(blocks), lower, upper)
             sol = qp.solve(foot_rel, stance, acc, rot, ang_vel_world, x0=self.last_forces, torque_rows=rows)
             return sol.forces, sol.status, acc
         inertia = qp.inertia_world(rot)
@@ -219,10 +224,10 @@ class LocoJumpController:
     def stance_qp(self) -> FusedStanceQP:
         """The fused stance QP of this controller's constants (built on first use)."""
         if self._stance_qp is None:
-            qp = self.qp
-            self._stance_qp = FusedStanceQP(self.num_envs, device=self.device, mass=qp.mass, mu=qp.mu,
-                                            f_min=qp.f_min, f_max=qp.f_max, weights=qp.weights, reg=qp.reg,
-                                            gravity=qp.gravity)
+            p = self.qp.params
+            self._stance_qp = FusedStanceQP(self.num_envs, device=self.device, mass=p.mass, mu=p.mu,
+                                            f_min=p.f_min, f_max=p.f_max, weights=p.weights, reg=p.reg,
+                                            gravity=p.gravity)
         return self._stance_qp
 
     def last_qp_call(self) -> Callable[[], object] | None:
