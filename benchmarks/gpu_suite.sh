@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Everything LocoJump measures on a GPU machine, in one go; results land in $OUT (default ./out).
-#   WARP_CACHE_PATH=/tmp/wc bash benchmarks/gpu_suite.sh
+#   WARP_CACHE_PATH=/tmp/wc bash benchmarks/gpu_suite.sh      (SKIP_TESTS=1: the benchmarks alone)
 set -u
 OUT=${OUT:-out}; mkdir -p "$OUT"
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/wc} PYTHONUNBUFFERED=1 PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
@@ -22,7 +22,7 @@ run() {  # name, timeout, command...
 }
 # the captured loop and the fused QP on CUDA first (correctness), then the throughput of the whole loop
 # (about 9 minutes in all, the most one GPU command may run; sim_throughput.py is measured alone)
-run cuda_tests 150 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py -k cuda
+[ -n "${SKIP_TESTS:-}" ] || run cuda_tests 150 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py -k cuda
 run env_throughput 300 python benchmarks/env_throughput.py --no-cpu --steps 30 --repeats 30 --ppo-iterations 2
 run warp_controller 50 python benchmarks/warp_controller.py --no-cpu
 run stance_qp 40 python benchmarks/stance_qp.py

@@ -1,13 +1,15 @@
 """A trained residual policy on one sequence, and the same robots with a zero residual beside it.
 
     python -m locojump.evaluate --sequence F --load_run RUN [--checkpoint K] [--paired]
+    python -m locojump.evaluate --sampled 100 --load_run RUN --paired     # held-out random references
 
-The robots run through the RL env the policy was trained in (rebuilt from the run's saved configs, with
-observation noise and friction randomisation off), so the policy sees exactly the observations it was
-trained on. With `paired`, the first half of the envs gets a zero residual (the model-based controller
-alone) and the second half the policy, on the same reference from the same start: the two metric sets
-differ only by the residual. Metrics are those of `evaluate_sequence` (locojump.metrics), sampled at the
-policy rate.
+The robots run through the RL env the policy was trained in, rebuilt from the run's saved configs with
+`Go2LocoJumpCfg.for_evaluation` (no noise, randomisation or early termination), so the policy sees the
+observations it was trained on. With `paired`, the first half of the envs gets a zero residual (the
+model-based controller alone) and the second half the policy, on the same references from the same
+starts: the two metric sets differ only by the residual. Metrics are those of `evaluate_sequence`
+(locojump.metrics), sampled at the policy rate; a landing error is the COM's distance to the planned
+landing point p_d when the tracker reaches that jump's touchdown step.
 """
 
 from __future__ import annotations
@@ -22,72 +24,58 @@ import torch
 from locojump.errors import LocoJumpError
 from locojump.progress import Ticker
 
+HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
+
 
 def _group_metrics(sums: dict[str, torch.Tensor], steps: torch.Tensor, fell: torch.Tensor, done: torch.Tensor,
-                   landing: list[torch.Tensor], ids: slice) -> dict:
+                   landing: torch.Tensor, ids: slice, per_jump: bool) -> dict:
     count = steps[ids].clamp(min=1)
     out = {f"{k}_mse": float((v[ids] / count).mean()) for k, v in sums.items()}
     out.update({"falls": int(fell[ids].sum()), "completed": float(done[ids].float().mean()),
                 "num_envs": int(steps[ids].numel())})
-    errors = []
-    for e in landing:
-        values = e[ids].cpu().numpy()
-        errors.append(float(np.nanmean(values)) if np.isfinite(values).any() else None)
-    out["landing_errors"] = errors
+    errors = landing[ids].cpu().numpy()                    # [envs, jumps], NaN: that landing was not reached
+    reached = np.isfinite(errors)
+    out["landing_error_mean"] = float(errors[reached].mean()) if reached.any() else None
+    out["landings"] = int(reached.sum())
+    if per_jump:                                           # one reference: the jumps are the same for all envs
+        out["landing_errors"] = [float(np.nanmean(col)) if np.isfinite(col).any() else None for col in errors.T]
     return out
 
 
-def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,
-                             device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
-    """Metrics of the run's policy on `sequence` ({"policy": {...}}), and with `paired` also of the zero
-    residual on the same reference ({"zero": {...}, "policy": {...}})."""
-    from locojump.envs.device import resolve_device
-    from locojump.envs.locojump_env import Go2LocoJumpEnv
-    from locojump.reference import ReferenceLibrary, build_reference, load_sequence
-    from locojump.training.locojump_task import load_run_configs
-    from locojump.training.runner import LocoJumpRunner, read_checkpoint
+def _load_policy(env, train_cfg, checkpoint: Path, device: str):
+    from locojump.training.runner import LocoJumpRunner
 
-    env_cfg, train_cfg = load_run_configs(run_dir)
-    read_checkpoint(checkpoint, map_location="cpu")
-    device = resolve_device(device)
-    reference = build_reference(load_sequence(sequence), cfg=env_cfg.reference.builder)
-    library = ReferenceLibrary.from_references([reference], device=device)
-    group = num_envs
-    env_cfg.env.num_envs = 2 * group if paired else group
-    env_cfg.noise.add_noise = False
-    env_cfg.domain_rand.randomize_friction = False
-    env_cfg.reference.random_start = False
-    length_s = float(library.lengths[0]) * library.dt
-    env_cfg.env.episode_length_s = max_time_factor * length_s
-    env = Go2LocoJumpEnv(env_cfg, device, library=library, seed=train_cfg.seed)
     with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
         runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
     runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
-    policy = runner.get_inference_policy(device)
+    return runner.get_inference_policy(device)
 
+
+def _rollout(env, policy, zero_envs: int, label: str) -> dict[str, torch.Tensor]:
+    """Each env's first episode: tracking sums, falls, completion and the COM's distance to each planned
+    landing point when the tracker crosses its touchdown step. The first `zero_envs` get a zero residual."""
     n, dev = env.num_envs, env.device
+    steps_td, targets = env.tracker.lib.jump_landings()
+    ref = env.tracker.ref.clone()                         # fixed: only first episodes are counted
+    steps_td, targets = steps_td[ref], targets[ref]       # [n, J], [n, J, 3]
     active = torch.ones(n, dtype=torch.bool, device=dev)
     fell, done = torch.zeros_like(active), torch.zeros_like(active)
     sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
-    jumps = [(int(round(s["t_end"] / library.dt)), torch.as_tensor(np.asarray(s["target"]["p_d"], dtype=float),
-                                                                   dtype=torch.float32, device=dev))
-             for s in reference.segments if s["type"] == "jump"]
-    landing = [torch.full((n,), float("nan"), dtype=torch.float64, device=dev) for _ in jumps]
+    landing = torch.full(steps_td.shape, float("nan"), dtype=torch.float64, device=dev)
     obs = env.get_observations()
-    ticker = Ticker(f"evaluate {Path(str(sequence)).name}")
+    ticker = Ticker(label)
     for k in range(int(env.max_episode_length)):
         ticker.tick(k * env.dt, env.max_episode_length * env.dt, " s of reference")
         with torch.inference_mode():
             actions = policy(obs).clone()
-            if paired:
-                actions[:group] = 0.0
+            actions[:zero_envs] = 0.0
         ptr_before = env.tracker.ptr.clone()
         obs, _, dones, _ = env.step(actions)
-        for j, (td, target) in enumerate(jumps):
-            crossing = (ptr_before < td) & (env.tracker.ptr >= td) & active & ~dones
-            landing[j] = torch.where(crossing & landing[j].isnan(), (env.com_pos - target).norm(dim=-1).double(),
-                                     landing[j])
+        crossing = ((ptr_before[:, None] < steps_td) & (env.tracker.ptr[:, None] >= steps_td)
+                    & (active & ~dones)[:, None] & (steps_td >= 0))
+        distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
+        landing = torch.where(crossing & landing.isnan(), distance, landing)
         for key, value in env.tracking_sq_errors.items():
             sums[key] += torch.where(active, value, 0.0).double()
         steps += active.double()
@@ -96,12 +84,73 @@ def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Pa
         active &= ~dones
         if not bool(active.any()):
             break
-    common = {"sequence": str(sequence), "run": run_dir.name, "checkpoint": checkpoint.name, "device": device,
+    return {"sums": sums, "steps": steps, "fell": fell, "done": done, "landing": landing}
+
+
+def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str, paired: bool,
+              max_time_factor: float, label: str, per_jump: bool) -> dict:
+    """The run's policy on `group` envs of `library` (env i: reference i % refs), and with `paired` the
+    zero residual on `group` more envs with the same references beside them."""
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import read_checkpoint
+
+    env_cfg, train_cfg = load_run_configs(run_dir)
+    read_checkpoint(checkpoint, map_location="cpu")
+    env_cfg.env.num_envs = 2 * group if paired else group
+    env_cfg.for_evaluation()
+    length_s = float(library.lengths.max()) * library.dt
+    env_cfg.env.episode_length_s = max_time_factor * length_s
+    env = Go2LocoJumpEnv(env_cfg, device, library=library, seed=train_cfg.seed)
+    refs = torch.arange(group, device=env.device) % library.num_refs
+    env.assign_references(torch.cat([refs, refs]) if paired else refs)
+    policy = _load_policy(env, train_cfg, checkpoint, device)
+    zero = group if paired else 0
+    r = _rollout(env, policy, zero, label)
+    groups = {"zero": slice(0, group), "policy": slice(group, 2 * group)} if paired else {"policy": slice(0, group)}
+    common = {"run": run_dir.name, "checkpoint": checkpoint.name, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
-    if not paired:
-        return {**common, "policy": _group_metrics(sums, steps, fell, done, landing, slice(0, n))}
-    return {**common, "zero": _group_metrics(sums, steps, fell, done, landing, slice(0, group)),
-            "policy": _group_metrics(sums, steps, fell, done, landing, slice(group, n))}
+    return {**common, **{name: _group_metrics(r["sums"], r["steps"], r["fell"], r["done"], r["landing"], ids,
+                                              per_jump) for name, ids in groups.items()}}
+
+
+def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,
+                             device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
+    """Metrics of the run's policy on `sequence` ({"policy": {...}}), and with `paired` also of the zero
+    residual on the same reference ({"zero": {...}, "policy": {...}})."""
+    from locojump.envs.device import resolve_device
+    from locojump.reference import ReferenceLibrary, build_reference, load_sequence
+    from locojump.training.locojump_task import load_run_configs
+
+    env_cfg, _ = load_run_configs(run_dir)
+    device = resolve_device(device)
+    reference = build_reference(load_sequence(sequence), cfg=env_cfg.reference.builder)
+    library = ReferenceLibrary.from_references([reference], device=device)
+    result = _evaluate(library, run_dir, checkpoint, num_envs, device, paired, max_time_factor,
+                       f"evaluate {Path(str(sequence)).name}", per_jump=True)
+    return {"sequence": str(sequence), **result}
+
+
+def evaluate_run_on_sampled(count: int, run_dir: Path, checkpoint: Path, seed: int = HELD_OUT_SEED,
+                            device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
+    """The run's policy on `count` held-out random references (one env each) from the run's own sampler,
+    drawn with `seed`, which must differ from the training library's; `paired` adds the zero residual."""
+    from locojump.envs.device import resolve_device
+    from locojump.reference import ReferenceLibrary
+    from locojump.training.locojump_task import load_run_configs
+
+    if count < 1:
+        raise LocoJumpError(f"--sampled must be >= 1 sequences, got {count}")
+    env_cfg, _ = load_run_configs(run_dir)
+    if seed == env_cfg.reference.seed:
+        raise LocoJumpError(f"--sample_seed {seed} is the training library's seed: those references are not "
+                            "held out; pick another")
+    device = resolve_device(device)
+    library = ReferenceLibrary.sample(count, seed, env_cfg.sampler_config(), cfg=env_cfg.reference.builder,
+                                      device=device)
+    result = _evaluate(library, run_dir, checkpoint, count, device, paired, max_time_factor,
+                       f"evaluate {count} sampled", per_jump=False)
+    return {"sampled": count, "sample_seed": seed, **result}
 
 
 def resolve_run(load_run: str, checkpoint: int, log_root: Path, experiment_name: str | None) -> tuple[Path, Path]:

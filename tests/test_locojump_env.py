@@ -105,8 +105,7 @@ def test_time_out_is_flagged_and_resets(env):
 def test_zero_residual_is_the_model_based_controller():
     """Same library, reference and start: the env with a zero action and TrackedGo2 alone agree exactly."""
     cfg = small_cfg()
-    cfg.reference.random_start = False
-    cfg.domain_rand.randomize_friction = False
+    cfg.for_evaluation()          # no randomisation: the env's robots are the nominal model
     library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
     env = Go2LocoJumpEnv(cfg, "cpu", library=library)
     world = TrackedGo2(library, SimConfig(num_envs=2, device="cpu", overflow=cfg.env.overflow), None,
@@ -237,3 +236,56 @@ def test_a_real_contact_overflow_with_a_tiny_nconmax_resets_the_worlds_it_hit():
         _, reward, _, extras = env.step(torch.zeros(2, NUM_ACTIONS))
         assert not env.overflow_buf.any() and torch.isfinite(reward).all()
     assert float(extras["log"]["Health/overflow_worlds"]) == float(hit.sum())
+
+
+def test_lost_reference_terminates_as_a_failure_and_evaluation_does_not():
+    cfg = small_cfg()
+    cfg.reference.random_start = False
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
+    env.com_pos = env.ref_state[:, 0:3] + torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    assert env._lost_reference().tolist() == [False, True]
+    env.rpy = env.ref_state[:, 9:12] + torch.tensor([[0.7, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    env.com_pos = env.ref_state[:, 0:3].clone()
+    assert env._lost_reference().tolist() == [True, False]   # 40 deg of roll error > 35
+    cfg.for_evaluation()
+    assert not env._lost_reference().any()
+
+
+def test_pushes_kick_the_base_at_the_interval_only():
+    cfg = small_cfg()
+    cfg.domain_rand.push_interval_s = 2 * cfg.env.decimation * cfg.env.physics_dt   # every 2 policy steps
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
+    env.episode_length_buf[:] = torch.tensor([2, 3])
+    before = env.sim.qvel.clone()
+    env._push_robots()
+    kick = env.sim.qvel - before
+    assert kick[1].abs().max() == 0 and (kick[0, 2:] == 0).all()
+    assert 0 < kick[0, :2].abs().max() <= cfg.domain_rand.max_push_vel_xy
+
+
+def test_randomised_payload_and_motors_reach_the_simulation():
+    cfg = small_cfg()
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
+    b = env.sim.base_body_id
+    nominal = float(env.sim.mjm.body_mass[b])
+    lo, hi = cfg.domain_rand.payload_mass_range
+    assert torch.allclose(env.sim.body_mass[:, b], nominal + env.payload_mass)
+    assert ((env.payload_mass >= lo) & (env.payload_mass <= hi)).all() and env.payload_mass.std() > 0
+    assert torch.equal(env.sim.actuator_gainprm[:, :, 0], env.motor_strength)
+    lo, hi = cfg.domain_rand.motor_strength_range
+    assert ((env.motor_strength >= lo) & (env.motor_strength <= hi)).all()
+
+
+def test_observation_noise_is_one_measurement_per_quantity():
+    """The rpy term and the rpy reference error carry the same noise draw (they sum to the reference)."""
+    cfg = small_cfg()
+    cfg.noise.scales.rpy = 0.1
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
+    terms = env._policy_terms()
+    from locojump.metrics import wrap_angle
+    assert not torch.allclose(terms["rpy"], env.rpy)
+    assert torch.allclose(wrap_angle(terms["rpy"] + terms["ref_rpy_error"]), wrap_angle(env.ref_state[:, 9:12]),
+                          atol=1e-5)
+    cfg.noise.scales.bogus = 0.1
+    with pytest.raises(ValueError, match="names no measured quantity"):
+        env._policy_terms()

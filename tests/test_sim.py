@@ -105,3 +105,50 @@ def test_bad_input_errors(tmp_path):
             Go2Sim(SimConfig(num_envs=1, device="cuda"))
     with pytest.raises(ValueError, match="num_envs"):
         Go2Sim(SimConfig(num_envs=0, device="cpu"))
+
+
+def test_payload_matches_mujoco_c_with_the_same_mass():
+    """Per-world trunk payloads: gravity (RNE) and the whole-robot COM equal those of MuJoCo C on a model
+    whose trunk mass and COM were edited the same way (mj_setConst recomputing what depends on them)."""
+    import copy
+
+    import mujoco
+
+    sim = Go2Sim(SimConfig(num_envs=3, device="cpu"))
+    mass = torch.tensor([0.0, 2.0, -1.0])
+    shift = torch.tensor([[0.0, 0.0, 0.0], [0.03, -0.01, 0.02], [-0.02, 0.0, 0.0]])
+    sim.set_base_payload(mass, shift)
+    sim.reset_worlds(torch.arange(3))
+    for w in range(3):
+        m = copy.deepcopy(sim.mjm)
+        b = sim.base_body_id
+        m.body_mass[b] += float(mass[w])
+        m.body_ipos[b] += shift[w].numpy()
+        m.body_inertia[b] *= m.body_mass[b] / (m.body_mass[b] - float(mass[w]))
+        d = mujoco.MjData(m)
+        mujoco.mj_setConst(m, d)          # leaves d at qpos0: set the pose after it
+        d.qpos[:] = sim.qpos[w].numpy()
+        mujoco.mj_forward(m, d)
+        assert sim.qfrc_bias[w].numpy() == pytest.approx(d.qfrc_bias, rel=1e-4, abs=1e-4)
+        assert sim.subtree_com[w, b].numpy() == pytest.approx(d.subtree_com[b], abs=1e-5)
+    g = 9.81
+    total = float(sim.mjm.body_subtreemass[sim.base_body_id])
+    assert sim.qfrc_bias[:, 2].numpy() == pytest.approx(((total + mass) * g).numpy(), rel=1e-3)
+    with pytest.raises(ValueError, match="no mass"):
+        sim.set_base_payload(torch.tensor([-100.0, 0.0, 0.0]), shift)
+
+
+def test_motor_strength_scales_the_applied_torque():
+    import warp as wp
+
+    sim = Go2Sim(SimConfig(num_envs=2, device="cpu"))
+    sim.reset_worlds(torch.arange(2))
+    strength = torch.tensor([[1.0] * 12, [0.8] * 6 + [1.1] * 6])
+    sim.set_motor_strength(strength)
+    limit = torch.as_tensor(sim.mjm.actuator_ctrlrange[:, 1], dtype=torch.float32)
+    command = torch.linspace(-1.5, 1.5, 12) * limit          # some beyond the torque limits
+    sim.ctrl[:] = command
+    sim.step(1)
+    applied = wp.to_torch(sim.d.qfrc_actuator)[:, 6:]
+    expected = strength * torch.clamp(command, -limit, limit)
+    assert torch.allclose(applied, expected, rtol=1e-5, atol=1e-4)

@@ -136,6 +136,23 @@ def test_reset_subset_and_random_start():
     assert tr.ptr[1].item() == 0
 
 
+def test_random_start_is_in_a_stance_and_covers_it():
+    # flight 30..60 and a one-foot swing 80..90: a standing robot cannot start there
+    c = np.ones((120, 4), bool)
+    c[30:60] = False
+    c[80:90, 1:] = False
+    lib, tr = _tracker([c])
+    B = 4096
+    tr = ReferenceTracker(lib, B, "cpu", horizon_steps=2, horizon_spacing=5, touchdown_window=10)
+    tr.reset(torch.arange(B), random_start=True, generator=torch.Generator().manual_seed(3))
+    ptr = tr.ptr.numpy()
+    assert c[ptr].sum(-1).min() >= 2
+    # uniform over the 80 stance steps of [0, 119): each of the three stance stretches gets its share
+    for lo, hi in ((0, 30), (60, 80), (90, 119)):
+        share = ((ptr >= lo) & (ptr < hi)).mean()
+        assert abs(share - (hi - lo) / 79.0) < 0.04, (lo, hi, share)
+
+
 def test_large_batch_gather():
     lib, _ = _tracker([_jump_contacts(100), _jump_contacts(80, 20, 50), _jump_contacts(60, 5, 30)])
     B = 16384

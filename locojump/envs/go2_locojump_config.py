@@ -215,28 +215,67 @@ class Go2LocoJumpCfg(BaseConfig):
         # play measure falls with the same criteria
         fall = FallCriteria()
         reference_end_is_time_out = True  # a finished reference truncates (bootstraps), it is not a failure
+        # Early termination on a lost reference (penalised as a fall): an episode whose COM is this far
+        # from the reference, or whose roll or pitch is this far off, only teaches recovery the
+        # controller cannot give. The baseline's landings miss by 5-24 cm. <= 0 turns a limit off;
+        # evaluation turns both off (`for_evaluation`), so falls there are falls.
+        max_position_error = 0.35         # m
+        max_tilt_error_deg = 35.0
 
     class domain_rand:
+        """Drawn per env at each reset (pushes: during the episode); `for_evaluation` turns all off."""
+
         randomize_friction = True
         # Effective foot-ground friction per world; MuJoCo takes the max of the two geoms, so feet and
         # ground both get the sampled value.
         friction_range = (0.5, 1.25)
+        # A payload on the 7.3 kg trunk (the robot weighs 16.1 kg) and its COM offset in the trunk frame;
+        # the controller keeps planning with the nominal mass, as it would on a real robot.
+        randomize_payload = True
+        payload_mass_range = (-1.0, 2.0)      # kg
+        payload_com_range = 0.02              # m, half-width per axis
+        # Torque per unit of command, per joint (motor constant, gearbox losses, battery sag)
+        randomize_motor_strength = True
+        motor_strength_range = (0.9, 1.1)
+        # Base velocity kicks every push_interval_s (legged_gym's push_robots)
+        push_robots = True
+        push_interval_s = 3.0
+        max_push_vel_xy = 0.3                 # m/s
+        # The start state off the reference: uniform half-widths on the base velocity
+        start_lin_vel = 0.1                   # m/s
+        start_ang_vel = 0.2                   # rad/s
 
     class normalization:
         clip_observations = 100.0    # after building, before the policy's empirical normaliser
 
     class noise:
+        """Measurement noise on the robot's state, drawn once per policy step: every observation term
+        computed from one quantity (the rpy, its reference error and the horizon's relative angles) sees
+        the same noisy value, as a state estimator's output would be."""
+
         add_noise = True
         noise_level = 1.0            # multiplies every scale below
-        # Uniform noise half-widths per policy observation term (names of locojump_env.POLICY_TERMS)
-        class scales:
-            base_height = 0.01
-            rpy = 0.02
-            lin_vel_body = 0.1
-            ang_vel_body = 0.2
-            joint_pos = 0.01
-            joint_vel = 1.5
-            feet_rel_com = 0.005
+
+        class scales:                # uniform half-widths per measured quantity (locojump_env.MeasuredState)
+            com_pos = 0.01           # m (the base height and every position relative to the COM)
+            rpy = 0.02               # rad
+            lin_vel = 0.1            # m/s, world frame
+            ang_vel = 0.2            # rad/s, body frame
+            joint_pos = 0.01         # rad
+            joint_vel = 1.5          # rad/s
+            foot_pos = 0.005         # m, per foot and axis (on top of the COM's)
+
+    def for_evaluation(self) -> None:
+        """Measure the policy, not its training: no observation noise, no domain randomisation, no
+        pushes, every episode from the reference's start, and no early termination on tracking error
+        (a lost reference then ends in a fall or at the time-out, and is counted as such)."""
+        self.noise.add_noise = False
+        dr = self.domain_rand
+        dr.randomize_friction = dr.randomize_payload = dr.randomize_motor_strength = dr.push_robots = False
+        dr.start_lin_vel = dr.start_ang_vel = 0.0
+        self.reference.random_start = False
+        self.termination.max_position_error = 0.0
+        self.termination.max_tilt_error_deg = 0.0
 
     def sampler_config(self) -> SamplerConfig:
         """A validated copy of the sampler settings (`replace` runs its checks again after edits)."""

@@ -21,6 +21,7 @@ rsl-rl never calls `reset()`: every env is reset in `__init__` and terminated en
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 from rsl_rl.env import VecEnv
@@ -28,7 +29,7 @@ from tensordict import TensorDict
 
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
-from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
+from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
@@ -38,6 +39,18 @@ from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
 NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
+
+
+class MeasuredState(NamedTuple):
+    """The robot's state as the policy measures it (with `cfg.noise` once per step, or exact)."""
+
+    com_pos: torch.Tensor       # [N, 3] world
+    rpy: torch.Tensor           # [N, 3]
+    lin_vel: torch.Tensor       # [N, 3] COM velocity, world
+    ang_vel: torch.Tensor       # [N, 3] body frame
+    joint_pos: torch.Tensor     # [N, 12]
+    joint_vel: torch.Tensor     # [N, 12]
+    foot_pos: torch.Tensor      # [N, 4, 3] world
 
 
 def build_library(cfg: Go2LocoJumpCfg, size: int, device: str) -> ReferenceLibrary:
@@ -94,6 +107,10 @@ class Go2LocoJumpEnv(VecEnv):
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
         model_friction = float(self.sim.geom_friction[0, self.sim.foot_geom_ids[0], 0])
         self.foot_friction = torch.full((n,), model_friction, device=dev)
+        self.payload_mass = torch.zeros(n, device=dev)               # kg on the trunk (domain_rand)
+        self.payload_com = torch.zeros(n, 3, device=dev)
+        self.motor_strength = torch.ones(n, NUM_ACTIONS // 2, device=dev)
+        self.push_interval = max(1, int(round(cfg.domain_rand.push_interval_s / self.dt)))
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
@@ -107,6 +124,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.reset_idx(torch.arange(n, device=dev))
         self._update_robot_state()
         self.fall_buf = torch.zeros(n, dtype=torch.bool, device=dev)
+        self.tracking_failure_buf = torch.zeros_like(self.fall_buf)
         self.reference_end_buf = torch.zeros_like(self.fall_buf)
         self.nan_buf, self.overflow_buf = torch.zeros_like(self.fall_buf), torch.zeros_like(self.fall_buf)
         self.tracking_sq_errors = self._tracking_sq_errors()
@@ -148,6 +166,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
         self.episode_steps += 1
+        self._push_robots()
         self._update_robot_state()
         self._check_termination()
         reward = self._compute_reward()
@@ -169,13 +188,15 @@ class Go2LocoJumpEnv(VecEnv):
         self.obs_buf = self._build_observations()
         return self.obs_buf
 
-    def reset_idx(self, env_ids: torch.Tensor) -> None:
-        """New reference, random start and friction for these envs; their buffers start afresh."""
+    def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
+        """New reference (or the same again), start and randomised dynamics for these envs; their buffers
+        start afresh."""
         if env_ids.numel() == 0:
             return
-        self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=True,
-                         generator=self.generator)
+        self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=new_reference,
+                         generator=self.generator, base_velocity_offset=self._start_velocity_offset(env_ids))
         self._randomize_friction(env_ids)
+        self._randomize_dynamics(env_ids)
         self.episode_length_buf[env_ids] = 0
         self.episode_steps[env_ids] = 0
         self.actions[env_ids] = 0.0
@@ -185,6 +206,51 @@ class Go2LocoJumpEnv(VecEnv):
         self.delta_feet[env_ids] = 0.0
         for sums in self.episode_sums.values():
             sums[env_ids] = 0.0
+
+    def assign_references(self, reference_ids: torch.Tensor) -> None:
+        """Restart every env on the given library reference [num_envs] (evaluation: env i runs
+        reference_ids[i] from its start); later resets draw random references again."""
+        ids = torch.as_tensor(reference_ids, dtype=torch.long, device=self.device)
+        if ids.shape != (self.num_envs,) or int(ids.min()) < 0 or int(ids.max()) >= self.tracker.lib.num_refs:
+            raise ValueError(f"assign_references needs {self.num_envs} ids in [0, {self.tracker.lib.num_refs}), "
+                             f"got shape {tuple(ids.shape)}")
+        self.tracker.ref.copy_(ids)
+        self.reset_idx(torch.arange(self.num_envs, device=self.device), new_reference=False)
+        self._update_robot_state()
+        self.obs_buf = self._build_observations()
+
+    def _uniform(self, shape: tuple[int, ...], lo: float, hi: float) -> torch.Tensor:
+        return lo + (hi - lo) * torch.rand(shape, generator=self.generator, device=self.device)
+
+    def _start_velocity_offset(self, env_ids: torch.Tensor) -> torch.Tensor | None:
+        dr = self.cfg.domain_rand
+        if dr.start_lin_vel <= 0 and dr.start_ang_vel <= 0:
+            return None
+        n = env_ids.numel()
+        return torch.cat([self._uniform((n, 3), -dr.start_lin_vel, dr.start_lin_vel),
+                          self._uniform((n, 3), -dr.start_ang_vel, dr.start_ang_vel)], dim=-1)
+
+    def _randomize_dynamics(self, env_ids: torch.Tensor) -> None:
+        """Trunk payload (mass and COM) and motor strength; the controller is not told."""
+        dr, n = self.cfg.domain_rand, env_ids.numel()
+        if dr.randomize_payload:
+            self.payload_mass[env_ids] = self._uniform((n,), *dr.payload_mass_range)
+            self.payload_com[env_ids] = self._uniform((n, 3), -dr.payload_com_range, dr.payload_com_range)
+            self.sim.set_base_payload(self.payload_mass, self.payload_com)
+        if dr.randomize_motor_strength:
+            self.motor_strength[env_ids] = self._uniform((n, self.motor_strength.shape[1]),
+                                                         *dr.motor_strength_range)
+            self.sim.set_motor_strength(self.motor_strength)
+
+    def _push_robots(self) -> None:
+        """Every push_interval policy steps of its episode, an env's base gets a random horizontal kick
+        (a masked update of all envs: no host sync)."""
+        dr = self.cfg.domain_rand
+        if not dr.push_robots:
+            return
+        due = (self.episode_length_buf % self.push_interval == 0) & (self.episode_length_buf > 0)
+        kick = self._uniform((self.num_envs, 2), -dr.max_push_vel_xy, dr.max_push_vel_xy)
+        self.sim.qvel[:, 0:2] += kick * due[:, None]
 
     def _randomize_friction(self, env_ids: torch.Tensor) -> None:
         dr = self.cfg.domain_rand
@@ -240,12 +306,25 @@ class Go2LocoJumpEnv(VecEnv):
         touching = sim.base_touches_ground() if criteria.base_contact else None
         fall = fallen(criteria, self.rpy, self.base_height, touching)
         self.fall_buf = fall & ~fault
-        self.reference_end_buf = self.tracker.done & ~fall & ~fault
-        time_out = (self.episode_length_buf >= self.max_episode_length) & ~fall & ~fault
+        self.tracking_failure_buf = self._lost_reference() & ~fall & ~fault
+        failed = fall | fault | self.tracking_failure_buf
+        self.reference_end_buf = self.tracker.done & ~failed
+        time_out = (self.episode_length_buf >= self.max_episode_length) & ~failed
         if self.cfg.termination.reference_end_is_time_out:
             time_out |= self.reference_end_buf
         self.time_out_buf = time_out
-        self.reset_buf = self.fall_buf | fault | self.reference_end_buf | time_out
+        self.reset_buf = failed | self.reference_end_buf | time_out
+
+    def _lost_reference(self) -> torch.Tensor:
+        """[N] bool: the COM or the roll/pitch is beyond the termination limits from the reference."""
+        t = self.cfg.termination
+        lost = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        if t.max_position_error > 0:
+            lost |= (self.com_pos - self.ref_state[:, POS]).norm(dim=-1) > t.max_position_error
+        if t.max_tilt_error_deg > 0:
+            tilt = wrap_angle(self.rpy[:, :2] - self.ref_state[:, RPY][:, :2]).abs().amax(-1)
+            lost |= tilt > math.radians(t.max_tilt_error_deg)
+        return lost
 
     # ------------------------------------------------------------------ rewards
     def _compute_reward(self) -> torch.Tensor:
@@ -294,31 +373,58 @@ class Go2LocoJumpEnv(VecEnv):
         return self.qp_failures
 
     def _reward_termination(self) -> torch.Tensor:
-        return self.fall_buf.float()
+        """Falls and lost references (not time-outs, finished references or simulation faults)."""
+        return (self.fall_buf | self.tracking_failure_buf).float()
 
     # ------------------------------------------------------------------ observations
-    def _policy_terms(self) -> dict[str, torch.Tensor]:
-        """Named pieces of the policy observation, in order (see `observation_layout`)."""
-        sim, n = self.sim, self.num_envs
-        rot_t = self.rot.transpose(-1, -2)
-        feet = (rot_t.unsqueeze(1) @ (sim.foot_pos - self.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+    def _measured_state(self) -> MeasuredState:
+        """The robot's state with this step's measurement noise (`cfg.noise`), drawn once per quantity."""
+        sim = self.sim
+        exact = MeasuredState(self.com_pos, self.rpy, self.com_vel, sim.base_ang_vel, sim.joint_pos,
+                              sim.joint_vel, sim.foot_pos)
+        noise = self.cfg.noise
+        if not noise.add_noise:
+            return exact
+        scales = fields_of(noise.scales)
+        unknown = set(scales) - set(MeasuredState._fields)
+        if unknown:
+            raise ValueError(f"cfg.noise.scales.{sorted(unknown)[0]} names no measured quantity; "
+                             f"allowed: {', '.join(MeasuredState._fields)}")
+        noisy = {}
+        for name, x in exact._asdict().items():
+            half_width = scales.get(name, 0.0) * noise.noise_level
+            noisy[name] = x + self._uniform(tuple(x.shape), -half_width, half_width) if half_width > 0 else x
+        # the feet are measured relative to the measured COM: they inherit its noise
+        noisy["foot_pos"] = noisy["foot_pos"] + (noisy["com_pos"] - self.com_pos)[:, None]
+        return MeasuredState(**noisy)
+
+    def _policy_terms(self, measured: MeasuredState | None = None) -> dict[str, torch.Tensor]:
+        """Named pieces of the policy observation, in order (see `observation_layout`), all computed
+        from one measured state."""
+        m = measured if measured is not None else self._measured_state()
+        n = self.num_envs
+        rot = rpy_to_matrix(m.rpy) if m.rpy is not self.rpy else self.rot   # the measured orientation
+        rot_t = rot.transpose(-1, -2)
+        feet = (rot_t.unsqueeze(1) @ (m.foot_pos - m.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+        ang_vel_world = (rot @ m.ang_vel.unsqueeze(-1)).squeeze(-1)
         ref = self.ref_state
         h_states, h_contact = self._observation_horizon()
-        h_rel = torch.cat([h_states[..., POS] - self.com_pos[:, None], h_states[..., VEL], h_states[..., ACC],
-                           wrap_angle(h_states[..., RPY] - self.rpy[:, None]), h_states[..., OMEGA]], dim=-1)
+        h_rel = torch.cat([h_states[..., POS] - m.com_pos[:, None], h_states[..., VEL], h_states[..., ACC],
+                           wrap_angle(h_states[..., RPY] - m.rpy[:, None]), h_states[..., OMEGA]], dim=-1)
+        base_height = self.base_height + (m.com_pos[:, 2] - self.com_pos[:, 2])
         return {
-            "base_height": self.base_height.unsqueeze(-1),
-            "rpy": self.rpy,
-            "lin_vel_body": self.lin_vel_body,
-            "ang_vel_body": sim.base_ang_vel,
-            "joint_pos": sim.joint_pos - self.default_joint_pos,
-            "joint_vel": sim.joint_vel,
+            "base_height": base_height.unsqueeze(-1),
+            "rpy": m.rpy,
+            "lin_vel_body": (rot_t @ m.lin_vel.unsqueeze(-1)).squeeze(-1),
+            "ang_vel_body": m.ang_vel,
+            "joint_pos": m.joint_pos - self.default_joint_pos,
+            "joint_vel": m.joint_vel,
             "feet_rel_com": feet.reshape(n, 12),
             "foot_contact": self.foot_contact.float(),
-            "ref_pos_error": ref[:, POS] - self.com_pos,
-            "ref_rpy_error": wrap_angle(ref[:, RPY] - self.rpy),
-            "ref_vel_error": ref[:, VEL] - self.com_vel,
-            "ref_omega_error": ref[:, OMEGA] - self.ang_vel_world,
+            "ref_pos_error": ref[:, POS] - m.com_pos,
+            "ref_rpy_error": wrap_angle(ref[:, RPY] - m.rpy),
+            "ref_vel_error": ref[:, VEL] - m.lin_vel,
+            "ref_omega_error": ref[:, OMEGA] - ang_vel_world,
             "ref_acc": ref[:, ACC],
             "ref_contact": self.ref_contact.float(),
             "horizon_states": h_rel.reshape(n, -1),
@@ -343,22 +449,9 @@ class Go2LocoJumpEnv(VecEnv):
         ref_cfg = self.cfg.reference
         return self.tracker.horizon(ref_cfg.horizon_steps, ref_cfg.horizon_spacing)
 
-    def _add_noise(self, terms: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        noise = self.cfg.noise
-        if not noise.add_noise:
-            return terms
-        out = dict(terms)
-        for name, scale in fields_of(noise.scales).items():
-            if name not in out:
-                raise ValueError(f"cfg.noise.scales.{name} names no policy observation term")
-            x = out[name]
-            u = torch.rand(x.shape, generator=self.generator, device=self.device)
-            out[name] = x + (2.0 * u - 1.0) * scale * noise.noise_level
-        return out
-
     def _build_observations(self) -> TensorDict:
         clip = self.cfg.normalization.clip_observations
-        policy = torch.cat(list(self._add_noise(self._policy_terms()).values()), dim=-1)
+        policy = torch.cat(list(self._policy_terms().values()), dim=-1)
         critic = torch.cat(list(self._critic_terms().values()), dim=-1)
         groups = {k: torch.clamp(torch.nan_to_num(v, nan=0.0), -clip, clip)
                   for k, v in (("policy", policy), ("critic", critic))}
@@ -389,6 +482,7 @@ class Go2LocoJumpEnv(VecEnv):
         out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean()
                for name, sums in self.episode_sums.items()}
         out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
+        out["Episode_Termination/tracking_failure"] = self.tracking_failure_buf[env_ids].float().mean()
         out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
         out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
         timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]

@@ -117,8 +117,12 @@ class Go2Sim:
         self.njmax = cfg.njmax or njmax
         n = self.num_envs
         with wp.ScopedDevice(self.wp_device):
+            # Per-world model fields: terrain boxes and friction, and the trunk's payload and the motor
+            # strength that domain randomisation sets (a few hundred bytes per world).
             self.m = mjw.put_model(self.mjm, batch_sizes={
-                "geom_pos": n, "geom_size": n, "geom_friction": n, "geom_aabb": n, "geom_rbound": n})
+                "geom_pos": n, "geom_size": n, "geom_friction": n, "geom_aabb": n, "geom_rbound": n,
+                "body_mass": n, "body_ipos": n, "body_inertia": n, "body_subtreemass": n,
+                "actuator_gainprm": n})
             self.d = mjw.put_data(self.mjm, self.mjd, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
         self.m.opt.warn_overflow = 0  # we read d.overflow after each step and report it ourselves
         self._views()
@@ -177,6 +181,11 @@ class Go2Sim:
         self.geom_friction = t(m.geom_friction)
         self.geom_aabb = t(m.geom_aabb)        # [N, ngeom, 2, 3]: local centre, half size
         self.geom_rbound = t(m.geom_rbound)
+        self.body_mass = t(m.body_mass)        # [N, nbody] per world (payload randomisation)
+        self.body_ipos = t(m.body_ipos)
+        self.body_inertia = t(m.body_inertia)
+        self.body_subtreemass = t(m.body_subtreemass)
+        self.actuator_gainprm = t(m.actuator_gainprm)  # [N, nu, 10]; a motor's torque is gainprm[0] * ctrl
         # Geoms of the world body are static in MuJoCo Warp: their world pose is computed once in
         # put_data and never again from geom_pos, so moving terrain means writing these too.
         self.geom_xpos = t(d.geom_xpos)        # [N, ngeom, 3]
@@ -358,6 +367,32 @@ class Go2Sim:
         """Sliding friction of the feet per world [N] (MuJoCo takes the max of the two geoms)."""
         ids = self.foot_geom_ids
         self.geom_friction[:, ids, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
+
+    def set_base_payload(self, mass: torch.Tensor, com_shift: torch.Tensor) -> None:
+        """A payload on the trunk per world: `mass` [N] kg added (may be negative) and the trunk's COM
+        moved by `com_shift` [N, 3] m (trunk frame), its inertia scaled with its mass.
+
+        The subtree masses of the trunk and the world are kept consistent, since MuJoCo Warp divides by
+        them for the subtree COMs; the constraint solver's `invweight0` scalings stay those of the nominal
+        model (they only set the soft-contact regularisation).
+        """
+        b, mjm = self.base_body_id, self.mjm
+        nominal = float(mjm.body_mass[b])
+        if bool((mass <= -nominal).any()):
+            raise ValueError(f"a payload of {float(mass.min()):.3g} kg leaves the {nominal:.3g} kg trunk no mass")
+        dtype = self.body_mass.dtype
+        mass = mass.to(self.body_mass.device, dtype)
+        self.body_mass[:, b] = nominal + mass
+        self.body_ipos[:, b] = torch.as_tensor(mjm.body_ipos[b], dtype=dtype, device=mass.device) + com_shift.to(mass)
+        scale = ((nominal + mass) / nominal)[:, None]
+        self.body_inertia[:, b] = torch.as_tensor(mjm.body_inertia[b], dtype=dtype, device=mass.device) * scale
+        for body in {0, b}:       # the world and the trunk (the robot's root) hold the whole robot
+            self.body_subtreemass[:, body] = float(mjm.body_subtreemass[body]) + mass
+
+    def set_motor_strength(self, strength: torch.Tensor) -> None:
+        """Torque per unit of command per world and joint, [N, 12] (1: nominal); the command is clipped
+        to the torque limit first, as a weak or strong motor would be."""
+        self.actuator_gainprm[:, :, 0] = strength.to(self.actuator_gainprm)
 
     def set_ground_friction(self, friction: torch.Tensor) -> None:
         ids = [self.floor_geom_id, *self.terrain_geom_ids]

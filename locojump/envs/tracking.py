@@ -106,8 +106,10 @@ class TrackedGo2:
 
     # ------------------------------------------------------------------ resets
     def reset(self, env_ids: torch.Tensor | None = None, random_start: bool = False,
-              new_reference: bool = True, generator: torch.Generator | None = None) -> None:
-        """New reference (or restart) for these envs; the robot is put at the reference state, standing."""
+              new_reference: bool = True, generator: torch.Generator | None = None,
+              base_velocity_offset: torch.Tensor | None = None) -> None:
+        """New reference (or restart) for these envs; the robot is put at the reference state, standing,
+        with `base_velocity_offset` [n, 6] (world linear, body angular) added to its velocity."""
         ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else env_ids.to(self.device)
         if ids.numel() == 0:
             return
@@ -119,6 +121,8 @@ class TrackedGo2:
         qpos[:, 0:3] = state[:, POS] - offset
         qvel = torch.zeros(len(ids), self.sim.qvel.shape[1], device=self.device)
         qvel[:, 0:3] = state[:, VEL]
+        if base_velocity_offset is not None:
+            qvel[:, 0:6] += base_velocity_offset.to(qvel)
         self.sim.reset_worlds(ids, qpos, qvel)
         feet = self.sim.foot_pos[ids].clone()
         if self.warp_controller is not None:

@@ -86,6 +86,20 @@ class ReferenceLibrary:
 
         return cls.build(sample_sequences(n, seed, sampler_cfg, cfg), dt, cfg, device)
 
+    def jump_landings(self) -> tuple[Tensor, Tensor]:
+        """(steps [N, J] int64, targets [N, J, 3]) of every reference's jumps: the step of the planned
+        touchdown (the end of the jump segment) and the planned landing COM position p_d. J is the most
+        jumps of any reference; the missing ones have step -1."""
+        jumps = [[(int(round(s["t_end"] / self.dt)), s["target"]["p_d"]) for s in segs if s["type"] == "jump"]
+                 for segs in self.segments]
+        count = max((len(j) for j in jumps), default=0)
+        steps = np.full((self.num_refs, count), -1, dtype=np.int64)
+        targets = np.zeros((self.num_refs, count, 3), dtype=np.float32)
+        for i, ref_jumps in enumerate(jumps):
+            for j, (step, target) in enumerate(ref_jumps):
+                steps[i, j], targets[i, j] = step, np.asarray(target, dtype=np.float32)
+        return torch.as_tensor(steps, device=self.device), torch.as_tensor(targets, device=self.device)
+
     def next_touchdown(self) -> Tensor:
         """[N, T_max + 1, 4] int64: for each step j and leg, the first step k >= j whose contact flag
         went False -> True (k-1 off, k on); T_max where there is none. Cached; used by the tracker."""

@@ -120,9 +120,23 @@ class ReferenceTracker:
             u = torch.rand(ids.numel(), generator=generator, device=self.device)
             self.ref[ids] = (u * self.lib.num_refs).long().clamp(max=self.lib.num_refs - 1)
         if random_start:
-            u = torch.rand(ids.numel(), generator=generator, device=self.device)
-            self.ptr[ids] = (u * (self.lengths[self.ref[ids]] - 1).float()).long()
+            self.ptr[ids] = self._random_stance_steps(ids, generator)
         else:
             self.ptr[ids] = 0
         self.lag[ids] = 0
         self.pending[ids] = False
+
+    def _random_stance_steps(self, ids: Tensor, generator: torch.Generator | None, tries: int = 16) -> Tensor:
+        """A uniformly random step of each env's reference where at least two reference feet are down.
+
+        The robot starts standing at the reference state, so a start in a flight phase (or a one-foot
+        swing) puts a standing robot in mid-air with a take-off velocity: physically unreachable, and
+        the controller alone falls from there. `tries` candidates per env; step 0 (a stance) if none fits.
+        """
+        last = (self.lengths[self.ref[ids]] - 1).float()
+        u = torch.rand(ids.numel(), tries, generator=generator, device=self.device)
+        steps = (u * last[:, None]).long()                                          # [n, tries]
+        stance = self.contact[self.ref[ids, None].expand_as(steps), steps].sum(-1) >= 2
+        first = torch.where(stance, torch.arange(tries, device=self.device), tries).amin(-1)
+        picked = steps.gather(1, first.clamp(max=tries - 1)[:, None]).squeeze(1)
+        return torch.where(first < tries, picked, torch.zeros_like(picked))

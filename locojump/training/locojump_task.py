@@ -151,7 +151,7 @@ def load_run_configs(run_dir: Path):
 
 
 def play(args: argparse.Namespace) -> int:
-    """One episode per env with the trained policy (no noise, no friction randomisation); metrics as JSON."""
+    """One episode per env with the trained policy (`Go2LocoJumpCfg.for_evaluation`); metrics as JSON."""
     from locojump.envs.device import resolve_device
     from locojump.envs.locojump_env import Go2LocoJumpEnv
     from locojump.training.runner import LocoJumpRunner, read_checkpoint
@@ -166,9 +166,7 @@ def play(args: argparse.Namespace) -> int:
     on_gpu = device.startswith("cuda")
     default_envs = env_cfg.env.num_envs_play if on_gpu else env_cfg.env.num_envs_cpu
     env_cfg.env.num_envs = args.num_envs or default_envs
-    env_cfg.noise.add_noise = False
-    env_cfg.domain_rand.randomize_friction = False
-    env_cfg.reference.random_start = False
+    env_cfg.for_evaluation()
 
     seed_everything(train_cfg.seed)
     env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# One chunk of a training run on a machine that may be taken back: train for at most CHUNK_SECONDS,
+# then stop as Ctrl-C would (SIGINT: the last finished iteration is saved), resuming the experiment's
+# newest run when there is one. A chain of these is one training run, each chunk a new run folder
+# whose iterations continue the last (resume -> model_<N+1>...).
+#   CHUNK_SECONDS=480 bash scripts/train_chunk.sh --num_envs 4096
+# With OUT set, the runs' configs, TensorBoard events and newest checkpoint are copied there too.
+set -u
+budget=${CHUNK_SECONDS:-480}
+experiment=${EXPERIMENT:-go2_locojump}
+root=${LOG_ROOT:-logs}
+resume=()
+if ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then resume=(--resume --load_run -1); fi
+timeout --preserve-status -s INT -k 60 "$budget" python train.py --task go2_locojump --experiment_name "$experiment" \
+  --log_root "$root" --headless "${resume[@]}" "$@"
+rc=$?
+if [ -n "${OUT:-}" ]; then
+  for run in "$root/$experiment"/*/; do
+    dest="$OUT/runs/$(basename "$run")"; mkdir -p "$dest"
+    cp "$run"/*.yaml "$run"/*.json "$run"/events.* "$dest"/ 2>/dev/null
+    best=-1
+    for f in "$run"/model_*.pt; do
+      [ -f "$f" ] || continue
+      it=${f##*model_}; it=${it%.pt}
+      [ "$it" -gt "$best" ] && best=$it
+    done
+    [ "$best" -ge 0 ] && cp "$run/model_$best.pt" "$dest"/
+  done
+fi
+# 130: stopped at the time budget with a checkpoint saved, as planned
+[ "$rc" = 130 ] && rc=0
+exit "$rc"
