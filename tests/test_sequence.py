@@ -501,12 +501,12 @@ def test_trot_and_repeat_errors_speak_in_the_files_terms(tmp_path):
 def test_planning_errors_are_cheap_until_read(monkeypatch):
     """The sampler redraws on every SequenceError and never reads the message: the ranges in it (dozens of
     what-if plans) are worked out only when it is read, once."""
-    from locojump.reference import builder
+    from locojump.reference import builder, jump_errors
 
     calls = []
-    explain = builder._explain_jump
-    monkeypatch.setattr(builder, "_explain_jump", lambda *a: calls.append(1) or explain(*a))
-    with pytest.raises(builder.JumpRangeError) as e:
+    explain = jump_errors._explain_jump
+    monkeypatch.setattr(jump_errors, "_explain_jump", lambda *a: calls.append(1) or explain(*a))
+    with pytest.raises(jump_errors.JumpRangeError) as e:
         builder.check_sequence({"primitives": [{"type": "jump", "distance": 3.0}]}, CFG)
     assert calls == []
     assert "distance must be in (0, " in str(e.value) and str(e.value) == str(e.value)

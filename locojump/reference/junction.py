@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from locojump.reference.segment import CONTROL_DT, Segment
+from locojump.reference.segment import CONTROL_DT, Segment, TransitionTarget
 from locojump.reference.srb import PlanningModel
 from locojump.reference.transition import TransitionConfig, TransitionSolution, solve_transition
 
@@ -91,5 +91,6 @@ def transition_segment(req: TransitionRequest, sol: TransitionSolution, dt: floa
         acc = np.column_stack([a[:, 0], np.zeros(n), a[:, 1]])
         return pos, vel, acc, np.ones((n, 4), dtype=bool)
 
-    target = {"pos_d": req.pos_d.tolist(), "vel_d": req.vel_d.tolist(), "t_f": sol.t_f, "cost": sol.cost}
+    target: TransitionTarget = {"pos_d": req.pos_d.tolist(), "vel_d": req.vel_d.tolist(), "t_f": sol.t_f,
+                                "cost": sol.cost}
     return Segment("transition", sol.t_f, evaluate, target, dt, t_offset)

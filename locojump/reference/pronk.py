@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from locojump.reference.segment import CONTROL_DT, Segment
+from locojump.reference.segment import CONTROL_DT, PronkTarget, Segment
 from locojump.reference.srb import PlanningModel
 
 ALL_FEET = np.ones(4, dtype=bool)
@@ -180,37 +180,53 @@ def plan_pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningM
         if not np.all(np.isfinite(a)):
             raise ValueError(f"pronk {name} must be finite, got {a.tolist()}")
     ground = float(p0[2] - model.stance_height) if ground is None else float(ground)
+    out = _solve_pronk(p0, v0, p_d, model, params, ground)
+    if isinstance(out, str):
+        raise ValueError(_reach_message(p0, v0, model, params, ground, out))
+    return out
 
-    def fail(why: str) -> ValueError:
-        return ValueError(_reach_message(p0, v0, model, params, ground, why))
 
+def try_plan_pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningModel, params: PronkParams,
+                   ground: float) -> PronkPlan | None:
+    """:func:`plan_pronk`, None where it would raise. Why: a planner that tries many parameters and starts
+    only asks whether a jump is reachable; a miss is an answer there, not an error to catch."""
+    p0, v0, p_d = (np.asarray(a, dtype=float).reshape(3) for a in (p0, v0, p_d))
+    if not all(np.all(np.isfinite(a)) for a in (p0, v0, p_d)):
+        return None
+    out = _solve_pronk(p0, v0, p_d, model, params, float(ground))
+    return None if isinstance(out, str) else out
+
+
+def _solve_pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningModel, params: PronkParams,
+                 ground: float) -> PronkPlan | str:
+    """The plan of :func:`plan_pronk` for finite [3] p0, v0, p_d, or why the target is out of reach."""
     st = stance_profile(p0, v0, model, params)
     t_lo = params.stance_time
     vz_lo, z_lo = float(st.vz(t_lo)), float(st.z(t_lo))
     if vz_lo <= 0.0:
-        raise fail(f"not enough impulse (lift-off v_z={vz_lo:.3f} m/s)")
+        return f"not enough impulse (lift-off v_z={vz_lo:.3f} m/s)"
     if vz_lo > model.takeoff_speed_max:
-        raise fail(f"lift-off v_z={vz_lo:.3f} m/s exceeds the leg extension speed "
-                   f"{model.takeoff_speed_max:.3f} m/s")
+        return (f"lift-off v_z={vz_lo:.3f} m/s exceeds the leg extension speed "
+                f"{model.takeoff_speed_max:.3f} m/s")
     lo_z, hi_z = st.extrema_z()
     if hi_z > ground + model.z_max + 1e-9:
-        raise fail(f"lift-off height {hi_z - ground:.3f} m above ground is beyond the legs' reach "
-                   f"{model.z_max:.3f} m")
+        return (f"lift-off height {hi_z - ground:.3f} m above ground is beyond the legs' reach "
+                f"{model.z_max:.3f} m")
     if lo_z < ground + model.z_min - 1e-9:
-        raise fail(f"the stance crouches to {lo_z - ground:.3f} m above ground, below {model.z_min:.3f} m")
+        return f"the stance crouches to {lo_z - ground:.3f} m above ground, below {model.z_min:.3f} m"
     t_fl = flight_time(vz_lo, z_lo, float(p_d[2]), model.gravity)
     if t_fl is None:
-        raise fail(f"touchdown height {p_d[2]:.3f} m is above the apex (negative discriminant)")
+        return f"touchdown height {p_d[2]:.3f} m is above the apex (negative discriminant)"
     c0, c1 = horizontal_span(t_lo, t_fl)
     a_xy = (p_d[:2] - p0[:2] - v0[:2] * c0) / c1
     a_ground_min = st.a_ground_min
     if np.hypot(*a_xy) > model.mu * a_ground_min + 1e-9:
-        raise fail(f"forward/lateral acceleration {np.hypot(*a_xy):.3f} m/s^2 exceeds friction "
-                   f"mu*a_z,min = {model.mu}*{a_ground_min:.3f} = {model.mu * a_ground_min:.3f} m/s^2")
+        return (f"forward/lateral acceleration {np.hypot(*a_xy):.3f} m/s^2 exceeds friction "
+                f"mu*a_z,min = {model.mu}*{a_ground_min:.3f} = {model.mu * a_ground_min:.3f} m/s^2")
     travel = v0[:2] * t_lo + 0.5 * a_xy * t_lo**2
     if np.hypot(*travel) > model.stance_travel_max + 1e-9:
-        raise fail(f"the COM would travel {np.hypot(*travel):.3f} m over the planted feet, more than the "
-                   f"legs span ({model.stance_travel_max:.3f} m)")
+        return (f"the COM would travel {np.hypot(*travel):.3f} m over the planted feet, more than the "
+                f"legs span ({model.stance_travel_max:.3f} m)")
     p_lo = np.array([*(p0[:2] + travel), z_lo])
     v_lo = np.array([*(v0[:2] + a_xy * t_lo), vz_lo])
     v_td = np.array([v_lo[0], v_lo[1], vz_lo - model.gravity * t_fl])
@@ -264,7 +280,7 @@ def pronk(p0: np.ndarray, v0: np.ndarray, p_d: np.ndarray, model: PlanningModel,
             contact = contact & ~stepping
         return pos, vel, acc, contact
 
-    target = {"p_d": plan.p_d.tolist(), "t_lo": plan.t_lo, "t_fl": plan.t_fl,
+    target: PronkTarget = {"p_d": plan.p_d.tolist(), "t_lo": plan.t_lo, "t_fl": plan.t_fl,
               "v_lo": plan.v_lo.tolist(), "v_td": plan.v_td.tolist(), "a_xy": plan.a_xy.tolist(),
               "restep_legs": restep.tolist(), "restep_time": float(restep_time if restep.any() else 0.0)}
     seg = Segment("jump", plan.duration, evaluate, target, dt, t_offset)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import numpy as np
 
@@ -16,6 +17,65 @@ import numpy as np
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
 
 CONTROL_DT = 0.002  # the controller/simulation step of the package (500 Hz, as CAJun)
+
+
+class StandTarget(TypedDict):
+    position: list[float]
+    """[3] COM position held."""
+
+
+class TrotTarget(TypedDict):
+    speed: float
+    """Cruise speed, m/s."""
+    v_start: float
+    v_end: float
+    distance: float
+    """Forward distance covered, m."""
+    period: float
+    duty: float
+    clock_start: float
+    """Gait clock at the trot's start, s."""
+    crouch: float
+    """How far it lowers the COM at its end, m."""
+
+
+class TransitionTarget(TypedDict):
+    pos_d: list[float]
+    """[3] COM position at its end."""
+    vel_d: list[float]
+    t_f: float
+    """Duration the solver chose, s."""
+    cost: float
+
+
+class PronkTarget(TypedDict):
+    p_d: list[float]
+    """[3] touchdown COM position."""
+    t_lo: float
+    t_fl: float
+    v_lo: list[float]
+    v_td: list[float]
+    a_xy: list[float]
+    """[2] constant forward/lateral COM acceleration of the stance."""
+    restep_legs: list[bool]
+    restep_time: float
+
+
+class JumpTarget(PronkTarget, total=False):
+    """A jump of a sequence: the pronk's target and what the builder placed around it."""
+
+    distance: float
+    height: float
+    gap: float
+    entry_speed: float
+    rear_feet_clear: bool
+    """False when the gap is wider than the span no foot needs and the rear feet land in it."""
+    foot_free_span: list[float]
+    """[x start, x end] of the ground no foot needs."""
+
+
+SegmentTarget = StandTarget | TrotTarget | TransitionTarget | JumpTarget
+"""What a segment aims at, by its type; plain dicts, so a reference's segments stay JSON."""
 
 
 def local_times(duration: float, dt: float, t_offset: float = 0.0, include_end: bool = False) -> np.ndarray:
@@ -44,7 +104,7 @@ class Segment:
     type: str
     duration: float
     evaluate: Evaluator
-    target: dict = field(default_factory=dict)
+    target: SegmentTarget
     dt: float = CONTROL_DT
     t_offset: float = 0.0
     t: np.ndarray = field(init=False)

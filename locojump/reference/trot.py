@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from locojump.reference.segment import CONTROL_DT, Segment
+from locojump.reference.segment import CONTROL_DT, Segment, StandTarget, TrotTarget
 
 DIAGONAL_A = np.array([True, False, False, True])   # FL + RR
 DIAGONAL_B = np.array([False, True, True, False])   # FR + RL
@@ -169,7 +169,7 @@ def trot(p0: np.ndarray, v_start: float, v_cruise: float, v_end: float, duration
         acc[:, 2] -= daz
         return pos, vel, acc, trot_contacts(t + clock_start, params)
 
-    target = {"speed": float(v_cruise), "v_start": float(v_start), "v_end": float(v_end),
+    target: TrotTarget = {"speed": float(v_cruise), "v_start": float(v_start), "v_end": float(v_end),
               "distance": float(prof.distance(np.array([duration]))[0]), "period": params.period,
               "duty": params.duty, "clock_start": float(clock_start), "crouch": float(crouch)}
     seg = Segment("trot", float(duration), evaluate, target, dt, t_offset)
@@ -188,4 +188,5 @@ def stand(p0: np.ndarray, duration: float, dt: float = CONTROL_DT, t_offset: flo
         zeros = np.zeros((n, 3))
         return np.repeat(p0[None], n, axis=0), zeros, zeros.copy(), np.ones((n, 4), dtype=bool)
 
-    return Segment("stand", float(duration), evaluate, {"position": p0.tolist()}, dt, t_offset)
+    target: StandTarget = {"position": p0.tolist()}
+    return Segment("stand", float(duration), evaluate, target, dt, t_offset)

@@ -1,0 +1,85 @@
+"""What the reference generator needs beyond the sequence itself: one config, each knob with its reason."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from locojump.reference.junction import transition_config_for
+from locojump.reference.pronk import PronkParams
+from locojump.reference.srb import PlanningModel, planning_model_from_go2
+from locojump.reference.transition import TransitionConfig
+from locojump.reference.trot import TrotParams
+
+
+@dataclass
+class ReferenceConfig:
+    """Everything the generator needs beyond the sequence itself."""
+
+    model: PlanningModel = field(default_factory=planning_model_from_go2)
+    pronk: PronkParams = field(default_factory=PronkParams)
+    trot: TrotParams = field(default_factory=TrotParams)
+    transition: TransitionConfig | None = None  # None: defaults with the model's height band
+    optimize_transitions: bool = True
+    # the target x of a transition is x0 + (v0 + v_d)/2 * this; ~ the t_f the solver picks for a Go2
+    # landing from the default pronk (0.24 s), so the horizontal force stays nearly constant
+    transition_time_guess: float = 0.25
+    # jumps that cfg.pronk cannot reach (step-ups) move towards this steeper, higher eq. (4) ramp
+    pronk_steep: PronkParams = field(default_factory=lambda: PronkParams(beta=0.03, gamma=0.72, stance_time=0.30))
+    pronk_ladder_steps: int = 11
+    approach_by_trot: bool = True  # a jump from standing gets up to speed by trotting, not sliding
+    # A trot after a landing starts its gait inside the landing transition: the first diagonal pair
+    # lifts this long before the trot begins (at most one swing, (1 - duty) * period; None: at the
+    # trot's start), but never earlier than `landing_settle` after touchdown, while the legs still
+    # absorb the impact. Why: with the gait starting at the trot, the pair that stays down carries the
+    # body alone for its last swing-time after a stance of transition + swing, by which time the COM has
+    # passed its feet by ~0.25 m and sits off the diagonal's support line (the roll-over after a landing).
+    trot_lead_in: float | None = 0.1
+    landing_settle: float = 0.06
+    # Where the feet really are around a step-up, for placing its edge: the swing legs put each foot
+    # v * foot_lead_time (at most foot_lead_max) ahead of its nominal stance offset (the controller's
+    # Raibert step: half of raibert_stance_max 0.24 s, clipped at LANDING_CLIP_X), and no foot may stand
+    # closer than edge_margin to the edge. With nominal offsets the front feet landed on the step.
+    foot_lead_time: float = 0.12
+    foot_lead_max: float = 0.15
+    edge_margin: float = 0.02
+    # The fastest a trot runs into a jump (None: no cap). A jump whose natural entry speed (no forward
+    # acceleration in its stance) is higher starts at this speed, or at the lowest speed friction allows
+    # (`jump_friction_use` of mu times the stance's smallest vertical ground acceleration), and its
+    # stance makes up the rest with eq. (3)'s constant forward acceleration. Why: over a 0.27 s stance at
+    # the 1.39 m/s of a 0.6 m step-up the COM passes its planted feet by 0.37 m, beyond the rear legs' reach.
+    # 0.8 m/s is the trot speed of the examples; the single pronk's own entry speed (0.78 m/s) is below it.
+    jump_entry_speed_max: float | None = 0.8
+    jump_friction_use: float = 0.9
+    # A jump that follows a trot starts when the second diagonal pair lands; the first pair has then stood
+    # for most of its stance and sits ~v * period / 2 behind it. Where that lag plus the jump's own stance
+    # travel exceeds `jump_restep_span`, that pair steps again at the jump's start and lands
+    # `jump_restep_time` into the stance (None: it always stays down). Measured: the single pronk
+    # (0.35 m) jumps well without; a 0.6 m step-up entered at 1 m/s (0.54 m) lost a rear foot out of
+    # reach mid-stance and rolled over.
+    jump_restep_time: float | None = 0.08
+    jump_restep_span: float = 0.4
+    # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
+    # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
+    # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,
+    # where a leg straight at its knee limit holds the COM at most PlanningModel.reach_height, less
+    # `reach_margin`. Eq. (4) then lifts off from lower down with the same vertical speed. Measured: the
+    # parkour gap jump (0.35 m of stance travel, the pair 0.22 m behind its hips) left the ground 40 ms
+    # early at about 0.85 of the vertical speed asked, and landed short with its rear feet in the gap.
+    jump_crouch_max: float | None = 0.06
+    jump_crouch_time: float = 0.4
+    reach_margin: float = 0.0
+    # The rear feet land up to this much behind where the SRB touchdown and the Raibert lead put them, so
+    # no step edge or gap may start closer. Measured on the gap jump: the take-off reaches ~0.9 of eq. (4)'s
+    # vertical speed, the COM lands 4-8 cm short and low, and the rear feet lag their swing curve.
+    touchdown_margin: float = 0.07
+    # A step-up touches down with the COM at stance height over the step (False: at the lift-off height,
+    # legs extended). The flight then climbs 5 cm less than the full step, so the gentle eq. (4) ramp
+    # reaches it; with the steep one the Go2's knees reached their extension limit before lift-off and it
+    # took off with about 60 % of the vertical speed asked.
+    step_up_touchdown_at_stance: bool = True
+    trot_speed_max: float = 2.0    # m/s, the Go2's comfortable trotting range
+    terrain_margin: float = 1.0    # ground before the start and after the end, m
+
+    def transition_config(self) -> TransitionConfig:
+        """The transition NLP's config: the one given, or the defaults with the model's height band."""
+        return self.transition or transition_config_for(self.model)
