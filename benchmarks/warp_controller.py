@@ -37,7 +37,6 @@ from locojump.controllers.locojump_controller import (  # noqa: E402
     ReferenceCommand,
     RobotState,
 )
-from locojump.controllers.rotations import rpy_to_quat  # noqa: E402
 from locojump.controllers.warp_controller import WarpLocoJumpController  # noqa: E402
 from locojump.envs.terrain import ground_height  # noqa: E402
 from locojump.envs.tracking import TrackingConfig  # noqa: E402
@@ -47,6 +46,17 @@ from locojump.reference.tracker import ReferenceTracker  # noqa: E402
 SEQUENCE = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8},
                            {"type": "jump", "distance": 0.6, "height": 0.1},
                            {"type": "jump", "distance": 0.9, "gap": 0.3}]}
+
+
+def _rpy_to_quat(rpy: torch.Tensor) -> torch.Tensor:
+    """roll, pitch, yaw [..., 3] -> wxyz [..., 4]. Why here: the package reads orientations as quaternions
+    only from the simulator, so this benchmark's made-up states are its one user."""
+    half = 0.5 * rpy
+    cr, sr = half[..., 0].cos(), half[..., 0].sin()
+    cp, sp = half[..., 1].cos(), half[..., 1].sin()
+    cy, sy = half[..., 2].cos(), half[..., 2].sin()
+    return torch.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                        cr * cp * sy - sr * sp * cy], dim=-1)
 
 
 class Scene:
@@ -68,7 +78,7 @@ class Scene:
         noise = lambda *shape, s: s * torch.randn(*shape, generator=gen)  # noqa: E731
         com_offset = torch.tensor(d.com_offset_stand, dtype=torch.float32)
         base_pos = state[:, POS] - com_offset + noise(B, 3, s=0.01)
-        quat = rpy_to_quat(state[:, RPY] + noise(B, 3, s=0.02))
+        quat = _rpy_to_quat(state[:, RPY] + noise(B, 3, s=0.02))
         lin_vel = state[:, VEL] + noise(B, 3, s=0.05)
         ang_vel = state[:, OMEGA] + noise(B, 3, s=0.1)
         q = torch.tensor(d.stand_joint_pos, dtype=torch.float32) + noise(B, 12, s=0.05)

@@ -59,10 +59,6 @@ def get_task(name: str) -> Task:
     return _TASKS[name]
 
 
-def task_names() -> list[str]:
-    return sorted(_TASKS)
-
-
 def task_table() -> str:
     """One line per registered task, for --help."""
     return "\n".join(f"  {t.name:<16} {t.description}" for t in sorted(_TASKS.values(), key=lambda t: t.name))

@@ -16,7 +16,6 @@ from locojump.controllers.gait import (
     contact_timing_from_horizon,
     gait_phase_step,
     progress_from_times,
-    reference_contact,
 )
 
 FL, FR, RL, RR = range(4)
@@ -100,13 +99,6 @@ def test_durations_follow_frequency_and_duty():
     # phase 0.1: FL, RR in stance, FR, RL 60 % through a swing (leg phase 0.6, duty 0.5)
     assert schedule.contact[0].tolist() == [True, False, False, True]
     torch.testing.assert_close(schedule.swing_progress[0], torch.tensor([0.0, 0.2, 0.2, 0.0]))
-
-
-def test_reference_contact_is_passed_through():
-    flags = torch.tensor([[1, 0, 0, 1]])
-    assert torch.equal(reference_contact(flags), flags.bool())
-    with pytest.raises(ValueError):
-        reference_contact(torch.ones(2, 3))
 
 
 def test_contact_timing_from_horizon():

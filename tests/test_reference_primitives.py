@@ -27,7 +27,7 @@ def test_planning_model_from_go2():
     assert M.z_min < M.stance_height < M.z_max
     full = planning_model_from_go2(force_fraction=1.0)
     assert np.allclose(M.f_max, 0.8 * full.f_max)
-    assert M.f_max_total > M.weight   # the legs can hold the robot up
+    assert M.f_max_total > M.mass * M.gravity   # the legs can hold the robot up
 
 
 def _numeric_stance(v0, params, n=20000):

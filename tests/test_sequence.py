@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from reference_checks import gaps, height_at, junction_errors
 
 from locojump.reference.builder import ReferenceConfig, build_reference, build_references
 from locojump.reference.sampler import SamplerConfig, sample_sequences
@@ -15,7 +16,7 @@ H = CFG.model.stance_height
 
 
 def _check_continuity(ref):
-    err = ref.junction_errors()
+    err = junction_errors(ref)
     assert err.size == 0 or err.max() < 1e-6
     # the sampled grid is uniform and consistent: p advances by about v dt everywhere
     assert np.allclose(np.diff(ref.t), ref.dt)
@@ -47,7 +48,7 @@ def test_examples_continuous(path):
             continue
         k0 = int(np.ceil(s["t_start"] / 0.002 - 1e-9))
         k_lo = k0 + int(round(tgt["t_lo"] / 0.002))
-        ground = ref.terrain.height_at(ref.pos[k0, 0])[0]
+        ground = height_at(ref.terrain, ref.pos[k0, 0])[0]
         behind = (ref.pos[k_lo, 0] - ref.pos[k0, 0]) - min(tgt["entry_speed"] * CFG.foot_lead_time, CFG.foot_lead_max)
         assert ref.pos[k_lo, 2] - ground <= m.reach_height(behind) - CFG.reach_margin + 2e-3
     if path.stem == "continuous_jumping":
@@ -96,8 +97,8 @@ def test_unoptimised_mode_keeps_landing_discontinuity():
     raw = build_reference(EXAMPLES[[p.stem for p in EXAMPLES].index("single_pronk")], 0.002,
                           ReferenceConfig(optimize_transitions=False))
     assert "transition" not in [s["type"] for s in raw.segments[2:]]
-    assert raw.junction_errors()[:, 1].max() > 0.5   # the landing velocity is dropped
-    assert opt.junction_errors().max() < 1e-6
+    assert junction_errors(raw)[:, 1].max() > 0.5   # the landing velocity is dropped
+    assert junction_errors(opt).max() < 1e-6
 
 
 def test_terrain_step_and_gap():
@@ -110,8 +111,8 @@ def test_terrain_step_and_gap():
     jumps = [s for s in ref.segments if s["type"] == "jump"]
     j1, j2 = jumps
     x1 = ref.pos[int(j1["t_start"] / 0.002), 0]
-    assert ter.height_at(x1)[0] == 0.0 and ter.height_at(x1 + 0.6)[0] == pytest.approx(0.1)
-    assert ter.height_at(ref.pos[-1, 0])[0] == pytest.approx(0.1)   # heights persist
+    assert height_at(ter, x1)[0] == 0.0 and height_at(ter, x1 + 0.6)[0] == pytest.approx(0.1)
+    assert height_at(ter, ref.pos[-1, 0])[0] == pytest.approx(0.1)   # heights persist
     # the step edge lies midway in the span no foot needs: past the front feet in the stance and short
     # of the rear feet at touchdown, each ahead of its nominal offset by the Raibert lead at its speed
     m, v = CFG.model, j1["target"]["entry_speed"]
@@ -124,11 +125,11 @@ def test_terrain_step_and_gap():
     lead_td = min(v_td * CFG.foot_lead_time, CFG.foot_lead_max)
     assert (x_td + m.foot_x_rear + lead_td) - rear == pytest.approx(m.foot_radius + CFG.edge_margin
                                                                      + CFG.touchdown_margin)
-    (g0, g1), = ter.gaps()
+    (g0, g1), = gaps(ter)
     assert g1 - g0 == pytest.approx(0.3)
     x2 = ref.pos[int(np.ceil(j2["t_start"] / 0.002)), 0]
     assert x2 < g0 and g1 < x2 + 0.6 + 1e-9
-    assert np.isnan(ter.height_at(0.5 * (g0 + g1))[0])
+    assert np.isnan(height_at(ter, 0.5 * (g0 + g1))[0])
     # touchdown and the trots after are at stance height over the new ground
     assert ref.pos[-1, 2] == pytest.approx(0.1 + H)
     # the flight path stays above the ground it crosses
@@ -287,13 +288,13 @@ def test_a_gap_lies_where_no_foot_stands():
         return ref, next(s for s in ref.segments if s["type"] == "jump")["target"]
 
     ref, tgt = gap_jump(0.95)
-    (g0, g1), = ref.terrain.gaps()
+    (g0, g1), = gaps(ref.terrain)
     front, rear = tgt["foot_free_span"]
     assert tgt["rear_feet_clear"] and front <= g0 and g1 <= rear
     assert g0 - front == pytest.approx(rear - g1)
     assert g1 - g0 == pytest.approx(0.3)
     ref, tgt = gap_jump(0.6)
-    (g0, g1), = ref.terrain.gaps()
+    (g0, g1), = gaps(ref.terrain)
     assert not tgt["rear_feet_clear"] and g1 < tgt["p_d"][0]
 
 

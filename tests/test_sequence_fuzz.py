@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from reference_checks import junction_errors
 
 from locojump.reference.builder import Reference, ReferenceConfig, build_reference
 from locojump.reference.sequence import SequenceError, load_sequence
@@ -52,7 +53,7 @@ def _assert_continuous(ref: Reference) -> None:
     for a in (ref.t, ref.pos, ref.vel, ref.acc):
         assert np.isfinite(a).all()
     assert len(ref.t) >= 1 and np.allclose(np.diff(ref.t), ref.dt)
-    err = ref.junction_errors()
+    err = junction_errors(ref)
     assert err.size == 0 or err.max() < 1e-6
     if len(ref.t) < 2:
         return

@@ -53,10 +53,6 @@ class Go2Description:
     leg_names: tuple[str, ...] = LEG_NAMES
     joint_names: tuple[str, ...] = JOINT_NAMES
 
-    @property
-    def leg_length_max(self) -> float:
-        return self.thigh_length + self.calf_length
-
 
 def load_pinocchio_go2():
     """(model, data, standing q) of the Go2 with a free-flyer base, as Pinocchio builds it."""

@@ -22,7 +22,7 @@ Hessian O(1) and the gradient O(1) instead of O(1e4) in Newtons, so that the abs
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import torch
@@ -391,8 +391,4 @@ class CentroidalQPController:
         )
         sol = self.solve(foot_pos_rel, contact, acc, base_rot, base_ang_vel, x0, torque_rows)
         return sol.forces, sol.status, acc
-
-    def config(self) -> dict:
-        """Plain-dict view of the configuration (for logging)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 

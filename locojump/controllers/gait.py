@@ -43,13 +43,6 @@ class ContactTiming(NamedTuple):
     next_state_complete: torch.Tensor  # [B,4] bool: that next state also ends within the horizon
 
 
-def reference_contact(contact: torch.Tensor) -> torch.Tensor:
-    """The desired contact is the reference's [B,4] flags; checked and cast to bool, nothing else."""
-    if contact.shape[-1] != NUM_LEGS:
-        raise ValueError(f"reference contact must be [..., 4], got {tuple(contact.shape)}")
-    return contact.bool()
-
-
 def _first_true(mask: torch.Tensor, dim: int) -> torch.Tensor:
     """Index of the first True along `dim`, the dim's size where there is none."""
     size = mask.shape[dim]

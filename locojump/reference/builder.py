@@ -80,15 +80,6 @@ class Reference:
     terrain: Terrain
     pieces: list[Segment] = field(repr=False, default_factory=list)
 
-    def junction_errors(self) -> np.ndarray:
-        """[n_junctions, 2]: max |p jump| and max |v jump| across each junction, from the exact motions."""
-        out = []
-        for a, b in zip(self.pieces[:-1], self.pieces[1:], strict=True):
-            pa, va = a.end_state
-            pb, vb = b.start_state
-            out.append([np.abs(pa - pb).max(), np.abs(va - vb).max()])
-        return np.array(out).reshape(-1, 2)
-
     def arrays(self) -> dict[str, np.ndarray]:
         """The arrays of the npz file (segments as a JSON string, terrain blocks [n,3])."""
         return {"t": self.t, "pos": self.pos, "vel": self.vel, "acc": self.acc, "rpy": self.rpy,

@@ -129,14 +129,6 @@ class Segment:
         return p[0], v[0]
 
     @property
-    def start_state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.state_at(0.0)
-
-    @property
     def end_state(self) -> tuple[np.ndarray, np.ndarray]:
         return self.state_at(self.duration)
 
-
-def broadcast_contact(mask: np.ndarray, n: int) -> np.ndarray:
-    """A [n, 4] bool contact array from one [4] pattern."""
-    return np.broadcast_to(np.asarray(mask, dtype=bool), (n, 4)).copy()

@@ -172,11 +172,6 @@ def _marks(text: str) -> _Marks:
     return marks
 
 
-def _entry_lines(text: str) -> list[int | None]:
-    """1-based line of each item of `primitives` (empty when not found)."""
-    return list(_marks(text).items)
-
-
 def _text_number_hint(value: Any) -> str:
     """Why a number the user wrote is text: YAML 1.1 reads 1e9 (no dot) as a string, and quotes make one."""
     if not isinstance(value, str):

@@ -52,10 +52,6 @@ class PlanningModel:
     def f_max_total(self) -> float:
         return float(np.sum(self.f_max))
 
-    @property
-    def weight(self) -> float:
-        return self.mass * self.gravity
-
 
 def _leg_length(l1: float, l2: float, q_calf: float) -> float:
     """Distance from the thigh joint to the foot of a two-link leg with knee angle q_calf."""

@@ -19,20 +19,6 @@ class Terrain:
     def __post_init__(self) -> None:
         self.blocks = np.asarray(self.blocks, dtype=float).reshape(-1, 3)
 
-    def height_at(self, x: np.ndarray | float) -> np.ndarray:
-        """Ground top height under x; NaN over a gap or off the ends."""
-        x = np.atleast_1d(np.asarray(x, dtype=float))
-        out = np.full(x.shape, np.nan)
-        for x0, x1, h in self.blocks:
-            out[(x >= x0) & (x <= x1)] = h
-        return out
-
-    def gaps(self) -> list[tuple[float, float]]:
-        """(x_start, x_end) of every interval between consecutive blocks."""
-        b = self.blocks
-        return [(float(b[i, 1]), float(b[i + 1, 0])) for i in range(len(b) - 1)
-                if b[i + 1, 0] > b[i, 1] + 1e-12]
-
 
 class TerrainBuilder:
     """Accumulates ground along the path: start at height 0 from `x_start`, change height at edges,
