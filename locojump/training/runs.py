@@ -1,5 +1,8 @@
 """Run folders: `<log_root>/<experiment>/<date_time>[_<run_name>]/` with checkpoints `model_<it>.pt` and
-the configs that rebuild the run (env_cfg.yaml, train_cfg.yaml, rsl_rl_cfg.json)."""
+the configs that rebuild the run (env_cfg.yaml, train_cfg.yaml, rsl_rl_cfg.json).
+
+The run named `pretrained` is the policy shipped with the repository, resources/policies/<task>/, laid
+out as a run folder (its configs and one checkpoint), so `--load_run pretrained` works anywhere."""
 
 from __future__ import annotations
 
@@ -7,10 +10,16 @@ import re
 from datetime import datetime
 from pathlib import Path
 
+from locojump.assets.paths import REPO_ROOT
 from locojump.errors import LocoJumpError
 
 ENV_CFG_FILE, TRAIN_CFG_FILE, RSL_RL_CFG_FILE = "env_cfg.yaml", "train_cfg.yaml", "rsl_rl_cfg.json"
 CHECKPOINT_NAME = re.compile(r"^model_(\d+)\.pt$")
+PRETRAINED_RUN = "pretrained"
+
+
+def pretrained_dir(task: str) -> Path:
+    return REPO_ROOT / "resources" / "policies" / task
 
 
 def new_run_dir(experiment_dir: Path, run_name: str) -> Path:
@@ -35,6 +44,11 @@ def list_runs(experiment_dir: Path) -> list[str]:
 
 def find_run(experiment_dir: Path, load_run: str | None, task: str) -> Path:
     """The named run, or the latest one for None / "-1"; a clear error listing what exists otherwise."""
+    if load_run == PRETRAINED_RUN:
+        path = pretrained_dir(task)
+        if not path.is_dir():
+            raise LocoJumpError(f"no pretrained policy for {task} in {path}")
+        return path
     runs = list_runs(experiment_dir)
     if load_run in (None, "-1"):
         if not runs:
