@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +35,7 @@ from locojump.errors import LocoJumpError
 from locojump.metrics import FallCriteria, tracking_sq_errors
 from locojump.metrics import fallen as is_fall
 from locojump.progress import Ticker
+from locojump.tracking_plot import plot_result
 
 TRACE_FIELDS = {
     "rpy": "base roll, pitch, yaw [T,N,3] rad", "rpy_ref": "reference rpy [T,N,3]",
@@ -66,6 +67,7 @@ class EvaluationResult:
     terrain: np.ndarray = field(repr=False)      # [n, 3] blocks of the sequence
     frames: list = field(default_factory=list, repr=False)
     trace: dict[str, np.ndarray] = field(default_factory=dict, repr=False)  # TRACE_FIELDS, when asked for
+    landing_targets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)  # [J, 3] jumps' p_d
 
     def save_trace(self, path: Path) -> None:
         """The per-step arrays (and t, com, com_ref, vel, vel_ref, contact, contact_ref) as one .npz."""
@@ -80,8 +82,13 @@ class EvaluationResult:
 def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "auto", policy: str = "zero",
                       optimize_transitions: bool = True, video_every: int = 0, max_time_factor: float = 1.5,
                       controller_cfg=None, reference_cfg=None, trace: bool = False,
-                      fall_criteria: FallCriteria | None = None) -> EvaluationResult:
-    """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking."""
+                      fall_criteria: FallCriteria | None = None, video_envs: int = 1,
+                      frame_sink: Callable[[np.ndarray], None] | None = None,
+                      video_size: tuple[int, int] = (640, 360)) -> EvaluationResult:
+    """Run `num_envs` robots through one sequence's reference (all the same) and measure tracking.
+
+    With `video_every` k, a frame of the first `video_envs` envs (tiled, `video_size` pixels each) every k
+    physics steps goes to `frame_sink`, or into the result's `frames` when there is none."""
     from locojump.envs.device import resolve_device
     from locojump.envs.sim import SimConfig
     from locojump.envs.tracking import TrackedGo2
@@ -117,7 +124,9 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     traced = {k: [] for k in TRACE_FIELDS} if trace else {}
     frames, renderer = [], None
     if video_every:
-        renderer = _Renderer(sim)
+        from locojump.render.recorder import WorldRecorder
+
+        renderer = WorldRecorder(world, reference, video_envs, video_every, *video_size)
 
     ticker = Ticker(f"evaluate {Path(str(sequence)).name}")
     for step in range(max_steps):
@@ -158,9 +167,11 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
                                ("ref_time", ptr_before * library.dt)):
                 traced[key].append(value.detach().cpu().numpy().copy())
         if renderer is not None and step % video_every == 0:
-            frames.append(renderer.render(0))
+            (frames.append if frame_sink is None else frame_sink)(renderer.render())
         if bool((fell | finished).all()):
             break
+    if renderer is not None:
+        renderer.close()
 
     landing_errors = [float(np.nanmean(e.numpy())) if e is not None and np.isfinite(e.numpy()).any() else None
                       for e in landing]
@@ -178,89 +189,12 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     stack = {k: np.stack(v) for k, v in log.items()}
     return EvaluationResult(metrics, np.arange(len(stack["com"])) * library.dt, stack["com"], stack["com_ref"],
                             stack["vel"], stack["vel_ref"], stack["contact_ref"], stack["contact"],
-                            reference.terrain.blocks, frames, {k: np.stack(v) for k, v in traced.items()})
-
-
-class _Renderer:
-    """Offscreen MuJoCo rendering of one world (MUJOCO_GL=egl or osmesa)."""
-
-    def __init__(self, sim, width: int = 640, height: int = 360):
-        import mujoco
-
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        self.mujoco, self.sim = mujoco, sim
-        self.data = mujoco.MjData(sim.mjm)
-        try:
-            self.renderer = mujoco.Renderer(sim.mjm, height, width)
-        except Exception as e:  # no GL context: say which backends to try
-            raise LocoJumpError(f"offscreen rendering failed ({e}); set MUJOCO_GL=egl or MUJOCO_GL=osmesa") from e
-        self.camera = mujoco.MjvCamera()
-        self.camera.distance, self.camera.elevation, self.camera.azimuth = 1.8, -15.0, 90.0
-
-    def render(self, world: int) -> np.ndarray:
-        sim, mj = self.sim, self.mujoco
-        self.data.qpos[:] = sim.qpos[world].cpu().numpy()
-        self.data.qvel[:] = sim.qvel[world].cpu().numpy()
-        model = sim.mjm
-        model.geom_pos[:] = sim.geom_pos[world].cpu().numpy()
-        model.geom_size[:] = sim.geom_size[world].cpu().numpy()
-        mj.mj_forward(model, self.data)
-        self.camera.lookat[:] = self.data.qpos[:3]
-        self.renderer.update_scene(self.data, self.camera)
-        return self.renderer.render().copy()
+                            reference.terrain.blocks, frames, {k: np.stack(v) for k, v in traced.items()},
+                            np.array([target for _, target in jump_steps]).reshape(-1, 3))
 
 
 def write_json(path: Path, data: dict) -> None:
     write_text_atomic(path, json.dumps(data, indent=2))
-
-
-def plot_result(result: EvaluationResult, path: Path) -> None:
-    """Reference vs actual COM (x-z path with terrain, velocities, contacts), as the report's figures."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(4, 1, figsize=(10, 11), gridspec_kw={"height_ratios": [2, 1.2, 1.2, 1]})
-    ax = axes[0]
-    for x0, x1, top in result.terrain:
-        ax.fill_between([x0, x1], [top - 0.05] * 2, [top] * 2, color="0.75", lw=0)
-    for i in range(result.com.shape[1]):
-        ax.plot(result.com[:, i, 0], result.com[:, i, 2], color="tab:blue", lw=0.6, alpha=0.35)
-    ax.plot(result.com_ref[:, 0, 0], result.com_ref[:, 0, 2], "k--", lw=1.2, label="reference")
-    ax.plot([], [], color="tab:blue", label="actual (all envs)")
-    ax.set_xlabel("x [m]"), ax.set_ylabel("COM z [m]"), ax.legend(loc="upper left")
-    ax.set_title(f"{Path(result.metrics['sequence']).stem}: position MSE {result.metrics['position_mse']:.4f} m^2, "
-                 f"falls {result.metrics['falls']}/{result.metrics['num_envs']}")
-    for k, (ax, name) in enumerate(((axes[1], "v_x"), (axes[2], "v_z"))):
-        comp = 0 if k == 0 else 2
-        ax.plot(result.t, result.vel[:, 0, comp], color="tab:blue", lw=1, label="actual (env 0)")
-        ax.plot(result.t, result.vel_ref[:, 0, comp], "k--", lw=1, label="reference")
-        ax.set_ylabel(f"{name} [m/s]"), ax.legend(loc="upper right")
-    ax = axes[3]
-    for leg in range(4):
-        ax.fill_between(result.t, leg + 0.05, leg + 0.45, where=result.contact_ref[:, 0, leg], color="k",
-                        step="post", lw=0)
-        ax.fill_between(result.t, leg + 0.5, leg + 0.9, where=result.contact[:, 0, leg], color="tab:blue",
-                        step="post", lw=0)
-    ax.set_yticks([0.5, 1.5, 2.5, 3.5], ["FL", "FR", "RL", "RR"])
-    ax.set_xlabel("t [s]"), ax.set_title("contacts: reference (black), actual env 0 (blue)")
-    fig.tight_layout()
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
-    finally:
-        plt.close(fig)
-
-
-def write_video(frames: list, path: Path, fps: float) -> None:
-    import imageio.v2 as imageio
-
-    with atomic_path(path) as tmp:
-        try:
-            imageio.mimwrite(tmp, frames, fps=fps, format=path.suffix.lstrip(".") or "mp4")
-        except Exception as e:  # mp4 needs the ffmpeg plugin
-            raise LocoJumpError(f"could not write {path.suffix} video ({e}); install imageio-ffmpeg or use .gif") from e
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -280,7 +214,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default: auto)")
     parser.add_argument("--json", type=Path, default=None, help="write the metrics to this JSON file")
     parser.add_argument("--plot", type=Path, default=None, help="write the tracking plot (PNG, PDF, SVG)")
-    parser.add_argument("--video", type=Path, default=None, help="write a video of env 0 (.mp4 or .gif)")
+    parser.add_argument("--video", type=Path, default=None,
+                        help="write a video of env 0 (.gif; .mp4 with imageio-ffmpeg: pip install -e '.[video]')")
+    parser.add_argument("--video_envs", type=int, default=1, help="with --video: tile the first K envs side by side")
     parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
     parser.add_argument("--no-optimize-transitions", action="store_true",
                         help="join primitives without the eq. (6) transition NLP")
@@ -305,6 +241,7 @@ def _evaluate_run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    video = None
     try:
         if args.num_envs < 1:
             raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
@@ -314,12 +251,20 @@ def main(argv: list[str] | None = None) -> int:
             check_trace_path(args.trace)   # before the run, not after minutes of it
         if args.load_run is not None or args.policy == "run":
             return _evaluate_run(args)
-        fps = 30.0
-        every = int(round(1.0 / (fps * 0.002))) if args.video else 0
+        every = 0
+        if args.video:
+            from locojump.render import open_video
+
+            every, video = open_video(args.video, args.video_envs, args.num_envs)   # fails before the run
         result = evaluate_sequence(args.sequence, args.num_envs, args.device, args.policy,
                                    not args.no_optimize_transitions, video_every=every,
-                                   trace=args.trace is not None)
-    except (LocoJumpError, ValueError) as e:
+                                   trace=args.trace is not None, video_envs=args.video_envs,
+                                   frame_sink=video.append if video else None)
+    except BaseException as e:
+        if video is not None:
+            video.abort()         # no partial video left behind, whatever stopped the run
+        if not isinstance(e, (LocoJumpError, ValueError)):
+            raise
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps(result.metrics, indent=2))
@@ -327,8 +272,8 @@ def main(argv: list[str] | None = None) -> int:
         write_json(args.json, result.metrics)
     if args.plot:
         plot_result(result, args.plot)
-    if args.video:
-        write_video(result.frames, args.video, fps)
+    if video is not None:
+        video.close()
     if args.trace:
         result.save_trace(args.trace)
     return 0
