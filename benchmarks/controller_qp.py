@@ -1,8 +1,9 @@
 """Solve time of the batched stance-force QP: solve_qp on CUDA (graph-captured) and CPU vs proxsuite.
 
-Prints one JSON object. Instances are random Go2 stance problems (random feet, contacts, desired
-accelerations up to CAJun's clips), built by build_centroidal_qp. proxsuite (dense, eps_abs 1e-9, on
-the CPU) solves a sample of them one by one; its time per instance is extrapolated to each batch size.
+Prints one JSON object. Instances are the QP tests' random stance problems (tests/qp_instances: random
+feet, contacts, desired accelerations up to CAJun's clips), built by build_centroidal_qp. proxsuite (the
+tests' oracle: dense, eps_abs 1e-9, on the CPU) solves a sample of them one by one; its time per instance
+is extrapolated to each batch size.
 
     python benchmarks/controller_qp.py            # B in {1024, 4096, 16384}
     python benchmarks/controller_qp.py --quick    # B = 256 on the CPU only, few repeats
@@ -21,58 +22,30 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from common import time_cuda_graph  # noqa: E402
+from proxsuite_oracle import proxsuite_solve  # noqa: E402
+from qp_instances import SRB_MASS, centroidal_instances  # noqa: E402
 
-from locojump.controllers.centroidal_qp import CentroidalQPParams, build_centroidal_qp  # noqa: E402
-from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
-from locojump.controllers.rotations import rpy_to_matrix
-
-MASS = 15.0
+from locojump.controllers.centroidal_qp import build_centroidal_qp  # noqa: E402
+from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp  # noqa: E402
 
 
 def instances(B: int, seed: int = 0) -> tuple[torch.Tensor, ...]:
-    gen = torch.Generator().manual_seed(seed)
-
-    def U(*s):
-        return torch.rand(*s, generator=gen, dtype=torch.float64)
-
-    nominal = torch.tensor(
-        [[0.19, 0.14, -0.28], [0.19, -0.14, -0.28], [-0.19, 0.14, -0.28], [-0.19, -0.14, -0.28]],
-        dtype=torch.float64,
-    )
-    feet = nominal + (U(B, 4, 3) - 0.5) * torch.tensor([0.12, 0.1, 0.1], dtype=torch.float64)
-    contact = U(B, 4) < 0.7
-    lo = torch.tensor([-30.0, -30.0, -10.0, -20.0, -20.0, -20.0], dtype=torch.float64)
-    hi = torch.tensor([30.0, 30.0, 30.0, 20.0, 20.0, 20.0], dtype=torch.float64)
-    acc = lo + (hi - lo) * U(B, 6)
-    R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=torch.float64))
-    inertia = R @ torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64)) @ R.mT
-    return build_centroidal_qp(feet, contact, acc, inertia,
-                               CentroidalQPParams(mass=MASS, mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4)))
+    """build_centroidal_qp of the QP tests' random stance problems (float64)."""
+    return build_centroidal_qp(**centroidal_instances(B, seed))
 
 
 def time_proxsuite(H, g, C, l, u) -> float | None:
     """Seconds per instance (setup + solve, one by one, in Newton units)."""
     try:
-        import proxsuite
+        import proxsuite  # noqa: F401
     except ImportError as e:   # say so: the JSON's null comparison would otherwise go unexplained
         print(f"controller_qp: proxsuite not importable ({e}); no proxsuite comparison", file=sys.stderr)
         return None
-    scale = 1.0 / (MASS * 9.81) ** 2
-    Hn, gn, Cn, ln, un = (t.numpy() for t in (H, g, C, l, u))
     t0 = time.perf_counter()
-    for b in range(len(gn)):
-        e = ln[b] == un[b]
-        ie = ~e & ~(np.isinf(ln[b]) & np.isinf(un[b]))
-        qp = proxsuite.proxqp.dense.QP(12, int(e.sum()), int(ie.sum()))
-        qp.settings.eps_abs = 1e-9
-        qp.settings.eps_rel = 0.0
-        qp.settings.verbose = False
-        lo = np.where(np.isinf(ln[b][ie]), -1e20, ln[b][ie])
-        hi = np.where(np.isinf(un[b][ie]), 1e20, un[b][ie])
-        qp.init(Hn[b] / scale, gn[b] / scale, Cn[b][e], ln[b][e], Cn[b][ie], lo, hi)
-        qp.solve()
-    return (time.perf_counter() - t0) / len(gn)
+    proxsuite_solve(H, g, C, l, u, cost_scale=1.0 / (SRB_MASS * 9.81) ** 2)
+    return (time.perf_counter() - t0) / len(g)
 
 
 def quality(data64, res) -> dict:

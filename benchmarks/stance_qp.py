@@ -5,9 +5,10 @@
     python benchmarks/stance_qp.py --quick            # cpu only, B = 16
     python benchmarks/stance_qp.py --block-dims 32,64,128,256   # also sweep CUDA threads per block
 
-Instances are random Go2 stance problems with the controller's weights and joint-torque rows (joint angles
-around the standing pose, base orientations, Go2 torque limits scaled down and biased so that the torque
-rows bind; contact patterns with swing legs, trots and flight; accelerations up to the CAJun clips).
+Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
+controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
+torque limits scaled down and biased so that the torque rows bind; contact patterns with swing legs, trots
+and flight; accelerations up to the CAJun clips).
 Quality is measured on the float32 output against build_centroidal_qp in float64: the KKT residual
 (qp_solver.kkt_residual, with the kernel's multipliers) and the fraction reported SOLVED. For comparison,
 the torch solver (solve_centroidal_qp, float32, the controller's max_iter) is timed at B = 16 on the CPU.
@@ -26,57 +27,24 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # warp's start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from common import device_name, emit, time_cuda_graph  # noqa: E402
+from qp_instances import KERNEL_ARGS as ARGS  # noqa: E402
+from qp_instances import STANCE_CONSTANTS as CONSTANTS  # noqa: E402
+from qp_instances import stance_instances, torque_rows  # noqa: E402
 
-from locojump.assets import go2_description  # noqa: E402
 from locojump.controllers.centroidal_qp import (  # noqa: E402
     CentroidalQPParams,
-    TorqueRows,
     build_centroidal_qp,
     solve_centroidal_qp,
-    torque_map_from_blocks,
 )
-from locojump.controllers.kinematics import Go2LegKinematics  # noqa: E402
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
-from locojump.controllers.rotations import rpy_to_matrix  # noqa: E402
 from locojump.controllers.stance_qp_kernel import FusedStanceQP  # noqa: E402
-
-DESC = go2_description()
-CONSTANTS = dict(mass=float(DESC.mass), mu=0.6, f_min=10.0, f_max=(90.0, 110.0, 130.0, 150.0),
-                 weights=(1.0, 1.0, 10.0, 100.0, 30.0, 1.0), reg=1e-4)
-ARGS = ("foot_pos_rel", "contact", "desired_acc", "inertia_world", "torque_map_blocks", "torque_lower",
-        "torque_upper")
 
 
 def instances(B: int, seed: int = 0) -> dict[str, torch.Tensor]:
-    """Random Go2 stance problems with torque rows (float32, CPU); see the module docstring."""
-    d64 = torch.float64
-    gen = torch.Generator().manual_seed(seed)
-
-    def U(*shape):
-        return torch.rand(*shape, generator=gen, dtype=d64)
-
-    kin = Go2LegKinematics(DESC, dtype=d64)
-    q = torch.tensor(DESC.stand_joint_pos, dtype=d64).view(4, 3) + (U(B, 4, 3) - 0.5) * torch.tensor(
-        [0.3, 0.8, 0.8], dtype=d64)
-    R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.5, 0.5, 6.28], dtype=d64))
-    feet = torch.einsum("bij,blj->bli", R, kin.fk(q) - torch.tensor(DESC.com_offset_stand, dtype=d64))
-    blocks = -kin.jacobian(q).transpose(-1, -2) @ R.transpose(-1, -2).unsqueeze(1)
-    contact = U(B, 4) < 0.7
-    contact[::3] = True
-    lo = torch.tensor([-30.0, -30.0, -10.0, -20.0, -20.0, -20.0], dtype=d64)
-    hi = torch.tensor([30.0, 30.0, 40.0, 20.0, 20.0, 20.0], dtype=d64)
-    acc = lo + (hi - lo) * U(B, 6)
-    tmax = torch.tensor(DESC.torque_limits, dtype=d64)
-    bias = (U(B, 12) - 0.5) * torch.tensor([6.0, 6.0, 12.0], dtype=d64).repeat(4)
-    upper = tmax * (0.35 + 0.65 * U(B, 12)) - bias
-    lower = -tmax * (0.35 + 0.65 * U(B, 12)) - bias
-    tau10 = (blocks[..., 2] * CONSTANTS["f_min"]).reshape(B, 12)  # keep f = (0, 0, f_min) feasible
-    data = dict(foot_pos_rel=feet, contact=contact, desired_acc=acc,
-                inertia_world=R @ torch.tensor(DESC.com_inertia_stand, dtype=d64) @ R.mT,
-                torque_map_blocks=blocks, torque_lower=torch.minimum(lower, tau10 - 1.0),
-                torque_upper=torch.maximum(upper, tau10 + 1.0))
-    return {k: v.float() if v.is_floating_point() else v for k, v in data.items()}
+    """The tests' random Go2 stance problems with torque rows (float32, CPU); see the module docstring."""
+    return {k: v.float() if v.is_floating_point() else v for k, v in stance_instances(B, seed).items()}
 
 
 def reference_qp(data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
@@ -85,11 +53,6 @@ def reference_qp(data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
     params = CentroidalQPParams(**{**CONSTANTS, "f_max": torch.tensor(CONSTANTS["f_max"], dtype=torch.float64)})
     return build_centroidal_qp(d["foot_pos_rel"], d["contact"], d["desired_acc"], d["inertia_world"], params,
                                torque_rows=torque_rows(d))
-
-
-def torque_rows(data: dict[str, torch.Tensor]) -> TorqueRows:
-    """The instances' joint-torque rows as the torch QP takes them."""
-    return TorqueRows(torque_map_from_blocks(data["torque_map_blocks"]), data["torque_lower"], data["torque_upper"])
 
 
 def quality(data: dict[str, torch.Tensor], qp: FusedStanceQP) -> dict:

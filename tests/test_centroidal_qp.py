@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from proxsuite_oracle import proxsuite_solve
+from qp_instances import D64, NOMINAL_FEET, SRB_INERTIA, SRB_MASS, centroidal_instances
 
 from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
@@ -20,40 +21,12 @@ from locojump.controllers.centroidal_qp import (
 from locojump.controllers.qp_solver import QPStatus, kkt_residual, solve_qp
 from locojump.controllers.rotations import rotation_error, rpy_to_matrix
 
-MASS = 15.0
-INERTIA = torch.diag(torch.tensor([0.1, 0.25, 0.3], dtype=torch.float64))
-NOMINAL_FEET = torch.tensor(  # FL, FR, RL, RR feet relative to the COM of a standing Go2
-    [[0.19, 0.14, -0.28], [0.19, -0.14, -0.28], [-0.19, 0.14, -0.28], [-0.19, -0.14, -0.28]],
-    dtype=torch.float64,
-)
-D64 = torch.float64
-
-
-def random_instances(B: int, seed: int) -> dict:
-    """Feet around a Go2 stance, random contact patterns (swing legs and flight phases included), base
-    orientations, per-leg f_max and desired accelerations up to the CAJun clips, so that friction and
-    force bounds are often active."""
-    gen = torch.Generator().manual_seed(seed)
-
-    def U(*shape):
-        return torch.rand(*shape, generator=gen, dtype=D64)
-
-    feet = NOMINAL_FEET + (U(B, 4, 3) - 0.5) * torch.tensor([0.12, 0.1, 0.1], dtype=D64)
-    contact = U(B, 4) < 0.7
-    lo = torch.tensor([-30.0, -30.0, -10.0, -20.0, -20.0, -20.0], dtype=D64)
-    hi = torch.tensor([30.0, 30.0, 30.0, 20.0, 20.0, 20.0], dtype=D64)
-    acc = lo + (hi - lo) * U(B, 6)
-    acc[: B // 4] *= 0.2
-    R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=D64))
-    return dict(
-        foot_pos_rel=feet, contact=contact, desired_acc=acc, inertia_world=R @ INERTIA @ R.mT,
-        params=CentroidalQPParams(mass=MASS, mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4)),
-    )
+MASS, INERTIA = SRB_MASS, SRB_INERTIA
 
 
 @pytest.fixture(scope="module")
 def centroidal():
-    inst = random_instances(1200, seed=0)
+    inst = centroidal_instances(1200, seed=0)
     qp = build_centroidal_qp(**inst)
     return inst, qp
 
@@ -134,7 +107,7 @@ def test_modest_acceleration_is_tracked_exactly():
 
 
 def test_flight_phase_and_swing_rows_are_well_posed():
-    inst = random_instances(8, seed=1)
+    inst = centroidal_instances(8, seed=1)
     inst["contact"][:] = False
     inst["contact"][4:, 0] = True
     H, g, C, l, u = build_centroidal_qp(**inst)

@@ -8,19 +8,25 @@ import torch
 import warp as wp
 from graph_safety import OpRecorder, graph_unsafe
 from proxsuite_oracle import proxsuite_solve
+from qp_instances import (
+    D64,
+    F_MAX,
+    F_MIN,
+    KERNEL_ARGS,
+    MASS,
+    MU,
+    STANCE_CONSTANTS,
+    stance_instances,
+    torque_rows,
+)
 
-from locojump.assets import go2_description
 from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
     CentroidalQPParams,
-    TorqueRows,
     build_centroidal_qp,
     solve_centroidal_qp,
-    torque_map_from_blocks,
 )
-from locojump.controllers.kinematics import Go2LegKinematics
 from locojump.controllers.qp_solver import QPStatus, kkt_residual_parts, solve_qp
-from locojump.controllers.rotations import rpy_to_matrix
 from locojump.controllers.stance_qp_kernel import (
     NUM_DUALS,
     FusedStanceQP,
@@ -33,65 +39,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec32f,
 )
 
-DESC = go2_description()
-D64 = torch.float64
-MASS = float(DESC.mass)
-MU = 0.6
-F_MIN = 10.0
-F_MAX = (90.0, 110.0, 130.0, 150.0)  # per leg, so that f_max binds at different loads
-WEIGHTS = (1.0, 1.0, 10.0, 100.0, 30.0, 1.0)  # the controller's (ControllerConfig.qp_weights)
-REG = 1e-4
 COST_SCALE = 1.0 / (MASS * 9.81) ** 2
-TORQUE_MAX = torch.tensor(DESC.torque_limits, dtype=D64)  # (23.7, 23.7, 45.43) per leg
-
-
-def stance_instances(B: int, seed: int) -> dict:
-    """Random Go2 stance problems with joint-torque rows.
-
-    Joint angles around the SRDF standing pose and base orientations give the feet (through the leg
-    kinematics) and the torque-map blocks -J_leg^T R^T. The torque bounds are the motor limits scaled
-    down (a joint at speed, see limits.available_torque) minus a random bias torque, so that the torque
-    rows bind on a good fraction of the legs; each leg's bounds are then widened just enough that
-    f = (0, 0, f_min) stays strictly feasible, so every instance is feasible. Contact patterns include
-    swing legs, trot pairs, three-leg stances and flight; desired accelerations go up to the CAJun clips
-    (a quarter of them small).
-    """
-    gen = torch.Generator().manual_seed(seed)
-
-    def U(*shape):
-        return torch.rand(*shape, generator=gen, dtype=D64)
-
-    kin = Go2LegKinematics(DESC, dtype=D64)
-    q = torch.tensor(DESC.stand_joint_pos, dtype=D64).view(4, 3) + (U(B, 4, 3) - 0.5) * torch.tensor(
-        [0.3, 0.8, 0.8], dtype=D64)
-    R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.5, 0.5, 6.28], dtype=D64))
-    com = torch.tensor(DESC.com_offset_stand, dtype=D64)
-    feet_base = kin.fk(q) - com
-    feet = torch.einsum("bij,blj->bli", R, feet_base)
-    blocks = -kin.jacobian(q).transpose(-1, -2) @ R.transpose(-1, -2).unsqueeze(1)  # [B,4,3,3]
-    inertia = R @ torch.tensor(DESC.com_inertia_stand, dtype=D64) @ R.mT
-
-    pattern = torch.randint(0, 5, (B,), generator=gen)
-    contact = U(B, 4) < 0.7
-    trot = torch.tensor([[True, False, False, True], [False, True, True, False]])
-    contact[pattern == 1] = trot[torch.randint(0, 2, (int((pattern == 1).sum()),), generator=gen)]
-    contact[pattern == 2] = True
-    contact[::97] = False  # flight
-
-    lo = torch.tensor([-30.0, -30.0, -10.0, -20.0, -20.0, -20.0], dtype=D64)
-    hi = torch.tensor([30.0, 30.0, 40.0, 20.0, 20.0, 20.0], dtype=D64)
-    acc = lo + (hi - lo) * U(B, 6)
-    acc[: B // 4] *= 0.2
-
-    frac = 0.35 + 0.65 * U(B, 12)
-    bias = (U(B, 12) - 0.5) * torch.tensor([6.0, 6.0, 12.0], dtype=D64).repeat(4)
-    upper = TORQUE_MAX * frac - bias
-    lower = -TORQUE_MAX * frac.flip(-1) - bias
-    tau_min_force = torch.einsum("blij,j->bli", blocks, torch.tensor([0.0, 0.0, F_MIN], dtype=D64)).reshape(B, 12)
-    upper = torch.maximum(upper, tau_min_force + 1.0)
-    lower = torch.minimum(lower, tau_min_force - 1.0)
-    return dict(foot_pos_rel=feet, contact=contact, desired_acc=acc, inertia_world=inertia,
-                torque_map_blocks=blocks, torque_lower=lower, torque_upper=upper)
 
 
 def float32_rounded(inst: dict) -> dict:
@@ -109,31 +57,19 @@ def build(inst: dict, torque: bool = True, **overrides) -> tuple[torch.Tensor, .
 
 def qp_params(**overrides) -> CentroidalQPParams:
     """The torch QP's constants: this file's, overridable."""
-    kw = dict(mass=MASS, mu=MU, f_min=F_MIN, f_max=torch.tensor(F_MAX, dtype=D64), weights=WEIGHTS, reg=REG)
-    return CentroidalQPParams(**{**kw, **overrides})
-
-
-def torque_rows(inst: dict) -> TorqueRows:
-    """The instances' joint-torque rows as build_centroidal_qp takes them."""
-    return TorqueRows(torque_map_from_blocks(inst["torque_map_blocks"]), inst["torque_lower"], inst["torque_upper"])
-
-
-ARG_NAMES = ("foot_pos_rel", "contact", "desired_acc", "inertia_world", "torque_map_blocks", "torque_lower",
-             "torque_upper")
+    return CentroidalQPParams(**{**STANCE_CONSTANTS, "f_max": torch.tensor(F_MAX, dtype=D64), **overrides})
 
 
 def solver_args(inst: dict, torque: bool = True, device: str = "cpu") -> list:
     """The arguments of FusedStanceQP.solve: float32 tensors (contact stays bool)."""
     args = [inst[k].to(device, torch.float32) if inst[k].is_floating_point() else inst[k].to(device)
-            for k in ARG_NAMES]
+            for k in KERNEL_ARGS]
     return args if torque else args[:4]
 
 
 def kernel_solve(inst: dict, torque: bool = True, **overrides) -> FusedStanceQP:
     """A FusedStanceQP with this file's constants (overridable), after one solve of the instances."""
-    kw = dict(mass=MASS, mu=MU, f_min=F_MIN, f_max=F_MAX, weights=WEIGHTS, reg=REG)
-    kw.update(overrides)
-    qp = FusedStanceQP(inst["contact"].shape[0], "cpu", **kw)
+    qp = FusedStanceQP(inst["contact"].shape[0], "cpu", **{**STANCE_CONSTANTS, **overrides})
     qp.solve(*solver_args(inst, torque))
     return qp
 
@@ -367,7 +303,7 @@ def test_wp_func_and_kernel_give_the_class_answer_in_place():
     inst = float32_rounded(stance_instances(64, seed=5))
     args = solver_args(inst)
     B = 64
-    qp = FusedStanceQP(B, "cpu", mass=MASS, mu=MU, f_min=F_MIN, f_max=F_MAX, weights=WEIGHTS, reg=REG)
+    qp = FusedStanceQP(B, "cpu", **STANCE_CONSTANTS)
     forces, status = qp.solve(*args)
     assert forces is qp.forces and status is qp.status
     ptrs = (forces.data_ptr(), status.data_ptr(), qp.duals.data_ptr())
@@ -425,7 +361,7 @@ def test_cuda_matches_cpu_and_replays_in_a_cuda_graph():
     inst = float32_rounded(stance_instances(B, seed=8))
     cpu = kernel_solve(inst)
     static = solver_args(inst, device="cuda")
-    qp = FusedStanceQP(B, "cuda", mass=MASS, mu=MU, f_min=F_MIN, f_max=F_MAX, weights=WEIGHTS, reg=REG)
+    qp = FusedStanceQP(B, "cuda", **STANCE_CONSTANTS)
     qp.solve(*static)
     torch.cuda.synchronize()
     assert torch.equal(qp.status.cpu(), cpu.status)
@@ -439,7 +375,7 @@ def test_cuda_matches_cpu_and_replays_in_a_cuda_graph():
     graph.replay()
     torch.cuda.synchronize()
     replayed = qp.forces.clone()
-    eager = FusedStanceQP(B, "cuda", mass=MASS, mu=MU, f_min=F_MIN, f_max=F_MAX, weights=WEIGHTS, reg=REG)
+    eager = FusedStanceQP(B, "cuda", **STANCE_CONSTANTS)
     eager.solve(*solver_args(inst2, device="cuda"))
     assert torch.equal(replayed, eager.forces)
     assert (eager.status == QPStatus.SOLVED).all()
