@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from common import device_name, emit, time_cuda_graph  # noqa: E402
 from qp_instances import KERNEL_ARGS as ARGS  # noqa: E402
 from qp_instances import STANCE_CONSTANTS as CONSTANTS  # noqa: E402
-from qp_instances import stance_instances, torque_rows  # noqa: E402
+from qp_instances import stance_instances, stance_problem  # noqa: E402
 
 from locojump.controllers.centroidal_qp import (  # noqa: E402
     CentroidalQPParams,
@@ -51,8 +51,7 @@ def reference_qp(data: dict[str, torch.Tensor]) -> tuple[torch.Tensor, ...]:
     """build_centroidal_qp of the (float32) instances, in float64."""
     d = {k: v.double() if v.is_floating_point() else v for k, v in data.items()}
     params = CentroidalQPParams(**{**CONSTANTS, "f_max": torch.tensor(CONSTANTS["f_max"], dtype=torch.float64)})
-    return build_centroidal_qp(d["foot_pos_rel"], d["contact"], d["desired_acc"], d["inertia_world"], params,
-                               torque_rows=torque_rows(d))
+    return build_centroidal_qp(stance_problem(d), params)
 
 
 def quality(data: dict[str, torch.Tensor], qp: FusedStanceQP) -> dict:
@@ -114,14 +113,12 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
 
 def bench_torch_cpu(B: int, repeats: int) -> dict:
     """The torch solver on the same problems (float32 inputs, the controller's max_iter)."""
-    data = instances(B)
-    rows = torque_rows(data)
+    problem = stance_problem(instances(B))
     params = CentroidalQPParams(**{**CONSTANTS, "f_max": torch.tensor(CONSTANTS["f_max"]),
                                    "weights": torch.tensor(CONSTANTS["weights"])})
 
     def solve():
-        return solve_centroidal_qp(data["foot_pos_rel"], data["contact"], data["desired_acc"], data["inertia_world"],
-                                   params, torque_rows=rows, max_iter=20)
+        return solve_centroidal_qp(problem, params, max_iter=20)
 
     solve()
     times = []

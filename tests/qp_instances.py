@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 
 from locojump.assets import go2_description
-from locojump.controllers.centroidal_qp import CentroidalQPParams, TorqueRows, torque_map_from_blocks
+from locojump.controllers.centroidal_qp import CentroidalQPParams, StanceProblem, TorqueRows, torque_map_from_blocks
 from locojump.controllers.kinematics import Go2LegKinematics
 from locojump.controllers.rotations import rpy_to_matrix
 
@@ -52,7 +52,7 @@ def centroidal_instances(B: int, seed: int) -> dict:
     acc[: B // 4] *= 0.2
     R = rpy_to_matrix((U(B, 3) - 0.5) * torch.tensor([0.4, 0.4, 6.28], dtype=D64))
     return dict(
-        foot_pos_rel=feet, contact=contact, desired_acc=acc, inertia_world=R @ SRB_INERTIA @ R.mT,
+        problem=StanceProblem(feet, contact, acc, R @ SRB_INERTIA @ R.mT),
         params=CentroidalQPParams(mass=SRB_MASS, mu=0.6, f_min=10.0, f_max=80.0 + 70.0 * U(B, 4)),
     )
 
@@ -111,6 +111,8 @@ KERNEL_ARGS = ("foot_pos_rel", "contact", "desired_acc", "inertia_world", "torqu
 """The keys of a `stance_instances` set in the order FusedStanceQP.solve takes them."""
 
 
-def torque_rows(inst: dict) -> TorqueRows:
-    """A `stance_instances` set's joint-torque rows as build_centroidal_qp takes them."""
-    return TorqueRows(torque_map_from_blocks(inst["torque_map_blocks"]), inst["torque_lower"], inst["torque_upper"])
+def stance_problem(inst: dict, torque: bool = True) -> StanceProblem:
+    """A `stance_instances` set as the torch QP takes it, with its joint-torque rows unless `torque` is False."""
+    rows = TorqueRows(torque_map_from_blocks(inst["torque_map_blocks"]), inst["torque_lower"], inst["torque_upper"])
+    return StanceProblem(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], inst["inertia_world"],
+                         torque_rows=rows if torque else None)

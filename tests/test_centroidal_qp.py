@@ -13,6 +13,8 @@ from locojump.controllers.centroidal_qp import (
     ROWS_PER_LEG,
     CentroidalQPController,
     CentroidalQPParams,
+    PDGains,
+    StanceProblem,
     build_centroidal_qp,
     desired_acceleration,
     solve_centroidal_qp,
@@ -42,7 +44,7 @@ def test_float64_matches_proxsuite_and_kkt(centroidal):
     B = g.shape[0]
     Cx = torch.einsum("bij,bj->bi", C, res.x).view(B, 4, ROWS_PER_LEG)
     lv, uv = l.view(B, 4, ROWS_PER_LEG), u.view(B, 4, ROWS_PER_LEG)
-    stance = inst["contact"]
+    stance = inst["problem"].contact
     fric = (((Cx[..., :4] - uv[..., :4]).abs() < 1e-6) | ((Cx[..., :4] - lv[..., :4]).abs() < 1e-6)).any(-1)
     at_max = (Cx[..., 4] - uv[..., 4]).abs() < 1e-6
     at_min = (Cx[..., 4] - lv[..., 4]).abs() < 1e-6
@@ -72,7 +74,7 @@ def test_solution_physics(centroidal):
     sol = solve_centroidal_qp(**inst)
     forces = sol.forces
     assert (sol.status == QPStatus.SOLVED).all()
-    stance = inst["contact"]
+    stance = inst["problem"].contact
     assert (forces[~stance] == 0.0).all()  # swing legs: exactly zero
     f = forces[stance]
     fz = f[:, 2]
@@ -91,7 +93,8 @@ def test_modest_acceleration_is_tracked_exactly():
                      1.0 * (torch.rand(B, 3, generator=gen, dtype=D64) - 0.5)], dim=-1)
     contact = torch.ones(B, 4, dtype=torch.bool)
     I_w = INERTIA.expand(B, 3, 3)
-    sol = solve_centroidal_qp(feet, contact, acc, I_w, CentroidalQPParams(mass=MASS, f_max=200.0, reg=1e-8))
+    params = CentroidalQPParams(mass=MASS, f_max=200.0, reg=1e-8)
+    sol = solve_centroidal_qp(StanceProblem(feet, contact, acc, I_w), params)
     forces = sol.forces
     assert (sol.status == QPStatus.SOLVED).all()
     A = wrench_matrix(feet)
@@ -108,8 +111,8 @@ def test_modest_acceleration_is_tracked_exactly():
 
 def test_flight_phase_and_swing_rows_are_well_posed():
     inst = centroidal_instances(8, seed=1)
-    inst["contact"][:] = False
-    inst["contact"][4:, 0] = True
+    inst["problem"].contact[:] = False
+    inst["problem"].contact[4:, 0] = True
     H, g, C, l, u = build_centroidal_qp(**inst)
     eq = (l == u)
     # swing legs: three equality rows (f_x, f_y, f_z = 0) and two free zero rows per leg
@@ -139,8 +142,8 @@ def test_desired_acceleration_gains_and_clips():
     torch.testing.assert_close(a[1, :3], torch.tensor([30.0, -30.0, -10.0], dtype=D64))
     # row 2: 50 * 2 rad = 100 -> clipped to 20
     torch.testing.assert_close(a[2, 3:], torch.tensor([0.0, 20.0, 0.0], dtype=D64))
-    a = desired_acceleration(z, com_vel, eye, z, ref_pos, ref_vel, ref_acc, ref_rpy, ref_w, kp_pos=7.0,
-                             lin_acc_max=(1.5, 30.0, 30.0), ang_acc_max=(100.0, 100.0, 100.0))
+    gains = PDGains(kp_pos=7.0, lin_acc_max=(1.5, 30.0, 30.0), ang_acc_max=(100.0, 100.0, 100.0))
+    a = desired_acceleration(z, com_vel, eye, z, ref_pos, ref_vel, ref_acc, ref_rpy, ref_w, gains=gains)
     torch.testing.assert_close(a[0, :3], torch.tensor([1.5, 0.0, 1.0], dtype=D64))
     torch.testing.assert_close(a[2, 3:], torch.tensor([0.0, 100.0, 0.0], dtype=D64))
 
@@ -166,13 +169,15 @@ def test_controller_class_end_to_end():
     contact[::2, 2] = False  # trot pair FL + RR
     z = torch.zeros(B, 3, dtype=D64)
     eye = torch.eye(3, dtype=D64).expand(B, 3, 3)
-    forces, status, acc = ctrl(feet, contact, z, z, eye, z, z, z, z, z, z)
-    assert (status == QPStatus.SOLVED).all()
+    acc = desired_acceleration(z, z, eye, z, z, z, z, z, z, gains=ctrl.gains)
+    sol = ctrl.solve(StanceProblem(feet, contact, acc, ctrl.inertia_world(eye), z))
+    forces = sol.forces
+    assert (sol.status == QPStatus.SOLVED).all()
     assert torch.equal(acc, torch.zeros(B, 6, dtype=D64))
     # standing still: the vertical forces carry the weight
     torch.testing.assert_close(forces[..., 2].sum(-1), torch.full((B,), MASS * 9.81, dtype=D64), atol=1e-3,
                                rtol=0)
     assert (forces[~contact] == 0).all()
     # warm start from the previous solution gives the same answer
-    forces2, _, _ = ctrl(feet, contact, z, z, eye, z, z, z, z, z, z, x0=forces)
+    forces2 = ctrl.solve(StanceProblem(feet, contact, acc, ctrl.inertia_world(eye), z), x0=forces).forces
     torch.testing.assert_close(forces2, forces, atol=1e-6, rtol=0)

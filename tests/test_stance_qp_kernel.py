@@ -17,7 +17,7 @@ from qp_instances import (
     MU,
     STANCE_CONSTANTS,
     stance_instances,
-    torque_rows,
+    stance_problem,
 )
 
 from locojump.controllers.centroidal_qp import (
@@ -51,8 +51,7 @@ def float32_rounded(inst: dict) -> dict:
 
 def build(inst: dict, torque: bool = True, **overrides) -> tuple[torch.Tensor, ...]:
     """build_centroidal_qp of an instance set, with the constants of this file."""
-    return build_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], inst["inertia_world"],
-                               qp_params(**overrides), torque_rows=torque_rows(inst) if torque else None)
+    return build_centroidal_qp(stance_problem(inst, torque), qp_params(**overrides))
 
 
 def qp_params(**overrides) -> CentroidalQPParams:
@@ -200,8 +199,7 @@ def test_agrees_with_the_torch_solver(case, request):
 def test_agrees_with_solve_centroidal_qp(torque_case):
     """The whole torch path (build_centroidal_qp + solve_qp, float64, swing legs zeroed) on the same data."""
     inst, _, qp, _ = torque_case
-    sol = solve_centroidal_qp(inst["foot_pos_rel"], inst["contact"], inst["desired_acc"], inst["inertia_world"],
-                              qp_params(), torque_rows=torque_rows(inst))
+    sol = solve_centroidal_qp(stance_problem(inst), qp_params())
     assert (sol.status == QPStatus.SOLVED).all()
     assert rel_err(qp.forces.reshape(-1, 12).double(), sol.forces.reshape(-1, 12)).max() <= 1e-4
 

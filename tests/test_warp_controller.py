@@ -43,6 +43,7 @@ from graph_safety import OpRecorder
 
 from locojump.assets.go2_description import go2_description
 from locojump.controllers import swing as swing_module
+from locojump.controllers.centroidal_qp import PDGains
 from locojump.controllers.centroidal_qp import desired_acceleration as torch_desired_acceleration
 from locojump.controllers.gait import contact_timing_from_horizon
 from locojump.controllers.gait import progress_from_times as torch_progress_from_times
@@ -285,8 +286,8 @@ def test_desired_acceleration_and_torque_envelope_match_torch():
     t = lambda v: torch.tensor(v, dtype=torch.float32)  # noqa: E731
     expected = torch_desired_acceleration(
         com_pos, com_vel, torch_quat_to_matrix(quat), ang_vel, ref[:, 0], ref[:, 1], ref[:, 2], ref[:, 3], ref[:, 4],
-        None, t(CFG.kp_pos), t(CFG.kd_vel), t(CFG.kp_rot), t(CFG.kd_rot), t(CFG.lin_acc_min), t(CFG.lin_acc_max),
-        CFG.ang_acc_max)
+        gains=PDGains(t(CFG.kp_pos), t(CFG.kd_vel), t(CFG.kp_rot), t(CFG.kd_rot), t(CFG.lin_acc_min),
+                      t(CFG.lin_acc_max), CFG.ang_acc_max))
     torch.testing.assert_close(acc, expected, atol=1e-4, rtol=1e-5)
     lo, hi = torch_available_torque(joint_vel, t(DESC.torque_limits), t(DESC.velocity_limits))
     assert torch.equal(lower, lo) and torch.equal(upper, hi)

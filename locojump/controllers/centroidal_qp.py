@@ -33,11 +33,14 @@ from locojump.controllers.qp_solver import QPResult, solve_qp
 from locojump.controllers.rotations import as_rotation_matrix, rotation_error
 
 __all__ = [
+    "CAJUN_GAINS",
     "CAJUN_WEIGHTS",
     "CentroidalQPController",
     "CentroidalQPParams",
     "CentroidalQPSolution",
+    "PDGains",
     "ROWS_PER_LEG",
+    "StanceProblem",
     "TorqueRows",
     "build_centroidal_qp",
     "desired_acceleration",
@@ -134,31 +137,32 @@ class TorqueRows(NamedTuple):
     """[B,12]"""
 
 
-def build_centroidal_qp(
-    foot_pos_rel: Tensor,
-    contact: Tensor,
-    desired_acc: Tensor,
-    inertia_world: Tensor,
-    params: CentroidalQPParams,
-    base_ang_vel: Tensor | None = None,
-    torque_rows: TorqueRows | None = None,
-) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+class StanceProblem(NamedTuple):
+    """What the stance-force QP of one control step is asked (see the module conventions)."""
+
+    foot_pos_rel: Tensor
+    """[B,4,3] foot minus COM, world frame."""
+    contact: Tensor
+    """[B,4] bool, True for stance legs."""
+    desired_acc: Tensor
+    """[B,6] COM linear acceleration (no gravity) and angular acceleration, world frame."""
+    inertia_world: Tensor
+    """[B,3,3] (or [3,3]) inertia about the COM, world frame (R I_body R^T)."""
+    base_ang_vel: Tensor | None = None
+    """Optional [B,3] world-frame angular velocity; if given, w x (I w) is added to the desired torque."""
+    torque_rows: TorqueRows | None = None
+    """Optional joint-torque rows, 12 more rows after the 20 of the legs. Their bounds are widened to
+    contain 0, so f = 0 (and the swing rows) always stays feasible."""
+
+
+def build_centroidal_qp(problem: StanceProblem, params: CentroidalQPParams) -> tuple[Tensor, Tensor, Tensor,
+                                                                                     Tensor, Tensor]:
     """Build the stance-force QP ``min 1/2 f^T H f + g^T f  s.t.  l <= C f <= u`` (12 forces, 20 rows).
 
-    Args:
-        foot_pos_rel: [B,4,3] foot minus COM, world frame.
-        contact: [B,4] bool, True for stance legs.
-        desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
-        inertia_world: [B,3,3] (or [3,3]) inertia about the COM, world frame (R I_body R^T).
-        params: the QP's constants.
-        base_ang_vel: optional [B,3] world-frame angular velocity; if given, w x (I w) is added to the
-            desired torque.
-        torque_rows: optional joint-torque rows, 12 more rows after the 20 of the legs. Their bounds are
-            widened to contain 0, so f = 0 (and the swing rows) always stays feasible.
-
     Returns:
-        (H [B,12,12], g [B,12], C [B,20(+12),12], l, u) in the dtype of ``foot_pos_rel``.
+        (H [B,12,12], g [B,12], C [B,20(+12),12], l, u) in the dtype of ``problem.foot_pos_rel``.
     """
+    foot_pos_rel, contact, desired_acc, inertia_world, base_ang_vel, torque_rows = problem
     mass, mu, gravity, reg = params.mass, params.mu, params.gravity, params.reg
     B = foot_pos_rel.shape[0]
     dtype, device = foot_pos_rel.dtype, foot_pos_rel.device
@@ -221,18 +225,9 @@ class CentroidalQPSolution:
     """The raw solver result (flat x, multipliers, residuals, iterations) for warm starts and logging."""
 
 
-def solve_centroidal_qp(
-    foot_pos_rel: Tensor,
-    contact: Tensor,
-    desired_acc: Tensor,
-    inertia_world: Tensor,
-    params: CentroidalQPParams,
-    base_ang_vel: Tensor | None = None,
-    torque_rows: TorqueRows | None = None,
-    x0: Tensor | None = None,
-    **solver_options: float | int | bool,
-) -> CentroidalQPSolution:
-    """Build and solve the stance-force QP; see :func:`build_centroidal_qp` for the arguments.
+def solve_centroidal_qp(problem: StanceProblem, params: CentroidalQPParams, x0: Tensor | None = None,
+                        **solver_options: float | int | bool) -> CentroidalQPSolution:
+    """Build and solve the stance-force QP (:func:`build_centroidal_qp`).
 
     Swing-leg forces are set to exactly zero after the solve (the solver already makes them zero to
     within its tolerance; exact zeros keep downstream torque maps clean).
@@ -241,14 +236,30 @@ def solve_centroidal_qp(
         x0: optional warm start, [B,12] or [B,4,3] forces (e.g. the previous control step's).
         **solver_options: forwarded to :func:`~locojump.controllers.qp_solver.solve_qp`.
     """
-    H, g, C, l, u = build_centroidal_qp(foot_pos_rel, contact, desired_acc, inertia_world, params, base_ang_vel,
-                                        torque_rows)
-    B = foot_pos_rel.shape[0]
+    H, g, C, l, u = build_centroidal_qp(problem, params)
+    B = problem.foot_pos_rel.shape[0]
     if x0 is not None:
         x0 = x0.reshape(B, 12).to(H.dtype)
     res = solve_qp(H, g, C, l, u, x0=x0, **solver_options)
-    forces = res.x.reshape(B, 4, 3) * contact.to(torch.bool).unsqueeze(-1)
+    forces = res.x.reshape(B, 4, 3) * problem.contact.to(torch.bool).unsqueeze(-1)
     return CentroidalQPSolution(forces=forces, status=res.status, result=res)
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """Gains and clips of :func:`desired_acceleration`: scalars, per-axis [3] or [B,3]. Defaults are CAJun's
+    (kp_pos = 0: the reference is tracked in velocity, position drift is left to the planner)."""
+
+    kp_pos: float | Sequence[float] | Tensor = 0.0
+    kd_vel: float | Sequence[float] | Tensor = 10.0
+    kp_rot: float | Sequence[float] | Tensor = 50.0
+    kd_rot: float | Sequence[float] | Tensor = 10.0
+    lin_acc_min: Sequence[float] | Tensor = (-30.0, -30.0, -10.0)
+    lin_acc_max: Sequence[float] | Tensor = (30.0, 30.0, 30.0)
+    ang_acc_max: float | Sequence[float] | Tensor = 20.0
+
+
+CAJUN_GAINS = PDGains()
 
 
 def desired_acceleration(
@@ -262,21 +273,13 @@ def desired_acceleration(
     ref_rot: Tensor,
     ref_ang_vel: Tensor,
     ref_ang_acc: Tensor | None = None,
-    kp_pos: float | Sequence[float] | Tensor = 0.0,
-    kd_vel: float | Sequence[float] | Tensor = 10.0,
-    kp_rot: float | Sequence[float] | Tensor = 50.0,
-    kd_rot: float | Sequence[float] | Tensor = 10.0,
-    lin_acc_min: Sequence[float] | Tensor = (-30.0, -30.0, -10.0),
-    lin_acc_max: Sequence[float] | Tensor = (30.0, 30.0, 30.0),
-    ang_acc_max: float | Sequence[float] | Tensor = 20.0,
+    gains: PDGains = CAJUN_GAINS,
 ) -> Tensor:
     """PD tracking law plus reference feed-forward, giving the QP's desired_acc [B,6] (world frame).
 
     ``a_lin = ref_acc + kp_pos (ref_pos - com_pos) + kd_vel (ref_vel - com_vel)`` clipped to
     [lin_acc_min, lin_acc_max]; ``a_ang = ref_ang_acc + kp_rot e_R + kd_rot (ref_ang_vel - base_ang_vel)``
-    clipped to +-ang_acc_max, where e_R = :func:`rotation_error`. Defaults are CAJun's (Kp_pos = 0: the
-    reference is tracked in velocity, positions drift is left to the planner). Gains may be scalars or
-    per-axis [3] / [B,3].
+    clipped to +-ang_acc_max, where e_R = :func:`rotation_error`; the gains and clips are those of ``gains``.
 
     Args:
         com_pos, com_vel: [B,3] world frame.
@@ -286,15 +289,15 @@ def desired_acceleration(
             acceleration, without gravity, the convention of :func:`build_centroidal_qp`).
         ref_rot: [B,3,3] or [B,3] rpy reference orientation; ref_ang_vel, ref_ang_acc: [B,3] world frame.
     """
-    like = com_pos
-    kp_p, kd_v, kp_r, kd_r = (_coefficient(k, like) for k in (kp_pos, kd_vel, kp_rot, kd_rot))
+    like, k = com_pos, gains
+    kp_p, kd_v, kp_r, kd_r = (_coefficient(g, like) for g in (k.kp_pos, k.kd_vel, k.kp_rot, k.kd_rot))
     a_lin = ref_acc + kp_p * (ref_pos - com_pos) + kd_v * (ref_vel - com_vel)
     # one bound per clamp call: each may be a Python scalar or a tensor
-    a_lin = a_lin.clamp(min=_coefficient(lin_acc_min, like)).clamp(max=_coefficient(lin_acc_max, like))
+    a_lin = a_lin.clamp(min=_coefficient(k.lin_acc_min, like)).clamp(max=_coefficient(k.lin_acc_max, like))
     a_ang = kp_r * rotation_error(base_rot, ref_rot) + kd_r * (ref_ang_vel - base_ang_vel)
     if ref_ang_acc is not None:
         a_ang = a_ang + ref_ang_acc
-    amax = _coefficient(ang_acc_max, like)
+    amax = _coefficient(k.ang_acc_max, like)
     a_ang = torch.clamp(a_ang, -amax, amax)
     return torch.cat([a_lin, a_ang], dim=-1)
 
@@ -305,7 +308,8 @@ def _default_inertia() -> tuple[tuple[float, ...], ...]:
 
 @dataclass
 class CentroidalQPController:
-    """Configuration plus the two pure steps: PD law -> stance-force QP. Holds no state between calls.
+    """The stance-force QP's configuration: constants, body inertia, PD gains and solver options. Holds no
+    state between calls; the PD law is :func:`desired_acceleration` with ``gains``.
 
     ``inertia_body`` is the body-frame inertia about the COM; it is rotated into the world frame with the
     current base orientation at every call. The default mass (``params``) and inertia are placeholders of
@@ -314,13 +318,7 @@ class CentroidalQPController:
 
     params: CentroidalQPParams = field(default_factory=lambda: CentroidalQPParams(mass=15.0))
     inertia_body: Sequence[Sequence[float]] | Tensor = field(default_factory=_default_inertia)
-    kp_pos: float | Sequence[float] | Tensor = 0.0
-    kd_vel: float | Sequence[float] | Tensor = 10.0
-    kp_rot: float | Sequence[float] | Tensor = 50.0
-    kd_rot: float | Sequence[float] | Tensor = 10.0
-    lin_acc_min: Sequence[float] | Tensor = (-30.0, -30.0, -10.0)
-    lin_acc_max: Sequence[float] | Tensor = (30.0, 30.0, 30.0)
-    ang_acc_max: float | Sequence[float] | Tensor = 20.0
+    gains: PDGains = CAJUN_GAINS
     gyroscopic: bool = False
     solver_options: dict = field(default_factory=dict)
 
@@ -330,65 +328,9 @@ class CentroidalQPController:
         I_b = torch.as_tensor(self.inertia_body, dtype=R.dtype, device=R.device)
         return R @ I_b @ R.transpose(-1, -2)
 
-    def desired_acceleration(
-        self,
-        com_pos: Tensor,
-        com_vel: Tensor,
-        base_rot: Tensor,
-        base_ang_vel: Tensor,
-        ref_pos: Tensor,
-        ref_vel: Tensor,
-        ref_acc: Tensor,
-        ref_rot: Tensor,
-        ref_ang_vel: Tensor,
-        ref_ang_acc: Tensor | None = None,
-    ) -> Tensor:
-        """:func:`desired_acceleration` with this controller's gains and clips."""
-        return desired_acceleration(
-            com_pos, com_vel, base_rot, base_ang_vel, ref_pos, ref_vel, ref_acc, ref_rot, ref_ang_vel,
-            ref_ang_acc, self.kp_pos, self.kd_vel, self.kp_rot, self.kd_rot, self.lin_acc_min,
-            self.lin_acc_max, self.ang_acc_max,
-        )
-
-    def solve(
-        self,
-        foot_pos_rel: Tensor,
-        contact: Tensor,
-        desired_acc: Tensor,
-        base_rot: Tensor,
-        base_ang_vel: Tensor | None = None,
-        x0: Tensor | None = None,
-        torque_rows: TorqueRows | None = None,
-    ) -> CentroidalQPSolution:
-        """Stance forces for a given desired acceleration (world frame, see the module conventions);
-        `torque_rows` adds joint-torque limits."""
-        return solve_centroidal_qp(
-            foot_pos_rel, contact, desired_acc, self.inertia_world(base_rot), self.params,
-            base_ang_vel if self.gyroscopic else None, torque_rows, x0=x0, **self.solver_options,
-        )
-
-    def __call__(
-        self,
-        foot_pos_rel: Tensor,
-        contact: Tensor,
-        com_pos: Tensor,
-        com_vel: Tensor,
-        base_rot: Tensor,
-        base_ang_vel: Tensor,
-        ref_pos: Tensor,
-        ref_vel: Tensor,
-        ref_acc: Tensor,
-        ref_rot: Tensor,
-        ref_ang_vel: Tensor,
-        ref_ang_acc: Tensor | None = None,
-        x0: Tensor | None = None,
-        torque_rows: TorqueRows | None = None,
-    ) -> tuple[Tensor, Tensor, Tensor]:
-        """PD law then QP. Returns (forces [B,4,3], status [B], desired_acc [B,6])."""
-        acc = self.desired_acceleration(
-            com_pos, com_vel, base_rot, base_ang_vel, ref_pos, ref_vel, ref_acc, ref_rot, ref_ang_vel,
-            ref_ang_acc,
-        )
-        sol = self.solve(foot_pos_rel, contact, acc, base_rot, base_ang_vel, x0, torque_rows)
-        return sol.forces, sol.status, acc
-
+    def solve(self, problem: StanceProblem, x0: Tensor | None = None) -> CentroidalQPSolution:
+        """Stance forces with this controller's constants and solver options; the gyroscopic term only if
+        ``gyroscopic`` (CAJun neglects it)."""
+        if not self.gyroscopic:
+            problem = problem._replace(base_ang_vel=None)
+        return solve_centroidal_qp(problem, self.params, x0=x0, **self.solver_options)

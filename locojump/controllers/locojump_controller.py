@@ -20,7 +20,10 @@ from locojump.assets.go2_description import go2_description
 from locojump.controllers.centroidal_qp import (
     CentroidalQPController,
     CentroidalQPParams,
+    PDGains,
+    StanceProblem,
     TorqueRows,
+    desired_acceleration,
     torque_map_from_blocks,
 )
 from locojump.controllers.gait import LegSchedule, ReferenceContactSchedule
@@ -130,6 +133,14 @@ class ControllerConfig:
     early_lift_off_window: float | None = 0.06
 
 
+def check_controller_config(cfg: ControllerConfig) -> None:
+    """ValueError for a backend or QP solver name that no controller has (both controllers check it)."""
+    if cfg.backend not in ("warp", "torch"):
+        raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
+    if cfg.qp_solver not in ("fused", "torch"):
+        raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
+
+
 def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:
     """The QP's per-leg f_max: the config's, or f_max_scale x the planning model's torque-derived limit."""
     return cfg.f_max_scale * planning.f_max if cfg.f_max is None else cfg.f_max
@@ -156,18 +167,16 @@ class LocoJumpController:
         self.com_offset = as_t(desc.com_offset_stand)
         self.torque_max = as_t(desc.torque_limits)
         self.speed_max = as_t(desc.velocity_limits)
-        if cfg.backend not in ("warp", "torch"):
-            raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
-        if cfg.qp_solver not in ("fused", "torch"):
-            raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
+        check_controller_config(cfg)
         self.qp = CentroidalQPController(
             # gains and bounds as tensors made here, once: compute() must not copy host data (CUDA graphs)
             params=CentroidalQPParams(mass=desc.mass, mu=cfg.mu, f_min=cfg.f_min,
                                       f_max=as_t(stance_force_max(cfg, planning)), weights=as_t(cfg.qp_weights),
                                       reg=cfg.qp_reg),
-            inertia_body=as_t(desc.com_inertia_stand), kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel),
-            kp_rot=as_t(cfg.kp_rot), kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min),
-            lin_acc_max=as_t(cfg.lin_acc_max), ang_acc_max=cfg.ang_acc_max,
+            inertia_body=as_t(desc.com_inertia_stand),
+            gains=PDGains(kp_pos=as_t(cfg.kp_pos), kd_vel=as_t(cfg.kd_vel), kp_rot=as_t(cfg.kp_rot),
+                          kd_rot=as_t(cfg.kd_rot), lin_acc_min=as_t(cfg.lin_acc_min),
+                          lin_acc_max=as_t(cfg.lin_acc_max), ang_acc_max=cfg.ang_acc_max),
             solver_options={"max_iter": cfg.qp_max_iter})
         # Built at the first compute(): with the Warp backend (the default) this composition is only the
         # oracle, and loading the QP module here would add a kernel compile to every start-up.
@@ -204,16 +213,16 @@ class LocoJumpController:
                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """PD law, then the stance QP with the configured solver: (forces [B,4,3], status [B], acc [B,6])."""
         qp = self.qp
-        acc = qp.desired_acceleration(com_pos, com_vel, rot, ang_vel_world, ref_pos, ref_vel, ref_acc, ref_rpy,
-                                      ref_omega)
+        acc = desired_acceleration(com_pos, com_vel, rot, ang_vel_world, ref_pos, ref_vel, ref_acc, ref_rpy, ref_omega,
+                                   gains=qp.gains)
+        inertia = qp.inertia_world(rot)
         if self.cfg.qp_solver == "torch":
             rows = None
             if torque_rows is not None:
                 blocks, lower, upper = torque_rows
                 rows = TorqueRows(torque_map_from_blocks(blocks), lower, upper)
-            sol = qp.solve(foot_rel, stance, acc, rot, ang_vel_world, x0=self.last_forces, torque_rows=rows)
+            sol = qp.solve(StanceProblem(foot_rel, stance, acc, inertia, ang_vel_world, rows), x0=self.last_forces)
             return sol.forces, sol.status, acc
-        inertia = qp.inertia_world(rot)
         blocks, lower, upper = torque_rows if torque_rows is not None else (None, None, None)
         solve = self.stance_qp.solve
         self._last_qp_call = lambda: solve(foot_rel, stance, acc, inertia, blocks, lower, upper)

@@ -39,7 +39,12 @@ import warp as wp
 
 from locojump.assets.go2_description import go2_description
 from locojump.controllers.gait import LegSchedule
-from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput, stance_force_max
+from locojump.controllers.locojump_controller import (
+    ControllerConfig,
+    ControllerOutput,
+    check_controller_config,
+    stance_force_max,
+)
 from locojump.controllers.stance_qp_kernel import (
     StanceQPParams,
     default_block_dim,
@@ -117,7 +122,7 @@ class ControllerParams:
     torque_max: vec12f
     speed_max: vec12f
     foot_radius: wp.float32
-    # ---- PD law (CentroidalQPController) ----
+    # ---- PD law (centroidal_qp.desired_acceleration with CentroidalQPController.gains) ----
     kp_pos: wp.vec3
     kd_vel: wp.vec3
     kp_rot: wp.vec3
@@ -805,8 +810,7 @@ def make_controller_params(cfg: ControllerConfig, horizon_steps: int, horizon_sp
     sw = cfg.swing
     if not 1 <= sw.terrain_samples <= MAX_PATH_SAMPLES:
         raise ValueError(f"SwingLegConfig.terrain_samples must be in [1, {MAX_PATH_SAMPLES}], got {sw.terrain_samples}")
-    if cfg.qp_solver not in ("fused", "torch"):
-        raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
+    check_controller_config(cfg)
     desc = go2_description()
     planning = planning_model_from_go2(mu=cfg.mu)
     f32 = lambda a: np.asarray(a, dtype=_F32)  # noqa: E731
