@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from locojump.reference.segment import CONTROL_DT, PronkTarget, Segment
+from locojump.reference.segment import CONTROL_DT, PronkTarget, Segment, check_positive
 from locojump.reference.srb import PlanningModel
 
 ALL_FEET = np.ones(4, dtype=bool)
@@ -39,8 +39,7 @@ class PronkParams:
                 f"pronk needs beta >= 0 and beta + gamma >= 0 (the ground only pushes), "
                 f"got beta={self.beta}, gamma={self.gamma}"
             )
-        if not (np.isfinite(self.stance_time) and self.stance_time > 0.0):
-            raise ValueError(f"pronk stance_time must be positive, got {self.stance_time}")
+        check_positive("pronk stance_time", self.stance_time)
 
 
 @dataclass(frozen=True)

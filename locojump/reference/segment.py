@@ -78,6 +78,12 @@ SegmentTarget = StandTarget | TrotTarget | TransitionTarget | JumpTarget
 """What a segment aims at, by its type; plain dicts, so a reference's segments stay JSON."""
 
 
+def check_positive(name: str, value: float) -> None:
+    """ValueError unless value is finite and > 0 (a primitive's duration-like parameters)."""
+    if not (np.isfinite(value) and value > 0.0):
+        raise ValueError(f"{name} must be positive, got {value}")
+
+
 def local_times(duration: float, dt: float, t_offset: float = 0.0, include_end: bool = False) -> np.ndarray:
     """Sample times t_offset + k dt in [0, duration) (or [0, duration] with include_end).
 

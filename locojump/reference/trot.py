@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from locojump.reference.segment import CONTROL_DT, Segment, StandTarget, TrotTarget
+from locojump.reference.segment import CONTROL_DT, Segment, StandTarget, TrotTarget, check_positive
 
 DIAGONAL_A = np.array([True, False, False, True])   # FL + RR
 DIAGONAL_B = np.array([False, True, True, False])   # FR + RL
@@ -28,12 +28,10 @@ class TrotParams:
     accel: float = 1.5   # m/s^2, trapezoid ramp acceleration
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.period) and self.period > 0.0):
-            raise ValueError(f"trot period must be positive, got {self.period}")
+        check_positive("trot period", self.period)
         if not 0.0 < self.duty <= 1.0:
             raise ValueError(f"trot duty must be in (0, 1], got {self.duty}")
-        if not (np.isfinite(self.accel) and self.accel > 0.0):
-            raise ValueError(f"trot accel must be positive, got {self.accel}")
+        check_positive("trot accel", self.accel)
 
 
 @dataclass(frozen=True)
