@@ -1,4 +1,5 @@
-"""The one-kernel Warp controller against its torch oracle, LocoJumpController (CPU).
+"""The one-kernel Warp controller against its torch oracle, LocoJumpController (CPU). (Over 400 lines: one
+test per @wp.func of warp_controller.py beside the whole-step comparison, so the kernel has one oracle file.)
 
 Per piece: each ``@wp.func`` of warp_controller.py, called from a tiny kernel, against the torch function it
 mirrors on random inputs. Whole step: N envs driven by the torch controller inside a real TrackedGo2 over a

@@ -1,5 +1,6 @@
 """The stance-force QP of :func:`~locojump.controllers.centroidal_qp.build_centroidal_qp` as one fused Warp
-kernel: one thread per environment builds its QP from the raw data and solves it, in float64.
+kernel: one thread per environment builds its QP from the raw data and solves it, in float64. (Over 1000
+lines: the solver is written out in one function on purpose, see `solve_stance_qp`, beside its types.)
 
 Why: :func:`~locojump.controllers.qp_solver.solve_qp` is batched torch, ~17,000 tiny ops per call, so it is
 launch-bound (155 ms eager per step on an H100). The problem is tiny (12 forces, at most 48 one-sided rows)

@@ -1,5 +1,6 @@
 """The whole controller step of :class:`~locojump.controllers.locojump_controller.LocoJumpController` as one
-Warp kernel, one thread per environment.
+Warp kernel, one thread per environment. (Over 1000 lines: the kernel sits with the @wp.func twin of each
+torch step it fuses, so every pair is read against its twin in one place.)
 
 Why: the torch controller is ~600 small tensor ops per physics step. On an H100 that is launch-bound (even
 replayed from a CUDA graph each op costs ~1-2 us, so the step costs ~1 ms whatever the batch), and on the
