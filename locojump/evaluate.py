@@ -198,11 +198,21 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from locojump.evaluate_policy import HELD_OUT_SEED
+
     parser = argparse.ArgumentParser(prog="python -m locojump.evaluate",
-                                     description="Model-based tracking of a LocoJump sequence")
-    parser.add_argument("--sequence", required=True, type=Path, help="sequence YAML file (examples/sequences/)")
-    parser.add_argument("--policy", default="zero",
-                        help="zero: the QP controller alone (default); run: the policy of --load_run")
+                                     description="Tracking of a LocoJump sequence, by the controller alone or with "
+                                                 "a trained residual policy")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--sequence", type=Path, help="sequence YAML file (examples/sequences/)")
+    what.add_argument("--sampled", type=int, default=None,
+                      help="N held-out random sequences from the run's sampler, one env each (needs a policy)")
+    parser.add_argument("--sample_seed", type=int, default=HELD_OUT_SEED,
+                        help=f"with --sampled: the sampler's seed (default {HELD_OUT_SEED}; never the training "
+                             "library's)")
+    parser.add_argument("--policy", default="zero", choices=("zero", "run", "pretrained"),
+                        help="zero: the QP controller alone (default); run: the policy of --load_run; "
+                             "pretrained: the policy shipped in resources/policies/")
     parser.add_argument("--load_run", default=None,
                         help="evaluate this trained run's policy (a folder under --log_root/<experiment>; -1: latest)")
     parser.add_argument("--checkpoint", type=int, default=-1, help="with --load_run: model_<K>.pt; -1: the latest")
@@ -225,14 +235,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _evaluate_run(args: argparse.Namespace) -> int:
     """--load_run: the trained policy (and with --paired the zero residual beside it) through the RL env."""
-    from locojump.evaluate_policy import evaluate_run_on_sequence, resolve_run
+    from locojump.evaluate_policy import evaluate_run_on_sampled, evaluate_run_on_sequence, resolve_run
+    from locojump.training.runs import PRETRAINED_RUN
 
     if args.video or args.plot or args.trace:
         raise LocoJumpError("--video, --plot and --trace are for the model-based run (--policy zero) so far")
-    run_dir, checkpoint = resolve_run(args.load_run or "-1", args.checkpoint, Path(args.log_root),
-                                      args.experiment_name)
-    metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
-                                       paired=args.paired)
+    load_run = PRETRAINED_RUN if args.policy == "pretrained" else (args.load_run or "-1")
+    run_dir, checkpoint = resolve_run(load_run, args.checkpoint, Path(args.log_root), args.experiment_name)
+    if args.sampled is not None:
+        metrics = evaluate_run_on_sampled(args.sampled, run_dir, checkpoint, args.sample_seed, args.device,
+                                          paired=args.paired)
+    else:
+        metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
+                                           paired=args.paired)
     print(json.dumps(metrics, indent=2))
     if args.json:
         write_json(args.json, metrics)
@@ -245,12 +260,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.num_envs < 1:
             raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
-        if not args.sequence.is_file():
+        if args.sequence is not None and not args.sequence.is_file():
             raise LocoJumpError(f"sequence file not found: {args.sequence}")
         if args.trace is not None:
             check_trace_path(args.trace)   # before the run, not after minutes of it
-        if args.load_run is not None or args.policy == "run":
+        if args.load_run is not None or args.policy != "zero":
             return _evaluate_run(args)
+        if args.sampled is not None:
+            raise LocoJumpError("--sampled needs a policy (--load_run RUN or --policy pretrained); add --paired "
+                                "for the zero residual on the same references")
         every = 0
         if args.video:
             from locojump.render import open_video

@@ -26,7 +26,7 @@ import numpy as np
 
 from locojump.controllers.locojump_controller import ControllerConfig
 from locojump.metrics import FallCriteria
-from locojump.reference.builder import ReferenceConfig
+from locojump.reference.config import ReferenceConfig
 from locojump.reference.sampler import SamplerConfig
 
 

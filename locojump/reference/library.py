@@ -14,7 +14,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from locojump.reference.builder import Reference, ReferenceConfig, build_references
+from locojump.reference.builder import Reference, build_references
+from locojump.reference.config import ReferenceConfig
 from locojump.reference.segment import CONTROL_DT
 
 POS = slice(0, 3)
