@@ -226,7 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plot", type=Path, default=None, help="write the tracking plot (PNG, PDF, SVG)")
     parser.add_argument("--video", type=Path, default=None,
                         help="write a video of env 0 (.gif; .mp4 with imageio-ffmpeg: pip install -e '.[video]')")
-    parser.add_argument("--video_envs", type=int, default=1, help="with --video: tile the first K envs side by side")
+    parser.add_argument("--video_envs", type=int, default=1,
+                        help="with --video: tile the first K envs side by side (with --paired: the controller "
+                             "alone beside the policy)")
     parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
     parser.add_argument("--no-optimize-transitions", action="store_true",
                         help="join primitives without the eq. (6) transition NLP")
@@ -238,16 +240,32 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     from locojump.evaluate_policy import evaluate_run_on_sampled, evaluate_run_on_sequence, resolve_run
     from locojump.training.runs import PRETRAINED_RUN
 
-    if args.video or args.plot or args.trace:
-        raise LocoJumpError("--video, --plot and --trace are for the model-based run (--policy zero) so far")
+    if args.plot or args.trace:
+        raise LocoJumpError("--plot and --trace are for the model-based run (--policy zero) so far")
+    if args.video and args.sampled is not None:
+        raise LocoJumpError("--video films one sequence: use it with --sequence, not --sampled")
     load_run = PRETRAINED_RUN if args.policy == "pretrained" else (args.load_run or "-1")
     run_dir, checkpoint = resolve_run(load_run, args.checkpoint, Path(args.log_root), args.experiment_name)
     if args.sampled is not None:
         metrics = evaluate_run_on_sampled(args.sampled, run_dir, checkpoint, args.sample_seed, args.device,
                                           paired=args.paired)
     else:
-        metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
-                                           paired=args.paired)
+        video, every = None, 0
+        if args.video:
+            from locojump.render import open_video
+
+            envs = 1 if args.paired else args.video_envs
+            every, video = open_video(args.video, envs, args.num_envs)   # fails before the run
+        try:
+            metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
+                                               paired=args.paired, video=video, video_every=every,
+                                               video_envs=args.video_envs)
+        except BaseException:
+            if video is not None:
+                video.abort()
+            raise
+        if video is not None:
+            video.close()
     print(json.dumps(metrics, indent=2))
     if args.json:
         write_json(args.json, metrics)

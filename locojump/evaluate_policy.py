@@ -51,9 +51,12 @@ def _load_policy(env, train_cfg, checkpoint: Path, device: str):
     return runner.get_inference_policy(device)
 
 
-def _rollout(env, policy, zero_envs: int, label: str) -> dict[str, torch.Tensor]:
+def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=None,
+             frame_every: int = 0) -> dict[str, torch.Tensor]:
     """Each env's first episode: tracking sums, falls, completion and the COM's distance to each planned
-    landing point when the tracker crosses its touchdown step. The first `zero_envs` get a zero residual."""
+    landing point when the tracker crosses its touchdown step. The first `zero_envs` get a zero residual.
+    With a `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps
+    goes to `frame_sink`."""
     n, dev = env.num_envs, env.device
     steps_td, targets = env.tracker.lib.jump_landings()
     ref = env.tracker.ref.clone()                         # fixed: only first episodes are counted
@@ -72,6 +75,8 @@ def _rollout(env, policy, zero_envs: int, label: str) -> dict[str, torch.Tensor]
             actions[:zero_envs] = 0.0
         ptr_before = env.tracker.ptr.clone()
         obs, _, dones, _ = env.step(actions)
+        if recorder is not None and (k * env.decimation) % frame_every < env.decimation:
+            frame_sink(recorder.render())
         crossing = ((ptr_before[:, None] < steps_td) & (env.tracker.ptr[:, None] >= steps_td)
                     & (active & ~dones)[:, None] & (steps_td >= 0))
         distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
@@ -88,9 +93,12 @@ def _rollout(env, policy, zero_envs: int, label: str) -> dict[str, torch.Tensor]
 
 
 def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str, paired: bool,
-              max_time_factor: float, label: str, per_jump: bool) -> dict:
+              max_time_factor: float, label: str, per_jump: bool, reference=None, video=None,
+              video_every: int = 0, video_envs: int = 1) -> dict:
     """The run's policy on `group` envs of `library` (env i: reference i % refs), and with `paired` the
-    zero residual on `group` more envs with the same references beside them."""
+    zero residual on `group` more envs with the same references beside them (the zero envs first).
+    With `video` (a locojump.render VideoWriter), the first `video_envs` policy envs are filmed, or
+    with `paired` the first zero-residual env beside the first policy env."""
     from locojump.envs.locojump_env import Go2LocoJumpEnv
     from locojump.training.locojump_task import load_run_configs
     from locojump.training.runner import read_checkpoint
@@ -106,7 +114,18 @@ def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str,
     env.assign_references(torch.cat([refs, refs]) if paired else refs)
     policy = _load_policy(env, train_cfg, checkpoint, device)
     zero = group if paired else 0
-    r = _rollout(env, policy, zero, label)
+    recorder = None
+    if video is not None:
+        from locojump.render.recorder import WorldRecorder
+
+        ids, names = ([0, group], ["controller alone", "with the policy"]) if paired else (
+            list(range(video_envs)), [f"policy, env {i}" for i in range(video_envs)])
+        recorder = WorldRecorder(env.world, reference, every=video_every, env_ids=ids, names=names)
+    try:
+        r = _rollout(env, policy, zero, label, recorder, video.append if video is not None else None, video_every)
+    finally:
+        if recorder is not None:
+            recorder.close()
     groups = {"zero": slice(0, group), "policy": slice(group, 2 * group)} if paired else {"policy": slice(0, group)}
     common = {"run": run_dir.name, "checkpoint": checkpoint.name, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
@@ -115,9 +134,10 @@ def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str,
 
 
 def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,
-                             device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
+                             device: str = "auto", paired: bool = False, max_time_factor: float = 1.5,
+                             video=None, video_every: int = 0, video_envs: int = 1) -> dict:
     """Metrics of the run's policy on `sequence` ({"policy": {...}}), and with `paired` also of the zero
-    residual on the same reference ({"zero": {...}, "policy": {...}})."""
+    residual on the same reference ({"zero": {...}, "policy": {...}}); `video`: see `_evaluate`."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary, build_reference, load_sequence
     from locojump.training.locojump_task import load_run_configs
@@ -127,7 +147,8 @@ def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Pa
     reference = build_reference(load_sequence(sequence), cfg=env_cfg.reference.builder)
     library = ReferenceLibrary.from_references([reference], device=device)
     result = _evaluate(library, run_dir, checkpoint, num_envs, device, paired, max_time_factor,
-                       f"evaluate {Path(str(sequence)).name}", per_jump=True)
+                       f"evaluate {Path(str(sequence)).name}", per_jump=True, reference=reference, video=video,
+                       video_every=video_every, video_envs=video_envs)
     return {"sequence": str(sequence), **result}
 
 
