@@ -1,10 +1,11 @@
 """Run a trained LocoJump policy for one episode per env and print its tracking metrics as JSON.
 
     python play.py --task go2_locojump --load_run RUN [--checkpoint K] [--num_envs N] [--device auto]
-                   [--log_root logs] [--export]
+                   [--log_root logs] [--export] [--video out.gif [--video_envs K]]
 
 Loads the run's saved configs and checkpoint from <log_root>/<task>/RUN (RUN -1: the latest run;
-K -1: the latest checkpoint). --export writes TorchScript and ONNX policies into RUN/exported/.
+K -1: the latest checkpoint; RUN pretrained: the policy shipped in resources/policies/). --export writes
+TorchScript and ONNX policies into RUN/exported/; --video films env 0 (or the first K envs, tiled).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="play.py", description=__doc__.splitlines()[0],
         epilog="registered tasks:\n" + task_table(), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", required=True, help="task name (listed below)")
-    parser.add_argument("--load_run", required=True, help="run folder name under <log_root>/<task>/, or -1")
+    parser.add_argument("--load_run", required=True,
+                        help="run folder name under <log_root>/<task>/, -1 (the latest) or pretrained")
     parser.add_argument("--checkpoint", type=int, default=-1, help="model_<K>.pt; -1: the latest")
     parser.add_argument("--num_envs", type=int, default=None, help="default: the task's play size")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N")
@@ -30,6 +32,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--experiment_name", default=None,
                         help="log folder under --log_root (default: the task name)")
     parser.add_argument("--export", action="store_true", help="also write TorchScript and ONNX policies")
+    parser.add_argument("--video", default=None,
+                        help="write a video of env 0 (.gif; .mp4 with imageio-ffmpeg: pip install -e '.[video]')")
+    parser.add_argument("--video_envs", type=int, default=1, help="with --video: tile the first K envs side by side")
     parser.add_argument("--headless", action="store_true", help="accepted for legged_gym scripts; there is no viewer")
     return parser
 

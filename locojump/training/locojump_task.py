@@ -168,14 +168,32 @@ def play(args: argparse.Namespace) -> int:
     env_cfg.env.num_envs = args.num_envs or default_envs
     env_cfg.for_evaluation()
 
-    seed_everything(train_cfg.seed)
-    env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
-    with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
-        runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
-    runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
-    policy = runner.get_inference_policy(device)
+    video, every = None, 0
+    if getattr(args, "video", None):
+        from locojump.render import open_video
 
-    metrics = run_episode(env, policy)
+        every, video = open_video(Path(args.video), args.video_envs, env_cfg.env.num_envs)  # fails before the run
+    try:
+        seed_everything(train_cfg.seed)
+        env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
+        with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
+            runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
+        runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
+        policy = runner.get_inference_policy(device)
+        recorder = None
+        if video is not None:
+            from locojump.render.recorder import WorldRecorder
+
+            recorder = WorldRecorder(env.world, None, args.video_envs, every)
+        metrics = run_episode(env, policy, recorder, video.append if video else None, every)
+        if recorder is not None:
+            recorder.close()
+    except BaseException:
+        if video is not None:
+            video.abort()         # no partial video left behind
+        raise
+    if video is not None:
+        metrics["video"] = str(video.close())
     metrics.update({"run": run_dir.name, "checkpoint": checkpoint.name, "device": device})
     if args.export:
         export_dir = run_dir / "exported"
@@ -186,8 +204,10 @@ def play(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_episode(env, policy) -> dict:
-    """Step every env until each has ended one episode; tracking metrics over those first episodes."""
+def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 0) -> dict:
+    """Step every env until each has ended one episode; tracking metrics over those first episodes. With a
+    `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps goes to
+    `frame_sink`."""
     import torch
 
     n, dev = env.num_envs, env.device
@@ -206,6 +226,8 @@ def run_episode(env, policy) -> dict:
         with torch.inference_mode():
             actions = policy(obs)
         obs, reward, dones, _ = env.step(actions)
+        if recorder is not None and (steps_taken * env.decimation) % frame_every < env.decimation:
+            frame_sink(recorder.render())
         steps_taken += 1
         for k, v in env.tracking_sq_errors.items():
             sums[k] += torch.where(active, v, 0.0).double()
