@@ -289,3 +289,32 @@ def test_observation_noise_is_one_measurement_per_quantity():
     cfg.noise.scales.bogus = 0.1
     with pytest.raises(ValueError, match="names no measured quantity"):
         env._policy_terms()
+
+
+def test_curriculum_levels_and_the_references_they_allow():
+    cfg = small_cfg()
+    cfg.curriculum.levels, cfg.curriculum.start_level = 4, 0
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
+    lib, sampler = env.tracker.lib, cfg.reference.sampler
+    difficulty = lib.jump_difficulty(sampler.jump_distance, sampler.jump_height[1], sampler.jump_gap[1])
+    # each jump's score is the mean of its normalised distance, height and gap, from its own target
+    for i, segs in enumerate(lib.segments):
+        jumps = [s["target"] for s in segs if s["type"] == "jump"]
+        lo, hi = sampler.jump_distance
+        expected = max([((t["distance"] - lo) / (hi - lo) + t.get("height", 0.0) / sampler.jump_height[1]
+                         + t.get("gap", 0.0) / sampler.jump_gap[1]) / 3 for t in jumps], default=0.0)
+        assert float(difficulty[i]) == pytest.approx(expected, abs=1e-6)
+    easiest = int(env.reference_order[0])
+    assert float(difficulty[easiest]) == float(difficulty.min())
+    ids = torch.arange(2)
+    for _ in range(5):                     # level 0 of 4 levels over 4 references: only the easiest
+        env.reset_idx(ids)
+        assert env.tracker.ref.tolist() == [easiest, easiest]
+    env.reference_end_buf[:] = torch.tensor([True, False])
+    env.fall_buf[:] = torch.tensor([False, True])
+    env.curriculum_level[:] = torch.tensor([3, 0])
+    env._update_curriculum(ids)
+    assert env.curriculum_level.tolist() == [3, 0]         # clamped at both ends
+    env.curriculum_level[:] = torch.tensor([1, 2])
+    env._update_curriculum(ids)
+    assert env.curriculum_level.tolist() == [2, 1]

@@ -222,6 +222,16 @@ class Go2LocoJumpCfg(BaseConfig):
         max_position_error = 0.35         # m
         max_tilt_error_deg = 35.0
 
+    class curriculum:
+        """legged_gym-style levels over the library's references ordered by jump difficulty
+        (`reference_difficulty`: distance, height and gap of its hardest jump). An env at level l draws
+        its next reference from the easiest (l + 1) / levels of the library; a finished reference moves
+        it up a level, a fall or a lost reference down one."""
+
+        enabled = True
+        levels = 10
+        start_level = 2
+
     class domain_rand:
         """Drawn per env at each reset (pushes: during the episode); `for_evaluation` turns all off."""
 
@@ -274,6 +284,7 @@ class Go2LocoJumpCfg(BaseConfig):
         dr.randomize_friction = dr.randomize_payload = dr.randomize_motor_strength = dr.push_robots = False
         dr.start_lin_vel = dr.start_ang_vel = 0.0
         self.reference.random_start = False
+        self.curriculum.enabled = False
         self.termination.max_position_error = 0.0
         self.termination.max_tilt_error_deg = 0.0
 

@@ -111,6 +111,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.payload_com = torch.zeros(n, 3, device=dev)
         self.motor_strength = torch.ones(n, NUM_ACTIONS // 2, device=dev)
         self.push_interval = max(1, int(round(cfg.domain_rand.push_interval_s / self.dt)))
+        self._prepare_curriculum()
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
@@ -140,6 +141,34 @@ class Go2LocoJumpEnv(VecEnv):
             if not hasattr(self, f"_reward_{name}"):
                 raise ValueError(f"cfg.rewards.scales.{name} has no _reward_{name} method")
             self.reward_scales[name] = float(scale) * self.dt
+
+    def _prepare_curriculum(self) -> None:
+        """Library references ordered by jump difficulty, and every env's level (see cfg.curriculum)."""
+        c, sampler, lib = self.cfg.curriculum, self.cfg.reference.sampler, self.tracker.lib
+        if c.levels < 1 or not 0 <= c.start_level < c.levels:
+            raise ValueError(f"cfg.curriculum needs levels >= 1 and 0 <= start_level < levels, got {c.levels} "
+                             f"and {c.start_level}")
+        difficulty = lib.jump_difficulty(sampler.jump_distance, sampler.jump_height[1], sampler.jump_gap[1])
+        self.reference_order = torch.sort(difficulty.to(self.device), stable=True).indices
+        self.curriculum_level = torch.full((self.num_envs,), c.start_level, dtype=torch.long, device=self.device)
+
+    def _update_curriculum(self, env_ids: torch.Tensor) -> None:
+        """Up a level after a finished reference, down after a fall or a lost reference."""
+        if not self.cfg.curriculum.enabled:
+            return
+        up = self.reference_end_buf[env_ids].long()
+        down = (self.fall_buf | self.tracking_failure_buf)[env_ids].long()
+        level = self.curriculum_level[env_ids] + up - down
+        self.curriculum_level[env_ids] = level.clamp(0, self.cfg.curriculum.levels - 1)
+
+    def _draw_references(self, env_ids: torch.Tensor) -> None:
+        """Each env's next reference, uniform among the easiest (level + 1) / levels of the library."""
+        refs = self.reference_order.numel()
+        allowed = ((self.curriculum_level[env_ids] + 1) * refs + self.cfg.curriculum.levels - 1) // \
+            self.cfg.curriculum.levels
+        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.device)
+        rank = (u * allowed).long().clamp(max=refs - 1)
+        self.tracker.ref[env_ids] = self.reference_order[rank]
 
     def _prepare_scales(self) -> None:
         c, r = self.cfg.control, self.cfg.rewards
@@ -176,6 +205,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.last_actions.copy_(self.actions)
         if done_ids.numel() > 0:
             self.extras["log"].update(self._episode_metrics(done_ids))
+            self._update_curriculum(done_ids)
             self.reset_idx(done_ids)
             self._update_robot_state()
         self.obs_buf = self._build_observations()
@@ -193,6 +223,9 @@ class Go2LocoJumpEnv(VecEnv):
         start afresh."""
         if env_ids.numel() == 0:
             return
+        if new_reference and self.cfg.curriculum.enabled:
+            self._draw_references(env_ids)
+            new_reference = False
         self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=new_reference,
                          generator=self.generator, base_velocity_offset=self._start_velocity_offset(env_ids))
         self._randomize_friction(env_ids)
@@ -488,4 +521,6 @@ class Go2LocoJumpEnv(VecEnv):
         timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]
         out["Episode_Termination/time_out"] = timed.float().mean()
         out["Episode/length_s"] = duration.mean()
+        if self.cfg.curriculum.enabled:
+            out["Curriculum/mean_level"] = self.curriculum_level.float().mean()
         return out

@@ -101,6 +101,22 @@ class ReferenceLibrary:
                 steps[i, j], targets[i, j] = step, np.asarray(target, dtype=np.float32)
         return torch.as_tensor(steps, device=self.device), torch.as_tensor(targets, device=self.device)
 
+    def jump_difficulty(self, distance: tuple[float, float], height: float, gap: float) -> Tensor:
+        """[N] in [0, 1]: the hardest jump of each reference, the mean of its distance within the
+        `distance` range, its height over `height` and its gap over `gap` (the sampler's ranges);
+        0 for a reference without jumps."""
+        lo, hi = distance
+        scores = np.zeros(self.num_refs, dtype=np.float32)
+        for i, segs in enumerate(self.segments):
+            for s in segs:
+                if s["type"] != "jump":
+                    continue
+                t = s["target"]
+                d = (t.get("distance", lo) - lo) / max(hi - lo, 1e-9)
+                parts = [d, t.get("height", 0.0) / max(height, 1e-9), t.get("gap", 0.0) / max(gap, 1e-9)]
+                scores[i] = max(scores[i], float(np.clip(parts, 0.0, 1.0).mean()))
+        return torch.as_tensor(scores, device=self.device)
+
     def next_touchdown(self) -> Tensor:
         """[N, T_max + 1, 4] int64: for each step j and leg, the first step k >= j whose contact flag
         went False -> True (k-1 off, k on); T_max where there is none. Cached; used by the tracker."""
