@@ -11,7 +11,8 @@ Swing progress also needs the time already spent in the state, which no forward 
 
 (b) Without one, `PeriodicGait` runs a phase clock in [0, 1) (CAJun's phase gait generator): each leg's
 phase is the clock plus the leg's offset; a cycle starts at touch-down, the first `duty` fraction of it is
-stance and the rest swing.
+stance and the rest swing. Each env runs its own gait and switches to the next one only when a whole cycle
+ends; `contact_horizon` gives the same flags (a) reads, so the controller consumes it unchanged.
 """
 
 from __future__ import annotations
@@ -135,9 +136,9 @@ def contact_from_phase(
     duty: float | torch.Tensor,
     frequency: float | torch.Tensor,
 ) -> LegSchedule:
-    """Contact and swing progress of each leg from the clock phase [B] and per-leg offsets [4].
+    """Contact and swing progress of each leg from the clock phase [B] and per-leg offsets ([4] or [B,4]).
 
-    Leg phase = phase + offset (mod 1); the leg is in stance while leg phase < duty (a float or [4]),
+    Leg phase = phase + offset (mod 1); the leg is in stance while leg phase < duty (a float, [4] or [B,1]),
     then swings, swing progress running linearly from 0 at lift-off to 1 at touch-down. Durations follow
     from the frequency (Hz, float or [B]): stance duty/f, swing (1 - duty)/f. duty = 1 never swings.
     """
@@ -179,25 +180,90 @@ GAITS = {gait.name: gait for gait in (TROT, PRONK, STAND)}
 
 
 class PeriodicGait:
-    """Phase-clock gait scheduler for the no-reference mode; the clock phase [B] is its only state."""
+    """Phase-clock gait scheduler for the no-reference mode (CAJun's phase gait generator).
+
+    Per env it holds the clock phase [B] in [0, 1) and the gait the clock runs: frequency [B] (Hz), duty
+    [B] and per-leg offsets [B,4]. A gait asked for with `set_next` starts when the running cycle ends
+    (the phase wraps at 1), never inside one: switching mid-cycle would cut a swing or a flight short, and
+    at a cycle's end every gait here has its offset-0 legs touching down. Until `set_next` is called the
+    next gait is the running one, so a single gait repeats. All state is written in place (a captured
+    CUDA graph holds its addresses).
+    """
 
     def __init__(self, gait: GaitParameters | str, num_envs: int, device: torch.device | str = "cpu",
                  dtype: torch.dtype = torch.float32):
         self.gait = GAITS[gait] if isinstance(gait, str) else gait
         self.device = torch.device(device)
         self.dtype = dtype
-        self.offsets = torch.tensor(self.gait.offsets, device=self.device, dtype=dtype)
-        self.phase = torch.zeros(num_envs, device=self.device, dtype=dtype)
+        like = dict(device=self.device, dtype=dtype)
+        self.phase = torch.zeros(num_envs, **like)
+        self.frequency = torch.full((num_envs,), self.gait.frequency, **like)
+        self.duty = torch.full((num_envs,), self.gait.duty, **like)
+        self.offsets = torch.tensor(self.gait.offsets, **like).expand(num_envs, NUM_LEGS).clone()
+        self.next_frequency = self.frequency.clone()
+        self.next_duty = self.duty.clone()
+        self.next_offsets = self.offsets.clone()
+        # Completed cycles since the reset: a counter rather than a flag, so that a caller reading it
+        # once per policy step (several clock steps) sees every cycle end.
+        self.cycles = torch.zeros(num_envs, device=self.device, dtype=torch.long)
+        self.wrapped = torch.zeros(num_envs, device=self.device, dtype=torch.bool)  # a cycle ended in the last step
 
     def reset(self, env_ids: torch.Tensor | None = None, phase: float = 0.0) -> None:
         """Put the clock of the given envs (all by default) at `phase`; 0 is touch-down of offset-0 legs."""
-        self.phase[slice(None) if env_ids is None else env_ids] = phase
+        ids = slice(None) if env_ids is None else env_ids
+        self.phase[ids] = phase
+        self.cycles[ids] = 0
+        self.wrapped[ids] = False
+
+    def set_gait(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
+                 env_ids: torch.Tensor | None = None) -> None:
+        """Run this gait now and next (frequency, duty [n], offsets [n,4] for the n envs of `env_ids`)."""
+        ids = slice(None) if env_ids is None else env_ids
+        for now, later, value in ((self.frequency, self.next_frequency, frequency), (self.duty, self.next_duty, duty),
+                                  (self.offsets, self.next_offsets, offsets)):
+            now[ids] = value
+            later[ids] = value
+
+    def set_next(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
+                 mask: torch.Tensor | None = None) -> None:
+        """The gait of the next cycle ([B], [B], [B,4]) for the envs of the bool `mask` [B] (all by default);
+        a masked update, no indexing, so it is graph-safe."""
+        for later, value in ((self.next_frequency, frequency), (self.next_duty, duty)):
+            later.copy_(value if mask is None else torch.where(mask, value, later))
+        self.next_offsets.copy_(offsets if mask is None else torch.where(mask[:, None], offsets, self.next_offsets))
 
     def schedule(self) -> LegSchedule:
         """The schedule at the current phase, without advancing the clock."""
-        return contact_from_phase(self.phase, self.offsets, self.gait.duty, self.gait.frequency)
+        return contact_from_phase(self.phase, self.offsets, self.duty.unsqueeze(-1), self.frequency)
+
+    def time_to_cycle_end(self) -> torch.Tensor:
+        """[B] s until the running cycle ends and the next gait starts."""
+        return (1.0 - self.phase) / self.frequency
+
+    def contact_horizon(self, times: torch.Tensor) -> torch.Tensor:
+        """[B,H,4] contact flags at `times` [H] s ahead: the running gait until its cycle ends, the next gait
+        after it (repeating, as it will unless `set_next` changes it before then)."""
+        t = times.to(self.phase).unsqueeze(0)                                       # [1,H]
+        to_end = self.time_to_cycle_end().unsqueeze(-1)                             # [B,1]
+        in_cycle = t < to_end                                                       # [B,H]
+        now = self.phase.unsqueeze(-1) + t * self.frequency.unsqueeze(-1)
+        later = torch.remainder((t - to_end) * self.next_frequency.unsqueeze(-1), 1.0)
+        phase = torch.where(in_cycle, now, later)
+        offsets = torch.where(in_cycle.unsqueeze(-1), self.offsets.unsqueeze(1), self.next_offsets.unsqueeze(1))
+        duty = torch.where(in_cycle, self.duty.unsqueeze(-1), self.next_duty.unsqueeze(-1))
+        return torch.remainder(phase.unsqueeze(-1) + offsets, 1.0) < duty.unsqueeze(-1)
 
     def step(self, dt: float) -> LegSchedule:
-        """Advance the clock by dt seconds and return the new schedule."""
-        self.phase = gait_phase_step(self.phase, dt, self.gait.frequency)
+        """Advance the clock by dt seconds (less than one cycle) and return the new schedule. An env whose
+        cycle ends within dt starts its next gait there and runs the rest of dt in it."""
+        advanced = self.phase + dt * self.frequency
+        wrapped = advanced >= 1.0
+        # the phase past the cycle's end, converted to the next gait's clock (the ratio is 1 for the same gait)
+        carried = (advanced - 1.0) * (self.next_frequency / self.frequency)
+        self.phase.copy_(torch.where(wrapped, torch.remainder(carried, 1.0), advanced))
+        for now, later in ((self.frequency, self.next_frequency), (self.duty, self.next_duty)):
+            now.copy_(torch.where(wrapped, later, now))
+        self.offsets.copy_(torch.where(wrapped.unsqueeze(-1), self.next_offsets, self.offsets))
+        self.cycles.add_(wrapped.long())
+        self.wrapped.copy_(wrapped)
         return self.schedule()

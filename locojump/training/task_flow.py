@@ -1,0 +1,176 @@
+"""The train / play flow of any PPO task, given its env and config classes (a `TaskSpec`).
+
+It is `locojump_task`'s flow (run folders, saved configs that rebuild the run, atomic checkpoints, resume,
+Ctrl-C saving a final checkpoint, play's metrics JSON, export, video) with the task's classes as
+parameters; `locojump_task` keeps its own copy for go2_locojump, which another change may move onto this
+one. The helpers both share (seeding, argument checks, the SIGINT handler, one episode per env) are
+imported from it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from locojump.atomic import write_text_atomic
+from locojump.errors import LocoJumpError, TrainingInterrupted
+from locojump.training.locojump_task import (
+    EXIT_INTERRUPTED,
+    _stop_on_sigint,
+    check_counts,
+    run_episode,
+    seed_everything,
+)
+from locojump.training.runs import (
+    ENV_CFG_FILE,
+    RSL_RL_CFG_FILE,
+    TRAIN_CFG_FILE,
+    find_checkpoint,
+    find_run,
+    new_run_dir,
+)
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What differs between PPO tasks: the name, the config classes and how to build the env."""
+
+    name: str
+    env_cfg: type             # a BaseConfig with env.num_envs[_cpu|_play] and for_evaluation()
+    train_cfg: type           # a BaseConfig with runner, policy and to_rsl_rl_dict() (Go2LocoJumpPPOCfg's)
+    make_env: Callable        # (env_cfg, device, seed) -> an rsl-rl VecEnv
+
+
+def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None) -> int:
+    """PPO on `spec`'s env. `env_cfg` / `train_cfg` (config objects) override the defaults, e.g. in tests."""
+    import yaml
+
+    from locojump.envs.device import resolve_device
+    from locojump.training.runner import LocoJumpRunner, read_checkpoint, zero_last_layer
+
+    check_counts(args)
+    device = resolve_device(args.device)
+    on_gpu = device.startswith("cuda")
+    env_cfg = env_cfg or spec.env_cfg()
+    train_cfg = train_cfg or spec.train_cfg()
+    env_cfg.env.num_envs = args.num_envs or (env_cfg.env.num_envs if on_gpu else env_cfg.env.num_envs_cpu)
+    if args.seed is not None:
+        train_cfg.seed = args.seed
+    if args.run_name:
+        train_cfg.runner.run_name = args.run_name
+    if getattr(args, "experiment_name", None):
+        train_cfg.runner.experiment_name = args.experiment_name
+    runner_cfg = train_cfg.runner
+    iterations = args.max_iterations or (runner_cfg.max_iterations if on_gpu else runner_cfg.max_iterations_cpu)
+    runner_cfg.max_iterations = iterations
+    experiment_dir = Path(args.log_root) / runner_cfg.experiment_name
+    resume_from = None
+    if args.resume:                                      # checked before the slow set-up
+        resume_from = find_checkpoint(find_run(experiment_dir, args.load_run, spec.name), args.checkpoint)
+        read_checkpoint(resume_from, map_location="cpu")
+
+    seed_everything(train_cfg.seed)
+    env = spec.make_env(env_cfg, device, train_cfg.seed)
+    log_dir = new_run_dir(experiment_dir, runner_cfg.run_name)
+    try:                               # a run that fails to start leaves no half-made folder behind
+        rsl_rl_cfg = train_cfg.to_rsl_rl_dict()
+        write_text_atomic(log_dir / ENV_CFG_FILE, yaml.safe_dump(env_cfg.to_dict(), sort_keys=False))
+        write_text_atomic(log_dir / TRAIN_CFG_FILE, yaml.safe_dump(train_cfg.to_dict(), sort_keys=False))
+        write_text_atomic(log_dir / RSL_RL_CFG_FILE, json.dumps(rsl_rl_cfg, indent=2))
+        runner = LocoJumpRunner(env, rsl_rl_cfg, str(log_dir), device=device)
+        if resume_from is not None:
+            print(f"resuming from {resume_from}")
+            runner.resume(str(resume_from), map_location=device)
+        elif train_cfg.policy.zero_init_last_layer:
+            zero_last_layer(runner.alg.actor.mlp)
+    except BaseException:
+        shutil.rmtree(log_dir, ignore_errors=True)
+        raise
+    start = time.perf_counter()
+    try:
+        with _stop_on_sigint(env):
+            runner.learn(iterations, init_at_random_ep_len=runner_cfg.init_at_random_ep_len)
+    except TrainingInterrupted:
+        path = log_dir / f"model_{runner.current_learning_iteration}.pt"
+        runner.save(str(path))
+        print(f"interrupted after {time.perf_counter() - start:.0f} s; saved {path}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"run saved in {log_dir} ({time.perf_counter() - start:.0f} s of training)")
+    return 0
+
+
+def load_run_configs(spec: TaskSpec, run_dir: Path) -> list:
+    """[env_cfg, train_cfg] a run was trained with, rebuilt from its saved files."""
+    import yaml
+
+    configs = []
+    for name, cls in ((ENV_CFG_FILE, spec.env_cfg), (TRAIN_CFG_FILE, spec.train_cfg)):
+        path = run_dir / name
+        if not path.is_file():
+            raise LocoJumpError(f"run {run_dir.name} lacks {name}; was it trained with train.py --task {spec.name}?")
+        cfg = cls()
+        try:
+            cfg.update_from_dict(yaml.safe_load(path.read_text()) or {})
+        except (KeyError, TypeError, ValueError, yaml.YAMLError) as e:
+            raise LocoJumpError(f"{path} does not match this version's config: {e}") from e
+        configs.append(cfg)
+    return configs
+
+
+def play(spec: TaskSpec, args: argparse.Namespace) -> int:
+    """One episode per env with the trained policy (the env config's `for_evaluation`); metrics as JSON."""
+    from locojump.envs.device import resolve_device
+    from locojump.training.runner import LocoJumpRunner, read_checkpoint
+
+    check_counts(args)
+    experiment_dir = Path(args.log_root) / (getattr(args, "experiment_name", None) or spec.name)
+    run_dir = find_run(experiment_dir, args.load_run, spec.name)
+    checkpoint = find_checkpoint(run_dir, args.checkpoint)
+    env_cfg, train_cfg = load_run_configs(spec, run_dir)
+    read_checkpoint(checkpoint, map_location="cpu")     # a bad file fails before the slow set-up
+    device = resolve_device(args.device)
+    default_envs = env_cfg.env.num_envs_play if device.startswith("cuda") else env_cfg.env.num_envs_cpu
+    env_cfg.env.num_envs = args.num_envs or default_envs
+    env_cfg.for_evaluation()
+
+    video, every = None, 0
+    if getattr(args, "video", None):
+        from locojump.render import open_video
+
+        every, video = open_video(Path(args.video), args.video_envs, env_cfg.env.num_envs)  # fails before the run
+    try:
+        seed_everything(train_cfg.seed)
+        env = spec.make_env(env_cfg, device, train_cfg.seed)
+        with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
+            runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
+        runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
+        policy = runner.get_inference_policy(device)
+        recorder = None
+        if video is not None:
+            from locojump.render.recorder import WorldRecorder
+
+            recorder = WorldRecorder(env.world, None, args.video_envs, every)
+        metrics = run_episode(env, policy, recorder, video.append if video else None, every)
+        if recorder is not None:
+            recorder.close()
+    except BaseException:
+        if video is not None:
+            video.abort()         # no partial video left behind
+        raise
+    if video is not None:
+        metrics["video"] = str(video.close())
+    metrics.update({"run": run_dir.name, "checkpoint": checkpoint.name, "device": device})
+    if args.export:
+        export_dir = run_dir / "exported"
+        runner.export_policy_to_jit(str(export_dir), "policy.pt")
+        runner.export_policy_to_onnx(str(export_dir), "policy.onnx")
+        metrics["exported"] = sorted(p.name for p in export_dir.iterdir())
+    print(json.dumps(metrics, indent=2))
+    return 0
