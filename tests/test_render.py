@@ -273,3 +273,28 @@ def test_evaluate_streams_tiled_frames_of_the_first_envs(gl, tmp_path):
 
     with pytest.raises(LocoJumpError, match="--video_envs"):
         open_video(tmp_path / "v.gif", envs=2, num_envs=1)
+
+
+def test_recorder_films_the_chosen_envs_in_order_with_their_names(gl):
+    """A paired video shows env 0 (controller alone) beside env `group` (policy): the tiles must read those
+    worlds, in that order, not the first two."""
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2
+    from locojump.reference import ReferenceLibrary
+    from locojump.render.recorder import WorldRecorder
+
+    library = ReferenceLibrary.build([{"primitives": [{"type": "stand", "duration": 0.2}]}])
+    world = TrackedGo2(library, SimConfig(num_envs=3, device="cpu"))
+    world.reset()
+    world.sim.qpos[2, 0] += 1.0                     # env 2 stands a metre ahead of the others
+    recorder = WorldRecorder(world, None, every=20, width=96, height=64, env_ids=[2, 0],
+                             names=["policy", "controller alone"])
+    states = recorder.states()
+    assert np.allclose(states[0].qpos, world.sim.qpos[2].numpy()) and np.allclose(states[1].qpos,
+                                                                                 world.sim.qpos[0].numpy())
+    assert recorder.render().shape == (64, 192, 3)
+    recorder.close()
+    with pytest.raises(LocoJumpError, match="cannot show envs"):
+        WorldRecorder(world, None, env_ids=[3])
+    with pytest.raises(LocoJumpError, match="names for"):
+        WorldRecorder(world, None, env_ids=[0, 1], names=["one"])
