@@ -10,6 +10,7 @@ from locojump.controllers.gait import (
     STAND,
     TROT,
     ContactTiming,
+    GaitParameters,
     PeriodicGait,
     ReferenceContactSchedule,
     contact_from_phase,
@@ -143,3 +144,52 @@ def test_reference_schedule_counts_swing_progress():
     # in stance before the swing, the coming swing lasts 5 steps and the stance 3
     assert seen[0].contact[0, 0] and seen[0].swing_duration[0, 0].item() == pytest.approx(5 * dt)
     assert seen[0].stance_duration[0, 0].item() == pytest.approx(3 * dt)
+
+
+# ---- switching gaits (the no-reference scheduler)
+TROT_06 = GaitParameters("trot", frequency=2.5, duty=0.6, offsets=(0.0, 0.5, 0.5, 0.0))
+
+
+def _params(gait: GaitParameters, n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    f64 = dict(dtype=torch.float64)
+    return (torch.full((n,), gait.frequency, **f64), torch.full((n,), gait.duty, **f64),
+            torch.tensor(gait.offsets, **f64).expand(n, 4))
+
+
+def test_a_gait_asked_for_mid_cycle_starts_when_the_cycle_ends():
+    """Closed form: from phase p0 the running trot lasts (1 - p0)/f more, then the pronk runs from phase 0.
+    The request comes a third of the way into the cycle; the stepped schedule matches the closed form at
+    every step, and the cycle counter moves once, at the cycle's end."""
+    phase0, dt = 0.3037, 0.001                # no leg's switch falls on a step: no rounding ties
+    clock = PeriodicGait(TROT_06, 1, dtype=torch.float64)
+    clock.phase.fill_(phase0)
+    pronk = GaitParameters("pronk", frequency=1.0 / 0.5, duty=0.5, offsets=(0.0,) * 4)
+    t_end = (1.0 - phase0) / TROT_06.frequency                      # 0.2785 s
+    for k in range(1, 600):
+        if k == 100:
+            clock.set_next(*_params(pronk, 1))
+        schedule = clock.step(dt)
+        t = k * dt
+        if t < t_end - 1e-9:
+            expected = contact_from_phase(torch.tensor([phase0 + t * TROT_06.frequency], dtype=torch.float64),
+                                          torch.tensor(TROT_06.offsets), TROT_06.duty, TROT_06.frequency)
+        else:
+            expected = contact_from_phase(torch.tensor([(t - t_end) * pronk.frequency], dtype=torch.float64),
+                                          torch.zeros(4), pronk.duty, pronk.frequency)
+        assert torch.equal(schedule.contact, expected.contact), t
+        torch.testing.assert_close(schedule.swing_progress, expected.swing_progress, atol=1e-9, rtol=0)
+        assert int(clock.cycles) == (t >= t_end)
+    assert not clock.schedule().contact.any()    # 0.32 s into the pronk: all four feet in its flight
+
+
+def test_contact_horizon_is_what_stepping_the_clock_gives_through_a_switch():
+    clock = PeriodicGait(TROT_06, 3, dtype=torch.float64)
+    clock.phase.copy_(torch.tensor([0.0, 0.55, 0.9], dtype=torch.float64))
+    clock.set_next(*_params(STAND, 3))
+    dt = 0.01
+    horizon = clock.contact_horizon(dt * torch.arange(60, dtype=torch.float64))
+    stepped = [clock.schedule().contact]
+    for _ in range(59):
+        stepped.append(clock.step(dt).contact)
+    assert torch.equal(horizon, torch.stack(stepped, dim=1))
+    assert horizon[:, -1].all()              # 0.59 s on, every env is standing (its trot cycle ended)

@@ -163,11 +163,36 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         return self.obs_buf, reward, self.reset_buf.clone(), self.extras
 
     def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
-        """New commands and a standing start at the commanded velocity (0 for a first stand cycle) for these
-        envs; their buffers start afresh. `new_reference` is the parent's and ignored."""
+        """New commands and a fresh start for these envs (`new_reference`: False keeps their commands)."""
         if env_ids.numel() == 0:
             return
-        self.commands.sample(env_ids, self.generator)
+        if new_reference:
+            self.commands.sample(env_ids, self.generator)
+        self._restart(env_ids)
+
+    def assign_commands(self, pattern: torch.Tensor, velocity: torch.Tensor, jump_height: torch.Tensor) -> None:
+        """Restart every env on the given commands ([num_envs] each: pattern index, forward velocity m/s,
+        jump height m); later resets draw random commands again."""
+        c = self.commands
+        pattern = torch.as_tensor(pattern, dtype=torch.long, device=self.device)
+        velocity = torch.as_tensor(velocity, dtype=torch.float32, device=self.device)
+        jump_height = torch.as_tensor(jump_height, dtype=torch.float32, device=self.device)
+        shape = (self.num_envs,)
+        if pattern.shape != shape or int(pattern.min()) < 0 or int(pattern.max()) >= len(c.patterns):
+            raise ValueError(f"assign_commands needs {self.num_envs} pattern indices in [0, {len(c.patterns)}), "
+                             f"got {pattern.tolist()}")
+        if velocity.shape != shape or jump_height.shape != shape or not bool((jump_height > c.reach).all()):
+            raise ValueError(f"assign_commands needs {self.num_envs} velocities and {self.num_envs} jump heights "
+                             f"above the legs' reach {c.reach:.3f} m, got {velocity.tolist()}, {jump_height.tolist()}")
+        c.pattern.copy_(pattern)
+        c.velocity.copy_(velocity * c.moves[pattern])
+        c.jump_height.copy_(jump_height)
+        self.reset_idx(torch.arange(self.num_envs, device=self.device), new_reference=False)
+        self._update_robot_state()
+        self.obs_buf = self._build_observations()
+
+    def _restart(self, env_ids: torch.Tensor) -> None:
+        """A standing start at the commanded velocity (0 for a first stand cycle); buffers start afresh."""
         self.gaits.reset(env_ids, self.commands.pattern[env_ids], self.commands.pronk_flight_time(env_ids))
         start = torch.zeros(env_ids.numel(), STATE_DIM, device=self.device)
         start[:, POS.start + 2] = self.stand_height
@@ -187,7 +212,8 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.seen_gait[env_ids] = self.gaits.gait[env_ids]
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
-        raise LocoJumpError("go2_locojump_noref has no references to assign; it follows per-episode commands")
+        """The parent's evaluation hook has nothing to act on here."""
+        raise LocoJumpError("go2_locojump_noref has no references to assign; use assign_commands")
 
     # ------------------------------------------------------------------ targets
     def velocity_command(self) -> torch.Tensor:

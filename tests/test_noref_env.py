@@ -1,0 +1,143 @@
+"""`go2_locojump_noref` on the CPU: steps and rewards, the controller driven by the gait clock through a
+gait switch, a zero action holding the commanded stand and trot, the saved config rebuilding the env, and
+one-line errors for bad commands."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+import torch
+import yaml
+
+from locojump.controllers.gait import GaitParameters
+from locojump.controllers.gait_sequence import PRONK, TROT
+from locojump.envs.go2_noref_config import Go2NoRefCfg
+from locojump.envs.noref_env import NUM_ACTIONS, Go2NoRefEnv
+
+PATTERNS = (("stand",), ("trot",), ("pronk",), ("trot", "pronk"))
+STAND_ONLY, TROT_ONLY, TROT_PRONK = 0, 1, 3
+
+
+def small_cfg(evaluation: bool = False) -> Go2NoRefCfg:
+    cfg = Go2NoRefCfg()
+    cfg.env.num_envs = 2
+    cfg.commands.patterns = PATTERNS
+    if evaluation:
+        cfg.for_evaluation()
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def env_and_first_obs():
+    env = Go2NoRefEnv(small_cfg(), "cpu", seed=5)
+    return env, env.get_observations().clone()
+
+
+@pytest.fixture(scope="module")
+def eval_env():
+    return Go2NoRefEnv(small_cfg(evaluation=True), "cpu", seed=0)
+
+
+def test_steps_give_finite_rewards_and_observations(env_and_first_obs):
+    env, _ = env_and_first_obs
+    layout = env.observation_layout()
+    obs = env.get_observations()
+    assert obs["policy"].shape == (2, sum(s for _, s in layout["policy"]))
+    assert obs["critic"].shape == (2, sum(s for _, s in layout["critic"]))
+    assert env.num_actions == NUM_ACTIONS == 21
+    for k in range(3):
+        action = 0.5 * torch.randn(2, NUM_ACTIONS, generator=torch.Generator().manual_seed(k))
+        obs, rew, dones, extras = env.step(action)
+        assert rew.shape == (2,) and torch.isfinite(rew).all()
+        assert dones.dtype == torch.bool and extras["time_outs"].shape == (2,)
+        assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
+    assert {"Metrics/velocity_error", "Metrics/yaw_rate_error", "Metrics/height_error"} <= extras["log"].keys()
+
+
+def test_the_controller_runs_the_gait_clock_through_a_switch(eval_env):
+    """Trot, then pronk (flights of 0.19 and 0.32 s): at every physics step the controller's schedule is
+    the clock's, the switch comes after one whole trot cycle (0.4 s), and the controller reads the
+    durations from the contact horizon (a trot swing 0.16 s, the pronk's flight), to the horizon's 0.01 s."""
+    env = eval_env
+    env.assign_commands(torch.tensor([TROT_PRONK] * 2), torch.tensor([0.5, 0.5]), torch.tensor([0.10, 0.18]))
+    env._set_residual(torch.zeros(2, NUM_ACTIONS))
+    world, clock, kernel = env.world, env.gaits.clock, env.world.warp_controller
+    flight = env.commands.pronk_flight_time(torch.arange(2))
+    gaits = []
+    for _ in range(300):
+        expected = clock.schedule().contact.clone()
+        gaits.append(env.gaits.gait.clone())
+        world.physics_step(world.delta_state, world.delta_feet)
+        assert torch.equal(kernel.contact, expected)
+        swinging = ~expected
+        if (env.gaits.gait == TROT).all() and swinging.any():
+            torch.testing.assert_close(kernel.swing_duration[swinging], torch.full_like(kernel.swing_duration[swinging],
+                                       0.16), atol=0.0105, rtol=0)
+    gaits = torch.stack(gaits)
+    for env_id in range(2):
+        switch = int((gaits[:, env_id] == PRONK).nonzero()[0])
+        assert (gaits[:switch, env_id] == TROT).all() and abs(switch - 200) <= 1    # 0.4 s of trot
+    # in the pronk's stance the coming swing is its flight
+    in_stance = kernel.contact.all(-1)
+    assert in_stance.all()
+    torch.testing.assert_close(kernel.swing_duration[:, 0], flight, atol=0.0105, rtol=0)
+
+
+def test_a_zero_action_holds_the_commanded_stand_and_trot(eval_env):
+    """Physics: 2 s of a zero action (the nominal command) standing and trotting at 0.8 m/s. Nobody falls,
+    the COM stays within 3 cm of its standing height, the body level once the trot runs, the stander in
+    place, the trotter near its commanded speed (without position feedback it runs ~7 % slow) and really
+    stepping."""
+    env = eval_env
+    env.assign_commands(torch.tensor([STAND_ONLY, TROT_ONLY]), torch.tensor([0.8, 0.8]), torch.tensor([0.12, 0.12]))
+    assert env.velocity_command().tolist() == pytest.approx([0.0, 0.8])
+    start = env.com_pos[:, :2].clone()
+    zero = torch.zeros(2, NUM_ACTIONS)
+    heights, speeds, tilts, contacts = [], [], [], []
+    for _ in range(200):
+        _, _, dones, _ = env.step(zero)
+        assert not dones.any()
+        heights.append(env.com_pos[:, 2].clone())
+        speeds.append(env.lin_vel_heading[:, 0].clone())
+        tilts.append(env.rpy[:, :2].abs().amax(-1))
+        contacts.append(env.foot_contact.clone())
+    heights, speeds, tilts = torch.stack(heights), torch.stack(speeds), torch.stack(tilts)
+    assert ((heights - env.stand_height).abs() < 0.03).all()
+    assert (tilts < 0.2).all() and (tilts[100:] < 0.05).all()   # the first trot steps from standing roll it ~8 deg
+    assert (env.com_pos[0, :2] - start[0]).norm() < 0.05 and speeds[:, 0].abs().max() < 0.1
+    assert speeds[100:, 1].mean() == pytest.approx(0.8, abs=0.1)
+    trotter = torch.stack(contacts)[:, 1]
+    assert (trotter[1:] != trotter[:-1]).sum() >= 4 * 2 * 4       # >= 4 cycles of each foot down and up
+    assert (env.com_pos[1, 0] - start[1, 0]) == pytest.approx(1.6, abs=0.2)
+
+
+def test_the_saved_config_rebuilds_the_env(env_and_first_obs):
+    env, first_obs = env_and_first_obs
+    cfg = small_cfg()
+    text = yaml.safe_dump(cfg.to_dict(), sort_keys=False)
+    loaded = Go2NoRefCfg()
+    loaded.update_from_dict(yaml.safe_load(text))
+    assert loaded.to_dict() == cfg.to_dict()
+    assert isinstance(loaded.gait.trot, GaitParameters) and loaded.gait.trot == cfg.gait.trot
+    assert loaded.commands.patterns == PATTERNS and loaded.controller == cfg.controller
+    assert loaded.domain_rand.friction_range == cfg.domain_rand.friction_range    # go2_locojump's, saved
+    rebuilt = Go2NoRefEnv(loaded, "cpu", seed=5)
+    assert torch.equal(rebuilt.get_observations()["policy"], first_obs["policy"])
+    assert torch.equal(rebuilt.commands.pattern, env.commands.pattern)
+    with pytest.raises(KeyError, match="no field 'bogus'"):
+        Go2NoRefCfg().update_from_dict({"commands": {"bogus": 1}})
+
+
+@pytest.mark.parametrize("section, field, value, message", [
+    ("commands", "patterns", (("trot", "canter"),), "names 'canter'; allowed: stand, trot, pronk"),
+    ("commands", "jump_height", (0.03, 0.1), "jump_height must be (lo, hi) with 0.056 <= lo <= hi"),
+    ("commands", "pattern_weights", (1.0, 1.0), "must be 4 weights >= 0"),
+    ("commands", "forward_velocity", (1.0, 0.5), "forward_velocity must be (lo, hi)"),
+])
+def test_bad_commands_are_one_line_errors_before_the_sim(section, field, value, message):
+    cfg = small_cfg()
+    setattr(getattr(cfg, section), field, value)
+    with pytest.raises(ValueError, match=re.escape(message)) as err:
+        Go2NoRefEnv(cfg, "cpu")
+    assert "\n" not in str(err.value)
