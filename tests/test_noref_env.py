@@ -9,6 +9,7 @@ import re
 import pytest
 import torch
 import yaml
+from graph_safety import OpRecorder, graph_unsafe
 
 from locojump.controllers.gait import GaitParameters
 from locojump.controllers.gait_sequence import PRONK, TROT
@@ -82,6 +83,28 @@ def test_the_controller_runs_the_gait_clock_through_a_switch(eval_env):
     in_stance = kernel.contact.all(-1)
     assert in_stance.all()
     torch.testing.assert_close(kernel.swing_duration[:, 0], flight, atol=0.0105, rtol=0)
+
+
+def test_the_commanded_physics_step_is_graph_safe(eval_env):
+    """What a CUDA graph of `world.step(k)` would record, checked on the CPU through the aten ops it
+    dispatches: no host reads and no tensors made from host data, and the same ops in every step (a trot
+    step and each step around the switch to the pronk at step 200), so that one capture serves them all."""
+    env = eval_env
+    env.assign_commands(torch.tensor([TROT_PRONK] * 2), torch.tensor([0.5, 0.5]), torch.tensor([0.12, 0.12]))
+    env._set_residual(torch.zeros(2, NUM_ACTIONS))
+
+    def recorded_step() -> list[str]:
+        rec = OpRecorder()
+        with rec:
+            env.world.step(1, check_overflow=False)
+        return rec.ops
+
+    first = recorded_step()
+    env.world.step(194, check_overflow=False)
+    around_switch = [recorded_step() for _ in range(10)]              # physics steps 195-204
+    assert int(env.gaits.clock.cycles[0]) == 1 and (env.gaits.gait == PRONK).all()
+    assert first and not graph_unsafe(first)
+    assert all(ops == first for ops in around_switch)
 
 
 def test_a_zero_action_holds_the_commanded_stand_and_trot(eval_env):

@@ -10,10 +10,14 @@ reach has no flight and is refused.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import torch
 
 from locojump.controllers.gait_sequence import GAIT_NAMES, STAND, check_patterns
+
+if TYPE_CHECKING:
+    from locojump.envs.go2_noref_config import Go2NoRefCfg
 
 
 def flight_time(rise: torch.Tensor, gravity: float) -> torch.Tensor:
@@ -30,8 +34,8 @@ def _check_range(name: str, bounds: tuple[float, float], lowest: float) -> None:
 class CommandSampler:
     """Per-env commands [B] (pattern index, forward velocity m/s, jump height m), redrawn by `sample`."""
 
-    def __init__(self, commands, stand_height: float, liftoff_height: float, gravity: float, num_envs: int,
-                 device: torch.device | str) -> None:
+    def __init__(self, commands: Go2NoRefCfg.commands, stand_height: float, liftoff_height: float,
+                 gravity: float, num_envs: int, device: torch.device | str) -> None:
         """`commands`: the config's commands section (patterns, pattern_weights, forward_velocity,
         jump_height); heights are COM heights above the ground."""
         patterns = tuple(tuple(p) for p in commands.patterns)

@@ -32,7 +32,7 @@ from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to
 from locojump.envs.commanded_world import CommandedGo2
 from locojump.envs.go2_locojump_config import fields_of
 from locojump.envs.go2_noref_config import Go2NoRefCfg
-from locojump.envs.locojump_env import Go2LocoJumpEnv
+from locojump.envs.locojump_env import Go2LocoJumpEnv, MeasuredState
 from locojump.envs.noref_commands import CommandSampler
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackingConfig
@@ -305,7 +305,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         return (self.rpy[:, :2] ** 2).sum(-1)
 
     # ------------------------------------------------------------------ observations
-    def _policy_terms(self, measured=None) -> dict[str, torch.Tensor]:
+    def _policy_terms(self, measured: MeasuredState | None = None) -> dict[str, torch.Tensor]:
         """Named pieces of the policy observation, in order, from one measured (noisy) state."""
         m = measured if measured is not None else self._measured_state()
         n = self.num_envs
