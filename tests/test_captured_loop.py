@@ -1,9 +1,10 @@
 """The captured control loop steps the same robots as the eager one.
 
-On the CPU the physics step replays warp's CPU graph (APIC); on CUDA the whole `TrackedGo2.step(k)`
-(controller torch ops, the fused stance QP and MuJoCo Warp's kernels) is one torch CUDA graph. Each is
-compared with plain eager stepping from the same start, and the graph's state must be the one the
-rest of the program sees (tensors written in place, never rebound)."""
+The whole `TrackedGo2.step(k)` (the controller kernel with its fused stance QP, MuJoCo Warp's step, the
+step statistics and the tracker kernel, k times) is one Warp graph, on the CPU (APIC) as on CUDA. Each
+is compared with plain eager stepping from the same start: a torch op left in the loop would run at
+capture time only and make them differ. The graph's state must be the one the rest of the program sees
+(tensors written in place, never rebound)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ SEQUENCE = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.6},
 
 def _world(library: ReferenceLibrary, device: str, use_graph: bool, envs: int = 3) -> TrackedGo2:
     world = TrackedGo2(library, SimConfig(num_envs=envs, device=device, use_graph=use_graph),
-                       tracking=TrackingConfig(cuda_graph=use_graph))
+                       tracking=TrackingConfig(capture_graph=use_graph))
     world.reset()
     return world
 
@@ -45,10 +46,14 @@ def library() -> ReferenceLibrary:
 
 @pytest.mark.slow
 def test_cpu_graph_replay_matches_eager_physics(library):
-    graphed = _run(_world(library, "cpu", use_graph=True), policy_steps=12)
+    world = _world(library, "cpu", use_graph=True)
+    graphed = _run(world, policy_steps=12)
+    assert list(world._graphs) == [5], "the 5-step loop was not captured as one graph"
     eager = _run(_world(library, "cpu", use_graph=False), policy_steps=12)
     torch.testing.assert_close(graphed["states"], eager["states"], atol=1e-5, rtol=1e-5)
     assert torch.equal(graphed["ptr"], eager["ptr"])
+    torch.testing.assert_close(graphed["torque_sq"], eager["torque_sq"], rtol=1e-5, atol=1e-3)
+    assert graphed["torque_sq"].min() > 0
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

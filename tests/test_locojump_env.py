@@ -257,7 +257,7 @@ def test_pushes_kick_the_base_at_the_interval_only():
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     env.episode_length_buf[:] = torch.tensor([2, 3])
     before = env.sim.qvel.clone()
-    env._push_robots()
+    env.domain_rand.push(env.episode_length_buf)
     kick = env.sim.qvel - before
     assert kick[1].abs().max() == 0 and (kick[0, 2:] == 0).all()
     assert 0 < kick[0, :2].abs().max() <= cfg.domain_rand.max_push_vel_xy
@@ -269,11 +269,12 @@ def test_randomised_payload_and_motors_reach_the_simulation():
     b = env.sim.base_body_id
     nominal = float(env.sim.mjm.body_mass[b])
     lo, hi = cfg.domain_rand.payload_mass_range
-    assert torch.allclose(env.sim.body_mass[:, b], nominal + env.payload_mass)
-    assert ((env.payload_mass >= lo) & (env.payload_mass <= hi)).all() and env.payload_mass.std() > 0
-    assert torch.equal(env.sim.actuator_gainprm[:, :, 0], env.motor_strength)
+    dr = env.domain_rand
+    assert torch.allclose(env.sim.body_mass[:, b], nominal + dr.payload_mass)
+    assert ((dr.payload_mass >= lo) & (dr.payload_mass <= hi)).all() and dr.payload_mass.std() > 0
+    assert torch.equal(env.sim.actuator_gainprm[:, :, 0], dr.motor_strength)
     lo, hi = cfg.domain_rand.motor_strength_range
-    assert ((env.motor_strength >= lo) & (env.motor_strength <= hi)).all()
+    assert ((dr.motor_strength >= lo) & (dr.motor_strength <= hi)).all()
 
 
 def test_observation_noise_is_one_measurement_per_quantity():
@@ -304,17 +305,19 @@ def test_curriculum_levels_and_the_references_they_allow():
         expected = max([((t["distance"] - lo) / (hi - lo) + t.get("height", 0.0) / sampler.jump_height[1]
                          + t.get("gap", 0.0) / sampler.jump_gap[1]) / 3 for t in jumps], default=0.0)
         assert float(difficulty[i]) == pytest.approx(expected, abs=1e-6)
-    easiest = int(env.reference_order[0])
+    easiest = int(env.curriculum.order[0])
     assert float(difficulty[easiest]) == float(difficulty.min())
     ids = torch.arange(2)
     for _ in range(5):                     # level 0 of 4 levels over 4 references: only the easiest
         env.reset_idx(ids)
         assert env.tracker.ref.tolist() == [easiest, easiest]
-    env.reference_end_buf[:] = torch.tensor([True, False])
-    env.fall_buf[:] = torch.tensor([False, True])
-    env.curriculum_level[:] = torch.tensor([3, 0])
-    env._update_curriculum(ids)
-    assert env.curriculum_level.tolist() == [3, 0]         # clamped at both ends
-    env.curriculum_level[:] = torch.tensor([1, 2])
-    env._update_curriculum(ids)
-    assert env.curriculum_level.tolist() == [2, 1]
+    finished, failed = torch.tensor([True, False]), torch.tensor([False, True])
+    curriculum = env.curriculum
+    curriculum.level[:] = torch.tensor([3, 0])
+    curriculum.update(ids, finished, failed)
+    assert curriculum.level.tolist() == [3, 0]         # clamped at both ends
+    curriculum.level[:] = torch.tensor([1, 2])
+    curriculum.update(ids, finished, failed)
+    assert curriculum.level.tolist() == [2, 1]
+    with pytest.raises(ValueError, match="start_level"):
+        type(curriculum)(difficulty, 2, levels=4, start_level=4, generator=torch.Generator())

@@ -264,3 +264,51 @@ def test_a_run_with_a_bad_saved_config_or_no_checkpoints_is_one_line(trained_run
     rc = play_script.main(["--task", "go2_locojump", "--load_run", empty.name, "--log_root", str(root)])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "has no checkpoints" in err
+
+
+def test_a_shipped_policy_plays_as_the_run_it_came_from(trained_run, tmp_path, capsys, monkeypatch):
+    """`python -m locojump.training.pretrained` keeps the actor and configs only (a smaller file), and
+    `--load_run pretrained` then plays exactly as the original run's checkpoint does."""
+    import locojump.training.runs as runs
+    from locojump.training.pretrained import ship_policy
+
+    root, run = trained_run
+    dest = tmp_path / "policies" / "go2_locojump"
+    ship_policy(run, run / "model_1.pt", dest)
+    assert sorted(p.name for p in dest.iterdir()) == ["env_cfg.yaml", "model_1.pt", "rsl_rl_cfg.json",
+                                                      "train_cfg.yaml"]
+    assert (dest / "model_1.pt").stat().st_size < 0.6 * (run / "model_1.pt").stat().st_size
+    monkeypatch.setattr(runs, "pretrained_dir", lambda task: dest)
+    args = ["--task", "go2_locojump", "--device", "cpu", "--num_envs", "2", "--log_root", str(root)]
+    assert play_script.main([*args, "--load_run", run.name]) == 0
+    original = json.loads(capsys.readouterr().out)
+    assert play_script.main([*args, "--load_run", "pretrained"]) == 0
+    shipped = json.loads(capsys.readouterr().out)
+    skip = {"run", "checkpoint", "policy_steps_per_s"}
+    assert {k: v for k, v in shipped.items() if k not in skip} == {k: v for k, v in original.items() if k not in skip}
+    ship_policy(run, run / "model_0.pt", dest)              # replacing a shipped policy leaves no old files
+    assert sorted(p.name for p in dest.iterdir() if p.suffix == ".pt") == ["model_0.pt"]
+    assert not [p for p in dest.parent.iterdir() if p.name.startswith(".")]
+
+
+def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys):
+    """`--sampled N --paired`: N held-out references, each run by the zero residual and by the policy from
+    the same start; a zeroed actor is the zero residual, so both halves agree exactly. The training
+    library's own seed is refused: those references are not held out."""
+    import torch
+
+    from locojump.evaluate import main as evaluate_main
+
+    root, run = trained_run
+    zeroed = _copy_run(run, "zeroed_for_sampled")
+    state = torch.load(run / "model_1.pt", weights_only=True)
+    last = max(k for k in state["actor_state_dict"] if k.startswith("mlp.") and k.endswith(".weight"))
+    state["actor_state_dict"][last].zero_()
+    state["actor_state_dict"][last.replace("weight", "bias")].zero_()
+    torch.save(state, zeroed / "model_1.pt")
+    args = ["--load_run", zeroed.name, "--log_root", str(root), "--device", "cpu", "--paired"]
+    assert evaluate_main(["--sampled", "2", *args]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["sampled"] == 2 and metrics["zero"] == metrics["policy"] and metrics["zero"]["num_envs"] == 2
+    assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
+    assert "training library's seed" in capsys.readouterr().err

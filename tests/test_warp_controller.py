@@ -392,7 +392,7 @@ def _start_world(library, starts: tuple[int, ...]):
 
     # the torch composition drives the robots; the Warp kernel is fed the same states alongside
     world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True),
-                       ControllerConfig(backend="torch"), tracking=TrackingConfig(cuda_graph=False))
+                       ControllerConfig(backend="torch"), tracking=TrackingConfig(capture_graph=False))
     world.reset()
     # TrackedGo2.reset at chosen reference steps: the robot standing at the reference state there
     ids = torch.arange(n)

@@ -943,7 +943,9 @@ class WarpLocoJumpController:
         self._zeros12 = torch.zeros(B, 12, **f32)
         self._zeros43 = torch.zeros(B, 4, 3, **f32)
 
-        wrap = lambda t: wp.from_torch(t, return_ctype=True)  # noqa: E731
+        # ctypes skip a per-launch conversion on CUDA; Warp's CPU graphs (APIC) record array objects only
+        self._ctype_args = self.wp_device.is_cuda
+        wrap = lambda t: wp.from_torch(t, return_ctype=self._ctype_args)  # noqa: E731
         self._library_args = [wrap(t) for t in (self.ref_states, self.ref_contact, self.ref_lengths, self.terrain,
                                                  self.terrain_mask)]
         self._state_args = [wrap(t) for t in (self.time_in_state, self.last_contact, self.started, self.landed,
@@ -1026,7 +1028,7 @@ class WarpLocoJumpController:
                                  f"{t.dtype} {tuple(t.shape)} on {t.device}")
             if len(self._input_cache) >= 256:  # temporaries with fresh addresses: keep the cache bounded
                 self._input_cache.clear()
-            view = self._input_cache[key] = wp.from_torch(t, return_ctype=True)
+            view = self._input_cache[key] = wp.from_torch(t, return_ctype=self._ctype_args)
         return view
 
     def _stream(self) -> wp.Stream | None:

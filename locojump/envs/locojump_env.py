@@ -16,6 +16,10 @@ multiplied by the policy dt, as in legged_gym).
 
 rsl-rl never calls `reset()`: every env is reset in `__init__` and terminated envs are reset inside
 `step`, so the observation returned by `step` already belongs to the new episode of a reset env.
+
+Domain randomisation and the curriculum live in their own modules (domain_rand.py, curriculum.py). The
+file stays over 400 lines on purpose: legged_gym keeps an env's step, terminations, reward terms and
+observation terms in one class, so that a reader sees every term the policy is trained on in one place.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ from tensordict import TensorDict
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
+from locojump.envs.curriculum import ReferenceCurriculum
+from locojump.envs.domain_rand import DomainRandomizer
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
@@ -105,13 +111,12 @@ class Go2LocoJumpEnv(VecEnv):
         self.raw_actions = torch.zeros_like(self.actions)   # before clipping: what the residual penalty sees
         self.last_actions = torch.zeros_like(self.actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
-        model_friction = float(self.sim.geom_friction[0, self.sim.foot_geom_ids[0], 0])
-        self.foot_friction = torch.full((n,), model_friction, device=dev)
-        self.payload_mass = torch.zeros(n, device=dev)               # kg on the trunk (domain_rand)
-        self.payload_com = torch.zeros(n, 3, device=dev)
-        self.motor_strength = torch.ones(n, NUM_ACTIONS // 2, device=dev)
-        self.push_interval = max(1, int(round(cfg.domain_rand.push_interval_s / self.dt)))
-        self._prepare_curriculum()
+        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.sim, self.dt, self.generator)
+        sampler = cfg.reference.sampler
+        difficulty = self.tracker.lib.jump_difficulty(sampler.jump_distance, sampler.jump_height[1],
+                                                      sampler.jump_gap[1]).to(dev)
+        self.curriculum = ReferenceCurriculum(difficulty, n, cfg.curriculum.levels, cfg.curriculum.start_level,
+                                              self.generator)
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
@@ -142,34 +147,6 @@ class Go2LocoJumpEnv(VecEnv):
                 raise ValueError(f"cfg.rewards.scales.{name} has no _reward_{name} method")
             self.reward_scales[name] = float(scale) * self.dt
 
-    def _prepare_curriculum(self) -> None:
-        """Library references ordered by jump difficulty, and every env's level (see cfg.curriculum)."""
-        c, sampler, lib = self.cfg.curriculum, self.cfg.reference.sampler, self.tracker.lib
-        if c.levels < 1 or not 0 <= c.start_level < c.levels:
-            raise ValueError(f"cfg.curriculum needs levels >= 1 and 0 <= start_level < levels, got {c.levels} "
-                             f"and {c.start_level}")
-        difficulty = lib.jump_difficulty(sampler.jump_distance, sampler.jump_height[1], sampler.jump_gap[1])
-        self.reference_order = torch.sort(difficulty.to(self.device), stable=True).indices
-        self.curriculum_level = torch.full((self.num_envs,), c.start_level, dtype=torch.long, device=self.device)
-
-    def _update_curriculum(self, env_ids: torch.Tensor) -> None:
-        """Up a level after a finished reference, down after a fall or a lost reference."""
-        if not self.cfg.curriculum.enabled:
-            return
-        up = self.reference_end_buf[env_ids].long()
-        down = (self.fall_buf | self.tracking_failure_buf)[env_ids].long()
-        level = self.curriculum_level[env_ids] + up - down
-        self.curriculum_level[env_ids] = level.clamp(0, self.cfg.curriculum.levels - 1)
-
-    def _draw_references(self, env_ids: torch.Tensor) -> None:
-        """Each env's next reference, uniform among the easiest (level + 1) / levels of the library."""
-        refs = self.reference_order.numel()
-        allowed = ((self.curriculum_level[env_ids] + 1) * refs + self.cfg.curriculum.levels - 1) // \
-            self.cfg.curriculum.levels
-        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.device)
-        rank = (u * allowed).long().clamp(max=refs - 1)
-        self.tracker.ref[env_ids] = self.reference_order[rank]
-
     def _prepare_scales(self) -> None:
         c, r = self.cfg.control, self.cfg.rewards
         dev = self.device
@@ -195,7 +172,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
         self.episode_steps += 1
-        self._push_robots()
+        self.domain_rand.push(self.episode_length_buf)
         self._update_robot_state()
         self._check_termination()
         reward = self._compute_reward()
@@ -205,7 +182,8 @@ class Go2LocoJumpEnv(VecEnv):
         self.last_actions.copy_(self.actions)
         if done_ids.numel() > 0:
             self.extras["log"].update(self._episode_metrics(done_ids))
-            self._update_curriculum(done_ids)
+            if self.cfg.curriculum.enabled:
+                self.curriculum.update(done_ids, self.reference_end_buf, self.fall_buf | self.tracking_failure_buf)
             self.reset_idx(done_ids)
             self._update_robot_state()
         self.obs_buf = self._build_observations()
@@ -224,12 +202,12 @@ class Go2LocoJumpEnv(VecEnv):
         if env_ids.numel() == 0:
             return
         if new_reference and self.cfg.curriculum.enabled:
-            self._draw_references(env_ids)
+            self.tracker.ref[env_ids] = self.curriculum.draw(env_ids)
             new_reference = False
         self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=new_reference,
-                         generator=self.generator, base_velocity_offset=self._start_velocity_offset(env_ids))
-        self._randomize_friction(env_ids)
-        self._randomize_dynamics(env_ids)
+                         generator=self.generator,
+                         base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids))
+        self.domain_rand.on_reset(env_ids)
         self.episode_length_buf[env_ids] = 0
         self.episode_steps[env_ids] = 0
         self.actions[env_ids] = 0.0
@@ -251,49 +229,6 @@ class Go2LocoJumpEnv(VecEnv):
         self.reset_idx(torch.arange(self.num_envs, device=self.device), new_reference=False)
         self._update_robot_state()
         self.obs_buf = self._build_observations()
-
-    def _uniform(self, shape: tuple[int, ...], lo: float, hi: float) -> torch.Tensor:
-        return lo + (hi - lo) * torch.rand(shape, generator=self.generator, device=self.device)
-
-    def _start_velocity_offset(self, env_ids: torch.Tensor) -> torch.Tensor | None:
-        dr = self.cfg.domain_rand
-        if dr.start_lin_vel <= 0 and dr.start_ang_vel <= 0:
-            return None
-        n = env_ids.numel()
-        return torch.cat([self._uniform((n, 3), -dr.start_lin_vel, dr.start_lin_vel),
-                          self._uniform((n, 3), -dr.start_ang_vel, dr.start_ang_vel)], dim=-1)
-
-    def _randomize_dynamics(self, env_ids: torch.Tensor) -> None:
-        """Trunk payload (mass and COM) and motor strength; the controller is not told."""
-        dr, n = self.cfg.domain_rand, env_ids.numel()
-        if dr.randomize_payload:
-            self.payload_mass[env_ids] = self._uniform((n,), *dr.payload_mass_range)
-            self.payload_com[env_ids] = self._uniform((n, 3), -dr.payload_com_range, dr.payload_com_range)
-            self.sim.set_base_payload(self.payload_mass, self.payload_com)
-        if dr.randomize_motor_strength:
-            self.motor_strength[env_ids] = self._uniform((n, self.motor_strength.shape[1]),
-                                                         *dr.motor_strength_range)
-            self.sim.set_motor_strength(self.motor_strength)
-
-    def _push_robots(self) -> None:
-        """Every push_interval policy steps of its episode, an env's base gets a random horizontal kick
-        (a masked update of all envs: no host sync)."""
-        dr = self.cfg.domain_rand
-        if not dr.push_robots:
-            return
-        due = (self.episode_length_buf % self.push_interval == 0) & (self.episode_length_buf > 0)
-        kick = self._uniform((self.num_envs, 2), -dr.max_push_vel_xy, dr.max_push_vel_xy)
-        self.sim.qvel[:, 0:2] += kick * due[:, None]
-
-    def _randomize_friction(self, env_ids: torch.Tensor) -> None:
-        dr = self.cfg.domain_rand
-        if not dr.randomize_friction:
-            return
-        lo, hi = dr.friction_range
-        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.device)
-        self.foot_friction[env_ids] = lo + (hi - lo) * u
-        self.sim.set_foot_friction(self.foot_friction)
-        self.sim.set_ground_friction(self.foot_friction)
 
     # ------------------------------------------------------------------ residual
     def _set_residual(self, actions: torch.Tensor) -> None:
@@ -426,7 +361,8 @@ class Go2LocoJumpEnv(VecEnv):
         noisy = {}
         for name, x in exact._asdict().items():
             half_width = scales.get(name, 0.0) * noise.noise_level
-            noisy[name] = x + self._uniform(tuple(x.shape), -half_width, half_width) if half_width > 0 else x
+            noisy[name] = x + self.domain_rand.uniform(tuple(x.shape), -half_width, half_width) if half_width > 0 \
+                else x
         # the feet are measured relative to the measured COM: they inherit its noise
         noisy["foot_pos"] = noisy["foot_pos"] + (noisy["com_pos"] - self.com_pos)[:, None]
         return MeasuredState(**noisy)
@@ -471,7 +407,7 @@ class Go2LocoJumpEnv(VecEnv):
         feet = sim.foot_pos
         ground = self.world.ground_height(feet[..., :2])
         return {
-            "foot_friction": self.foot_friction.unsqueeze(-1),
+            "foot_friction": self.domain_rand.friction.unsqueeze(-1),
             "foot_contact_force": sim.foot_contact_force / (self.sim.mass * GRAVITY),
             "foot_clearance": feet[..., 2] - ground,
             "tracker_lag": self.tracker.lag.float().unsqueeze(-1) * self.sim.dt,
@@ -522,5 +458,5 @@ class Go2LocoJumpEnv(VecEnv):
         out["Episode_Termination/time_out"] = timed.float().mean()
         out["Episode/length_s"] = duration.mean()
         if self.cfg.curriculum.enabled:
-            out["Curriculum/mean_level"] = self.curriculum_level.float().mean()
+            out["Curriculum/mean_level"] = self.curriculum.level.float().mean()
         return out

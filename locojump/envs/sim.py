@@ -3,8 +3,12 @@
 Torch sees the warp arrays through `wp.to_torch` (shared memory, no copies). Write them in place;
 never rebind an array after a graph has been captured, because the graph holds its address.
 
-Per-world model fields (friction, terrain box poses and sizes, floor height) get a leading nworld
-dimension at `put_model`, so terrain and domain randomisation are plain tensor writes.
+Per-world model fields (friction, terrain box poses and sizes, floor height, the trunk's mass and
+inertia, motor gains) get a leading nworld dimension at `put_model`, so terrain and domain
+randomisation are plain tensor writes.
+
+Over 400 lines because it is the one place that knows MuJoCo Warp's layout: the state views, the
+per-world model fields and their setters, resets, the overflow flags and the graphs of its step.
 """
 
 from __future__ import annotations
@@ -265,15 +269,15 @@ class Go2Sim:
         self._advance(substeps, self.cfg.use_graph)
         self.check_overflow()
 
-    def step_raw(self) -> None:
-        """One physics step with no check and no host sync, for a step that is itself being captured.
+    def step_raw(self, replay_graph: bool = True) -> None:
+        """One physics step with no check and no host sync, for a loop that is itself captured.
 
-        On CUDA it launches on warp's current stream and never replays a warp graph: the caller
-        (`TrackedGo2`) makes that stream torch's, so that a `torch.cuda.graph` around it records MuJoCo
-        Warp's kernels next to the controller's. On the CPU it replays warp's CPU graph of one step. Call
-        `check_overflow` (or read `buffer_overflow`) once per policy step.
+        It launches on Warp's current stream. On the CPU it replays Warp's graph of one step unless
+        `replay_graph` is False (inside an outer capture, which cannot nest another); on CUDA it never
+        replays one, since `TrackedGo2` captures the whole loop. Call `check_overflow` (or read
+        `buffer_overflow`) once per policy step.
         """
-        self._advance(1, self.cfg.use_graph and not self.wp_device.is_cuda)
+        self._advance(1, replay_graph and self.cfg.use_graph and not self.wp_device.is_cuda)
 
     def _advance(self, substeps: int, use_graph: bool) -> None:
         wp, mjw = self._wp, self._mjw

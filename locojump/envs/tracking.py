@@ -4,11 +4,17 @@
 residual policy (envs/locojump_env.py) and the model-based evaluation (locojump/evaluate.py) both
 drive the robots through it, the policy holding its residual for several physics steps.
 
-`step(k)` runs k of them with the residual held in `delta_state` / `delta_feet`. On CUDA the k steps
-are one captured CUDA graph (controller torch ops, the fused stance QP and MuJoCo Warp's kernels
-together), replayed on every later call: an eager controller step launches hundreds of tiny kernels
-and was launch-bound (0.84 s per policy step whatever the env count). Everything a step reads or
-writes from one replay to the next lives in tensors made once and written in place.
+`step(k)` runs k of them with the residual held in `delta_state` / `delta_feet`. With the Warp
+controller (the default) a physics step is Warp kernels only: the controller kernel, MuJoCo Warp's step,
+`step_statistics_kernel` (foot contacts and the torque / QP-failure means) and the tracker kernel. The k
+steps are then captured once as one Warp graph and replayed on every later call, on the CPU (Warp's
+APIC graphs) as on CUDA: an eager controller step launched hundreds of tiny kernels and was launch-bound
+(0.84 s per policy step whatever the env count). The capture is Warp's own, not torch's: MuJoCo Warp
+allocates scratch arrays inside its collision step, which Warp can record as graph allocations only in
+a capture it owns (under a torch capture they failed: "operation not permitted when stream is
+capturing"). Everything a step reads or writes from one replay to the next lives in tensors made once
+and written in place; a torch op inside the loop would not be recorded, which the CPU test of graph
+replay against eager stepping would show.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import warnings
 from dataclasses import dataclass
 
 import torch
+import warp as wp
 
 from locojump.controllers.locojump_controller import (
     ControllerConfig,
@@ -41,7 +48,31 @@ class TrackingConfig:
     horizon_spacing: int = 5
     touchdown_window: int = 25     # steps the tracker may hold or skip for a late/early touchdown
     contact_threshold: float = 5.0  # N of normal force for a foot to count as touching
-    cuda_graph: bool = True        # on CUDA, capture `step(k)` once and replay it
+    capture_graph: bool = True     # capture `step(k)` once as a Warp graph and replay it (Warp controller)
+
+
+@wp.kernel
+def step_statistics_kernel(sensordata: wp.array2d(dtype=wp.float32), touch_start: int, threshold: float,
+                           torque: wp.array2d(dtype=wp.float32), qp_status: wp.array(dtype=wp.int64),
+                           solved: wp.int64, weight: float, first: int,
+                           foot_contact: wp.array2d(dtype=wp.bool), torque_sq_mean: wp.array(dtype=wp.float32),
+                           qp_failure_rate: wp.array(dtype=wp.float32)):
+    """Per env, after a physics step: the feet touching (touch sensor above `threshold`, read by the
+    tracker), and the running means over the physics steps of a policy step (`first`: the first of them)."""
+    b = wp.tid()
+    for leg in range(4):
+        foot_contact[b, leg] = sensordata[b, touch_start + leg] > threshold
+    sq = wp.float32(0.0)   # a dynamic variable: it changes in the loop
+    for j in range(12):
+        sq += torque[b, j] * torque[b, j]
+    failed = wp.float32(0.0)
+    if qp_status[b] != solved:
+        failed = 1.0
+    if first != 0:
+        torque_sq_mean[b] = 0.0
+        qp_failure_rate[b] = 0.0
+    torque_sq_mean[b] = torque_sq_mean[b] + weight * sq
+    qp_failure_rate[b] = qp_failure_rate[b] + weight * failed
 
 
 class TrackedGo2:
@@ -86,9 +117,22 @@ class TrackedGo2:
         # Per-env means over the physics steps of the last `step(k)`, for rewards and logs.
         self.torque_sq_mean = torch.zeros(n, device=dev)   # sum of tau^2 over the joints, N^2 m^2
         self.qp_failure_rate = torch.zeros(n, device=dev)  # fraction of QP solves not SOLVED
-        self.use_cuda_graph = self.device.type == "cuda" and self.tracking.cuda_graph
-        self._graphs: dict[int, torch.cuda.CUDAGraph] = {}
-        self._graph_pool = None
+        self.foot_contact_buf = torch.zeros(n, 4, dtype=torch.bool, device=dev)   # after the last step
+        adr = [int(a) for a in self.sim.touch_adr]
+        if adr != list(range(adr[0], adr[0] + 4)):
+            raise ValueError(f"the scene's foot touch sensors must be consecutive, got addresses {adr}")
+        self._touch_start = adr[0]
+        self._wp_device = self.sim.wp_device
+        self._stats_outputs = [wp.from_torch(t) for t in (self.foot_contact_buf, self.torque_sq_mean,
+                                                           self.qp_failure_rate)]
+        self._sensordata = wp.from_torch(self.sim.sensordata)
+        wp.load_module(step_statistics_kernel.module, device=self._wp_device)
+        # Whole-loop graphs need every op of a physics step to be a Warp launch: the Warp controller and
+        # the tracker's kernel (the torch composition is the test oracle and runs eagerly).
+        self.use_graph = (self.tracking.capture_graph and self.warp_controller is not None
+                          and self.tracker._kernel is not None)
+        self._graphs: dict[int, object] = {}
+        self._capture_stream = wp.Stream(self._wp_device) if self.device.type == "cuda" else None
         self._eager_steps_done: set[int] = set()
 
     # ------------------------------------------------------------------ terrain
@@ -142,9 +186,11 @@ class TrackedGo2:
     def robot_state(self) -> RobotState:
         return RobotState.from_sim(self.sim, self.tracking.contact_threshold)
 
-    def physics_step(self, delta_state: torch.Tensor | None = None,
-                     delta_feet: torch.Tensor | None = None) -> ControllerOutput:
-        """Controller -> torques -> one physics step -> tracker progress. No host sync."""
+    def physics_step(self, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,
+                     weight: float = 1.0, first: bool = True, in_capture: bool = False) -> ControllerOutput:
+        """Controller -> torques -> one physics step -> foot contacts and step statistics -> tracker
+        progress. No host sync. `weight` / `first`: this step's share of `torque_sq_mean` and
+        `qp_failure_rate`, and whether it starts them afresh. `in_capture`: inside a whole-loop graph."""
         if self.warp_controller is not None:   # one kernel; it writes the torques into sim.ctrl itself
             out = self.warp_controller.step_tracked(self, delta_state, delta_feet, write_ctrl=True)
             self.last_reference = self._warp_reference
@@ -152,10 +198,21 @@ class TrackedGo2:
             ref = self.last_reference = self.reference_command()
             out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
             self.sim.ctrl.copy_(out.torque)
-        self.sim.step_raw()
-        self.tracker.advance(1, self.sim.foot_contact(self.tracking.contact_threshold))
+        self.sim.step_raw(replay_graph=not in_capture)
+        torque = out.torque if out.torque.is_contiguous() else out.torque.contiguous()
+        wp.launch(step_statistics_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
+                  inputs=[self._sensordata, self._touch_start, float(self.tracking.contact_threshold),
+                          wp.from_torch(torque), wp.from_torch(out.qp_status), int(QPStatus.SOLVED),
+                          float(weight), int(first)], outputs=self._stats_outputs)
+        self.tracker.advance(1, self.foot_contact_buf)
         self.last_output = out
         return out
+
+    def _stream(self):
+        """Torch's current stream as Warp's (None on the CPU): every launch keeps one order with torch's."""
+        if self.device.type != "cuda":
+            return None
+        return wp.stream_from_torch(torch.cuda.current_stream(self.device))
 
     def set_residual(self, delta_state: torch.Tensor, delta_feet: torch.Tensor) -> None:
         """Hold this residual ([N,12] reference state, [N,4,3] landing targets) for the coming steps."""
@@ -168,11 +225,11 @@ class TrackedGo2:
         call); the RL env reads them per world instead and resets the worlds that overflowed."""
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
-        if not self.use_cuda_graph:
+        if not self.use_graph:
             out = self._steps(substeps)
         elif substeps not in self._eager_steps_done:
-            # The first call runs eagerly: it loads every kernel and initialises torch's lazy state,
-            # which must not happen during capture. Capture itself records and moves no state.
+            # The first call runs eagerly: it loads every kernel and initialises lazy state, which must
+            # not happen during capture. Capture itself records and moves no state (CPU and CUDA).
             out = self._steps(substeps)
             self._eager_steps_done.add(substeps)
         else:
@@ -181,53 +238,40 @@ class TrackedGo2:
                 try:
                     graph = self._graphs[substeps] = self._capture(substeps)
                 except RuntimeError as e:  # a driver or library that refuses the capture: run eagerly
-                    warnings.warn(f"CUDA graph capture of the control loop failed ({e}); stepping eagerly, "
+                    warnings.warn(f"graph capture of the control loop failed ({e}); stepping eagerly, "
                                   "which is much slower", RuntimeWarning, stacklevel=2)
-                    self.use_cuda_graph = False
-                    torch.cuda.synchronize(self.device)
+                    self.use_graph = False
                     out = self._steps(substeps)
             if graph is not None:
-                graph.replay()
+                wp.capture_launch(graph, stream=self._stream())
                 out = self.last_output
         if check_overflow:
             self.sim.check_overflow()
         return out
 
-    def _steps(self, substeps: int) -> ControllerOutput:
-        """Eager steps; on CUDA warp launches on torch's stream, so all kernels keep one order."""
-        import warp as wp
-
+    def _steps(self, substeps: int, in_capture: bool = False) -> ControllerOutput:
+        """The k physics steps, every launch on torch's current stream (on CUDA)."""
         context = contextlib.nullcontext()
         if self.device.type == "cuda":
-            context = wp.ScopedStream(wp.stream_from_torch(torch.cuda.current_stream(self.device)))
-        with context:
-            return self._steps_on_current_stream(substeps)
-
-    def _capture(self, substeps: int) -> torch.cuda.CUDAGraph:
-        """Record `_steps(substeps)` as one CUDA graph, registered with warp as an external capture so
-        that MuJoCo Warp's conditional solver loop (`wp.capture_while`) is recorded as graph nodes."""
-        import warp as wp
-
-        graph = torch.cuda.CUDAGraph()
-        capture_stream = torch.cuda.Stream(device=self.device)
-        warp_stream = wp.stream_from_torch(capture_stream)
-        capture_stream.wait_stream(torch.cuda.current_stream(self.device))
-        if self._graph_pool is None:
-            self._graph_pool = torch.cuda.graph_pool_handle()
-        with wp.ScopedDevice(self.sim.wp_device), wp.ScopedStream(warp_stream), \
-                torch.cuda.graph(graph, pool=self._graph_pool, stream=capture_stream):
-            wp.capture_begin(force_module_load=False, external=True)
-            try:
-                self._steps_on_current_stream(substeps)
-            finally:
-                wp.capture_end()
-        return graph
-
-    def _steps_on_current_stream(self, substeps: int) -> ControllerOutput:
-        self.torque_sq_mean.zero_()
-        self.qp_failure_rate.zero_()
-        for _ in range(substeps):
-            out = self.physics_step(self.delta_state, self.delta_feet)
-            self.torque_sq_mean.add_((out.torque ** 2).sum(-1), alpha=1.0 / substeps)
-            self.qp_failure_rate.add_((out.qp_status != QPStatus.SOLVED).float(), alpha=1.0 / substeps)
+            context = wp.ScopedStream(self._stream(), sync_enter=False)
+        with wp.ScopedDevice(self._wp_device), context:
+            for i in range(substeps):
+                out = self.physics_step(self.delta_state, self.delta_feet, 1.0 / substeps, i == 0, in_capture)
         return out
+
+    def _capture(self, substeps: int):
+        """Record `_steps(substeps)` as one Warp graph (Warp's own capture, on its own stream on CUDA, with
+        torch's current stream pointed at it so that the launches that follow torch's stream land there)."""
+        if self._capture_stream is None:
+            with wp.ScopedDevice(self._wp_device), wp.ScopedCapture(device=self._wp_device) as capture:
+                self._steps(substeps, in_capture=True)
+            return capture.graph
+        stream = self._capture_stream
+        torch_stream = wp.stream_to_torch(stream)
+        torch_stream.wait_stream(torch.cuda.current_stream(self.device))
+        with torch.cuda.stream(torch_stream), wp.ScopedCapture(device=self._wp_device, stream=stream,
+                                                                force_module_load=False) as capture:
+            self._steps(substeps, in_capture=True)
+        torch.cuda.current_stream(self.device).wait_stream(torch_stream)
+        return capture.graph
+

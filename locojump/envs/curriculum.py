@@ -1,0 +1,34 @@
+"""legged_gym-style curriculum levels over a reference library (`cfg.curriculum`).
+
+The library's references are ordered by the difficulty of their hardest jump
+(`ReferenceLibrary.jump_difficulty`). An env at level l draws its next reference uniformly from the
+easiest (l + 1) / levels of them; a finished reference moves it up a level, a fall or a lost reference
+down one, so each env trains at the edge of what it can do.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+class ReferenceCurriculum:
+    def __init__(self, difficulty: torch.Tensor, num_envs: int, levels: int, start_level: int,
+                 generator: torch.Generator) -> None:
+        if levels < 1 or not 0 <= start_level < levels:
+            raise ValueError(f"cfg.curriculum needs levels >= 1 and 0 <= start_level < levels, got {levels} "
+                             f"and {start_level}")
+        self.order = torch.sort(difficulty, stable=True).indices      # library indices, easiest first
+        self.levels, self.generator = levels, generator
+        self.level = torch.full((num_envs,), start_level, dtype=torch.long, device=difficulty.device)
+
+    def update(self, env_ids: torch.Tensor, finished: torch.Tensor, failed: torch.Tensor) -> None:
+        """Up a level where `finished`, down where `failed` ([num_envs] bool), for the envs of `env_ids`."""
+        level = self.level[env_ids] + finished[env_ids].long() - failed[env_ids].long()
+        self.level[env_ids] = level.clamp(0, self.levels - 1)
+
+    def draw(self, env_ids: torch.Tensor) -> torch.Tensor:
+        """The next library reference of each of these envs, uniform among those its level allows."""
+        refs = self.order.numel()
+        allowed = ((self.level[env_ids] + 1) * refs + self.levels - 1) // self.levels
+        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.order.device)
+        return self.order[(u * allowed).long().clamp(max=refs - 1)]

@@ -1,0 +1,66 @@
+"""Domain randomisation of the go2_locojump env (`cfg.domain_rand`): what the policy must be robust to.
+
+Per env, drawn at each reset: foot-ground friction, a trunk payload (mass and COM shift), the motor
+strength per joint and the start velocity; during the episode, base pushes. The values are written into
+the simulator's per-world model fields and state in place, so the captured physics loop sees them; the
+model-based controller keeps planning with the nominal robot, as it would on hardware.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from locojump.envs.sim import Go2Sim
+
+
+class DomainRandomizer:
+    def __init__(self, cfg, sim: Go2Sim, policy_dt: float, generator: torch.Generator) -> None:
+        """`cfg`: the task config's `domain_rand` section; `policy_dt`: s per policy step (push timing)."""
+        if cfg.push_interval_s <= 0:
+            raise ValueError(f"cfg.domain_rand.push_interval_s must be > 0 s, got {cfg.push_interval_s}")
+        self.cfg, self.sim, self.generator = cfg, sim, generator
+        n, dev = sim.num_envs, sim.qpos.device
+        self.device = dev
+        model_friction = float(sim.geom_friction[0, sim.foot_geom_ids[0], 0])
+        self.friction = torch.full((n,), model_friction, device=dev)
+        self.payload_mass = torch.zeros(n, device=dev)               # kg on the trunk
+        self.payload_com = torch.zeros(n, 3, device=dev)             # m, trunk frame
+        self.motor_strength = torch.ones(n, sim.ctrl.shape[1], device=dev)
+        self.push_interval = max(1, int(round(cfg.push_interval_s / policy_dt)))   # policy steps
+
+    def uniform(self, shape: tuple[int, ...], lo: float, hi: float) -> torch.Tensor:
+        return lo + (hi - lo) * torch.rand(shape, generator=self.generator, device=self.device)
+
+    def start_velocity_offset(self, env_ids: torch.Tensor) -> torch.Tensor | None:
+        """[n, 6] added to the base velocity at a reset (world linear, body angular), or None."""
+        c, n = self.cfg, env_ids.numel()
+        if c.start_lin_vel <= 0 and c.start_ang_vel <= 0:
+            return None
+        return torch.cat([self.uniform((n, 3), -c.start_lin_vel, c.start_lin_vel),
+                          self.uniform((n, 3), -c.start_ang_vel, c.start_ang_vel)], dim=-1)
+
+    def on_reset(self, env_ids: torch.Tensor) -> None:
+        """Friction, payload and motor strength of these envs drawn afresh."""
+        c, n = self.cfg, env_ids.numel()
+        if c.randomize_friction:
+            # MuJoCo takes the larger of two geoms' friction: feet and ground get the same value
+            self.friction[env_ids] = self.uniform((n,), *c.friction_range)
+            self.sim.set_foot_friction(self.friction)
+            self.sim.set_ground_friction(self.friction)
+        if c.randomize_payload:
+            self.payload_mass[env_ids] = self.uniform((n,), *c.payload_mass_range)
+            self.payload_com[env_ids] = self.uniform((n, 3), -c.payload_com_range, c.payload_com_range)
+            self.sim.set_base_payload(self.payload_mass, self.payload_com)
+        if c.randomize_motor_strength:
+            self.motor_strength[env_ids] = self.uniform((n, self.motor_strength.shape[1]), *c.motor_strength_range)
+            self.sim.set_motor_strength(self.motor_strength)
+
+    def push(self, episode_steps: torch.Tensor) -> None:
+        """Every `push_interval` policy steps of its episode, an env's base gets a random horizontal kick
+        (one masked update of all envs: no host sync)."""
+        c = self.cfg
+        if not c.push_robots:
+            return
+        due = (episode_steps % self.push_interval == 0) & (episode_steps > 0)
+        kick = self.uniform((episode_steps.numel(), 2), -c.max_push_vel_xy, c.max_push_vel_xy)
+        self.sim.qvel[:, 0:2] += kick * due[:, None]
