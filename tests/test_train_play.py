@@ -312,3 +312,44 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys):
     assert metrics["sampled"] == 2 and metrics["zero"] == metrics["policy"] and metrics["zero"]["num_envs"] == 2
     assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
     assert "training library's seed" in capsys.readouterr().err
+
+
+def test_exported_policies_compute_the_runners_actions(trained_run):
+    """play --export's TorchScript and ONNX files give the inference policy's actions (the observation
+    normaliser included) on observations the env really produces."""
+    import contextlib
+    import io
+
+    import numpy as np
+    import torch
+    from onnx.reference import ReferenceEvaluator
+
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import LocoJumpRunner
+
+    root, run = trained_run
+    export = run / "exported"
+    if not (export / "policy.onnx").is_file():
+        assert play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu",
+                                 "--num_envs", "2", "--log_root", str(root), "--export"]) == 0
+    env_cfg, train_cfg = load_run_configs(run)
+    env_cfg.env.num_envs = 2
+    env = Go2LocoJumpEnv(env_cfg, "cpu", seed=1)
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device="cpu")
+    runner.load(str(run / "model_1.pt"), load_cfg={"actor": True}, map_location="cpu")
+    policy = runner.get_inference_policy("cpu")
+    obs = env.get_observations()
+    for _ in range(3):                                    # a few steps: observations off the reset state
+        obs, *_ = env.step(torch.randn(2, env.num_actions) * 0.1)
+    with torch.inference_mode():
+        expected = policy(obs)
+    flat = obs["policy"]
+    jit = torch.jit.load(str(export / "policy.pt"))
+    torch.testing.assert_close(jit(flat), expected, atol=1e-5, rtol=1e-5)
+    onnx_model = ReferenceEvaluator(str(export / "policy.onnx"))
+    name = onnx_model.input_names[0]
+    (onnx_out,) = onnx_model.run(None, {name: flat.numpy().astype(np.float32)})
+    np.testing.assert_allclose(onnx_out, expected.numpy(), atol=1e-4, rtol=1e-4)
+    assert expected.abs().max() > 0          # two PPO updates moved the zeroed last layer: not a comparison of zeros
