@@ -85,26 +85,33 @@ def test_the_controller_runs_the_gait_clock_through_a_switch(eval_env):
     torch.testing.assert_close(kernel.swing_duration[:, 0], flight, atol=0.0105, rtol=0)
 
 
-def test_the_commanded_physics_step_is_graph_safe(eval_env):
-    """What a CUDA graph of `world.step(k)` would record, checked on the CPU through the aten ops it
-    dispatches: no host reads and no tensors made from host data, and the same ops in every step (a trot
-    step and each step around the switch to the pronk at step 200), so that one capture serves them all."""
+def test_the_commanded_physics_step_adds_only_warp_launches(eval_env):
+    """A captured physics loop replays Warp launches only. The commanded step dispatches exactly the torch
+    ops of TrackedGo2's own step (none of them graph-unsafe), in a trot step and in the steps around the
+    switch to the pronk at step 200, yet its clock and command move: its updates are Warp kernels."""
+    from locojump.envs.tracking import TrackedGo2
+
     env = eval_env
     env.assign_commands(torch.tensor([TROT_PRONK] * 2), torch.tensor([0.5, 0.5]), torch.tensor([0.12, 0.12]))
     env._set_residual(torch.zeros(2, NUM_ACTIONS))
+    world = env.world
 
-    def recorded_step() -> list[str]:
+    def ops_of(step) -> list[str]:
         rec = OpRecorder()
         with rec:
-            env.world.step(1, check_overflow=False)
+            step(world.delta_state, world.delta_feet)
         return rec.ops
 
-    first = recorded_step()
-    env.world.step(194, check_overflow=False)
-    around_switch = [recorded_step() for _ in range(10)]              # physics steps 195-204
+    base = ops_of(lambda *a: TrackedGo2.physics_step(world, *a))
+    assert not graph_unsafe(base)
+    for k in range(1, 206):
+        phase, x = world.gaits.clock.phase.clone(), world.command[:, 0].clone()
+        if k < 5 or k >= 195:
+            assert ops_of(world.physics_step) == base, k
+        else:
+            world.physics_step(world.delta_state, world.delta_feet)
+        assert not torch.equal(world.gaits.clock.phase, phase) and (world.command[:, 0] > x).all()
     assert int(env.gaits.clock.cycles[0]) == 1 and (env.gaits.gait == PRONK).all()
-    assert first and not graph_unsafe(first)
-    assert all(ops == first for ops in around_switch)
 
 
 def test_a_zero_action_holds_the_commanded_stand_and_trot(eval_env):
@@ -164,3 +171,19 @@ def test_bad_commands_are_one_line_errors_before_the_sim(section, field, value, 
     with pytest.raises(ValueError, match=re.escape(message)) as err:
         Go2NoRefEnv(cfg, "cpu")
     assert "\n" not in str(err.value)
+
+
+def test_the_torch_controller_reads_the_same_command():
+    """ControllerConfig.backend = "torch" (the Warp kernel's readable twin, stepping eagerly) reads the
+    command rows through the tracker: 0.3 s of trot from the same start gives the same robots."""
+    states = {}
+    for backend in ("warp", "torch"):
+        cfg = small_cfg(evaluation=True)
+        cfg.controller.backend = backend
+        env = Go2NoRefEnv(cfg, "cpu")
+        env.assign_commands(torch.tensor([TROT_PRONK] * 2), torch.tensor([0.5, 0.8]), torch.tensor([0.12, 0.15]))
+        for _ in range(30):
+            env.step(torch.zeros(2, NUM_ACTIONS))
+        states[backend] = env.sim.qpos.clone()
+    assert (states["warp"][:, 0] > 0.1).all()                     # they moved
+    torch.testing.assert_close(states["torch"], states["warp"], atol=1e-4, rtol=0)

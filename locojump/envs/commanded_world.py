@@ -9,14 +9,15 @@ step, and the pointer stays at 0:
     the target velocity and yaw rate, so the controller's position gains only hold the course within a
     policy step: there is no absolute position to fall behind (CAJun re-plans from the measured state);
   * the flags from the gait's closed-form horizon (`PeriodicGait.contact_horizon`, gait switches included).
-So the controller runs unchanged: the default Warp kernel, one launch per step, and `TrackedGo2.step(k)`'s
-CUDA graph, since every write is an in-place torch op on tensors made once; the torch backend
-(`ControllerConfig.backend = "torch"`) reads the same rows through the tracker. The foot targets go
-through the existing `delta_feet` input (added to the Raibert landing points).
+So the controller runs unchanged: the default Warp kernel, and `TrackedGo2.step(k)`'s whole-loop Warp
+graph, since the per-step updates are two Warp launches too (the gait clock and its horizon,
+locojump/controllers/gait_kernel.py, and `advance_command_kernel`): a graph records Warp launches only,
+no torch op. The torch backend (`ControllerConfig.backend = "torch"`) reads the same rows through the
+tracker. The foot targets go through the existing `delta_feet` input (added to the Raibert landing points).
 
 Why not a `ReferenceCommand` built each step for the torch controller: as short, but that controller is
-~600 small ops per step (launch-bound on a GPU, several ms per step on the CPU) and the Warp kernel,
-the default, would then have no no-reference mode. Why not new kernel inputs: that kernel is tested
+~600 small torch ops per step, which the loop's graph cannot record, and the Warp kernel, the default,
+would then have no no-reference mode. Why not new kernel inputs: that kernel is tested
 against the torch controller step by step; this way neither changes. The cost: a [B, 1 + H*spacing, 15]
 state array of which one row is read (62 MB at 4096 envs on the GPU).
 """
@@ -24,7 +25,9 @@ state array of which one row is read (62 MB at 4096 envs on the GPU).
 from __future__ import annotations
 
 import torch
+import warp as wp
 
+from locojump.controllers.gait_kernel import GaitStepKernel
 from locojump.controllers.gait_sequence import GaitSequencer
 from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput
 from locojump.envs.device import resolve_device
@@ -33,8 +36,21 @@ from locojump.envs.terrain import terrain_boxes
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.reference.library import OMEGA, POS, RPY, STATE_DIM, VEL, ReferenceLibrary
 
-YAW = RPY.start + 2
-YAW_RATE = OMEGA.start + 2
+# state entries the command kernel moves (the library layout), as Warp constants
+_X, _Y = wp.constant(POS.start), wp.constant(POS.start + 1)
+_VX, _VY = wp.constant(VEL.start), wp.constant(VEL.start + 1)
+_YAW, _YAW_RATE = wp.constant(RPY.start + 2), wp.constant(OMEGA.start + 2)
+
+
+@wp.kernel(enable_backward=False)
+def advance_command_kernel(dt: wp.float32, command: wp.array2d(dtype=wp.float32), ptr: wp.array(dtype=wp.int64)):
+    """Env b's command after a physics step: x, y and yaw move on with the target velocity and yaw rate,
+    and the tracker's pointer goes back to the command's step (0), which the tracker advanced."""
+    b = wp.tid()
+    command[b, _X] = command[b, _X] + command[b, _VX] * dt
+    command[b, _Y] = command[b, _Y] + command[b, _VY] * dt
+    command[b, _YAW] = command[b, _YAW] + command[b, _YAW_RATE] * dt
+    ptr[b] = wp.int64(0)
 
 
 def command_library(num_envs: int, length: int, dt: float, device: torch.device) -> ReferenceLibrary:
@@ -69,6 +85,10 @@ class CommandedGo2(TrackedGo2):
         self.command_contact = library.contact[:, ::tracking.horizon_spacing]   # [B,1+H,4] the flags it reads
         spacing_s = tracking.horizon_spacing * self.sim.dt
         self.horizon_times = spacing_s * torch.arange(tracking.horizon_steps + 1, device=self.device)
+        # the per-step updates as Warp launches: a captured physics loop records nothing else
+        self.gait_kernel = GaitStepKernel(gaits, self.command_contact, spacing_s)
+        self._command_args = [wp.from_torch(self.command), wp.from_torch(self.tracker.ptr)]
+        wp.load_module(advance_command_kernel.module, device=self.gait_kernel.wp_device)
 
     def _place_terrain(self) -> None:
         """Flat ground: every terrain box parked, the floor plane at 0 (TrackedGo2 lowers it for gaps)."""
@@ -94,19 +114,16 @@ class CommandedGo2(TrackedGo2):
         ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else env_ids.to(self.device)
         if start_state is not None:
             self.command[ids] = start_state.to(self.command)
-        self.command_contact[ids] = True
+        # the horizon of the gait's first step (later ones are written after each physics step)
+        self.command_contact[ids] = self.gaits.clock.contact_horizon(self.horizon_times)[ids]
         super().reset(ids, random_start=False, new_reference=False, generator=generator,
                       base_velocity_offset=base_velocity_offset)
 
-    def physics_step(self, delta_state: torch.Tensor | None = None,
-                     delta_feet: torch.Tensor | None = None) -> ControllerOutput:
-        """The gait's contact horizon into the command, TrackedGo2's step, then the clock and the command
-        move on. No host sync."""
-        self.command_contact.copy_(self.gaits.clock.contact_horizon(self.horizon_times))
-        out = super().physics_step(delta_state, delta_feet)
-        self.tracker.ptr.zero_()            # the tracker advanced; the command is always step 0
-        self.gaits.step(self.sim.dt)
-        dt = self.sim.dt
-        self.command[:, 0:2].add_(self.command[:, VEL.start:VEL.start + 2], alpha=dt)
-        self.command[:, YAW].add_(self.command[:, YAW_RATE], alpha=dt)
+    def physics_step(self, *args, **kwargs) -> ControllerOutput:
+        """TrackedGo2's step (same arguments) on the command, then two Warp launches: the gait clock moves
+        on and writes the next step's contact horizon, and the command moves on. No host sync, no torch op."""
+        out = super().physics_step(*args, **kwargs)
+        self.gait_kernel(self.sim.dt)
+        wp.launch(advance_command_kernel, dim=self.num_envs, device=self.gait_kernel.wp_device,
+                  inputs=[float(self.sim.dt), *self._command_args])
         return out

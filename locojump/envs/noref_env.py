@@ -11,11 +11,11 @@ a jump height. The rewards track them as CAJun's do: horizontal velocity and yaw
 standing height in stand and trot cycles, the apex of every pronk cycle against the jump height, and the
 feet's contacts against the schedule (a jump's flight only matches with the feet off the ground).
 
-The randomisation, the sensor noise, the reward loop and the observation assembly are go2_locojump's
-(inherited). The set-up, step, resets and terminations are this class's own: the parent's are built
-around its reference library (tracker, curriculum, lost-reference terminations). A command episode that
-runs to its end is counted as completed, as a finished reference is (`reference_end_buf`), so `play`
-reports the same metrics for both tasks.
+The randomisation (`DomainRandomizer`), the sensor noise, the reward loop and the observation assembly
+are go2_locojump's (shared or inherited). The set-up, step, resets and terminations are this class's own:
+the parent's are built around its reference library (tracker, curriculum, lost-reference terminations).
+A command episode that runs to its end is counted as completed, as a finished reference is
+(`reference_end_buf`), so `play` reports the same metrics for both tasks.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from locojump.controllers.gait_sequence import GAIT_NAMES, PRONK, STAND, GaitSeq
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 from locojump.envs.commanded_world import CommandedGo2
+from locojump.envs.domain_rand import DomainRandomizer
 from locojump.envs.go2_locojump_config import fields_of
 from locojump.envs.go2_noref_config import Go2NoRefCfg
 from locojump.envs.locojump_env import Go2LocoJumpEnv, MeasuredState
@@ -45,7 +46,6 @@ from locojump.reference.srb import planning_model_from_go2
 # COM height; roll and pitch; landing offsets of FL, FR, RL, RR (heading frame)
 ACTION_LAYOUT = (("lin_vel", 3), ("ang_vel", 3), ("height", 1), ("roll_pitch", 2), ("feet", 12))
 NUM_ACTIONS = sum(size for _, size in ACTION_LAYOUT)
-NUM_JOINTS = 12
 
 
 def heading_to_world(xy: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
@@ -94,12 +94,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.raw_actions = torch.zeros_like(self.actions)
         self.last_actions = torch.zeros_like(self.actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet
-        model_friction = float(self.sim.geom_friction[0, self.sim.foot_geom_ids[0], 0])
-        self.foot_friction = torch.full((n,), model_friction, device=dev)
-        self.payload_mass = torch.zeros(n, device=dev)
-        self.payload_com = torch.zeros(n, 3, device=dev)
-        self.motor_strength = torch.ones(n, NUM_JOINTS, device=dev)
-        self.push_interval = max(1, int(round(cfg.domain_rand.push_interval_s / self.dt)))
+        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.sim, self.dt, self.generator)
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
@@ -146,7 +141,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
         self.episode_steps += 1
-        self._push_robots()
+        self.domain_rand.push(self.episode_length_buf)
         self._update_robot_state()
         self._update_cycles()
         self._check_termination()
@@ -198,10 +193,9 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         start[:, POS.start + 2] = self.stand_height
         moving = self.gaits.gait[env_ids] != STAND
         start[:, VEL.start] = self.commands.velocity[env_ids] * moving
-        self.world.reset(env_ids, generator=self.generator, base_velocity_offset=self._start_velocity_offset(env_ids),
-                         start_state=start)
-        self._randomize_friction(env_ids)
-        self._randomize_dynamics(env_ids)
+        self.world.reset(env_ids, generator=self.generator,
+                         base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids), start_state=start)
+        self.domain_rand.on_reset(env_ids)
         for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions, self.last_actions,
                     self.delta_state, self.delta_feet, *self.episode_sums.values()):
             buf[env_ids] = 0
@@ -339,10 +333,10 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         """Privileged terms: friction, contact forces, foot heights, the payload and the running apex."""
         sim = self.sim
         return {
-            "foot_friction": self.foot_friction.unsqueeze(-1),
+            "foot_friction": self.domain_rand.friction.unsqueeze(-1),
             "foot_contact_force": sim.foot_contact_force / (self.sim.mass * GRAVITY),
             "foot_clearance": sim.foot_pos[..., 2],
-            "payload_mass": self.payload_mass.unsqueeze(-1),
+            "payload_mass": self.domain_rand.payload_mass.unsqueeze(-1),
             "cycle_apex": (self.cycle_apex - self.stand_height).unsqueeze(-1),
         }
 
