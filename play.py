@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"task {args.task!r} has nothing to play (it trains no policy)")
         return task.play(args)
     except LocoJumpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
 
 
 if __name__ == "__main__":

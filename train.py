@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,8 +47,7 @@ def main(argv: list[str] | None = None) -> int:
 
         return get_task(args.task).train(args)
     except LocoJumpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
 
 
 if __name__ == "__main__":

@@ -15,3 +15,14 @@ class SequenceError(LocoJumpError, ValueError):
 class TrainingInterrupted(Exception):
     """Raised from an env's step once a stop was requested (SIGINT during training): the rollout stops
     between two policy updates, where the weights are consistent and can be saved."""
+
+
+EXIT_USAGE = 2   # what a command returns after a user error, as argparse does
+
+
+def print_error(e: BaseException) -> int:
+    """Print `e` as the one line `error: <message>` on stderr and return EXIT_USAGE (for a command's main)."""
+    import sys
+
+    print(f"error: {' '.join(str(e).split()) or type(e).__name__}", file=sys.stderr)
+    return EXIT_USAGE

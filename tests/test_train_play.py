@@ -220,21 +220,28 @@ def test_a_run_that_cannot_start_leaves_no_run_folder(trained_run):
 SHORT_TROT = "primitives:\n  - {type: stand, duration: 0.2}\n  - {type: trot, duration: 1.0, speed: 0.5}\n"
 
 
-def test_evaluate_a_run_paired_with_the_zero_residual(trained_run, tmp_path, capsys):
-    """`evaluate --load_run R --paired` gives evaluate's metrics for the zero residual and the policy on
-    the same reference from the same start. With the actor's output layer zeroed the policy IS the zero
-    residual, so the two halves must agree exactly."""
+def _zeroed_copy(run: Path, name: str) -> Path:
+    """A copy of the run whose actor's output layer is zero: its policy IS the zero residual."""
     import torch
 
-    from locojump.evaluate import main as evaluate_main
-
-    root, run = trained_run
-    zeroed = _copy_run(run, "zeroed_policy")
+    zeroed = _copy_run(run, name)
     state = torch.load(run / "model_1.pt", weights_only=True)
     last = max(k for k in state["actor_state_dict"] if k.startswith("mlp.") and k.endswith(".weight"))
     state["actor_state_dict"][last].zero_()
     state["actor_state_dict"][last.replace("weight", "bias")].zero_()
     torch.save(state, zeroed / "model_1.pt")
+    return zeroed
+
+
+def test_evaluate_a_run_paired_with_the_zero_residual(trained_run, tmp_path, capsys):
+    """`evaluate --load_run R --paired` gives evaluate's metrics for the zero residual and the policy on
+    the same reference from the same start. With the actor's output layer zeroed the policy IS the zero
+    residual, so the two halves must agree exactly."""
+
+    from locojump.evaluate import main as evaluate_main
+
+    root, run = trained_run
+    zeroed = _zeroed_copy(run, "zeroed_policy")
     seq = tmp_path / "trot.yaml"
     seq.write_text(SHORT_TROT)
     out = tmp_path / "paired.json"
@@ -295,17 +302,11 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys):
     """`--sampled N --paired`: N held-out references, each run by the zero residual and by the policy from
     the same start; a zeroed actor is the zero residual, so both halves agree exactly. The training
     library's own seed is refused: those references are not held out."""
-    import torch
 
     from locojump.evaluate import main as evaluate_main
 
     root, run = trained_run
-    zeroed = _copy_run(run, "zeroed_for_sampled")
-    state = torch.load(run / "model_1.pt", weights_only=True)
-    last = max(k for k in state["actor_state_dict"] if k.startswith("mlp.") and k.endswith(".weight"))
-    state["actor_state_dict"][last].zero_()
-    state["actor_state_dict"][last.replace("weight", "bias")].zero_()
-    torch.save(state, zeroed / "model_1.pt")
+    zeroed = _zeroed_copy(run, "zeroed_for_sampled")
     args = ["--load_run", zeroed.name, "--log_root", str(root), "--device", "cpu", "--paired"]
     assert evaluate_main(["--sampled", "2", *args]) == 0
     metrics = json.loads(capsys.readouterr().out)

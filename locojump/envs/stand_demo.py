@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from locojump.envs.sim import Go2Sim, SimConfig
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 
 
 def stance_gravity_torques(mjm: mujoco.MjModel, mjd: mujoco.MjData, foot_site_ids: list[int]) -> np.ndarray:
@@ -82,8 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         n = args.num_envs or (4096 if device.startswith("cuda") else 4)
         print(json.dumps(run_stand(n, args.seconds, device), indent=2))
     except LocoJumpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
     return 0
 
 

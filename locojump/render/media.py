@@ -13,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,8 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     except LocoJumpError as e:
         if video is not None:
             video.abort()
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
     print(f"wrote {args.gif} ({video.count} frames)" + (f" and {args.plot}" if args.plot else ""))
     return 0
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 
 PANELS = {
     "Reward terms (per s of episode)": "Episode_Reward/",
@@ -95,8 +95,7 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"run folder(s) not found: {', '.join(missing)}")
         plot_curves(read_scalars(runs), args.out, args.title)
     except LocoJumpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
     print(f"wrote {args.out}")
     return 0
 

@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from locojump.errors import LocoJumpError
+from locojump.errors import LocoJumpError, print_error
 from locojump.training.runs import (
     ENV_CFG_FILE,
     RSL_RL_CFG_FILE,
@@ -68,8 +68,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint = find_checkpoint(run_dir, args.checkpoint)
         dest = ship_policy(run_dir, checkpoint, pretrained_dir(TASK))
     except LocoJumpError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        return print_error(e)
     print(f"shipped {run_dir.name}/{checkpoint.name} to {dest}")
     return 0
 
