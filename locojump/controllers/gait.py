@@ -186,8 +186,8 @@ class PeriodicGait:
     [B] and per-leg offsets [B,4]. A gait asked for with `set_next` starts when the running cycle ends
     (the phase wraps at 1), never inside one: switching mid-cycle would cut a swing or a flight short, and
     at a cycle's end every gait here has its offset-0 legs touching down. Until `set_next` is called the
-    next gait is the running one, so a single gait repeats. All state is written in place (a captured
-    CUDA graph holds its addresses).
+    next gait is the running one, so a single gait repeats. All state is written in place: the physics
+    loop's graph runs its Warp twin (gait_kernel.py) on these very tensors.
     """
 
     def __init__(self, gait: GaitParameters | str, num_envs: int, device: torch.device | str = "cpu",

@@ -138,7 +138,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.raw_actions.copy_(actions)
         torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
         self._set_residual(self.actions)
-        self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
+        self.world.step(self.decimation, check_overflow=False)   # one Warp graph replay after the first call
         self.episode_length_buf += 1
         self.episode_steps += 1
         self.domain_rand.push(self.episode_length_buf)
