@@ -63,4 +63,5 @@ def get_task(name: str) -> Task:
 
 def task_table() -> str:
     """One line per registered task, for --help."""
-    return "\n".join(f"  {t.name:<16} {t.description}" for t in sorted(_TASKS.values(), key=lambda t: t.name))
+    width = max(len(name) for name in _TASKS) + 2           # the names line up whatever their length
+    return "\n".join(f"  {t.name:<{width}}{t.description}" for t in sorted(_TASKS.values(), key=lambda t: t.name))
