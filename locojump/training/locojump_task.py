@@ -1,249 +1,37 @@
-"""The go2_locojump task's entry points: `train` (residual PPO) and `play` (metrics of a trained run).
-
-A run lives under `<log_root>/<experiment_name>/<date_time>[_<run_name>]/`: the runner writes the
-checkpoints `model_<it>.pt` and the TensorBoard events there; `train` adds the configs rsl-rl does not
-write (env_cfg.yaml, train_cfg.yaml, and the exact rsl-rl dict as rsl_rl_cfg.json), which `play` reads
-back to rebuild the same env and policy.
-
-Ctrl-C (SIGINT) during training stops at the next env step, saves a final checkpoint of the last
-completed iteration and exits 130; a second Ctrl-C stops at once.
-"""
+"""The go2_locojump task's entry points: `train` (residual PPO) and `play` (metrics of a trained run),
+through the shared flow of locojump/training/task_flow.py (run folders, saved configs, checkpoints,
+resume, Ctrl-C, play's JSON)."""
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
-import random
-import shutil
-import signal
-import sys
-import time
 from pathlib import Path
 
-from locojump.atomic import write_text_atomic
-from locojump.errors import LocoJumpError, TrainingInterrupted
-from locojump.progress import Ticker
-from locojump.training.runs import (
-    ENV_CFG_FILE,
-    RSL_RL_CFG_FILE,
-    TRAIN_CFG_FILE,
-    find_checkpoint,
-    find_run,
-    new_run_dir,
-)
+from locojump.training import task_flow
+from locojump.training.task_flow import TaskSpec
 
 TASK = "go2_locojump"
-EXIT_INTERRUPTED = 130
 
 
-def seed_everything(seed: int) -> None:
-    import numpy as np
-    import torch
+def spec() -> TaskSpec:
+    """The task's classes; imported here, not at module import, so the registry stays light."""
+    from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
 
-    random.seed(seed)
-    np.random.seed(seed)
-    torch.manual_seed(seed)
-
-
-def check_counts(args: argparse.Namespace) -> None:
-    if args.num_envs is not None and args.num_envs < 1:
-        raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
-    if getattr(args, "max_iterations", None) is not None and args.max_iterations < 1:
-        raise LocoJumpError(f"--max_iterations must be >= 1, got {args.max_iterations}")
-
-
-@contextlib.contextmanager
-def _stop_on_sigint(env):
-    """First SIGINT: ask the env to stop at its next step (TrainingInterrupted); the second: at once."""
-    def request_stop(signum, frame):
-        env.stop_requested = True
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        print("\ninterrupt: saving a final checkpoint after this env step (Ctrl-C again to stop now)",
-              file=sys.stderr, flush=True)
-
-    previous = signal.signal(signal.SIGINT, request_stop)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    return TaskSpec(TASK, Go2LocoJumpCfg, Go2LocoJumpPPOCfg,
+                    lambda cfg, device, seed: Go2LocoJumpEnv(cfg, device, seed=seed))
 
 
 def train(args: argparse.Namespace, env_cfg=None, train_cfg=None) -> int:
     """Residual PPO. `env_cfg` / `train_cfg` (config objects) override the defaults, e.g. in tests."""
-    import yaml
-
-    from locojump.envs.device import resolve_device
-    from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
-    from locojump.envs.locojump_env import Go2LocoJumpEnv
-    from locojump.training.runner import LocoJumpRunner, read_checkpoint, zero_last_layer
-
-    check_counts(args)
-    device = resolve_device(args.device)
-    on_gpu = device.startswith("cuda")
-    env_cfg = env_cfg or Go2LocoJumpCfg()
-    train_cfg = train_cfg or Go2LocoJumpPPOCfg()
-    env_cfg.env.num_envs = args.num_envs or (env_cfg.env.num_envs if on_gpu else env_cfg.env.num_envs_cpu)
-    if args.seed is not None:
-        train_cfg.seed = args.seed
-    if args.run_name:
-        train_cfg.runner.run_name = args.run_name
-    if getattr(args, "experiment_name", None):
-        train_cfg.runner.experiment_name = args.experiment_name
-    runner_cfg = train_cfg.runner
-    default_iterations = runner_cfg.max_iterations if on_gpu else runner_cfg.max_iterations_cpu
-    iterations = args.max_iterations or default_iterations
-    runner_cfg.max_iterations = iterations
-    experiment_dir = Path(args.log_root) / runner_cfg.experiment_name
-    resume_from = None
-    if args.resume:                                      # checked before the slow set-up
-        resume_from = find_checkpoint(find_run(experiment_dir, args.load_run, TASK), args.checkpoint)
-        read_checkpoint(resume_from, map_location="cpu")
-
-    seed_everything(train_cfg.seed)
-    env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
-    log_dir = new_run_dir(experiment_dir, runner_cfg.run_name)
-    try:                               # a run that fails to start leaves no half-made folder behind
-        rsl_rl_cfg = train_cfg.to_rsl_rl_dict()
-        write_text_atomic(log_dir / ENV_CFG_FILE, yaml.safe_dump(env_cfg.to_dict(), sort_keys=False))
-        write_text_atomic(log_dir / TRAIN_CFG_FILE, yaml.safe_dump(train_cfg.to_dict(), sort_keys=False))
-        write_text_atomic(log_dir / RSL_RL_CFG_FILE, json.dumps(rsl_rl_cfg, indent=2))
-        runner = LocoJumpRunner(env, rsl_rl_cfg, str(log_dir), device=device)
-        if resume_from is not None:
-            print(f"resuming from {resume_from}")
-            runner.resume(str(resume_from), map_location=device)
-        elif train_cfg.policy.zero_init_last_layer:
-            zero_last_layer(runner.alg.actor.mlp)
-    except BaseException:
-        shutil.rmtree(log_dir, ignore_errors=True)
-        raise
-    start = time.perf_counter()
-    try:
-        with _stop_on_sigint(env):
-            runner.learn(iterations, init_at_random_ep_len=runner_cfg.init_at_random_ep_len)
-    except TrainingInterrupted:
-        path = log_dir / f"model_{runner.current_learning_iteration}.pt"
-        runner.save(str(path))
-        print(f"interrupted after {time.perf_counter() - start:.0f} s; saved {path}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    print(f"run saved in {log_dir} ({time.perf_counter() - start:.0f} s of training)")
-    return 0
-
-
-def load_run_configs(run_dir: Path):
-    """The env and train configs a run was trained with, rebuilt from its saved files."""
-    import yaml
-
-    from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
-
-    configs = []
-    for name, cls in ((ENV_CFG_FILE, Go2LocoJumpCfg), (TRAIN_CFG_FILE, Go2LocoJumpPPOCfg)):
-        path = run_dir / name
-        if not path.is_file():
-            raise LocoJumpError(f"run {run_dir.name} lacks {name}; was it trained with train.py --task {TASK}?")
-        cfg = cls()
-        try:
-            cfg.update_from_dict(yaml.safe_load(path.read_text()) or {})
-        except (KeyError, TypeError, ValueError, yaml.YAMLError) as e:
-            raise LocoJumpError(f"{path} does not match this version's config: {e}") from e
-        configs.append(cfg)
-    return configs
+    return task_flow.train(spec(), args, env_cfg, train_cfg)
 
 
 def play(args: argparse.Namespace) -> int:
     """One episode per env with the trained policy (`Go2LocoJumpCfg.for_evaluation`); metrics as JSON."""
-    from locojump.envs.device import resolve_device
-    from locojump.envs.locojump_env import Go2LocoJumpEnv
-    from locojump.training.runner import LocoJumpRunner, read_checkpoint
-
-    check_counts(args)
-    experiment_dir = Path(args.log_root) / (getattr(args, "experiment_name", None) or TASK)
-    run_dir = find_run(experiment_dir, args.load_run, TASK)
-    checkpoint = find_checkpoint(run_dir, args.checkpoint)
-    env_cfg, train_cfg = load_run_configs(run_dir)
-    read_checkpoint(checkpoint, map_location="cpu")     # a bad file fails before the slow set-up
-    device = resolve_device(args.device)
-    on_gpu = device.startswith("cuda")
-    default_envs = env_cfg.env.num_envs_play if on_gpu else env_cfg.env.num_envs_cpu
-    env_cfg.env.num_envs = args.num_envs or default_envs
-    env_cfg.for_evaluation()
-
-    video, every = None, 0
-    if getattr(args, "video", None):
-        from locojump.render import open_video
-
-        every, video = open_video(Path(args.video), args.video_envs, env_cfg.env.num_envs)  # fails before the run
-    try:
-        seed_everything(train_cfg.seed)
-        env = Go2LocoJumpEnv(env_cfg, device, seed=train_cfg.seed)
-        with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
-            runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
-        runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
-        policy = runner.get_inference_policy(device)
-        recorder = None
-        if video is not None:
-            from locojump.render.recorder import WorldRecorder
-
-            recorder = WorldRecorder(env.world, None, args.video_envs, every)
-        metrics = run_episode(env, policy, recorder, video.append if video else None, every)
-        if recorder is not None:
-            recorder.close()
-    except BaseException:
-        if video is not None:
-            video.abort()         # no partial video left behind
-        raise
-    if video is not None:
-        metrics["video"] = str(video.close())
-    metrics.update({"run": run_dir.name, "checkpoint": checkpoint.name, "device": device})
-    if args.export:
-        export_dir = run_dir / "exported"
-        runner.export_policy_to_jit(str(export_dir), "policy.pt")
-        runner.export_policy_to_onnx(str(export_dir), "policy.onnx")
-        metrics["exported"] = sorted(p.name for p in export_dir.iterdir())
-    print(json.dumps(metrics, indent=2))
-    return 0
+    return task_flow.play(spec(), args)
 
 
-def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 0) -> dict:
-    """Step every env until each has ended one episode; tracking metrics over those first episodes. With a
-    `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps goes to
-    `frame_sink`."""
-    import torch
-
-    n, dev = env.num_envs, env.device
-    active = torch.ones(n, dtype=torch.bool, device=dev)
-    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
-    steps = torch.zeros(n, dtype=torch.float64, device=dev)
-    ret = torch.zeros(n, dtype=torch.float64, device=dev)
-    fell = torch.zeros(n, dtype=torch.bool, device=dev)
-    completed = torch.zeros_like(fell)
-    start = time.perf_counter()
-    obs = env.get_observations()
-    steps_taken = 0
-    ticker = Ticker("play")
-    for _ in range(int(env.max_episode_length)):
-        ticker.tick(steps_taken * env.dt, env.max_episode_length * env.dt, " s of episode")
-        with torch.inference_mode():
-            actions = policy(obs)
-        obs, reward, dones, _ = env.step(actions)
-        if recorder is not None and (steps_taken * env.decimation) % frame_every < env.decimation:
-            frame_sink(recorder.render())
-        steps_taken += 1
-        for k, v in env.tracking_sq_errors.items():
-            sums[k] += torch.where(active, v, 0.0).double()
-        steps += active.double()
-        ret += torch.where(active, reward, 0.0).double()
-        fell |= active & env.fall_buf
-        completed |= active & env.reference_end_buf
-        active &= ~dones
-        if not bool(active.any()):
-            break
-    elapsed = time.perf_counter() - start
-    count = steps.clamp(min=1)
-    out = {f"{k}_mse": float((v / count).mean()) for k, v in sums.items()}
-    out.update({
-        "num_envs": n, "falls": int(fell.sum()), "completed": float(completed.float().mean()),
-        "mean_episode_length_s": float(steps.mean()) * env.dt, "mean_return": float(ret.mean()),
-        "policy_steps_per_s": steps_taken * n / elapsed,
-    })
-    return out
+def load_run_configs(run_dir: Path) -> list:
+    """[env_cfg, train_cfg] a go2_locojump run was trained with, rebuilt from its saved files."""
+    return task_flow.load_run_configs(spec(), run_dir)

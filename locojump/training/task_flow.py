@@ -1,10 +1,12 @@
-"""The train / play flow of any PPO task, given its env and config classes (a `TaskSpec`).
+"""The train / play flow of every PPO task, given its env and config classes (a `TaskSpec`).
 
-It is `locojump_task`'s flow (run folders, saved configs that rebuild the run, atomic checkpoints, resume,
-Ctrl-C saving a final checkpoint, play's metrics JSON, export, video) with the task's classes as
-parameters; `locojump_task` keeps its own copy for go2_locojump, which another change may move onto this
-one. The helpers both share (seeding, argument checks, the SIGINT handler, one episode per env) are
-imported from it.
+A run lives under `<log_root>/<experiment_name>/<date_time>[_<run_name>]/`: the runner writes the
+checkpoints `model_<it>.pt` and the TensorBoard events there; `train` adds the configs rsl-rl does not
+write (env_cfg.yaml, train_cfg.yaml, and the exact rsl-rl dict as rsl_rl_cfg.json), which `play` reads
+back to rebuild the same env and policy. Checkpoints are atomic, `--resume` continues at the next
+iteration, and Ctrl-C (SIGINT) during training stops at the next env step, saves a final checkpoint of
+the last completed iteration and exits 130; a second Ctrl-C stops at once. `play` runs one episode per
+env (`for_evaluation` settings) and prints its metrics as JSON, optionally exporting and filming.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import random
 import shutil
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -21,13 +25,7 @@ from pathlib import Path
 
 from locojump.atomic import write_text_atomic
 from locojump.errors import LocoJumpError, TrainingInterrupted
-from locojump.training.locojump_task import (
-    EXIT_INTERRUPTED,
-    _stop_on_sigint,
-    check_counts,
-    run_episode,
-    seed_everything,
-)
+from locojump.progress import Ticker
 from locojump.training.runs import (
     ENV_CFG_FILE,
     RSL_RL_CFG_FILE,
@@ -36,6 +34,40 @@ from locojump.training.runs import (
     find_run,
     new_run_dir,
 )
+
+EXIT_INTERRUPTED = 130
+
+
+def seed_everything(seed: int) -> None:
+    import numpy as np
+    import torch
+
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def check_counts(args: argparse.Namespace) -> None:
+    if args.num_envs is not None and args.num_envs < 1:
+        raise LocoJumpError(f"--num_envs must be >= 1, got {args.num_envs}")
+    if getattr(args, "max_iterations", None) is not None and args.max_iterations < 1:
+        raise LocoJumpError(f"--max_iterations must be >= 1, got {args.max_iterations}")
+
+
+@contextlib.contextmanager
+def _stop_on_sigint(env):
+    """First SIGINT: ask the env to stop at its next step (TrainingInterrupted); the second: at once."""
+    def request_stop(signum, frame):
+        env.stop_requested = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        print("\ninterrupt: saving a final checkpoint after this env step (Ctrl-C again to stop now)",
+              file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, request_stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @dataclass(frozen=True)
@@ -174,3 +206,48 @@ def play(spec: TaskSpec, args: argparse.Namespace) -> int:
         metrics["exported"] = sorted(p.name for p in export_dir.iterdir())
     print(json.dumps(metrics, indent=2))
     return 0
+
+
+def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 0) -> dict:
+    """Step every env until each has ended one episode; tracking metrics over those first episodes. With a
+    `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps goes to
+    `frame_sink`."""
+    import torch
+
+    n, dev = env.num_envs, env.device
+    active = torch.ones(n, dtype=torch.bool, device=dev)
+    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
+    steps = torch.zeros(n, dtype=torch.float64, device=dev)
+    ret = torch.zeros(n, dtype=torch.float64, device=dev)
+    fell = torch.zeros(n, dtype=torch.bool, device=dev)
+    completed = torch.zeros_like(fell)
+    start = time.perf_counter()
+    obs = env.get_observations()
+    steps_taken = 0
+    ticker = Ticker("play")
+    for _ in range(int(env.max_episode_length)):
+        ticker.tick(steps_taken * env.dt, env.max_episode_length * env.dt, " s of episode")
+        with torch.inference_mode():
+            actions = policy(obs)
+        obs, reward, dones, _ = env.step(actions)
+        if recorder is not None and (steps_taken * env.decimation) % frame_every < env.decimation:
+            frame_sink(recorder.render())
+        steps_taken += 1
+        for k, v in env.tracking_sq_errors.items():
+            sums[k] += torch.where(active, v, 0.0).double()
+        steps += active.double()
+        ret += torch.where(active, reward, 0.0).double()
+        fell |= active & env.fall_buf
+        completed |= active & env.reference_end_buf
+        active &= ~dones
+        if not bool(active.any()):
+            break
+    elapsed = time.perf_counter() - start
+    count = steps.clamp(min=1)
+    out = {f"{k}_mse": float((v / count).mean()) for k, v in sums.items()}
+    out.update({
+        "num_envs": n, "falls": int(fell.sum()), "completed": float(completed.float().mean()),
+        "mean_episode_length_s": float(steps.mean()) * env.dt, "mean_return": float(ret.mean()),
+        "policy_steps_per_s": steps_taken * n / elapsed,
+    })
+    return out
