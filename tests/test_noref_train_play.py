@@ -3,11 +3,11 @@ the saved configs rebuild the run, and play prints the metrics of its policy."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
+from script_modules import load_script
 
 from locojump.envs.go2_noref_config import Go2NoRefCfg, Go2NoRefPPOCfg
 from locojump.tasks import get_task
@@ -16,14 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TASK = "go2_locojump_noref"
 
 
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(f"locojump_noref_script_{name}", ROOT / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-train_script, play_script = _script("train"), _script("play")
+train_script, play_script = load_script("train"), load_script("play")
 
 
 def _cfgs() -> tuple[Go2NoRefCfg, Go2NoRefPPOCfg]:

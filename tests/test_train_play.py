@@ -1,12 +1,12 @@
 """`train.py --task go2_locojump` and `play.py` on the CPU: a 2-iteration run, its saved configs and
 checkpoints, resuming, playing and exporting it, and the one-line errors for a bad run or checkpoint."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 import yaml
+from script_modules import load_script
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
 from locojump.tasks import get_task
@@ -14,14 +14,7 @@ from locojump.tasks import get_task
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _script(name: str):
-    spec = importlib.util.spec_from_file_location(f"locojump_script_{name}", ROOT / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-train_script, play_script = _script("train"), _script("play")
+train_script, play_script = load_script("train"), load_script("play")
 
 
 def _small_cfgs() -> tuple[Go2LocoJumpCfg, Go2LocoJumpPPOCfg]:

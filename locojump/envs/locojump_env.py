@@ -263,16 +263,8 @@ class Go2LocoJumpEnv(VecEnv):
         """Falls, finished references and time-outs, plus simulation faults: a world whose state is not
         finite or whose contact/constraint buffers overflowed (contacts were dropped, so what follows is
         not physics) ends its episode and is reset, counted in `fault_counts`; the others go on."""
-        sim = self.sim
-        self.nan_buf = ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
-        self.overflow_buf = sim.buffer_overflow() & ~self.nan_buf
-        fault = self.nan_buf | self.overflow_buf
-        sim.clear_overflow(fault)
-        self.fault_counts["nan_worlds"] += self.nan_buf.sum()
-        self.fault_counts["overflow_worlds"] += self.overflow_buf.sum()
-        criteria = self.cfg.termination.fall
-        touching = sim.base_touches_ground() if criteria.base_contact else None
-        fall = fallen(criteria, self.rpy, self.base_height, touching)
+        fault = self._simulation_faults()
+        fall = self._fallen()
         self.fall_buf = fall & ~fault
         self.tracking_failure_buf = self._lost_reference() & ~fall & ~fault
         failed = fall | fault | self.tracking_failure_buf
@@ -282,6 +274,24 @@ class Go2LocoJumpEnv(VecEnv):
             time_out |= self.reference_end_buf
         self.time_out_buf = time_out
         self.reset_buf = failed | self.reference_end_buf | time_out
+
+    def _simulation_faults(self) -> torch.Tensor:
+        """[N] bool: worlds whose state is not finite or whose contact buffers overflowed since the last
+        step (`nan_buf`, `overflow_buf`); their flags are cleared and they are counted in `fault_counts`."""
+        sim = self.sim
+        self.nan_buf = ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
+        self.overflow_buf = sim.buffer_overflow() & ~self.nan_buf
+        fault = self.nan_buf | self.overflow_buf
+        sim.clear_overflow(fault)
+        self.fault_counts["nan_worlds"] += self.nan_buf.sum()
+        self.fault_counts["overflow_worlds"] += self.overflow_buf.sum()
+        return fault
+
+    def _fallen(self) -> torch.Tensor:
+        """[N] bool: fallen by the config's criteria (locojump.metrics.fallen)."""
+        criteria = self.cfg.termination.fall
+        touching = self.sim.base_touches_ground() if criteria.base_contact else None
+        return fallen(criteria, self.rpy, self.base_height, touching)
 
     def _lost_reference(self) -> torch.Tensor:
         """[N] bool: the COM or the roll/pitch is beyond the termination limits from the reference."""

@@ -38,7 +38,6 @@ from locojump.envs.noref_commands import CommandSampler
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackingConfig
 from locojump.errors import LocoJumpError, TrainingInterrupted
-from locojump.metrics import fallen
 from locojump.reference.library import POS, STATE_DIM, VEL
 from locojump.reference.srb import planning_model_from_go2
 
@@ -256,16 +255,8 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def _check_termination(self) -> None:
         """Falls and time-outs, and simulation faults as the parent handles them (a world that went
         non-finite or dropped contacts is reset and counted in `fault_counts`)."""
-        sim = self.sim
-        self.nan_buf = ~(torch.isfinite(sim.qpos).all(-1) & torch.isfinite(sim.qvel).all(-1))
-        self.overflow_buf = sim.buffer_overflow() & ~self.nan_buf
-        fault = self.nan_buf | self.overflow_buf
-        sim.clear_overflow(fault)
-        self.fault_counts["nan_worlds"] += self.nan_buf.sum()
-        self.fault_counts["overflow_worlds"] += self.overflow_buf.sum()
-        criteria = self.cfg.termination.fall
-        touching = sim.base_touches_ground() if criteria.base_contact else None
-        self.fall_buf = fallen(criteria, self.rpy, self.base_height, touching) & ~fault
+        fault = self._simulation_faults()
+        self.fall_buf = self._fallen() & ~fault
         self.time_out_buf = (self.episode_length_buf >= self.max_episode_length) & ~self.fall_buf & ~fault
         self.reference_end_buf = self.time_out_buf & (self.episode_steps >= self.max_episode_length)
         self.reset_buf = self.fall_buf | fault | self.time_out_buf
