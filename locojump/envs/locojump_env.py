@@ -237,8 +237,8 @@ class Go2LocoJumpEnv(VecEnv):
         self.world.set_residual(scaled[:, :12], scaled[:, 12:])
 
     # ------------------------------------------------------------------ state
-    def _update_robot_state(self) -> None:
-        """Quantities shared by observations, rewards and terminations, computed once per step."""
+    def _update_base_state(self) -> None:
+        """The trunk's orientation, rpy, world angular velocity, body linear velocity and the COM."""
         sim = self.sim
         self.rot = quat_to_matrix(sim.base_quat)
         self.rpy = matrix_to_rpy(self.rot)
@@ -246,6 +246,11 @@ class Go2LocoJumpEnv(VecEnv):
         self.lin_vel_body = (self.rot.transpose(-1, -2) @ sim.base_lin_vel.unsqueeze(-1)).squeeze(-1)
         self.com_pos, self.com_vel = com_from_base(sim.base_pos, self.rot, self.ang_vel_world,
                                                    sim.base_lin_vel, self.controller.com_offset)
+
+    def _update_robot_state(self) -> None:
+        """Quantities shared by observations, rewards and terminations, computed once per step."""
+        sim = self.sim
+        self._update_base_state()
         current = self.tracker.current()
         self.ref_state, self.ref_contact = current["state"], current["contact"]
         self.foot_contact = sim.foot_contact(self.cfg.reference.contact_threshold)
@@ -377,29 +382,40 @@ class Go2LocoJumpEnv(VecEnv):
         noisy["foot_pos"] = noisy["foot_pos"] + (noisy["com_pos"] - self.com_pos)[:, None]
         return MeasuredState(**noisy)
 
+    def _proprioception(self, m: MeasuredState) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """The robot's own measured terms (body frame, feet relative to the COM, contacts) that every task
+        observes, and the measured orientation matrix they were rotated with."""
+        rot = rpy_to_matrix(m.rpy) if m.rpy is not self.rpy else self.rot   # the measured orientation
+        rot_t = rot.transpose(-1, -2)
+        feet = (rot_t.unsqueeze(1) @ (m.foot_pos - m.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+        return {
+            "lin_vel_body": (rot_t @ m.lin_vel.unsqueeze(-1)).squeeze(-1),
+            "ang_vel_body": m.ang_vel,
+            "joint_pos": m.joint_pos - self.default_joint_pos,
+            "joint_vel": m.joint_vel,
+            "feet_rel_com": feet.reshape(self.num_envs, 12),
+            "foot_contact": self.foot_contact.float(),
+        }, rot
+
+    def _measured_base_height(self, m: MeasuredState) -> torch.Tensor:
+        """[N, 1] base height over the ground with the measured COM's height noise."""
+        return (self.base_height + (m.com_pos[:, 2] - self.com_pos[:, 2])).unsqueeze(-1)
+
     def _policy_terms(self, measured: MeasuredState | None = None) -> dict[str, torch.Tensor]:
         """Named pieces of the policy observation, in order (see `observation_layout`), all computed
         from one measured state."""
         m = measured if measured is not None else self._measured_state()
         n = self.num_envs
-        rot = rpy_to_matrix(m.rpy) if m.rpy is not self.rpy else self.rot   # the measured orientation
-        rot_t = rot.transpose(-1, -2)
-        feet = (rot_t.unsqueeze(1) @ (m.foot_pos - m.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+        proprio, rot = self._proprioception(m)
         ang_vel_world = (rot @ m.ang_vel.unsqueeze(-1)).squeeze(-1)
         ref = self.ref_state
         h_states, h_contact = self._observation_horizon()
         h_rel = torch.cat([h_states[..., POS] - m.com_pos[:, None], h_states[..., VEL], h_states[..., ACC],
                            wrap_angle(h_states[..., RPY] - m.rpy[:, None]), h_states[..., OMEGA]], dim=-1)
-        base_height = self.base_height + (m.com_pos[:, 2] - self.com_pos[:, 2])
         return {
-            "base_height": base_height.unsqueeze(-1),
+            "base_height": self._measured_base_height(m),
             "rpy": m.rpy,
-            "lin_vel_body": (rot_t @ m.lin_vel.unsqueeze(-1)).squeeze(-1),
-            "ang_vel_body": m.ang_vel,
-            "joint_pos": m.joint_pos - self.default_joint_pos,
-            "joint_vel": m.joint_vel,
-            "feet_rel_com": feet.reshape(n, 12),
-            "foot_contact": self.foot_contact.float(),
+            **proprio,
             "ref_pos_error": ref[:, POS] - m.com_pos,
             "ref_rpy_error": wrap_angle(ref[:, RPY] - m.rpy),
             "ref_vel_error": ref[:, VEL] - m.lin_vel,
@@ -455,18 +471,24 @@ class Go2LocoJumpEnv(VecEnv):
         out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
 
-    def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-term reward rates (episode sum / duration, per s) and termination causes of `env_ids`."""
+    def _episode_common_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Per-term reward rates (episode sum / duration, per s), falls, simulation faults and the episode
+        length of `env_ids`: what every task logs."""
         duration = self.episode_steps[env_ids].float().clamp(min=1) * self.dt
         out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean()
                for name, sums in self.episode_sums.items()}
         out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
+        out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
+        out["Episode/length_s"] = duration.mean()
+        return out
+
+    def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The common episode metrics and this task's termination causes of `env_ids`."""
+        out = self._episode_common_metrics(env_ids)
         out["Episode_Termination/tracking_failure"] = self.tracking_failure_buf[env_ids].float().mean()
         out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
-        out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
         timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]
         out["Episode_Termination/time_out"] = timed.float().mean()
-        out["Episode/length_s"] = duration.mean()
         if self.cfg.curriculum.enabled:
             out["Curriculum/mean_level"] = self.curriculum.level.float().mean()
         return out

@@ -27,8 +27,6 @@ from tensordict import TensorDict
 
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.gait_sequence import GAIT_NAMES, PRONK, STAND, GaitSequencer
-from locojump.controllers.locojump_controller import com_from_base
-from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 from locojump.envs.commanded_world import CommandedGo2
 from locojump.envs.domain_rand import DomainRandomizer
 from locojump.envs.go2_locojump_config import fields_of
@@ -228,12 +226,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def _update_robot_state(self) -> None:
         """The parent's robot quantities; the ground is flat at 0 and the schedule is the gait clock's."""
         sim = self.sim
-        self.rot = quat_to_matrix(sim.base_quat)
-        self.rpy = matrix_to_rpy(self.rot)
-        self.ang_vel_world = (self.rot @ sim.base_ang_vel.unsqueeze(-1)).squeeze(-1)
-        self.lin_vel_body = (self.rot.transpose(-1, -2) @ sim.base_lin_vel.unsqueeze(-1)).squeeze(-1)
-        self.com_pos, self.com_vel = com_from_base(sim.base_pos, self.rot, self.ang_vel_world, sim.base_lin_vel,
-                                                   self.controller.com_offset)
+        self._update_base_state()
         self.schedule = self.gaits.clock.schedule()
         self.foot_contact = sim.foot_contact(self.cfg.gait.contact_threshold)
         self.base_height = sim.base_pos[:, 2]
@@ -293,22 +286,14 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def _policy_terms(self, measured: MeasuredState | None = None) -> dict[str, torch.Tensor]:
         """Named pieces of the policy observation, in order, from one measured (noisy) state."""
         m = measured if measured is not None else self._measured_state()
-        n = self.num_envs
-        rot = rpy_to_matrix(m.rpy) if m.rpy is not self.rpy else self.rot
-        rot_t = rot.transpose(-1, -2)
-        feet = (rot_t.unsqueeze(1) @ (m.foot_pos - m.com_pos[:, None]).unsqueeze(-1)).squeeze(-1)
+        proprio, _ = self._proprioception(m)
         clock = self.gaits.clock
         angle = 2 * math.pi * clock.phase
         one_hot = torch.eye(len(GAIT_NAMES), device=self.device)
         return {
-            "base_height": (self.base_height + (m.com_pos[:, 2] - self.com_pos[:, 2])).unsqueeze(-1),
+            "base_height": self._measured_base_height(m),
             "roll_pitch": m.rpy[:, :2],
-            "lin_vel_body": (rot_t @ m.lin_vel.unsqueeze(-1)).squeeze(-1),
-            "ang_vel_body": m.ang_vel,
-            "joint_pos": m.joint_pos - self.default_joint_pos,
-            "joint_vel": m.joint_vel,
-            "feet_rel_com": feet.reshape(n, 12),
-            "foot_contact": self.foot_contact.float(),
+            **proprio,
             "velocity_command": self.velocity_command().unsqueeze(-1),
             "jump_height_command": self.commands.jump_height.unsqueeze(-1),
             "gait": one_hot[self.gaits.gait],
@@ -342,13 +327,8 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
 
     def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-term reward rates and termination causes of `env_ids`, plus the jumps' apex errors."""
-        duration = self.episode_steps[env_ids].float().clamp(min=1) * self.dt
-        out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean()
-               for name, sums in self.episode_sums.items()}
-        out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
+        out = self._episode_common_metrics(env_ids)
         out["Episode_Termination/completed"] = self.reference_end_buf[env_ids].float().mean()
-        out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
-        out["Episode/length_s"] = duration.mean()
         jumps = self.jump_count[env_ids]
         out["Episode/jumps"] = jumps.float().mean()
         if bool((jumps > 0).any()):        # episodes end at a host sync already (the reset ids)

@@ -67,10 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = find_run(Path(args.log_root) / (args.experiment_name or TASK), args.load_run, TASK)
         checkpoint = find_checkpoint(run_dir, args.checkpoint)
         dest = ship_policy(run_dir, checkpoint, pretrained_dir(TASK))
+        print(f"shipped {run_dir.name}/{checkpoint.name} to {dest}")
+        return 0
     except LocoJumpError as e:
         return print_error(e)
-    print(f"shipped {run_dir.name}/{checkpoint.name} to {dest}")
-    return 0
 
 
 if __name__ == "__main__":
