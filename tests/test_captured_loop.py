@@ -69,3 +69,32 @@ def test_cuda_graph_replay_matches_eager_loop(library):
     torch.testing.assert_close(graphed["states"], eager["states"], atol=2e-3, rtol=2e-3)
     assert torch.equal(graphed["ptr"], eager["ptr"])
     torch.testing.assert_close(graphed["torque_sq"], eager["torque_sq"], rtol=1e-2, atol=1.0)
+
+
+def test_torque_delay_applies_the_torque_commanded_that_many_steps_before(library):
+    """With a delay line, env b's applied torque (MuJoCo's ctrl) at step k is the controller's torque of
+    step k - delay[b]; right after a reset the ring holds fewer, and the oldest torque since is used.
+    The delay line is part of the captured loop: graph replay and eager stepping agree."""
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2, TrackingConfig
+
+    states = {}
+    for use_graph in (False, True):
+        world = TrackedGo2(library, SimConfig(num_envs=3, device="cpu", use_graph=use_graph),
+                           tracking=TrackingConfig(capture_graph=use_graph, max_torque_delay_steps=5))
+        world.reset()
+        world.set_torque_delay(torch.arange(3), torch.tensor([0, 2, 5]))
+        commanded, applied = [], []
+        for _ in range(4):                              # 4 policy steps of 5 physics steps
+            for _ in range(5):
+                world.physics_step()                    # eager, to see every step's torque
+                commanded.append(world.last_output.torque.clone())
+                applied.append(world.sim.ctrl.clone())
+        for k in range(len(applied)):
+            for b, d in enumerate((0, 2, 5)):
+                torch.testing.assert_close(applied[k][b], commanded[max(k - d, 0)][b])
+        states[use_graph] = _run(world, policy_steps=3)["states"]
+        assert bool(world._graphs) == use_graph
+    torch.testing.assert_close(states[True], states[False], atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="0..5 physics steps"):
+        world.set_torque_delay(torch.arange(1), torch.tensor([6]))

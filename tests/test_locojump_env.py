@@ -275,6 +275,11 @@ def test_randomised_payload_and_motors_reach_the_simulation():
     assert torch.equal(env.sim.actuator_gainprm[:, :, 0], dr.motor_strength)
     lo, hi = cfg.domain_rand.motor_strength_range
     assert ((dr.motor_strength >= lo) & (dr.motor_strength <= hi)).all()
+    # 0-10 ms of actuator delay in 2 ms physics steps: a delay line of 5, each env's delay within it
+    assert env.world.tracking.max_torque_delay_steps == 5
+    assert ((env.world.torque_delay >= 0) & (env.world.torque_delay <= 5)).all()
+    cfg.for_evaluation()
+    assert Go2LocoJumpEnv(cfg, "cpu", seed=0).world.tracking.max_torque_delay_steps == 0
 
 
 def test_observation_noise_is_one_measurement_per_quantity():

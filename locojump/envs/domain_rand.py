@@ -1,24 +1,37 @@
 """Domain randomisation of the go2_locojump env (`cfg.domain_rand`): what the policy must be robust to.
 
 Per env, drawn at each reset: foot-ground friction, a trunk payload (mass and COM shift), the motor
-strength per joint and the start velocity; during the episode, base pushes. The values are written into
-the simulator's per-world model fields and state in place, so the captured physics loop sees them; the
-model-based controller keeps planning with the nominal robot, as it would on hardware.
+strength per joint, an actuator delay and the start velocity; during the episode, base pushes. The
+values are written into the simulator's per-world model fields, TrackedGo2's delay line and the state
+in place, so the captured physics loop sees them; the model-based controller keeps planning with the
+nominal robot, as it would on hardware.
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
 
-from locojump.envs.sim import Go2Sim
+from locojump.envs.tracking import TrackedGo2
+
+
+def max_torque_delay_steps(cfg, physics_dt: float) -> int:
+    """Physics steps of the longest actuator delay `cfg` (a `domain_rand` section) may draw: the length of
+    the delay line TrackedGo2 needs (TrackingConfig.max_torque_delay_steps)."""
+    lo, hi = cfg.torque_delay_ms
+    if not 0 <= lo <= hi:
+        raise ValueError(f"cfg.domain_rand.torque_delay_ms must be 0 <= lo <= hi ms, got {(lo, hi)}")
+    return math.ceil(hi * 1e-3 / physics_dt - 1e-9) if cfg.randomize_torque_delay else 0
 
 
 class DomainRandomizer:
-    def __init__(self, cfg, sim: Go2Sim, policy_dt: float, generator: torch.Generator) -> None:
+    def __init__(self, cfg, world: TrackedGo2, policy_dt: float, generator: torch.Generator) -> None:
         """`cfg`: the task config's `domain_rand` section; `policy_dt`: s per policy step (push timing)."""
         if cfg.push_interval_s <= 0:
             raise ValueError(f"cfg.domain_rand.push_interval_s must be > 0 s, got {cfg.push_interval_s}")
-        self.cfg, self.sim, self.generator = cfg, sim, generator
+        sim = world.sim
+        self.cfg, self.world, self.sim, self.generator = cfg, world, sim, generator
         n, dev = sim.num_envs, sim.qpos.device
         self.device = dev
         model_friction = float(sim.geom_friction[0, sim.foot_geom_ids[0], 0])
@@ -54,6 +67,11 @@ class DomainRandomizer:
         if c.randomize_motor_strength:
             self.motor_strength[env_ids] = self.uniform((n, self.motor_strength.shape[1]), *c.motor_strength_range)
             self.sim.set_motor_strength(self.motor_strength)
+        if c.randomize_torque_delay:
+            # whole physics steps: the delay line runs at the 500 Hz of the controller
+            lo, hi = (ms * 1e-3 / self.sim.dt for ms in c.torque_delay_ms)
+            steps = torch.floor(self.uniform((n,), lo, hi) + 0.5).long()
+            self.world.set_torque_delay(env_ids, steps.clamp(0, self.world.tracking.max_torque_delay_steps))
 
     def push(self, episode_steps: torch.Tensor) -> None:
         """Every `push_interval` policy steps of its episode, an env's base gets a random horizontal kick

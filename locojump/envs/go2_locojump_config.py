@@ -247,6 +247,10 @@ class Go2LocoJumpCfg(BaseConfig):
         # Torque per unit of command, per joint (motor constant, gearbox losses, battery sag)
         randomize_motor_strength = True
         motor_strength_range = (0.9, 1.1)
+        # Actuator delay per env, whole physics steps of 2 ms: the torque applied is the one commanded
+        # that long before (motor drivers and the bus of a real Go2)
+        randomize_torque_delay = True
+        torque_delay_ms = (0.0, 10.0)
         # Base velocity kicks every push_interval_s (legged_gym's push_robots)
         push_robots = True
         push_interval_s = 3.0
@@ -282,6 +286,7 @@ class Go2LocoJumpCfg(BaseConfig):
         self.noise.add_noise = False
         dr = self.domain_rand
         dr.randomize_friction = dr.randomize_payload = dr.randomize_motor_strength = dr.push_robots = False
+        dr.randomize_torque_delay = False
         dr.start_lin_vel = dr.start_ang_vel = 0.0
         self.reference.random_start = False
         self.curriculum.enabled = False

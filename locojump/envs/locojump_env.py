@@ -35,7 +35,7 @@ from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 from locojump.envs.curriculum import ReferenceCurriculum
-from locojump.envs.domain_rand import DomainRandomizer
+from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
@@ -70,7 +70,8 @@ def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
     """The controller's contact horizon and the tracker's progress rule, from the task config."""
     r = cfg.reference
     return TrackingConfig(r.controller_horizon_steps, r.controller_horizon_spacing, r.touchdown_window,
-                          r.contact_threshold)
+                          r.contact_threshold,
+                          max_torque_delay_steps=max_torque_delay_steps(cfg.domain_rand, cfg.env.physics_dt))
 
 
 class Go2LocoJumpEnv(VecEnv):
@@ -111,7 +112,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.raw_actions = torch.zeros_like(self.actions)   # before clipping: what the residual penalty sees
         self.last_actions = torch.zeros_like(self.actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
-        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.sim, self.dt, self.generator)
+        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.world, self.dt, self.generator)
         sampler = cfg.reference.sampler
         difficulty = self.tracker.lib.jump_difficulty(sampler.jump_distance, sampler.jump_height[1],
                                                       sampler.jump_gap[1]).to(dev)

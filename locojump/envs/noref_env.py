@@ -28,7 +28,7 @@ from tensordict import TensorDict
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.gait_sequence import GAIT_NAMES, PRONK, STAND, GaitSequencer
 from locojump.envs.commanded_world import CommandedGo2
-from locojump.envs.domain_rand import DomainRandomizer
+from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
 from locojump.envs.go2_locojump_config import fields_of
 from locojump.envs.go2_noref_config import Go2NoRefCfg
 from locojump.envs.locojump_env import Go2LocoJumpEnv, MeasuredState
@@ -73,7 +73,8 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.commands = CommandSampler(cfg.commands, self.stand_height, float(planning.z_max), GRAVITY, n, device)
         sim_cfg = SimConfig(num_envs=n, device=device, nconmax=cfg.env.nconmax, njmax=cfg.env.njmax,
                             overflow=cfg.env.overflow)
-        tracking = TrackingConfig(g.horizon_steps, g.horizon_spacing, contact_threshold=g.contact_threshold)
+        tracking = TrackingConfig(g.horizon_steps, g.horizon_spacing, contact_threshold=g.contact_threshold,
+                                  max_torque_delay_steps=max_torque_delay_steps(cfg.domain_rand, cfg.env.physics_dt))
         self.world = CommandedGo2(self.gaits, sim_cfg, cfg.env.physics_dt, cfg.controller, tracking)
         self.sim, self.tracker, self.controller = self.world.sim, self.world.tracker, self.world.controller
         self.device = dev = self.world.device
@@ -91,7 +92,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.raw_actions = torch.zeros_like(self.actions)
         self.last_actions = torch.zeros_like(self.actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet
-        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.sim, self.dt, self.generator)
+        self.domain_rand = DomainRandomizer(cfg.domain_rand, self.world, self.dt, self.generator)
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}

@@ -49,6 +49,27 @@ class TrackingConfig:
     touchdown_window: int = 25     # steps the tracker may hold or skip for a late/early touchdown
     contact_threshold: float = 5.0  # N of normal force for a foot to count as touching
     capture_graph: bool = True     # capture `step(k)` once as a Warp graph and replay it (Warp controller)
+    # Longest actuator delay an env may be given (`torque_delay`), physics steps; 0: no delay line at all
+    max_torque_delay_steps: int = 0
+
+
+@wp.kernel
+def torque_delay_kernel(torque: wp.array2d(dtype=wp.float32), delay: wp.array(dtype=wp.int64),
+                        history: wp.array3d(dtype=wp.float32), head: wp.array(dtype=wp.int64),
+                        filled: wp.array(dtype=wp.int64), ctrl: wp.array2d(dtype=wp.float32)):
+    """Per env: push this step's commanded torque into a ring of the last L and apply the one `delay`
+    steps old (fewer just after a reset, when the ring holds fewer: the oldest torque since the reset)."""
+    b = wp.tid()
+    length = wp.int64(history.shape[1])
+    h = head[b]
+    for j in range(12):
+        history[b, h, j] = torque[b, j]
+    d = wp.min(delay[b], filled[b])
+    src = (h - d + length) % length
+    for j in range(12):
+        ctrl[b, j] = history[b, src, j]
+    head[b] = (h + wp.int64(1)) % length
+    filled[b] = wp.min(filled[b] + wp.int64(1), length - wp.int64(1))
 
 
 @wp.kernel
@@ -126,6 +147,7 @@ class TrackedGo2:
         self._stats_outputs = [wp.from_torch(t) for t in (self.foot_contact_buf, self.torque_sq_mean,
                                                            self.qp_failure_rate)]
         self._sensordata = wp.from_torch(self.sim.sensordata)
+        self._sim_ctrl = wp.from_torch(self.sim.ctrl)
         wp.load_module(step_statistics_kernel.module, device=self._wp_device)
         # Whole-loop graphs need every op of a physics step to be a Warp launch: the Warp controller and
         # the tracker's kernel (the torch composition is the test oracle and runs eagerly).
@@ -134,6 +156,19 @@ class TrackedGo2:
         self._graphs: dict[int, object] = {}
         self._capture_stream = wp.Stream(self._wp_device) if self.device.type == "cuda" else None
         self._eager_steps_done: set[int] = set()
+        # Actuator delay line (domain randomisation): the torque applied is the one `torque_delay` steps old
+        max_delay = int(self.tracking.max_torque_delay_steps)
+        if max_delay < 0:
+            raise ValueError(f"max_torque_delay_steps must be >= 0, got {max_delay}")
+        self.torque_delay = torch.zeros(n, dtype=torch.int64, device=dev)      # physics steps, per env
+        self._delay_args = None
+        if max_delay > 0:
+            history = torch.zeros(n, max_delay + 1, 12, device=dev)
+            self._delay_head = torch.zeros(n, dtype=torch.int64, device=dev)
+            self._delay_filled = torch.zeros(n, dtype=torch.int64, device=dev)
+            self._delay_args = [wp.from_torch(t) for t in (self.torque_delay, history, self._delay_head,
+                                                            self._delay_filled)]
+            wp.load_module(torque_delay_kernel.module, device=self._wp_device)
 
     # ------------------------------------------------------------------ terrain
     def env_terrain(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -173,6 +208,16 @@ class TrackedGo2:
             self.warp_controller.reset(ids, feet)
         else:
             self.controller.reset(ids, feet)
+        if self._delay_args is not None:
+            self._delay_filled[ids] = 0        # the delay line starts empty: no torque from before the reset
+
+    def set_torque_delay(self, env_ids: torch.Tensor, steps: torch.Tensor) -> None:
+        """Actuator delay of these envs, in physics steps (0 .. TrackingConfig.max_torque_delay_steps)."""
+        limit = int(self.tracking.max_torque_delay_steps)
+        if bool(((steps < 0) | (steps > limit)).any()):
+            raise ValueError(f"torque delays must be 0..{limit} physics steps (TrackingConfig."
+                             f"max_torque_delay_steps), got {steps.min().item()}..{steps.max().item()}")
+        self.torque_delay[env_ids] = steps.to(self.torque_delay)
 
     # ------------------------------------------------------------------ stepping
     def reference_command(self) -> ReferenceCommand:
@@ -191,13 +236,20 @@ class TrackedGo2:
         """Controller -> torques -> one physics step -> foot contacts and step statistics -> tracker
         progress. No host sync. `weight` / `first`: this step's share of `torque_sq_mean` and
         `qp_failure_rate`, and whether it starts them afresh. `in_capture`: inside a whole-loop graph."""
+        delayed = self._delay_args is not None
         if self.warp_controller is not None:   # one kernel; it writes the torques into sim.ctrl itself
-            out = self.warp_controller.step_tracked(self, delta_state, delta_feet, write_ctrl=True)
+            out = self.warp_controller.step_tracked(self, delta_state, delta_feet, write_ctrl=not delayed)
             self.last_reference = self._warp_reference
         else:
             ref = self.last_reference = self.reference_command()
             out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
-            self.sim.ctrl.copy_(out.torque)
+            if not delayed:
+                self.sim.ctrl.copy_(out.torque)
+        if delayed:
+            torque = out.torque if out.torque.is_contiguous() else out.torque.contiguous()
+            wp.launch(torque_delay_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
+                      inputs=[wp.from_torch(torque), self._delay_args[0]], outputs=[*self._delay_args[1:],
+                                                                                    self._sim_ctrl])
         self.sim.step_raw(replay_graph=not in_capture)
         torque = out.torque if out.torque.is_contiguous() else out.torque.contiguous()
         wp.launch(step_statistics_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
