@@ -14,8 +14,6 @@ landing point p_d when the tracker reaches that jump's touchdown step.
 
 from __future__ import annotations
 
-import contextlib
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -40,15 +38,6 @@ def _group_metrics(sums: dict[str, torch.Tensor], steps: torch.Tensor, fell: tor
     if per_jump:                                           # one reference: the jumps are the same for all envs
         out["landing_errors"] = [float(np.nanmean(col)) if np.isfinite(col).any() else None for col in errors.T]
     return out
-
-
-def _load_policy(env, train_cfg, checkpoint: Path, device: str):
-    from locojump.training.runner import LocoJumpRunner
-
-    with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
-        runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
-    runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
-    return runner.get_inference_policy(device)
 
 
 def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=None,
@@ -92,19 +81,27 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
     return {"sums": sums, "steps": steps, "fell": fell, "done": done, "landing": landing}
 
 
-def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str, paired: bool,
-              max_time_factor: float, label: str, per_jump: bool, reference=None, video=None,
+def _run_configs(run_dir: Path, checkpoint: Path) -> list:
+    """The run's [env_cfg, train_cfg], with its checkpoint checked readable: both fail before the slow
+    set-up (references, kernels)."""
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import read_checkpoint
+
+    configs = load_run_configs(run_dir)
+    read_checkpoint(checkpoint, map_location="cpu")
+    return configs
+
+
+def _evaluate(library, env_cfg, train_cfg, run_dir: Path, checkpoint: Path, group: int, device: str,
+              paired: bool, max_time_factor: float, label: str, per_jump: bool, reference=None, video=None,
               video_every: int = 0, video_envs: int = 1) -> dict:
     """The run's policy on `group` envs of `library` (env i: reference i % refs), and with `paired` the
     zero residual on `group` more envs with the same references beside them (the zero envs first).
     With `video` (a locojump.render VideoWriter), the first `video_envs` policy envs are filmed, or
     with `paired` the first zero-residual env beside the first policy env."""
     from locojump.envs.locojump_env import Go2LocoJumpEnv
-    from locojump.training.locojump_task import load_run_configs
-    from locojump.training.runner import read_checkpoint
+    from locojump.training.task_flow import load_inference_policy
 
-    env_cfg, train_cfg = load_run_configs(run_dir)
-    read_checkpoint(checkpoint, map_location="cpu")
     env_cfg.env.num_envs = 2 * group if paired else group
     env_cfg.for_evaluation()
     length_s = float(library.lengths.max()) * library.dt
@@ -112,7 +109,7 @@ def _evaluate(library, run_dir: Path, checkpoint: Path, group: int, device: str,
     env = Go2LocoJumpEnv(env_cfg, device, library=library, seed=train_cfg.seed)
     refs = torch.arange(group, device=env.device) % library.num_refs
     env.assign_references(torch.cat([refs, refs]) if paired else refs)
-    policy = _load_policy(env, train_cfg, checkpoint, device)
+    _, policy = load_inference_policy(env, train_cfg, checkpoint, device)
     zero = group if paired else 0
     recorder = None
     if video is not None:
@@ -140,13 +137,12 @@ def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Pa
     residual on the same reference ({"zero": {...}, "policy": {...}}); `video`: see `_evaluate`."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary, build_reference, load_sequence
-    from locojump.training.locojump_task import load_run_configs
 
-    env_cfg, _ = load_run_configs(run_dir)
+    env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
     device = resolve_device(device)
     reference = build_reference(load_sequence(sequence), cfg=env_cfg.reference.builder)
     library = ReferenceLibrary.from_references([reference], device=device)
-    result = _evaluate(library, run_dir, checkpoint, num_envs, device, paired, max_time_factor,
+    result = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, num_envs, device, paired, max_time_factor,
                        f"evaluate {Path(str(sequence)).name}", per_jump=True, reference=reference, video=video,
                        video_every=video_every, video_envs=video_envs)
     return {"sequence": str(sequence), **result}
@@ -158,18 +154,17 @@ def evaluate_run_on_sampled(count: int, run_dir: Path, checkpoint: Path, seed: i
     drawn with `seed`, which must differ from the training library's; `paired` adds the zero residual."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary
-    from locojump.training.locojump_task import load_run_configs
 
     if count < 1:
         raise LocoJumpError(f"--sampled must be >= 1 sequences, got {count}")
-    env_cfg, _ = load_run_configs(run_dir)
+    env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
     if seed == env_cfg.reference.seed:
         raise LocoJumpError(f"--sample_seed {seed} is the training library's seed: those references are not "
                             "held out; pick another")
     device = resolve_device(device)
     library = ReferenceLibrary.sample(count, seed, env_cfg.sampler_config(), cfg=env_cfg.reference.builder,
                                       device=device)
-    result = _evaluate(library, run_dir, checkpoint, count, device, paired, max_time_factor,
+    result = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, count, device, paired, max_time_factor,
                        f"evaluate {count} sampled", per_jump=False)
     return {"sampled": count, "sample_seed": seed, **result}
 

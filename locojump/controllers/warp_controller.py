@@ -1082,14 +1082,8 @@ class WarpLocoJumpController:
     def step_tracked(self, world, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,
                      write_ctrl: bool = True) -> ControllerOutput:
         """:meth:`step` on a TrackedGo2's simulator state and tracker pointers; with `write_ctrl` the torque also
-        goes straight into ``sim.ctrl``. The foot touch sensors are read as a view of ``sim.sensordata`` when
-        they are consecutive (they are in the Go2 scene), else gathered (one torch op)."""
+        goes straight into ``sim.ctrl``. The foot touch sensors are TrackedGo2's view of ``sim.sensordata``."""
         sim, tracker = world.sim, world.tracker
-        adr = [int(a) for a in sim.touch_adr]
-        if adr == list(range(adr[0], adr[0] + 4)):
-            force = sim.sensordata[:, adr[0]:adr[0] + 4]
-        else:
-            force = sim.foot_contact_force
         return self.step(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos,
-                         sim.joint_vel, sim.joint_bias_torque, force, tracker.ref, tracker.ptr, delta_state,
-                         delta_feet, sim.ctrl if write_ctrl else None)
+                         sim.joint_vel, sim.joint_bias_torque, world.foot_touch_force, tracker.ref, tracker.ptr,
+                         delta_state, delta_feet, sim.ctrl if write_ctrl else None)

@@ -73,7 +73,7 @@ def torque_delay_kernel(torque: wp.array2d(dtype=wp.float32), delay: wp.array(dt
 
 
 @wp.kernel
-def step_statistics_kernel(sensordata: wp.array2d(dtype=wp.float32), touch_start: int, threshold: float,
+def step_statistics_kernel(foot_touch_force: wp.array2d(dtype=wp.float32), threshold: float,
                            torque: wp.array2d(dtype=wp.float32), qp_status: wp.array(dtype=wp.int64),
                            solved: wp.int64, weight: float, first: int,
                            foot_contact: wp.array2d(dtype=wp.bool), torque_sq_mean: wp.array(dtype=wp.float32),
@@ -82,7 +82,7 @@ def step_statistics_kernel(sensordata: wp.array2d(dtype=wp.float32), touch_start
     tracker), and the running means over the physics steps of a policy step (`first`: the first of them)."""
     b = wp.tid()
     for leg in range(4):
-        foot_contact[b, leg] = sensordata[b, touch_start + leg] > threshold
+        foot_contact[b, leg] = foot_touch_force[b, leg] > threshold
     sq = wp.float32(0.0)   # a dynamic variable: it changes in the loop
     for j in range(12):
         sq += torque[b, j] * torque[b, j]
@@ -142,11 +142,12 @@ class TrackedGo2:
         adr = [int(a) for a in self.sim.touch_adr]
         if adr != list(range(adr[0], adr[0] + 4)):
             raise ValueError(f"the scene's foot touch sensors must be consecutive, got addresses {adr}")
-        self._touch_start = adr[0]
+        # [N, 4] N, a view of the touch sensors: what the controller and the step statistics read
+        self.foot_touch_force = self.sim.sensordata[:, adr[0]:adr[0] + 4]
         self._wp_device = self.sim.wp_device
         self._stats_outputs = [wp.from_torch(t) for t in (self.foot_contact_buf, self.torque_sq_mean,
                                                            self.qp_failure_rate)]
-        self._sensordata = wp.from_torch(self.sim.sensordata)
+        self._foot_touch_force = wp.from_torch(self.foot_touch_force)
         self._sim_ctrl = wp.from_torch(self.sim.ctrl)
         wp.load_module(step_statistics_kernel.module, device=self._wp_device)
         # Whole-loop graphs need every op of a physics step to be a Warp launch: the Warp controller and
@@ -245,16 +246,14 @@ class TrackedGo2:
             out = self.controller.compute(self.robot_state(), ref, delta_state, delta_feet, self.ground_height)
             if not delayed:
                 self.sim.ctrl.copy_(out.torque)
+        torque = wp.from_torch(out.torque if out.torque.is_contiguous() else out.torque.contiguous())
         if delayed:
-            torque = out.torque if out.torque.is_contiguous() else out.torque.contiguous()
             wp.launch(torque_delay_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
-                      inputs=[wp.from_torch(torque), self._delay_args[0]], outputs=[*self._delay_args[1:],
-                                                                                    self._sim_ctrl])
+                      inputs=[torque, self._delay_args[0]], outputs=[*self._delay_args[1:], self._sim_ctrl])
         self.sim.step_raw(replay_graph=not in_capture)
-        torque = out.torque if out.torque.is_contiguous() else out.torque.contiguous()
         wp.launch(step_statistics_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
-                  inputs=[self._sensordata, self._touch_start, float(self.tracking.contact_threshold),
-                          wp.from_torch(torque), wp.from_torch(out.qp_status), int(QPStatus.SOLVED),
+                  inputs=[self._foot_touch_force, float(self.tracking.contact_threshold),
+                          torque, wp.from_torch(out.qp_status), int(QPStatus.SOLVED),
                           float(weight), int(first)], outputs=self._stats_outputs)
         self.tracker.advance(1, self.foot_contact_buf)
         self.last_output = out

@@ -156,10 +156,21 @@ def load_run_configs(spec: TaskSpec, run_dir: Path) -> list:
     return configs
 
 
+def load_inference_policy(env, train_cfg, checkpoint: Path, device: str):
+    """(runner, policy): a runner on `env` holding `checkpoint`'s actor (with its normaliser), and its
+    inference policy (obs -> action). rsl-rl prints its models; they go to stderr so stdout stays JSON."""
+    from locojump.training.runner import LocoJumpRunner
+
+    with contextlib.redirect_stdout(sys.stderr):
+        runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
+    runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
+    return runner, runner.get_inference_policy(device)
+
+
 def play(spec: TaskSpec, args: argparse.Namespace) -> int:
     """One episode per env with the trained policy (the env config's `for_evaluation`); metrics as JSON."""
     from locojump.envs.device import resolve_device
-    from locojump.training.runner import LocoJumpRunner, read_checkpoint
+    from locojump.training.runner import read_checkpoint
 
     check_counts(args)
     experiment_dir = Path(args.log_root) / (getattr(args, "experiment_name", None) or spec.name)
@@ -180,10 +191,7 @@ def play(spec: TaskSpec, args: argparse.Namespace) -> int:
     try:
         seed_everything(train_cfg.seed)
         env = spec.make_env(env_cfg, device, train_cfg.seed)
-        with contextlib.redirect_stdout(sys.stderr):     # rsl-rl prints its models; stdout stays pure JSON
-            runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device=device)
-        runner.load(str(checkpoint), load_cfg={"actor": True}, map_location=device)
-        policy = runner.get_inference_policy(device)
+        runner, policy = load_inference_policy(env, train_cfg, checkpoint, device)
         recorder = None
         if video is not None:
             from locojump.render.recorder import WorldRecorder
