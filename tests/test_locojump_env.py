@@ -294,7 +294,7 @@ def test_observation_noise_is_one_measurement_per_quantity():
                           atol=1e-5)
     cfg.noise.scales.bogus = 0.1
     with pytest.raises(ValueError, match="names no measured quantity"):
-        env._policy_terms()
+        Go2LocoJumpEnv(cfg, "cpu", seed=0)
 
 
 def test_curriculum_levels_and_the_references_they_allow():

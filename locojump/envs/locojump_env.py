@@ -86,6 +86,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.dt = self.decimation * cfg.env.physics_dt               # policy step, s
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
+        self._prepare_noise()
         ref_cfg = cfg.reference
         if library is None:
             size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
@@ -147,6 +148,19 @@ class Go2LocoJumpEnv(VecEnv):
             if not hasattr(self, f"_reward_{name}"):
                 raise ValueError(f"cfg.rewards.scales.{name} has no _reward_{name} method")
             self.reward_scales[name] = float(scale) * self.dt
+
+    def _prepare_noise(self) -> None:
+        """Uniform noise half-widths per measured quantity (`cfg.noise`); empty when noise is off."""
+        noise = self.cfg.noise
+        scales = fields_of(noise.scales)
+        unknown = set(scales) - set(MeasuredState._fields)
+        if unknown:
+            raise ValueError(f"cfg.noise.scales.{sorted(unknown)[0]} names no measured quantity; "
+                             f"allowed: {', '.join(MeasuredState._fields)}")
+        self.noise_half_widths: dict[str, float] = {}
+        if noise.add_noise:
+            self.noise_half_widths = {name: float(scale) * noise.noise_level for name, scale in scales.items()
+                                      if scale * noise.noise_level > 0}
 
     def _prepare_scales(self) -> None:
         c, r = self.cfg.control, self.cfg.rewards
@@ -366,17 +380,11 @@ class Go2LocoJumpEnv(VecEnv):
         sim = self.sim
         exact = MeasuredState(self.com_pos, self.rpy, self.com_vel, sim.base_ang_vel, sim.joint_pos,
                               sim.joint_vel, sim.foot_pos)
-        noise = self.cfg.noise
-        if not noise.add_noise:
+        if not self.noise_half_widths:
             return exact
-        scales = fields_of(noise.scales)
-        unknown = set(scales) - set(MeasuredState._fields)
-        if unknown:
-            raise ValueError(f"cfg.noise.scales.{sorted(unknown)[0]} names no measured quantity; "
-                             f"allowed: {', '.join(MeasuredState._fields)}")
         noisy = {}
         for name, x in exact._asdict().items():
-            half_width = scales.get(name, 0.0) * noise.noise_level
+            half_width = self.noise_half_widths.get(name, 0.0)
             noisy[name] = x + self.domain_rand.uniform(tuple(x.shape), -half_width, half_width) if half_width > 0 \
                 else x
         # the feet are measured relative to the measured COM: they inherit its noise
