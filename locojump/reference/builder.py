@@ -172,6 +172,8 @@ def _assemble(plan: Plan, solutions: list, dt: float, cfg: ReferenceConfig) -> R
             p, v, a, c = seg.evaluate(local)
             if piece.gait_clock_end is not None:
                 c = _lead_in_contacts(c, local, seg.duration, piece.gait_clock_end, cfg)
+            if piece.restep_legs is not None:
+                c = _chain_restep_contacts(c, local, seg.duration, piece.restep_legs, cfg)
             pos[sel], vel[sel], acc[sel], contact[sel] = p, v, a, c
         meta.append({"type": seg.type, "t_start": float(starts[i]), "t_end": float(starts[i + 1]),
                      "target": _jsonable(seg.target), "entry": piece.entry})
@@ -191,6 +193,19 @@ def _lead_in_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float,
     gait = trot_contacts(clock, cfg.trot)
     started = (local_t >= cfg.landing_settle) & (clock >= first_lift_off_clock(cfg.trot))
     return np.where(started[:, None], gait, contact)
+
+
+def _chain_restep_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float, legs: np.ndarray,
+                           cfg: ReferenceConfig) -> np.ndarray:
+    """Contacts of a landing transition into a chained jump: `legs` swing from `landing_settle` after
+    touchdown for at most `chain_restep_swing`, landing `chain_restep_margin` before the jump (no swing
+    when less than `chain_restep_min` is left for it: a stride that short would not move the foot)."""
+    start = cfg.landing_settle
+    end = min(start + float(cfg.chain_restep_swing or 0.0), duration - cfg.chain_restep_margin)
+    if end - start < cfg.chain_restep_min:
+        return contact
+    swinging = ((local_t >= start) & (local_t < end))[:, None] & np.asarray(legs, dtype=bool)
+    return contact & ~swinging
 
 
 def _jsonable(d: SegmentTarget) -> SegmentTarget:

@@ -53,11 +53,26 @@ class ReferenceConfig:
     # A jump that follows a trot starts when the second diagonal pair lands; the first pair has then stood
     # for most of its stance and sits ~v * period / 2 behind it. Where that lag plus the jump's own stance
     # travel exceeds `jump_restep_span`, that pair steps again at the jump's start and lands
-    # `jump_restep_time` into the stance (None: it always stays down). Measured: the single pronk
-    # (0.35 m) jumps well without; a 0.6 m step-up entered at 1 m/s (0.54 m) lost a rear foot out of
-    # reach mid-stance and rolled over.
+    # `jump_restep_time` into the stance (None: it always stays down). Measured: a 0.6 m step-up entered
+    # at 1 m/s (0.54 m) lost a rear foot out of reach mid-stance and rolled over. 0.3 (was 0.4): on the
+    # held-out sampled sequences, trot -> jump take-offs at 0.8 m/s with 0.36-0.40 m had the trailing
+    # pair at its knee extension limit 60-70 ms before lift-off (PlanningModel.reach_height: 0.26 m of COM
+    # height for 0.37 m asked); the other diagonal gave the rest and the body left at 1.5-2.3 rad/s of
+    # roll and pitch (-38 deg of roll by touchdown). Re-stepped, they leave below 0.6 rad/s.
     jump_restep_time: float | None = 0.08
-    jump_restep_span: float = 0.4
+    jump_restep_span: float = 0.3
+    # A jump chained after a landing has all four feet planted at touchdown, through the landing
+    # transition (~0.2 s) and through its own stance: at 0.8 m/s the COM passes them by ~0.45 m, beyond
+    # what a planted leg spans. Where that travel (the transition's estimated as `transition_time_guess`
+    # at the mean of its end speeds) exceeds `jump_restep_span`, the pair `jump_restep_time` does not
+    # re-step swings during the transition, from `landing_settle` after touchdown for at most
+    # `chain_restep_swing` (None: never), ending at least `chain_restep_margin` before the jump, and the
+    # other pair re-steps at the jump's start as after a trot. Measured on 32 held-out sampled sequences:
+    # every such jump lost its rear feet 0.1 s before lift-off, left pitching nose-down at 5-7 rad/s and
+    # fell; the front feet ended 8 cm behind the COM with their knees at the extension limit.
+    chain_restep_swing: float | None = 0.12
+    chain_restep_margin: float = 0.02
+    chain_restep_min: float = 0.06
     # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
     # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
     # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,

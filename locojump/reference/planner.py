@@ -29,7 +29,14 @@ from locojump.reference.pronk import PronkPlan, evaluate_pronk, pronk, try_plan_
 from locojump.reference.segment import Segment
 from locojump.reference.sequence import DURATION_MAX, PrimitiveSpec, SequenceError, SequenceSpec
 from locojump.reference.terrain import Terrain, TerrainBuilder
-from locojump.reference.trot import TrotParams, duration_ending_on_four_feet, stand, trot, trot_contacts
+from locojump.reference.trot import (
+    DIAGONAL_A,
+    TrotParams,
+    duration_ending_on_four_feet,
+    stand,
+    trot,
+    trot_contacts,
+)
 
 
 @dataclass
@@ -40,6 +47,8 @@ class Piece:
     request: TransitionRequest | None
     entry: int   # index of the file entry it belongs to (a transition: the entry it leads into; -1 at end)
     gait_clock_end: float | None = None  # a landing transition into a trot: the trot's clock at its end
+    # a landing transition into a chained jump: the legs that re-step inside it (ReferenceConfig.chain_restep_swing)
+    restep_legs: np.ndarray | None = None
 
 
 @dataclass
@@ -172,6 +181,8 @@ class _Planner:
                     lead = float(np.clip(cfg.trot_lead_in, 0.0, (1.0 - cfg.trot.duty) * cfg.trot.period))
                     # FL+RR's swing starts at clock duty * period; `lead` of it lies in the transition
                     self.pieces[-1].gait_clock_end = first_lift_off_clock(cfg.trot) + lead
+                if ps.type == "jump" and self._chain_needs_restep(ps, r):
+                    self.pieces[-1].restep_legs = DIAGONAL_A.copy()
             else:
                 self.vel = np.array([0.0 if ps.type == "stand" else self.vel[0], 0.0, 0.0])
             self.settled = True
@@ -241,7 +252,18 @@ class _Planner:
             travel = abs(plan.p_lo[0] - plan.p0[0])
             if lag + travel > cfg.jump_restep_span:
                 restep = self._trailing_pair()
+            last = self.pieces[-1] if self.pieces else None
+            if last is not None and last.restep_legs is not None:
+                # the pair that stayed down through the landing transition steps at the jump's start
+                restep = ~last.restep_legs
         front_stance, rear_touchdown = self._foot_free_span(plan, geo.v_entry, restep, restep_time)
+        if restep is not None and not self._room_for(ps, front_stance, rear_touchdown):
+            # A re-stepped front foot stands further on and can leave no room for the jump's step or gap:
+            # such a jump is better built without the re-step (as it was before re-steps) than refused.
+            restep = None
+            if self.pieces and self.pieces[-1].restep_legs is not None:
+                self.pieces[-1].restep_legs = None
+            front_stance, rear_touchdown = self._foot_free_span(plan, geo.v_entry, restep, restep_time)
         clears = self._lay_terrain(ps, plan, front_stance, rear_touchdown, geo.ground)
         try:
             seg = pronk(pos, v0, plan.p_d, m, params, self.dt, ground=ground, restep_legs=restep,
@@ -255,6 +277,20 @@ class _Planner:
         self.pieces.append(Piece(seg, None, ps.index))
         self.pos, self.vel = seg.end_state
         self.ground = geo.ground
+
+    def _chain_needs_restep(self, ps: PrimitiveSpec, v_entry: float | None) -> bool:
+        """Whether the feet planted at a landing would carry the COM through the landing transition and the
+        next jump's stance further than `jump_restep_span` (ReferenceConfig.chain_restep_swing says why)."""
+        cfg = self.cfg
+        if cfg.chain_restep_swing is None or cfg.jump_restep_time is None or v_entry is None:
+            return False
+        start = np.array([self.pos[0], self.pos[1], self.ground + cfg.model.stance_height])
+        rung = feasible_jump(ps, start, self.ground, cfg)
+        if rung is None:
+            return False
+        transition = 0.5 * (abs(self.vel[0]) + abs(v_entry)) * cfg.transition_time_guess
+        travel = abs(rung.plan.p_lo[0] - rung.plan.p0[0])
+        return transition + travel > cfg.jump_restep_span
 
     def _foot_free_span(self, plan: PronkPlan, v_entry: float, restep: np.ndarray | None,
                         restep_time: float) -> tuple[float, float]:
@@ -272,6 +308,14 @@ class _Planner:
         rear_touchdown = (x_td + m.foot_x_rear + foot_lead(v_td, cfg) - m.foot_radius - cfg.edge_margin
                           - cfg.touchdown_margin)
         return front_stance, rear_touchdown
+
+    def _room_for(self, ps: PrimitiveSpec, front_stance: float, rear_touchdown: float) -> bool:
+        """Whether the foot-free span holds the jump's gap (every foot clearing it) or its step."""
+        gap, h = ps.params.get("gap", 0.0), ps.params.get("height", 0.0)
+        room = rear_touchdown - front_stance
+        if gap > 0.0:
+            return gap <= room
+        return abs(h) <= 1e-12 or room >= 0.0
 
     def _lay_terrain(self, ps: PrimitiveSpec, plan: PronkPlan, front_stance: float, rear_touchdown: float,
                      new_ground: float) -> bool:
