@@ -61,6 +61,10 @@ class ReferenceConfig:
     # roll and pitch (-38 deg of roll by touchdown). Re-stepped, they leave below 0.6 rad/s.
     jump_restep_time: float | None = 0.08
     jump_restep_span: float = 0.3
+    # Above this (the old threshold) a jump after a trot must re-step: one whose re-stepped front feet leave
+    # no room for its step or gap is refused. Below it, and for the chained re-step below, the re-step is
+    # dropped instead, so every jump that built before still builds (and no jump refused before builds).
+    jump_restep_required_span: float = 0.4
     # A jump chained after a landing has all four feet planted at touchdown, through the landing
     # transition (~0.2 s) and through its own stance: at 0.8 m/s the COM passes them by ~0.45 m, beyond
     # what a planted leg spans. Where that travel (the transition's estimated as `transition_time_guess`

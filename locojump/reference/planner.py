@@ -244,7 +244,7 @@ class _Planner:
             # the pronk's own message speaks of its start state (p0, v0): the user gets the ranges in the
             # file's terms
             raise JumpProblem(ps, "landing" if self.raw else "reach")
-        restep, restep_time = None, cfg.jump_restep_time or 0.0
+        restep, restep_time, required = None, cfg.jump_restep_time or 0.0, False
         if cfg.jump_restep_time is not None:
             # the trailing pair stepped v * period / 2 further back; it steps again only when that and the
             # jump's own stance travel together exceed what a planted leg spans
@@ -252,14 +252,16 @@ class _Planner:
             travel = abs(plan.p_lo[0] - plan.p0[0])
             if lag + travel > cfg.jump_restep_span:
                 restep = self._trailing_pair()
+            required = lag + travel > cfg.jump_restep_required_span and restep is not None
             last = self.pieces[-1] if self.pieces else None
             if last is not None and last.restep_legs is not None:
                 # the pair that stayed down through the landing transition steps at the jump's start
-                restep = ~last.restep_legs
+                restep, required = ~last.restep_legs, False
         front_stance, rear_touchdown = self._foot_free_span(plan, geo.v_entry, restep, restep_time)
-        if restep is not None and not self._room_for(ps, front_stance, rear_touchdown):
-            # A re-stepped front foot stands further on and can leave no room for the jump's step or gap:
-            # such a jump is better built without the re-step (as it was before re-steps) than refused.
+        if restep is not None and not required and not self._room_for(ps, front_stance, rear_touchdown):
+            # A re-stepped front foot stands further on and can leave no room for the jump's step or gap;
+            # where the re-step is not required (ReferenceConfig.jump_restep_required_span) the jump is
+            # built without it, as it was before, rather than refused.
             restep = None
             if self.pieces and self.pieces[-1].restep_legs is not None:
                 self.pieces[-1].restep_legs = None
