@@ -206,7 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--sequence", type=Path, help="sequence YAML file (examples/sequences/)")
     what.add_argument("--sampled", type=int, default=None,
-                      help="N held-out random sequences from the run's sampler, one env each (needs a policy)")
+                      help="N held-out random sequences from the run's sampler (the task's without a run), one "
+                           "env each")
     parser.add_argument("--sample_seed", type=int, default=HELD_OUT_SEED,
                         help=f"with --sampled: the sampler's seed (default {HELD_OUT_SEED}; never the training "
                              "library's)")
@@ -272,6 +273,22 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_sampled_zero(args: argparse.Namespace) -> int:
+    """--sampled N with the controller alone: the task's default sampler through the RL env, as a run's
+    zero half would be."""
+    from locojump.evaluate_policy import evaluate_run_on_sampled
+
+    if args.plot or args.trace or args.video:
+        raise LocoJumpError("--plot, --trace and --video are for --sequence, not --sampled")
+    if args.paired:
+        raise LocoJumpError("--paired needs a policy (--load_run RUN or --policy pretrained)")
+    metrics = evaluate_run_on_sampled(args.sampled, None, None, args.sample_seed, args.device)
+    print(json.dumps(metrics, indent=2))
+    if args.json:
+        write_json(args.json, metrics)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     video = None
@@ -285,8 +302,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.load_run is not None or args.policy != "zero":
             return _evaluate_run(args)
         if args.sampled is not None:
-            raise LocoJumpError("--sampled needs a policy (--load_run RUN or --policy pretrained); add --paired "
-                                "for the zero residual on the same references")
+            return _evaluate_sampled_zero(args)
         every = 0
         if args.video:
             from locojump.render import open_video

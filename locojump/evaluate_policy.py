@@ -92,16 +92,18 @@ def _run_configs(run_dir: Path, checkpoint: Path) -> list:
     return configs
 
 
-def _evaluate(library, env_cfg, train_cfg, run_dir: Path, checkpoint: Path, group: int, device: str,
-              paired: bool, max_time_factor: float, label: str, per_jump: bool, reference=None, video=None,
-              video_every: int = 0, video_envs: int = 1) -> dict:
+def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Path | None, group: int,
+              device: str, paired: bool, max_time_factor: float, label: str, per_jump: bool, reference=None,
+              video=None, video_every: int = 0, video_envs: int = 1) -> dict:
     """The run's policy on `group` envs of `library` (env i: reference i % refs), and with `paired` the
     zero residual on `group` more envs with the same references beside them (the zero envs first).
+    Without a checkpoint, the zero residual alone on `group` envs (the controller's baseline).
     With `video` (a locojump.render VideoWriter), the first `video_envs` policy envs are filmed, or
     with `paired` the first zero-residual env beside the first policy env."""
     from locojump.envs.locojump_env import Go2LocoJumpEnv
     from locojump.training.task_flow import load_inference_policy
 
+    paired = paired and checkpoint is not None
     env_cfg.env.num_envs = 2 * group if paired else group
     env_cfg.for_evaluation()
     length_s = float(library.lengths.max()) * library.dt
@@ -109,8 +111,13 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path, checkpoint: Path, grou
     env = Go2LocoJumpEnv(env_cfg, device, library=library, seed=train_cfg.seed)
     refs = torch.arange(group, device=env.device) % library.num_refs
     env.assign_references(torch.cat([refs, refs]) if paired else refs)
-    _, policy = load_inference_policy(env, train_cfg, checkpoint, device)
-    zero = group if paired else 0
+    if checkpoint is None:
+        def policy(obs):
+            return torch.zeros(env.num_envs, env.num_actions, device=env.device)
+        zero = group
+    else:
+        _, policy = load_inference_policy(env, train_cfg, checkpoint, device)
+        zero = group if paired else 0
     recorder = None
     if video is not None:
         from locojump.render.recorder import WorldRecorder
@@ -123,8 +130,14 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path, checkpoint: Path, grou
     finally:
         if recorder is not None:
             recorder.close()
-    groups = {"zero": slice(0, group), "policy": slice(group, 2 * group)} if paired else {"policy": slice(0, group)}
-    common = {"run": run_dir.name, "checkpoint": checkpoint.name, "device": device,
+    if checkpoint is None:
+        groups = {"zero": slice(0, group)}
+    elif paired:
+        groups = {"zero": slice(0, group), "policy": slice(group, 2 * group)}
+    else:
+        groups = {"policy": slice(0, group)}
+    common = {"run": run_dir.name if run_dir is not None else None,
+              "checkpoint": checkpoint.name if checkpoint is not None else None, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
     return {**common, **{name: _group_metrics(r["sums"], r["steps"], r["fell"], r["done"], r["landing"], ids,
                                               per_jump) for name, ids in groups.items()}}
@@ -148,16 +161,22 @@ def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Pa
     return {"sequence": str(sequence), **result}
 
 
-def evaluate_run_on_sampled(count: int, run_dir: Path, checkpoint: Path, seed: int = HELD_OUT_SEED,
+def evaluate_run_on_sampled(count: int, run_dir: Path | None, checkpoint: Path | None, seed: int = HELD_OUT_SEED,
                             device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
     """The run's policy on `count` held-out random references (one env each) from the run's own sampler,
-    drawn with `seed`, which must differ from the training library's; `paired` adds the zero residual."""
+    drawn with `seed`, which must differ from the training library's; `paired` adds the zero residual.
+    With no run (`run_dir` None), the controller alone on the task's default sampler and configs."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary
 
     if count < 1:
         raise LocoJumpError(f"--sampled must be >= 1 sequences, got {count}")
-    env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
+    if run_dir is None:
+        from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+
+        env_cfg, train_cfg, checkpoint = Go2LocoJumpCfg(), Go2LocoJumpPPOCfg(), None
+    else:
+        env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
     if seed == env_cfg.reference.seed:
         raise LocoJumpError(f"--sample_seed {seed} is the training library's seed: those references are not "
                             "held out; pick another")

@@ -291,10 +291,11 @@ def test_a_shipped_policy_plays_as_the_run_it_came_from(trained_run, tmp_path, c
     assert not [p for p in dest.parent.iterdir() if p.name.startswith(".")]
 
 
-def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys):
+def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, monkeypatch):
     """`--sampled N --paired`: N held-out references, each run by the zero residual and by the policy from
     the same start; a zeroed actor is the zero residual, so both halves agree exactly. The training
-    library's own seed is refused: those references are not held out."""
+    library's own seed is refused: those references are not held out. Without a run, `--sampled N` is the
+    controller alone on the task's sampler: the same numbers as the zero half."""
 
     from locojump.evaluate import main as evaluate_main
 
@@ -306,6 +307,13 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys):
     assert metrics["sampled"] == 2 and metrics["zero"] == metrics["policy"] and metrics["zero"]["num_envs"] == 2
     assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
     assert "training library's seed" in capsys.readouterr().err
+    # the task's default sampler, set to the tiny run's
+    sampler = Go2LocoJumpCfg.reference.sampler
+    monkeypatch.setattr(sampler, "n_primitives", _small_cfgs()[0].reference.sampler.n_primitives)
+    monkeypatch.setattr(sampler, "trot_duration", _small_cfgs()[0].reference.sampler.trot_duration)
+    assert evaluate_main(["--sampled", "2", "--device", "cpu"]) == 0
+    alone = json.loads(capsys.readouterr().out)
+    assert alone["zero"] == metrics["zero"] and "policy" not in alone and alone["run"] is None
 
 
 def test_exported_policies_compute_the_runners_actions(trained_run):
