@@ -1,0 +1,96 @@
+"""Registers, stack frame and spills of the Warp kernels that run the stance QP, for a CUDA architecture,
+without a GPU: Warp's code generator writes the module's CUDA source, Warp's bundled NVRTC compiles it to
+PTX, and a local ``ptxas -v`` assembles it. JSON.
+
+    python benchmarks/ptxas_report.py                 # sm_90 (H100), both kernels
+    python benchmarks/ptxas_report.py --arch 80 --keep /tmp/ptx   # keep the .cu / .ptx files
+
+Why: the fused QP is latency-bound per thread and local-memory-bound across threads (see
+stance_qp_kernel's docstring), so the register count and the bytes of stack and spills per thread are the
+numbers a kernel change moves first, and they can be read on a machine without a GPU. Needs ``ptxas``
+(CUDA toolkit) on PATH. Warp's NVRTC may be newer than the local ptxas: the PTX ``.version`` line is then
+lowered to the one ptxas accepts (the kernels use no newer PTX feature).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import warp as wp
+
+wp.config.log_level = wp.LOG_WARNING
+
+from warp._src import build  # noqa: E402
+from warp._src.context import ModuleBuilder  # noqa: E402
+
+from locojump.controllers import stance_qp_kernel as sqk  # noqa: E402
+from locojump.controllers import warp_controller as wc  # noqa: E402
+
+KERNELS = {"stance_qp_kernel": sqk.stance_qp_kernel, "controller_step_kernel": wc.controller_step_kernel}
+BLOCK_DIM = 32  # FusedStanceQP's CUDA block size (the kernels use no tiles, so it does not change the code)
+
+
+def _ptxas_version() -> str:
+    out = subprocess.run(["ptxas", "--version"], capture_output=True, text=True, check=True).stdout
+    major, minor = re.search(r"release (\d+)\.(\d+)", out).groups()
+    # PTX ISA of CUDA 12.x is 8.x, of 13.x 9.x: the minor PTX version follows the toolkit's minor version
+    return f"{int(major) - 4}.{minor}"
+
+
+def report(kernel, arch: int, work: Path) -> dict:
+    module = kernel.module
+    options = module.resolve_options(wp.config, block_dim=BLOCK_DIM) | {"output_arch": arch, "block_dim": BLOCK_DIM}
+    name = kernel.key
+    cu = work / f"{name}.cu"
+    cu.write_text(ModuleBuilder(module, options, target="cuda").codegen("cuda"))
+    ptx = work / f"{name}.ptx"
+    build.build_cuda(str(cu), arch, str(ptx), pch_dir=None, use_precompiled_headers=False, config="release",
+                     optimization_level=3)
+    text = ptx.read_bytes().replace(b"\0", b"").decode()
+    text = re.sub(r"^\.version \S+", f".version {_ptxas_version()}", text, count=1, flags=re.M)
+    ptx.write_text(text)
+    res = subprocess.run(["ptxas", f"-arch=sm_{arch}", "-v", str(ptx), "-o", str(work / f"{name}.cubin")],
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(res.stderr)
+    info = res.stderr
+    block = info[info.index(f"Function properties for {name}"):]
+    nums = {
+        "registers": r"Used (\d+) registers",
+        "stack_frame_bytes": r"(\d+) bytes stack frame",
+        "spill_store_bytes": r"(\d+) bytes spill stores",
+        "spill_load_bytes": r"(\d+) bytes spill loads",
+    }
+    out = {k: int(re.search(p, block).group(1)) for k, p in nums.items()}
+    depot = re.search(r"__local_depot\d+\[(\d+)\]", text)
+    out["ptx_local_arrays_bytes"] = int(depot.group(1)) if depot else 0  # before register allocation
+    out["ptx_lines"] = text.count("\n")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arch", type=int, default=90)
+    ap.add_argument("--keep", type=str, default="", help="directory for the .cu/.ptx/.cubin files")
+    args = ap.parse_args()
+    if shutil.which("ptxas") is None:
+        sys.exit("ptxas not found (CUDA toolkit)")
+    wp.init()
+    work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp())
+    work.mkdir(parents=True, exist_ok=True)
+    result = {"arch": f"sm_{args.arch}", "warp": wp.__version__,
+              "kernels": {k: report(v, args.arch, work) for k, v in KERNELS.items()}}
+    if not args.keep:
+        shutil.rmtree(work)
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
