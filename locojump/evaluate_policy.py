@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from locojump.errors import LocoJumpError
+from locojump.metrics import crossed_events
 from locojump.progress import Ticker
 
 HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
@@ -66,8 +67,7 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         obs, _, dones, _ = env.step(actions)
         if recorder is not None and (k * env.decimation) % frame_every < env.decimation:
             frame_sink(recorder.render())
-        crossing = ((ptr_before[:, None] < steps_td) & (env.tracker.ptr[:, None] >= steps_td)
-                    & (active & ~dones)[:, None] & (steps_td >= 0))
+        crossing = crossed_events(ptr_before, env.tracker.ptr, steps_td) & (active & ~dones)[:, None]
         distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
         landing = torch.where(crossing & landing.isnan(), distance, landing)
         for key, value in env.tracking_sq_errors.items():

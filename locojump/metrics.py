@@ -35,6 +35,13 @@ class FallCriteria:
     base_contact: bool = True       # the trunk touching the ground or terrain
 
 
+def crossed_events(ptr_before: torch.Tensor, ptr_after: torch.Tensor, event_steps: torch.Tensor) -> torch.Tensor:
+    """[N, J] bool: which of each env's reference events (steps [N, J], -1: none) its tracker passed in
+    this step, ptr_before < step <= ptr_after. The tracker holds at a touchdown until the foot lands (or
+    its window ends), so passing a touchdown step is the moment the robot lands."""
+    return (ptr_before[:, None] < event_steps) & (ptr_after[:, None] >= event_steps) & (event_steps >= 0)
+
+
 def fallen(criteria: FallCriteria, rpy: torch.Tensor, base_height: torch.Tensor,
            base_touches_ground: torch.Tensor | None) -> torch.Tensor:
     """[N] bool: the robot has fallen by `criteria` (tilt, base height, trunk contact)."""

@@ -326,3 +326,46 @@ def test_curriculum_levels_and_the_references_they_allow():
     assert curriculum.level.tolist() == [2, 1]
     with pytest.raises(ValueError, match="start_level"):
         type(curriculum)(difficulty, 2, levels=4, start_level=4, generator=torch.Generator())
+
+
+def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing():
+    """`lift_off_vel` and `landing` pay exp(-||x - planned||^2 / sigma) in the policy step whose tracker
+    pointer passes the reference's first flight step (v_lo) or planned touchdown (p_d), nothing in other
+    steps; in a real single-pronk rollout the landing term is the evaluation's landing error seen by it."""
+    from pathlib import Path
+
+    from locojump.metrics import crossed_events
+    from locojump.reference import ReferenceLibrary, build_reference, load_sequence
+
+    cfg = small_cfg()
+    cfg.for_evaluation()
+    sequence = Path(__file__).resolve().parents[1] / "examples/sequences/single_pronk.yaml"
+    lib = ReferenceLibrary.from_references([build_reference(load_sequence(sequence), cfg=cfg.reference.builder)])
+    env = Go2LocoJumpEnv(cfg, "cpu", library=lib, seed=0)
+    (lift_off,), (v_lo,) = (x[0] for x in lib.jump_lift_offs())
+    (touchdown,), (p_d,) = (x[0] for x in lib.jump_landings())
+    k = int(lift_off)
+    assert (~lib.contact[0, k]).all() and lib.contact[0, k - 1].any()
+    sigma = cfg.rewards.tracking_sigma
+    # env 0 passes the lift-off in this step, env 1 passed it a step before
+    env.ptr_before_step.copy_(torch.tensor([k - 3, k]))
+    env.tracker.ptr.copy_(torch.tensor([k + 2, k + 5]))
+    lift = env._reward_lift_off_vel()
+    assert torch.allclose(lift[0], torch.exp(-((env.com_vel[0] - v_lo) ** 2).sum() / sigma.lift_off_vel))
+    assert lift[1] == 0 and (env._reward_landing() == 0).all()
+
+    env.reset()
+    zero = torch.zeros(env.num_envs, NUM_ACTIONS)
+    for _ in range(env.max_episode_length):
+        before = env.tracker.ptr.clone()
+        sums_before = env.episode_sums["landing"].clone()
+        env.step(zero)
+        if crossed_events(before, env.tracker.ptr, touchdown.view(1, 1).expand(2, 1)).all():
+            break
+    else:
+        raise AssertionError("the rollout never passed the planned touchdown")
+    distance = (env.com_pos - p_d).norm(dim=-1)
+    assert (distance < 0.15).all()                            # the controller lands near p_d
+    paid = env.episode_sums["landing"] - sums_before
+    expected = cfg.rewards.scales.landing * env.dt * torch.exp(-distance ** 2 / sigma.landing)
+    assert torch.allclose(paid, expected, rtol=1e-5)

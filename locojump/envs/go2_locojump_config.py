@@ -197,6 +197,12 @@ class Go2LocoJumpCfg(BaseConfig):
             torques = -1e-6
             qp_failure = -1.0        # fraction of the physics steps whose QP was not solved
             termination = -200.0     # falls (not time-outs or finished references)
+            # Events pay once, in the policy step that passes them, so their scale is the reward per event
+            # divided by the policy dt (0.01 s): 50 -> 0.5 for an exact landing, as much as 0.2 s of
+            # tracking_pos; completion 100 -> 1 per reference tracked to its end.
+            landing = 50.0           # exp(-||p_com - p_d||^2 / sigma) at each planned touchdown
+            lift_off_vel = 50.0      # exp(-||v_com - v_lo||^2 / sigma) at each planned lift-off
+            completion = 100.0
 
         class tracking_weights:      # diagonal of R, per component
             pos = (1.0, 1.0, 2.0)    # height matters most for jumps
@@ -209,6 +215,8 @@ class Go2LocoJumpCfg(BaseConfig):
             rpy = 0.05               # 0.22 rad
             lin_vel = 0.25           # 0.5 m/s
             ang_vel = 1.0            # 1 rad/s
+            landing = 0.01           # 10 cm from the planned landing point
+            lift_off_vel = 0.25      # 0.5 m/s from the planned lift-off velocity
 
     class termination:
         # what a fall is (locojump.metrics.FallCriteria: tilt, base height, trunk contact); evaluate and

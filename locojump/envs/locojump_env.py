@@ -40,7 +40,7 @@ from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.errors import TrainingInterrupted
-from locojump.metrics import fallen, tracking_sq_errors, wrap_angle
+from locojump.metrics import crossed_events, fallen, tracking_sq_errors, wrap_angle
 from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
@@ -120,6 +120,11 @@ class Go2LocoJumpEnv(VecEnv):
         self.curriculum = ReferenceCurriculum(difficulty, n, cfg.curriculum.levels, cfg.curriculum.start_level,
                                               self.generator)
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
+        # the library's jump events, (steps [refs, J], planned p_d or v_lo [refs, J, 3]), for the event
+        # rewards, and the tracker's pointer before this step (an event is paid in the step that passes it)
+        self.landing_events = self.tracker.lib.jump_landings()
+        self.lift_off_events = self.tracker.lib.jump_lift_offs()
+        self.ptr_before_step = torch.zeros_like(self.tracker.ptr)
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
         # worlds reset after a simulation fault since the start (device counters: no host sync per step)
@@ -170,7 +175,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.tracking_weights = {k: torch.tensor(getattr(r.tracking_weights, k), device=dev)
                                  for k in ("pos", "rpy", "lin_vel", "ang_vel")}
         self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k))
-                               for k in ("pos", "rpy", "lin_vel", "ang_vel")}
+                               for k in ("pos", "rpy", "lin_vel", "ang_vel", "landing", "lift_off_vel")}
 
     # ------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
@@ -184,6 +189,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.raw_actions.copy_(actions)                      # buffers written in place, never rebound
         torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
         self._set_residual(self.actions)
+        self.ptr_before_step.copy_(self.tracker.ptr)
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
         self.episode_length_buf += 1
         self.episode_steps += 1
@@ -369,6 +375,31 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _reward_qp_failure(self) -> torch.Tensor:
         return self.qp_failures
+
+    def _event_errors(self, events: tuple[torch.Tensor, torch.Tensor], actual: torch.Tensor) -> torch.Tensor:
+        """[N, J] squared errors of `actual` [N, 3] from the planned values of the reference events passed
+        in this step; +inf where none was passed, so that exp(-error / sigma) is 0 there."""
+        steps, planned = events
+        ref = self.tracker.ref
+        passed = crossed_events(self.ptr_before_step, self.tracker.ptr, steps[ref])
+        sq_error = ((actual[:, None] - planned[ref]) ** 2).sum(-1)
+        return torch.where(passed, sq_error, torch.inf)
+
+    def _reward_landing(self) -> torch.Tensor:
+        """At each planned touchdown the tracker passes: how close the COM is to the planned landing p_d
+        (the errors the controller alone leaves are 5-24 cm; tracking terms average them away)."""
+        sq = self._event_errors(self.landing_events, self.com_pos)
+        return torch.exp(-sq / self.tracking_sigma["landing"]).sum(-1)
+
+    def _reward_lift_off_vel(self) -> torch.Tensor:
+        """At each planned lift-off the tracker passes: how close the COM velocity is to the planned v_lo,
+        which fixes the flight (ballistic from there on, nothing can correct it in the air)."""
+        sq = self._event_errors(self.lift_off_events, self.com_vel)
+        return torch.exp(-sq / self.tracking_sigma["lift_off_vel"]).sum(-1)
+
+    def _reward_completion(self) -> torch.Tensor:
+        """The reference tracked to its end (without a fall or a lost reference)."""
+        return self.reference_end_buf.float()
 
     def _reward_termination(self) -> torch.Tensor:
         """Falls and lost references (not time-outs, finished references or simulation faults)."""

@@ -91,15 +91,33 @@ class ReferenceLibrary:
         """(steps [N, J] int64, targets [N, J, 3]) of every reference's jumps: the step of the planned
         touchdown (the end of the jump segment) and the planned landing COM position p_d. J is the most
         jumps of any reference; the missing ones have step -1."""
-        jumps = [[(int(round(s["t_end"] / self.dt)), s["target"]["p_d"]) for s in segs if s["type"] == "jump"]
-                 for segs in self.segments]
+        return self._jump_table(lambda s: (s["t_end"], s["target"]["p_d"]))
+
+    def jump_lift_offs(self) -> tuple[Tensor, Tensor]:
+        """(steps [N, J] int64, velocities [N, J, 3]) of every reference's jumps: the planned lift-off, the
+        first step of the jump segment with all four feet off in the contact table (t_lo into the segment,
+        up to the rounding of the segment's start), and the planned lift-off COM velocity v_lo. Layout as
+        `jump_landings`."""
+        steps, velocities = self._jump_table(lambda s: (s["t_start"] + s["target"]["t_lo"], s["target"]["v_lo"]))
+        flight = (~self.contact).all(-1).cpu().numpy()          # [N, T_max]
+        exact = steps.cpu().numpy()
+        for i, j in zip(*np.nonzero(exact >= 0), strict=True):
+            near = exact[i, j] - 2 + np.flatnonzero(flight[i, exact[i, j] - 2:exact[i, j] + 3])
+            first = [k for k in near if not flight[i, k - 1]]
+            if first:                                            # the step the flight really starts
+                exact[i, j] = first[0]
+        return torch.as_tensor(exact, device=self.device), velocities
+
+    def _jump_table(self, event) -> tuple[Tensor, Tensor]:
+        """Per reference and jump, `event(segment)` = (time s, 3-vector) as (step, value), padded with -1."""
+        jumps = [[event(s) for s in segs if s["type"] == "jump"] for segs in self.segments]
         count = max((len(j) for j in jumps), default=0)
         steps = np.full((self.num_refs, count), -1, dtype=np.int64)
-        targets = np.zeros((self.num_refs, count, 3), dtype=np.float32)
+        values = np.zeros((self.num_refs, count, 3), dtype=np.float32)
         for i, ref_jumps in enumerate(jumps):
-            for j, (step, target) in enumerate(ref_jumps):
-                steps[i, j], targets[i, j] = step, np.asarray(target, dtype=np.float32)
-        return torch.as_tensor(steps, device=self.device), torch.as_tensor(targets, device=self.device)
+            for j, (time_s, value) in enumerate(ref_jumps):
+                steps[i, j], values[i, j] = int(round(time_s / self.dt)), np.asarray(value, dtype=np.float32)
+        return torch.as_tensor(steps, device=self.device), torch.as_tensor(values, device=self.device)
 
     def jump_difficulty(self, distance: tuple[float, float], height: float, gap: float) -> Tensor:
         """[N] in [0, 1]: the hardest jump of each reference, the mean of its distance within the
