@@ -188,12 +188,6 @@ class StanceQPSolution:
 # ---------------------------------------------------------------------------------------------------
 
 
-@wp.func
-def _ti(i: int, j: int) -> int:
-    """Index of entry (i, j), j <= i, of a packed lower triangle (row i starts at i (i + 1) / 2)."""
-    return ((i * (i + 1)) >> 1) + j
-
-
 def _tri(i: int, j: int) -> int:
     """Index of entry (i, j), j <= i, of a packed lower triangle (Python, for wp.static indices)."""
     return i * (i + 1) // 2 + j
@@ -208,7 +202,7 @@ def _cholesky_packed(M: vec78d):
     Why fully unrolled (wp.static loops, constant indices): with run-time indices the factorisation costs
     ~2.5x more on the CPU (every access through memory), and on a GPU constant indices let the compiler keep
     the factor in registers instead of local memory. Why always 12 x 12 (the variables of swing legs are
-    identity rows, see _hessian): one code path for every thread of a warp, whatever its stance legs.
+    identity rows, see _newton_matrix): one code path for every thread of a warp, whatever its stance legs.
     """
     ok = wp.int32(1)
     for j in range(wp.static(12)):
@@ -291,23 +285,39 @@ def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, k
 
 
 @wp.func
-def _hessian(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64) -> vec78d:
-    """Packed scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables: block (p, q) is
-    2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p); the variables after the 3 n_st
-    stance ones (none when four legs are down) get identity rows, so their steps are exactly 0."""
+def _newton_matrix(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64,
+                   dblk: mat123d) -> vec78d:
+    """Packed H + blockdiag(dblk): the scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables
+    (block (p, q) is 2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p)) plus the 3 x 3 block
+    rows 3p .. 3p + 2 of dblk on the diagonal of stance leg p; the variables after the 3 n_st stance ones
+    (none when four legs are down) get identity rows, so their steps are exactly 0.
+
+    Why rebuilt for every factorisation, fully unrolled (wp.static loops, constant indices), instead of
+    copying a stored Hessian and adding to it at run-time indices: a packed 12 x 12 indexed at run time must
+    live in local memory, and the stored Hessian, its modified copies (interior point and polish) and their
+    factors were 5 x 624 B of each thread's stack, more than the L2 holds at 16384 envs. With constant
+    indices the matrix is a set of scalars the compiler can keep in registers and factor in place; the
+    rebuild costs ~300 flops per factorisation, a fraction of the Cholesky's ~650. (The sums are those of
+    the former stored Hessian plus its diagonal blocks, in the same order, so the result is bit-identical.)
+    """
     M = vec78d()
-    for i in range(3 * n_st, 12):
-        M[_ti(i, i)] = wp.float64(1.0)
-    for p in range(n_st):
-        sp_t = wp.transpose(wp.skew(r[p]))
-        for q in range(p + 1):
-            blk = wp.diag(wl_q) + sp_t @ wp.diag(wa_q) @ wp.skew(r[q])
-            if p == q:
-                blk = blk + wp.diag(wp.vec3d(kreg, kreg, kreg))
-            for ca in range(3):
-                for cb in range(3):
-                    if p != q or cb <= ca:
-                        M[_ti(3 * p + ca, 3 * q + cb)] = blk[ca, cb]
+    for p in range(wp.static(4)):
+        if p < n_st:
+            sp_t = wp.transpose(wp.skew(r[p]))
+            for q in range(wp.static(p + 1)):
+                blk = wp.diag(wl_q) + sp_t @ wp.diag(wa_q) @ wp.skew(r[q])
+                if wp.static(p == q):
+                    blk = blk + wp.diag(wp.vec3d(kreg, kreg, kreg))
+                    for ca in range(wp.static(3)):
+                        for cb in range(wp.static(ca + 1)):
+                            M[wp.static(_tri(3 * p + ca, 3 * p + cb))] = blk[ca, cb] + dblk[wp.static(3 * p + ca), cb]
+                else:
+                    for ca in range(wp.static(3)):
+                        for cb in range(wp.static(3)):
+                            M[wp.static(_tri(3 * p + ca, 3 * q + cb))] = blk[ca, cb]
+        else:
+            for c in range(wp.static(3)):
+                M[wp.static(_tri(3 * p + c, 3 * p + c))] = wp.float64(1.0)
     return M
 
 
@@ -414,7 +424,6 @@ def solve_stance_qp(
     wl_q = k2 * ql  # 2 kappa Q_lin
     wa_q = k2 * qa  # 2 kappa Q_ang
     kreg = k2 * reg
-    H0 = _hessian(n_st, r, wl_q, wa_q, kreg)
 
     # ---- rows with a finite bound, per stance leg: unit normal arow[k], bound brow[k], kind rid[k] ----
     muv = wp.float64(params.mu)
@@ -498,6 +507,7 @@ def solve_stance_qp(
     corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff, then the corrector's multiplier step
     lp = vec48d()  # the polish's multipliers
     dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p
+    pblk = mat123d()  # the polish's: sum_j rho_j a_j a_j^T over its active rows (dblk must survive it)
     # (Everything is written out in this one function: a helper taking these arrays by value would get
     # its own copies of them in local memory on a GPU.)
     for it in range(params.max_iter + 1):
@@ -569,16 +579,13 @@ def solve_stance_qp(
                 xp = x
                 accepted = wp.int32(0)
                 for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
-                    Mp = H0
                     for p in range(n_st):
                         blk = wp.mat33d()
                         for k in range(off[p], off[p] + cnt[p]):
                             blk = blk + corr[k] * wp.outer(arow[k], arow[k])
-                        for ca in range(3):
-                            for cb in range(ca + 1):
-                                idx = _ti(3 * p + ca, 3 * p + cb)
-                                Mp[idx] = Mp[idx] + blk[ca, cb]
-                    Lp, okp = _cholesky_packed(Mp)
+                        for c in range(3):
+                            pblk[3 * p + c] = blk[c]
+                    Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, pblk))
                     if okp == 0:
                         break
                     for _t in range(wp.int32(_POLISH_ITERS)):
@@ -668,13 +675,7 @@ def solve_stance_qp(
         mu = mu_sum * inv_rows
 
         # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s; predictor (affine scaling) first ----
-        M = H0
-        for p in range(n_st):
-            for ca in range(3):
-                for cb in range(ca + 1):
-                    idx = _ti(3 * p + ca, 3 * p + cb)
-                    M[idx] = M[idx] + dblk[3 * p + ca, cb]
-        L, ok = _cholesky_packed(M)
+        L, ok = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
         if ok == 0:
             break
         dx = _cholesky_solve(L, rhs)
