@@ -97,7 +97,6 @@ vec48i = wp.types.vector(length=48, dtype=wp.int32)
 vec78d = wp.types.vector(length=78, dtype=wp.float64)  # packed lower triangle of a 12 x 12 matrix
 mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
 mat123d = wp.types.matrix(shape=(12, 3), dtype=wp.float64)
-mat483d = wp.types.matrix(shape=(48, 3), dtype=wp.float64)
 
 _SOLVED = wp.constant(int(QPStatus.SOLVED))
 _MAX_ITER = wp.constant(int(QPStatus.MAX_ITER))
@@ -255,6 +254,41 @@ def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
     if v + alpha * dv < wp.float64(0.0):  # divide only where the row limits the step
         return -v / dv
     return alpha
+
+
+@wp.func
+def _tau_c(j: int) -> int:
+    """Joint (0, 1, 2) of a torque row of kind j; 0 for the other kinds (whose normal ignores the row)."""
+    if j >= _TAU_LO:
+        return j - _TAU_LO
+    if j >= _TAU_UP:
+        return j - _TAU_UP
+    return 0
+
+
+@wp.func
+def _normal(j: int, t: wp.vec3d, c1: wp.float64, c2: wp.float64) -> wp.vec3d:
+    """Unit normal of a row of kind j: friction (c1 = 1 / sqrt(1 + mu^2), c2 = mu c1), normal force, or
+    +-t, t the unit torque-map row of joint _tau_c(j) of the leg.
+
+    Why decoded from the kind instead of stored per row: a 48 x 3 float64 table (1152 B) was the largest
+    local array of each thread; the friction and normal-force normals are constants and a leg's torque
+    normals are 3 rows, so the table shrinks to 12 x 3 (tn) for the same bits (-(row / n) = -row / n)."""
+    if j == _FX_UP:
+        return wp.vec3d(c1, wp.float64(0.0), -c2)
+    if j == _FX_LO:
+        return wp.vec3d(-c1, wp.float64(0.0), -c2)
+    if j == _FY_UP:
+        return wp.vec3d(wp.float64(0.0), c1, -c2)
+    if j == _FY_LO:
+        return wp.vec3d(wp.float64(0.0), -c1, -c2)
+    if j == _FZ_UP:
+        return wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(1.0))
+    if j == _FZ_LO:
+        return wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(-1.0))
+    if j < _TAU_LO:
+        return t
+    return -t
 
 
 @wp.func
@@ -425,36 +459,30 @@ def solve_stance_qp(
     wa_q = k2 * qa  # 2 kappa Q_ang
     kreg = k2 * reg
 
-    # ---- rows with a finite bound, per stance leg: unit normal arow[k], bound brow[k], kind rid[k] ----
+    # ---- rows with a finite bound, per stance leg: kind rid[k] (its unit normal: _normal), bound brow[k] ----
     muv = wp.float64(params.mu)
     c1 = one / wp.sqrt(one + muv * muv)
     c2 = muv * c1
-    arow = mat483d()
     brow = vec48d()
     rid = vec48i()
     off = wp.vec4i()
     cnt = wp.vec4i()
     tnorm = vec12d()  # length of each torque-map row (its multiplier is unscaled by it)
+    tn = mat123d()  # the unit torque-map rows of the stance legs (see _normal)
     n_rows = wp.int32(0)
     for p in range(n_st):
         leg = legs[p]
         off[p] = n_rows
-        arow[n_rows] = wp.vec3d(c1, zero, -c2)
         rid[n_rows] = _FX_UP
-        arow[n_rows + 1] = wp.vec3d(-c1, zero, -c2)
         rid[n_rows + 1] = _FX_LO
-        arow[n_rows + 2] = wp.vec3d(zero, c1, -c2)
         rid[n_rows + 2] = _FY_UP
-        arow[n_rows + 3] = wp.vec3d(zero, -c1, -c2)
         rid[n_rows + 3] = _FY_LO
         n_rows += 4
         if wp.isfinite(fmax[leg]):
-            arow[n_rows] = wp.vec3d(zero, zero, one)
             brow[n_rows] = wp.float64(fmax[leg]) * invF
             rid[n_rows] = _FZ_UP
             n_rows += 1
         if wp.isfinite(fmin[leg]):
-            arow[n_rows] = wp.vec3d(zero, zero, -one)
             brow[n_rows] = -wp.float64(fmin[leg]) * invF
             rid[n_rows] = _FZ_LO
             n_rows += 1
@@ -464,15 +492,14 @@ def solve_stance_qp(
                 nrm = wp.length(row)
                 if nrm > _TORQUE_ROW_MIN:
                     tnorm[3 * p + c] = nrm
+                    tn[3 * p + c] = row / nrm
                     up = wp.max(torque_upper[3 * leg + c], 0.0)
                     lo = wp.min(torque_lower[3 * leg + c], 0.0)
                     if wp.isfinite(up):
-                        arow[n_rows] = row / nrm
                         brow[n_rows] = wp.float64(up) * invF / nrm
                         rid[n_rows] = _TAU_UP + c
                         n_rows += 1
                     if wp.isfinite(lo):
-                        arow[n_rows] = -row / nrm
                         brow[n_rows] = -wp.float64(lo) * invF / nrm
                         rid[n_rows] = _TAU_LO + c
                         n_rows += 1
@@ -492,7 +519,7 @@ def solve_stance_qp(
         x[3 * p + 2] = z0
         xl = _leg(x, p)
         for k in range(off[p], off[p] + cnt[p]):
-            s[k] = wp.max(brow[k] - wp.dot(arow[k], xl), _S0)
+            s[k] = wp.max(brow[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), xl), _S0)
             lam[k] = one
     inv_rows = one / wp.float64(wp.max(n_rows, 1))
     tol = wp.float64(params.tol)
@@ -529,7 +556,7 @@ def solve_stance_qp(
             vp = wp.vec3d()
             blk = wp.mat33d()
             for k in range(off[p], off[p] + cnt[p]):
-                a = arow[k]
+                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                 sk = s[k]
                 lk = lam[k]
                 ctl = ctl + lk * a
@@ -582,7 +609,8 @@ def solve_stance_qp(
                     for p in range(n_st):
                         blk = wp.mat33d()
                         for k in range(off[p], off[p] + cnt[p]):
-                            blk = blk + corr[k] * wp.outer(arow[k], arow[k])
+                            a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                            blk = blk + corr[k] * wp.outer(a, a)
                         for c in range(3):
                             pblk[3 * p + c] = blk[c]
                     Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, pblk))
@@ -598,7 +626,7 @@ def solve_stance_qp(
                             v = wp.vec3d()
                             for k in range(off[p], off[p] + cnt[p]):
                                 if corr[k] > zero:
-                                    a = arow[k]
+                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                                     v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
                             for c in range(3):
                                 rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
@@ -607,7 +635,8 @@ def solve_stance_qp(
                             xl = _leg(xp, p)
                             for k in range(off[p], off[p] + cnt[p]):
                                 if corr[k] > zero:
-                                    lp[k] = lp[k] + _RHO * (wp.dot(arow[k], xl) - brow[k])
+                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                                    lp[k] = lp[k] + _RHO * (wp.dot(a, xl) - brow[k])
                     # acceptance: stationarity, then primal feasibility of every row and the multipliers' sign
                     gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
                     p_rd = zero
@@ -618,7 +647,7 @@ def solve_stance_qp(
                         ctl = wp.vec3d()
                         for k in range(off[p], off[p] + cnt[p]):
                             if corr[k] > zero:
-                                ctl = ctl + lp[k] * arow[k]
+                                ctl = ctl + lp[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                         gl = _leg(gvec, p)
                         p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
                         p_grad = wp.max(p_grad, _inf_norm3(gl))
@@ -634,13 +663,14 @@ def solve_stance_qp(
                     for p in range(n_st):
                         xl = _leg(xp, p)
                         for k in range(off[p], off[p] + cnt[p]):
+                            j = rid[k]
                             if corr[k] > zero:
                                 if lp[k] < -tol_neg:  # pulls the wrong way: not active
                                     corr[k] = zero
                                     lp[k] = zero
                                     changed = 1
-                            elif wp.dot(arow[k], xl) - brow[k] > tol_p:  # violated: active
-                                corr[k] = _RHO
+                            elif wp.dot(_normal(j, tn[3 * p + _tau_c(j)], c1, c2), xl) - brow[k] > tol_p:
+                                corr[k] = _RHO  # violated: active
                                 changed = 1
                     if changed == 0:
                         accepted = 1
@@ -663,7 +693,7 @@ def solve_stance_qp(
                 lmax = zero
                 lb = zero
                 for k in range(off[p], off[p] + cnt[p]):
-                    v = v + lam[k] * arow[k]
+                    v = v + lam[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                     lmax = wp.max(lmax, lam[k])
                     lb = lb + lam[k] * brow[k]
                 if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
@@ -690,7 +720,7 @@ def solve_stance_qp(
             v1l = wp.vec3d()
             v2l = wp.vec3d()
             for k in range(off[p], off[p] + cnt[p]):
-                a = arow[k]
+                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                 sk = s[k]
                 lk = lam[k]
                 isk = inv_s[k]
@@ -698,10 +728,10 @@ def solve_stance_qp(
                 dl = -lk - lk * isk * ds
                 alpha = _step_limit(sk, ds, alpha)
                 alpha = _step_limit(lk, dl, alpha)
-                c2 = ds * dl
-                corr[k] = c2
-                s2 = s2 + c2
-                v1l = v1l + ((lk * (rp[k] - sk) - c2) * isk) * a
+                dsdl = ds * dl  # (not c2: that name holds mu c1 for _normal to the end)
+                corr[k] = dsdl
+                s2 = s2 + dsdl
+                v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
                 v2l = v2l + isk * a
             for c in range(3):
                 rhs[3 * p + c] = -rd[3 * p + c] - v1l[c]
@@ -720,7 +750,7 @@ def solve_stance_qp(
         for p in range(n_st):
             dxl = _leg(dx, p)
             for k in range(off[p], off[p] + cnt[p]):
-                ds = -rp[k] - wp.dot(arow[k], dxl)
+                ds = -rp[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), dxl)
                 dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
                 rp[k] = ds
                 corr[k] = dl
