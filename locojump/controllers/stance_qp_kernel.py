@@ -533,8 +533,7 @@ def solve_stance_qp(
     inv_s = vec48d()  # 1 / s (a product is cheaper than a float64 division, on a GPU by far)
     corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff, then the corrector's multiplier step
     lp = vec48d()  # the polish's multipliers
-    dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p
-    pblk = mat123d()  # the polish's: sum_j rho_j a_j a_j^T over its active rows (dblk must survive it)
+    dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p (in the polish: rho_j)
     # (Everything is written out in this one function: a helper taking these arrays by value would get
     # its own copies of them in local memory on a GPU.)
     for it in range(params.max_iter + 1):
@@ -612,8 +611,8 @@ def solve_stance_qp(
                             a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                             blk = blk + corr[k] * wp.outer(a, a)
                         for c in range(3):
-                            pblk[3 * p + c] = blk[c]
-                    Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, pblk))
+                            dblk[3 * p + c] = blk[c]
+                    Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
                     if okp == 0:
                         break
                     for _t in range(wp.int32(_POLISH_ITERS)):
@@ -681,6 +680,17 @@ def solve_stance_qp(
                         lam[k] = wp.max(lp[k], zero)
                     converged = 1
                     break
+                # rejected: the polish used dblk for its penalty blocks; rebuild the interior point's
+                # sum_j w_j a_j a_j^T exactly as the row pass did (same order, same bits). Why not a second
+                # 12 x 3 array: it would add 288 B to every thread's local memory, while this runs at most
+                # _POLISH_ATTEMPTS times per solve.
+                for p in range(n_st):
+                    blk = wp.mat33d()
+                    for k in range(off[p], off[p] + cnt[p]):
+                        a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                        blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                    for c in range(3):
+                        dblk[3 * p + c] = blk[c]
         if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
             converged = 1
             break
