@@ -97,7 +97,6 @@ vec48i = wp.types.vector(length=48, dtype=wp.int32)
 vec78d = wp.types.vector(length=78, dtype=wp.float64)  # packed lower triangle of a 12 x 12 matrix
 mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
 mat123d = wp.types.matrix(shape=(12, 3), dtype=wp.float64)
-mat483d = wp.types.matrix(shape=(48, 3), dtype=wp.float64)
 
 _SOLVED = wp.constant(int(QPStatus.SOLVED))
 _MAX_ITER = wp.constant(int(QPStatus.MAX_ITER))
@@ -188,12 +187,6 @@ class StanceQPSolution:
 # ---------------------------------------------------------------------------------------------------
 
 
-@wp.func
-def _ti(i: int, j: int) -> int:
-    """Index of entry (i, j), j <= i, of a packed lower triangle (row i starts at i (i + 1) / 2)."""
-    return ((i * (i + 1)) >> 1) + j
-
-
 def _tri(i: int, j: int) -> int:
     """Index of entry (i, j), j <= i, of a packed lower triangle (Python, for wp.static indices)."""
     return i * (i + 1) // 2 + j
@@ -208,7 +201,7 @@ def _cholesky_packed(M: vec78d):
     Why fully unrolled (wp.static loops, constant indices): with run-time indices the factorisation costs
     ~2.5x more on the CPU (every access through memory), and on a GPU constant indices let the compiler keep
     the factor in registers instead of local memory. Why always 12 x 12 (the variables of swing legs are
-    identity rows, see _hessian): one code path for every thread of a warp, whatever its stance legs.
+    identity rows, see _newton_matrix): one code path for every thread of a warp, whatever its stance legs.
     """
     ok = wp.int32(1)
     for j in range(wp.static(12)):
@@ -264,6 +257,41 @@ def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
 
 
 @wp.func
+def _tau_c(j: int) -> int:
+    """Joint (0, 1, 2) of a torque row of kind j; 0 for the other kinds (whose normal ignores the row)."""
+    if j >= _TAU_LO:
+        return j - _TAU_LO
+    if j >= _TAU_UP:
+        return j - _TAU_UP
+    return 0
+
+
+@wp.func
+def _normal(j: int, t: wp.vec3d, c1: wp.float64, c2: wp.float64) -> wp.vec3d:
+    """Unit normal of a row of kind j: friction (c1 = 1 / sqrt(1 + mu^2), c2 = mu c1), normal force, or
+    +-t, t the unit torque-map row of joint _tau_c(j) of the leg.
+
+    Why decoded from the kind instead of stored per row: a 48 x 3 float64 table (1152 B) was the largest
+    local array of each thread; the friction and normal-force normals are constants and a leg's torque
+    normals are 3 rows, so the table shrinks to 12 x 3 (tn) for the same bits (-(row / n) = -row / n)."""
+    if j == _FX_UP:
+        return wp.vec3d(c1, wp.float64(0.0), -c2)
+    if j == _FX_LO:
+        return wp.vec3d(-c1, wp.float64(0.0), -c2)
+    if j == _FY_UP:
+        return wp.vec3d(wp.float64(0.0), c1, -c2)
+    if j == _FY_LO:
+        return wp.vec3d(wp.float64(0.0), -c1, -c2)
+    if j == _FZ_UP:
+        return wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(1.0))
+    if j == _FZ_LO:
+        return wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(-1.0))
+    if j < _TAU_LO:
+        return t
+    return -t
+
+
+@wp.func
 def _weighted_wrench_error(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
                            ba: wp.vec3d):
     """Q (A x - b) split into its force and moment parts: the wrench the stance legs' forces x make about
@@ -291,23 +319,39 @@ def _gradient(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, k
 
 
 @wp.func
-def _hessian(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64) -> vec78d:
-    """Packed scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables: block (p, q) is
-    2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p); the variables after the 3 n_st
-    stance ones (none when four legs are down) get identity rows, so their steps are exactly 0."""
+def _newton_matrix(n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64,
+                   dblk: mat123d) -> vec78d:
+    """Packed H + blockdiag(dblk): the scaled Hessian 2 kappa (A^T Q A + reg I) of the stance variables
+    (block (p, q) is 2 kappa (Q_lin + S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p)) plus the 3 x 3 block
+    rows 3p .. 3p + 2 of dblk on the diagonal of stance leg p; the variables after the 3 n_st stance ones
+    (none when four legs are down) get identity rows, so their steps are exactly 0.
+
+    Why rebuilt for every factorisation, fully unrolled (wp.static loops, constant indices), instead of
+    copying a stored Hessian and adding to it at run-time indices: a packed 12 x 12 indexed at run time must
+    live in local memory, and the stored Hessian, its modified copies (interior point and polish) and their
+    factors were 5 x 624 B of each thread's stack, more than the L2 holds at 16384 envs. With constant
+    indices the matrix is a set of scalars the compiler can keep in registers and factor in place; the
+    rebuild costs ~300 flops per factorisation, a fraction of the Cholesky's ~650. (The sums are those of
+    the former stored Hessian plus its diagonal blocks, in the same order, so the result is bit-identical.)
+    """
     M = vec78d()
-    for i in range(3 * n_st, 12):
-        M[_ti(i, i)] = wp.float64(1.0)
-    for p in range(n_st):
-        sp_t = wp.transpose(wp.skew(r[p]))
-        for q in range(p + 1):
-            blk = wp.diag(wl_q) + sp_t @ wp.diag(wa_q) @ wp.skew(r[q])
-            if p == q:
-                blk = blk + wp.diag(wp.vec3d(kreg, kreg, kreg))
-            for ca in range(3):
-                for cb in range(3):
-                    if p != q or cb <= ca:
-                        M[_ti(3 * p + ca, 3 * q + cb)] = blk[ca, cb]
+    for p in range(wp.static(4)):
+        if p < n_st:
+            sp_t = wp.transpose(wp.skew(r[p]))
+            for q in range(wp.static(p + 1)):
+                blk = wp.diag(wl_q) + sp_t @ wp.diag(wa_q) @ wp.skew(r[q])
+                if wp.static(p == q):
+                    blk = blk + wp.diag(wp.vec3d(kreg, kreg, kreg))
+                    for ca in range(wp.static(3)):
+                        for cb in range(wp.static(ca + 1)):
+                            M[wp.static(_tri(3 * p + ca, 3 * p + cb))] = blk[ca, cb] + dblk[wp.static(3 * p + ca), cb]
+                else:
+                    for ca in range(wp.static(3)):
+                        for cb in range(wp.static(3)):
+                            M[wp.static(_tri(3 * p + ca, 3 * q + cb))] = blk[ca, cb]
+        else:
+            for c in range(wp.static(3)):
+                M[wp.static(_tri(3 * p + c, 3 * p + c))] = wp.float64(1.0)
     return M
 
 
@@ -414,38 +458,31 @@ def solve_stance_qp(
     wl_q = k2 * ql  # 2 kappa Q_lin
     wa_q = k2 * qa  # 2 kappa Q_ang
     kreg = k2 * reg
-    H0 = _hessian(n_st, r, wl_q, wa_q, kreg)
 
-    # ---- rows with a finite bound, per stance leg: unit normal arow[k], bound brow[k], kind rid[k] ----
+    # ---- rows with a finite bound, per stance leg: kind rid[k] (its unit normal: _normal), bound brow[k] ----
     muv = wp.float64(params.mu)
     c1 = one / wp.sqrt(one + muv * muv)
     c2 = muv * c1
-    arow = mat483d()
     brow = vec48d()
     rid = vec48i()
     off = wp.vec4i()
     cnt = wp.vec4i()
     tnorm = vec12d()  # length of each torque-map row (its multiplier is unscaled by it)
+    tn = mat123d()  # the unit torque-map rows of the stance legs (see _normal)
     n_rows = wp.int32(0)
     for p in range(n_st):
         leg = legs[p]
         off[p] = n_rows
-        arow[n_rows] = wp.vec3d(c1, zero, -c2)
         rid[n_rows] = _FX_UP
-        arow[n_rows + 1] = wp.vec3d(-c1, zero, -c2)
         rid[n_rows + 1] = _FX_LO
-        arow[n_rows + 2] = wp.vec3d(zero, c1, -c2)
         rid[n_rows + 2] = _FY_UP
-        arow[n_rows + 3] = wp.vec3d(zero, -c1, -c2)
         rid[n_rows + 3] = _FY_LO
         n_rows += 4
         if wp.isfinite(fmax[leg]):
-            arow[n_rows] = wp.vec3d(zero, zero, one)
             brow[n_rows] = wp.float64(fmax[leg]) * invF
             rid[n_rows] = _FZ_UP
             n_rows += 1
         if wp.isfinite(fmin[leg]):
-            arow[n_rows] = wp.vec3d(zero, zero, -one)
             brow[n_rows] = -wp.float64(fmin[leg]) * invF
             rid[n_rows] = _FZ_LO
             n_rows += 1
@@ -455,15 +492,14 @@ def solve_stance_qp(
                 nrm = wp.length(row)
                 if nrm > _TORQUE_ROW_MIN:
                     tnorm[3 * p + c] = nrm
+                    tn[3 * p + c] = row / nrm
                     up = wp.max(torque_upper[3 * leg + c], 0.0)
                     lo = wp.min(torque_lower[3 * leg + c], 0.0)
                     if wp.isfinite(up):
-                        arow[n_rows] = row / nrm
                         brow[n_rows] = wp.float64(up) * invF / nrm
                         rid[n_rows] = _TAU_UP + c
                         n_rows += 1
                     if wp.isfinite(lo):
-                        arow[n_rows] = -row / nrm
                         brow[n_rows] = -wp.float64(lo) * invF / nrm
                         rid[n_rows] = _TAU_LO + c
                         n_rows += 1
@@ -483,7 +519,7 @@ def solve_stance_qp(
         x[3 * p + 2] = z0
         xl = _leg(x, p)
         for k in range(off[p], off[p] + cnt[p]):
-            s[k] = wp.max(brow[k] - wp.dot(arow[k], xl), _S0)
+            s[k] = wp.max(brow[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), xl), _S0)
             lam[k] = one
     inv_rows = one / wp.float64(wp.max(n_rows, 1))
     tol = wp.float64(params.tol)
@@ -497,7 +533,7 @@ def solve_stance_qp(
     inv_s = vec48d()  # 1 / s (a product is cheaper than a float64 division, on a GPU by far)
     corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff, then the corrector's multiplier step
     lp = vec48d()  # the polish's multipliers
-    dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p
+    dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p (in the polish: rho_j)
     # (Everything is written out in this one function: a helper taking these arrays by value would get
     # its own copies of them in local memory on a GPU.)
     for it in range(params.max_iter + 1):
@@ -519,7 +555,7 @@ def solve_stance_qp(
             vp = wp.vec3d()
             blk = wp.mat33d()
             for k in range(off[p], off[p] + cnt[p]):
-                a = arow[k]
+                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                 sk = s[k]
                 lk = lam[k]
                 ctl = ctl + lk * a
@@ -569,16 +605,14 @@ def solve_stance_qp(
                 xp = x
                 accepted = wp.int32(0)
                 for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
-                    Mp = H0
                     for p in range(n_st):
                         blk = wp.mat33d()
                         for k in range(off[p], off[p] + cnt[p]):
-                            blk = blk + corr[k] * wp.outer(arow[k], arow[k])
-                        for ca in range(3):
-                            for cb in range(ca + 1):
-                                idx = _ti(3 * p + ca, 3 * p + cb)
-                                Mp[idx] = Mp[idx] + blk[ca, cb]
-                    Lp, okp = _cholesky_packed(Mp)
+                            a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                            blk = blk + corr[k] * wp.outer(a, a)
+                        for c in range(3):
+                            dblk[3 * p + c] = blk[c]
+                    Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
                     if okp == 0:
                         break
                     for _t in range(wp.int32(_POLISH_ITERS)):
@@ -591,7 +625,7 @@ def solve_stance_qp(
                             v = wp.vec3d()
                             for k in range(off[p], off[p] + cnt[p]):
                                 if corr[k] > zero:
-                                    a = arow[k]
+                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                                     v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
                             for c in range(3):
                                 rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
@@ -600,7 +634,8 @@ def solve_stance_qp(
                             xl = _leg(xp, p)
                             for k in range(off[p], off[p] + cnt[p]):
                                 if corr[k] > zero:
-                                    lp[k] = lp[k] + _RHO * (wp.dot(arow[k], xl) - brow[k])
+                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                                    lp[k] = lp[k] + _RHO * (wp.dot(a, xl) - brow[k])
                     # acceptance: stationarity, then primal feasibility of every row and the multipliers' sign
                     gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
                     p_rd = zero
@@ -611,7 +646,7 @@ def solve_stance_qp(
                         ctl = wp.vec3d()
                         for k in range(off[p], off[p] + cnt[p]):
                             if corr[k] > zero:
-                                ctl = ctl + lp[k] * arow[k]
+                                ctl = ctl + lp[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                         gl = _leg(gvec, p)
                         p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
                         p_grad = wp.max(p_grad, _inf_norm3(gl))
@@ -627,13 +662,14 @@ def solve_stance_qp(
                     for p in range(n_st):
                         xl = _leg(xp, p)
                         for k in range(off[p], off[p] + cnt[p]):
+                            j = rid[k]
                             if corr[k] > zero:
                                 if lp[k] < -tol_neg:  # pulls the wrong way: not active
                                     corr[k] = zero
                                     lp[k] = zero
                                     changed = 1
-                            elif wp.dot(arow[k], xl) - brow[k] > tol_p:  # violated: active
-                                corr[k] = _RHO
+                            elif wp.dot(_normal(j, tn[3 * p + _tau_c(j)], c1, c2), xl) - brow[k] > tol_p:
+                                corr[k] = _RHO  # violated: active
                                 changed = 1
                     if changed == 0:
                         accepted = 1
@@ -644,6 +680,17 @@ def solve_stance_qp(
                         lam[k] = wp.max(lp[k], zero)
                     converged = 1
                     break
+                # rejected: the polish used dblk for its penalty blocks; rebuild the interior point's
+                # sum_j w_j a_j a_j^T exactly as the row pass did (same order, same bits). Why not a second
+                # 12 x 3 array: it would add 288 B to every thread's local memory, while this runs at most
+                # _POLISH_ATTEMPTS times per solve.
+                for p in range(n_st):
+                    blk = wp.mat33d()
+                    for k in range(off[p], off[p] + cnt[p]):
+                        a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                        blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                    for c in range(3):
+                        dblk[3 * p + c] = blk[c]
         if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
             converged = 1
             break
@@ -656,7 +703,7 @@ def solve_stance_qp(
                 lmax = zero
                 lb = zero
                 for k in range(off[p], off[p] + cnt[p]):
-                    v = v + lam[k] * arow[k]
+                    v = v + lam[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                     lmax = wp.max(lmax, lam[k])
                     lb = lb + lam[k] * brow[k]
                 if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
@@ -668,13 +715,7 @@ def solve_stance_qp(
         mu = mu_sum * inv_rows
 
         # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s; predictor (affine scaling) first ----
-        M = H0
-        for p in range(n_st):
-            for ca in range(3):
-                for cb in range(ca + 1):
-                    idx = _ti(3 * p + ca, 3 * p + cb)
-                    M[idx] = M[idx] + dblk[3 * p + ca, cb]
-        L, ok = _cholesky_packed(M)
+        L, ok = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
         if ok == 0:
             break
         dx = _cholesky_solve(L, rhs)
@@ -689,7 +730,7 @@ def solve_stance_qp(
             v1l = wp.vec3d()
             v2l = wp.vec3d()
             for k in range(off[p], off[p] + cnt[p]):
-                a = arow[k]
+                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
                 sk = s[k]
                 lk = lam[k]
                 isk = inv_s[k]
@@ -697,10 +738,10 @@ def solve_stance_qp(
                 dl = -lk - lk * isk * ds
                 alpha = _step_limit(sk, ds, alpha)
                 alpha = _step_limit(lk, dl, alpha)
-                c2 = ds * dl
-                corr[k] = c2
-                s2 = s2 + c2
-                v1l = v1l + ((lk * (rp[k] - sk) - c2) * isk) * a
+                dsdl = ds * dl  # (not c2: that name holds mu c1 for _normal to the end)
+                corr[k] = dsdl
+                s2 = s2 + dsdl
+                v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
                 v2l = v2l + isk * a
             for c in range(3):
                 rhs[3 * p + c] = -rd[3 * p + c] - v1l[c]
@@ -719,7 +760,7 @@ def solve_stance_qp(
         for p in range(n_st):
             dxl = _leg(dx, p)
             for k in range(off[p], off[p] + cnt[p]):
-                ds = -rp[k] - wp.dot(arow[k], dxl)
+                ds = -rp[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), dxl)
                 dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
                 rp[k] = ds
                 corr[k] = dl
