@@ -369,3 +369,32 @@ def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing
     paid = env.episode_sums["landing"] - sums_before
     expected = cfg.rewards.scales.landing * env.dt * torch.exp(-distance ** 2 / sigma.landing)
     assert torch.allclose(paid, expected, rtol=1e-5)
+
+
+def test_curriculum_promotes_only_episodes_that_jumped():
+    """A finished single pronk moves an env up a level only if its episode passed the lift-off: a random
+    start after the jump that merely stands to the end earns nothing (and loses nothing)."""
+    from pathlib import Path
+
+    from locojump.reference import ReferenceLibrary, build_reference, load_sequence
+
+    cfg = small_cfg(num_envs=8)
+    cfg.curriculum.levels, cfg.curriculum.start_level = 50, 1
+    cfg.domain_rand.push_robots = False
+    sequence = Path(__file__).resolve().parents[1] / "examples/sequences/single_pronk.yaml"
+    lib = ReferenceLibrary.from_references([build_reference(load_sequence(sequence), cfg=cfg.reference.builder)])
+    env = Go2LocoJumpEnv(cfg, "cpu", library=lib, seed=2)
+    lift_off = int(lib.jump_lift_offs()[0][0, 0])
+    start = env.tracker.ptr.clone()
+    zero = torch.zeros(env.num_envs, NUM_ACTIONS)
+    finished_late = finished_early = 0
+    for _ in range(600):
+        level = env.curriculum.level.clone()
+        env.step(zero)
+        late = start >= lift_off
+        finished = env.reference_end_buf
+        assert torch.equal(env.curriculum.level > level, finished & ~late)
+        finished_late += int((finished & late).sum())
+        finished_early += int((finished & ~late).sum())
+        start = torch.where(env.reset_buf, env.tracker.ptr, start)
+    assert finished_late > 0 and finished_early > 0

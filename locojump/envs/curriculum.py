@@ -2,7 +2,8 @@
 
 The library's references are ordered by the difficulty of their hardest jump
 (`ReferenceLibrary.jump_difficulty`). An env at level l draws its next reference uniformly from the
-easiest (l + 1) / levels of them; a finished reference moves it up a level, a fall or a lost reference
+easiest (l + 1) / levels of them; a finished reference moves it up a level (the env decides what counts:
+Go2LocoJumpEnv only an episode that jumped, or on a reference without jumps), a fall or a lost reference
 down one, so each env trains at the edge of what it can do.
 """
 

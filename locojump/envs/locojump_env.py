@@ -125,6 +125,10 @@ class Go2LocoJumpEnv(VecEnv):
         self.landing_events = self.tracker.lib.jump_landings()
         self.lift_off_events = self.tracker.lib.jump_lift_offs()
         self.ptr_before_step = torch.zeros_like(self.tracker.ptr)
+        # lift-offs passed since the reset: the curriculum promotes only an episode that jumped (or whose
+        # reference has no jump), not one that random-started after the last jump and trotted to the end
+        self.episode_jumps = torch.zeros(n, dtype=torch.long, device=dev)
+        self._has_jumps = (self.lift_off_events[0] >= 0).any(-1)     # [refs]
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
         self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
         # worlds reset after a simulation fault since the start (device counters: no host sync per step)
@@ -195,6 +199,9 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_steps += 1
         self.domain_rand.push(self.episode_length_buf)
         self._update_robot_state()
+        ref = self.tracker.ref
+        self.episode_jumps += crossed_events(self.ptr_before_step, self.tracker.ptr,
+                                             self.lift_off_events[0][ref]).sum(-1)
         self._check_termination()
         reward = self._compute_reward()
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
@@ -204,7 +211,8 @@ class Go2LocoJumpEnv(VecEnv):
         if done_ids.numel() > 0:
             self.extras["log"].update(self._episode_metrics(done_ids))
             if self.cfg.curriculum.enabled:
-                self.curriculum.update(done_ids, self.reference_end_buf, self.fall_buf | self.tracking_failure_buf)
+                earned = self.reference_end_buf & ((self.episode_jumps > 0) | ~self._has_jumps[self.tracker.ref])
+                self.curriculum.update(done_ids, earned, self.fall_buf | self.tracking_failure_buf)
             self.reset_idx(done_ids)
             self._update_robot_state()
         self.obs_buf = self._build_observations()
@@ -231,6 +239,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.domain_rand.on_reset(env_ids)
         self.episode_length_buf[env_ids] = 0
         self.episode_steps[env_ids] = 0
+        self.episode_jumps[env_ids] = 0
         self.actions[env_ids] = 0.0
         self.raw_actions[env_ids] = 0.0
         self.last_actions[env_ids] = 0.0
