@@ -95,18 +95,15 @@ class ReferenceLibrary:
 
     def jump_lift_offs(self) -> tuple[Tensor, Tensor]:
         """(steps [N, J] int64, velocities [N, J, 3]) of every reference's jumps: the planned lift-off, the
-        first step of the jump segment with all four feet off in the contact table (t_lo into the segment,
-        up to the rounding of the segment's start), and the planned lift-off COM velocity v_lo. Layout as
-        `jump_landings`."""
-        steps, velocities = self._jump_table(lambda s: (s["t_start"] + s["target"]["t_lo"], s["target"]["v_lo"]))
+        first step of the jump segment with all four feet off in the contact table (t_lo into it), and the
+        planned lift-off COM velocity v_lo. Layout as `jump_landings`."""
+        starts, velocities = self._jump_table(lambda s: (s["t_start"], s["target"]["v_lo"]))
+        ends = self._jump_table(lambda s: (s["t_end"], s["target"]["p_d"]))[0].cpu().numpy()
         flight = (~self.contact).all(-1).cpu().numpy()          # [N, T_max]
-        exact = steps.cpu().numpy()
-        for i, j in zip(*np.nonzero(exact >= 0), strict=True):
-            near = exact[i, j] - 2 + np.flatnonzero(flight[i, exact[i, j] - 2:exact[i, j] + 3])
-            first = [k for k in near if not flight[i, k - 1]]
-            if first:                                            # the step the flight really starts
-                exact[i, j] = first[0]
-        return torch.as_tensor(exact, device=self.device), velocities
+        steps = starts.cpu().numpy()
+        for i, j in zip(*np.nonzero(steps >= 0), strict=True):
+            steps[i, j] += int(flight[i, steps[i, j]:ends[i, j]].argmax())
+        return torch.as_tensor(steps, device=self.device), velocities
 
     def _jump_table(self, event) -> tuple[Tensor, Tensor]:
         """Per reference and jump, `event(segment)` = (time s, 3-vector) as (step, value), padded with -1."""
