@@ -20,7 +20,6 @@ import numpy as np
 import torch
 
 from locojump.errors import LocoJumpError
-from locojump.metrics import crossed_events
 from locojump.progress import Ticker
 
 HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
@@ -48,14 +47,12 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
     With a `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps
     goes to `frame_sink`."""
     n, dev = env.num_envs, env.device
-    steps_td, targets = env.tracker.lib.jump_landings()
-    ref = env.tracker.ref.clone()                         # fixed: only first episodes are counted
-    steps_td, targets = steps_td[ref], targets[ref]       # [n, J], [n, J, 3]
+    targets = env.landing_events[1][env.tracker.ref]      # [n, J, 3]: only first episodes are counted
     active = torch.ones(n, dtype=torch.bool, device=dev)
     fell, done = torch.zeros_like(active), torch.zeros_like(active)
     sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
-    landing = torch.full(steps_td.shape, float("nan"), dtype=torch.float64, device=dev)
+    landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=dev)
     obs = env.get_observations()
     ticker = Ticker(label)
     for k in range(int(env.max_episode_length)):
@@ -63,11 +60,10 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         with torch.inference_mode():
             actions = policy(obs).clone()
             actions[:zero_envs] = 0.0
-        ptr_before = env.tracker.ptr.clone()
         obs, _, dones, _ = env.step(actions)
         if recorder is not None and (k * env.decimation) % frame_every < env.decimation:
             frame_sink(recorder.render())
-        crossing = crossed_events(ptr_before, env.tracker.ptr, steps_td) & (active & ~dones)[:, None]
+        crossing = env.passed_landings & (active & ~dones)[:, None]     # passed before the resets
         distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
         landing = torch.where(crossing & landing.isnan(), distance, landing)
         for key, value in env.tracking_sq_errors.items():

@@ -125,6 +125,9 @@ class Go2LocoJumpEnv(VecEnv):
         self.landing_events = self.tracker.lib.jump_landings()
         self.lift_off_events = self.tracker.lib.jump_lift_offs()
         self.ptr_before_step = torch.zeros_like(self.tracker.ptr)
+        # [N, J] bool: the landings / lift-offs of each env's reference that its tracker passed in the last step
+        self.passed_landings = torch.zeros(n, self.landing_events[0].shape[1], dtype=torch.bool, device=dev)
+        self.passed_lift_offs = torch.zeros(n, self.lift_off_events[0].shape[1], dtype=torch.bool, device=dev)
         # lift-offs passed since the reset: the curriculum promotes only an episode that jumped (or whose
         # reference has no jump), not one that random-started after the last jump and trotted to the end
         self.episode_jumps = torch.zeros(n, dtype=torch.long, device=dev)
@@ -199,9 +202,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_steps += 1
         self.domain_rand.push(self.episode_length_buf)
         self._update_robot_state()
-        ref = self.tracker.ref
-        self.episode_jumps += crossed_events(self.ptr_before_step, self.tracker.ptr,
-                                             self.lift_off_events[0][ref]).sum(-1)
+        self._update_passed_events()
         self._check_termination()
         reward = self._compute_reward()
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
@@ -217,6 +218,13 @@ class Go2LocoJumpEnv(VecEnv):
             self._update_robot_state()
         self.obs_buf = self._build_observations()
         return self.obs_buf, reward, self.reset_buf.clone(), self.extras
+
+    def _update_passed_events(self) -> None:
+        """Which planned landings and lift-offs the tracker passed in this step (before any reset)."""
+        ref = self.tracker.ref
+        self.passed_landings = crossed_events(self.ptr_before_step, self.tracker.ptr, self.landing_events[0][ref])
+        self.passed_lift_offs = crossed_events(self.ptr_before_step, self.tracker.ptr, self.lift_off_events[0][ref])
+        self.episode_jumps += self.passed_lift_offs.sum(-1)
 
     def reset(self) -> TensorDict:
         """Reset every env (rsl-rl does not call this; scripts may)."""
@@ -385,25 +393,22 @@ class Go2LocoJumpEnv(VecEnv):
     def _reward_qp_failure(self) -> torch.Tensor:
         return self.qp_failures
 
-    def _event_errors(self, events: tuple[torch.Tensor, torch.Tensor], actual: torch.Tensor) -> torch.Tensor:
-        """[N, J] squared errors of `actual` [N, 3] from the planned values of the reference events passed
-        in this step; +inf where none was passed, so that exp(-error / sigma) is 0 there."""
-        steps, planned = events
-        ref = self.tracker.ref
-        passed = crossed_events(self.ptr_before_step, self.tracker.ptr, steps[ref])
-        sq_error = ((actual[:, None] - planned[ref]) ** 2).sum(-1)
+    def _event_errors(self, passed: torch.Tensor, planned: torch.Tensor, actual: torch.Tensor) -> torch.Tensor:
+        """[N, J] squared errors of `actual` [N, 3] from the `planned` values [refs, J, 3] of the reference
+        events `passed` in this step; +inf where none was passed, so that exp(-error / sigma) is 0 there."""
+        sq_error = ((actual[:, None] - planned[self.tracker.ref]) ** 2).sum(-1)
         return torch.where(passed, sq_error, torch.inf)
 
     def _reward_landing(self) -> torch.Tensor:
         """At each planned touchdown the tracker passes: how close the COM is to the planned landing p_d
         (the errors the controller alone leaves are 5-24 cm; tracking terms average them away)."""
-        sq = self._event_errors(self.landing_events, self.com_pos)
+        sq = self._event_errors(self.passed_landings, self.landing_events[1], self.com_pos)
         return torch.exp(-sq / self.tracking_sigma["landing"]).sum(-1)
 
     def _reward_lift_off_vel(self) -> torch.Tensor:
         """At each planned lift-off the tracker passes: how close the COM velocity is to the planned v_lo,
         which fixes the flight (ballistic from there on, nothing can correct it in the air)."""
-        sq = self._event_errors(self.lift_off_events, self.com_vel)
+        sq = self._event_errors(self.passed_lift_offs, self.lift_off_events[1], self.com_vel)
         return torch.exp(-sq / self.tracking_sigma["lift_off_vel"]).sum(-1)
 
     def _reward_completion(self) -> torch.Tensor:
