@@ -32,7 +32,7 @@ from locojump.atomic import atomic_path, write_text_atomic
 from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix
 from locojump.errors import LocoJumpError
-from locojump.metrics import FallCriteria, tracking_sq_errors
+from locojump.metrics import FallCriteria, crossed_events, tracking_sq_errors
 from locojump.metrics import fallen as is_fall
 from locojump.progress import Ticker
 from locojump.tracking_plot import plot_result
@@ -111,9 +111,9 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     length = int(library.lengths[0])
     max_steps = int(length * max_time_factor)
     torque_max = world.controller.torque_max
-    jump_steps = [(int(round(s["t_end"] / library.dt)), np.asarray(s["target"]["p_d"], dtype=float))
-                  for s in reference.segments if s["type"] == "jump"]
-    landing = [None] * len(jump_steps)
+    touchdown_steps, landing_targets = library.jump_landings()                  # [1, J], [1, J, 3]
+    touchdown_steps = touchdown_steps.expand(num_envs, -1)
+    landing = [None] * touchdown_steps.shape[1]
 
     fell = torch.zeros(num_envs, dtype=torch.bool, device=sim.qpos.device)
     finished = torch.zeros_like(fell)
@@ -144,13 +144,13 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
         n_steps += active.double()
         qp_failures += int(((out.qp_status != QPStatus.SOLVED) & active).sum())
         torque_ratio = max(torque_ratio, float((out.torque.abs() / torque_max).max()))
-        for j, (td, target) in enumerate(jump_steps):
-            crossing = (ptr_before < td) & (tracker.ptr >= td) & active
+        passed = crossed_events(ptr_before, tracker.ptr, touchdown_steps) & active[:, None]
+        for j in range(len(landing)):
+            crossing = passed[:, j]
             if crossing.any():
                 if landing[j] is None:
                     landing[j] = torch.full((num_envs,), float("nan"), dtype=torch.float64)
-                goal = torch.as_tensor(target, dtype=out.com_pos.dtype, device=fell.device)
-                dist = (out.com_pos - goal).norm(dim=-1)
+                dist = (out.com_pos - landing_targets[0, j]).norm(dim=-1)
                 landing[j][crossing.cpu()] = dist[crossing].double().cpu()
         base_height = sim.base_pos[:, 2] - world.ground_height(sim.base_pos[:, None, :2]).squeeze(-1)
         touching = sim.base_touches_ground() if criteria.base_contact else None
@@ -190,11 +190,18 @@ def evaluate_sequence(sequence: str | Path, num_envs: int = 16, device: str = "a
     return EvaluationResult(metrics, np.arange(len(stack["com"])) * library.dt, stack["com"], stack["com_ref"],
                             stack["vel"], stack["vel_ref"], stack["contact_ref"], stack["contact"],
                             reference.terrain.blocks, frames, {k: np.stack(v) for k, v in traced.items()},
-                            np.array([target for _, target in jump_steps]).reshape(-1, 3))
+                            landing_targets[0].double().cpu().numpy())
 
 
 def write_json(path: Path, data: dict) -> None:
     write_text_atomic(path, json.dumps(data, indent=2))
+
+
+def _emit(metrics: dict, json_path: Path | None) -> None:
+    """The metrics as JSON on stdout, and in `json_path` when given."""
+    print(json.dumps(metrics, indent=2))
+    if json_path:
+        write_json(json_path, metrics)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -267,9 +274,7 @@ def _evaluate_run(args: argparse.Namespace) -> int:
             raise
         if video is not None:
             video.close()
-    print(json.dumps(metrics, indent=2))
-    if args.json:
-        write_json(args.json, metrics)
+    _emit(metrics, args.json)
     return 0
 
 
@@ -283,9 +288,7 @@ def _evaluate_sampled_zero(args: argparse.Namespace) -> int:
     if args.paired:
         raise LocoJumpError("--paired needs a policy (--load_run RUN or --policy pretrained)")
     metrics = evaluate_run_on_sampled(args.sampled, None, None, args.sample_seed, args.device)
-    print(json.dumps(metrics, indent=2))
-    if args.json:
-        write_json(args.json, metrics)
+    _emit(metrics, args.json)
     return 0
 
 
@@ -319,9 +322,7 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(json.dumps(result.metrics, indent=2))
-    if args.json:
-        write_json(args.json, result.metrics)
+    _emit(result.metrics, args.json)
     if args.plot:
         plot_result(result, args.plot)
     if video is not None:
