@@ -399,3 +399,30 @@ def test_curriculum_promotes_only_episodes_that_jumped():
         finished_early += int((finished & ~late).sum())
         start = torch.where(env.reset_buf, env.tracker.ptr, start)
     assert finished_late > 0 and finished_early > 0
+
+
+def test_residual_filter_is_a_first_order_low_pass(env):
+    """With f > 0 a constant action a reaches the controller as a (1 - f^k) after k policy steps (the
+    closed form of a = f a_prev + (1 - f) a), clipped first, and the policy observes that filtered value."""
+    env.reset()
+    action = torch.full((2, NUM_ACTIONS), 0.4)
+    action[:, 0] = 3.0                                        # beyond the clip: filtered from +1
+    env.residual_filter = 0.5
+    try:
+        for k in range(1, 4):
+            env.step(action)
+            expected = action.clamp(-1.0, 1.0) * (1.0 - 0.5 ** k)
+            assert torch.allclose(env.actions, expected, atol=1e-6)
+            assert torch.allclose(env.delta_state, expected[:, :12] * env.action_scale[:12], atol=1e-6)
+            layout = dict(env.observation_layout()["policy"])
+            start = sum(list(layout.values())[:list(layout).index("last_actions")])
+            assert torch.allclose(env.obs_buf["policy"][:, start:start + NUM_ACTIONS], expected, atol=1e-6)
+    finally:
+        env.residual_filter = 0.0
+
+
+def test_residual_filter_outside_its_range_is_refused():
+    cfg = small_cfg()
+    cfg.control.residual_filter = 1.0
+    with pytest.raises(ValueError, match=r"residual_filter must be in \[0, 1\)"):
+        Go2LocoJumpEnv(cfg, "cpu")

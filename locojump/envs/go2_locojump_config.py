@@ -177,6 +177,11 @@ class Go2LocoJumpCfg(BaseConfig):
         delta_omega = 0.50           # rad/s
         delta_feet = 0.05            # m, per foot and axis
         action_clip = 1.0            # raw policy outputs are clipped to +-action_clip before scaling
+        # First-order low-pass on the applied residual, once per policy step: a = f a_prev + (1 - f) a_clip.
+        # An exploring policy's residual is white noise at 100 Hz, which the 500 Hz controller passes on
+        # to the feet as jerk; f = 0.5 is a time constant of 14 ms (cut-off ~11 Hz). 0 turns it off. The
+        # filtered residual is the one observed (`last_actions`), so the policy sees the filter's state.
+        residual_filter = 0.0
 
     class rewards:
         """Each term is `_reward_<name>` in locojump_env.py, multiplied by its scale and the policy dt."""

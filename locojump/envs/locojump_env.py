@@ -87,6 +87,10 @@ class Go2LocoJumpEnv(VecEnv):
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
+        if not 0.0 <= cfg.control.residual_filter < 1.0:
+            raise ValueError(f"cfg.control.residual_filter must be in [0, 1) (0: no filter), "
+                             f"got {cfg.control.residual_filter}")
+        self.residual_filter = float(cfg.control.residual_filter)
         ref_cfg = cfg.reference
         if library is None:
             size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
@@ -195,6 +199,8 @@ class Go2LocoJumpEnv(VecEnv):
         clip = self.cfg.control.action_clip
         self.raw_actions.copy_(actions)                      # buffers written in place, never rebound
         torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
+        if self.residual_filter > 0.0:                        # a = f a_prev + (1 - f) a_clip
+            self.actions.lerp_(self.last_actions, self.residual_filter)
         self._set_residual(self.actions)
         self.ptr_before_step.copy_(self.tracker.ptr)
         self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
