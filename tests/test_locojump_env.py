@@ -350,7 +350,7 @@ def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing
     # env 0 passes the lift-off in this step, env 1 passed it a step before
     env.ptr_before_step.copy_(torch.tensor([k - 3, k]))
     env.tracker.ptr.copy_(torch.tensor([k + 2, k + 5]))
-    env._update_passed_events()
+    env._update_events()
     lift = env._reward_lift_off_vel()
     assert torch.allclose(lift[0], torch.exp(-((env.com_vel[0] - v_lo) ** 2).sum() / sigma.lift_off_vel))
     assert lift[1] == 0 and (env._reward_landing() == 0).all()

@@ -189,20 +189,22 @@ class Go2LocoJumpEnv(VecEnv):
         return self.obs_buf
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """Hold the residual for `decimation` controller steps, then reward, terminate, reset, observe."""
+        """Hold the action for `decimation` controller steps, then reward, terminate, reset, observe. Shared
+        with go2_locojump_noref, which overrides what an action means (`_set_residual`) and the hooks
+        (`_before_physics`, `_update_events`, `_on_episodes_end`) but keeps this order of the steps."""
         if self.stop_requested:
             raise TrainingInterrupted("stop requested")
         clip = self.cfg.control.action_clip
         self.raw_actions.copy_(actions)                      # buffers written in place, never rebound
         torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
         self._set_residual(self.actions)
-        self.ptr_before_step.copy_(self.tracker.ptr)
-        self.world.step(self.decimation, check_overflow=False)   # one CUDA graph replay on a GPU
+        self._before_physics()
+        self.world.step(self.decimation, check_overflow=False)   # one graph replay after the first call
         self.episode_length_buf += 1
         self.episode_steps += 1
         self.domain_rand.push(self.episode_length_buf)
         self._update_robot_state()
-        self._update_passed_events()
+        self._update_events()
         self._check_termination()
         reward = self._compute_reward()
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
@@ -211,20 +213,28 @@ class Go2LocoJumpEnv(VecEnv):
         self.last_actions.copy_(self.actions)
         if done_ids.numel() > 0:
             self.extras["log"].update(self._episode_metrics(done_ids))
-            if self.cfg.curriculum.enabled:
-                earned = self.reference_end_buf & ((self.episode_jumps > 0) | ~self._has_jumps[self.tracker.ref])
-                self.curriculum.update(done_ids, earned, self.fall_buf | self.tracking_failure_buf)
+            self._on_episodes_end(done_ids)
             self.reset_idx(done_ids)
             self._update_robot_state()
         self.obs_buf = self._build_observations()
         return self.obs_buf, reward, self.reset_buf.clone(), self.extras
 
-    def _update_passed_events(self) -> None:
+    def _before_physics(self) -> None:
+        """The tracker's pointer before the physics moves it: an event is paid in the step that passes it."""
+        self.ptr_before_step.copy_(self.tracker.ptr)
+
+    def _update_events(self) -> None:
         """Which planned landings and lift-offs the tracker passed in this step (before any reset)."""
         ref = self.tracker.ref
         self.passed_landings = crossed_events(self.ptr_before_step, self.tracker.ptr, self.landing_events[0][ref])
         self.passed_lift_offs = crossed_events(self.ptr_before_step, self.tracker.ptr, self.lift_off_events[0][ref])
         self.episode_jumps += self.passed_lift_offs.sum(-1)
+
+    def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
+        """The curriculum's verdict on the episodes `done_ids` that end in this step, before their reset."""
+        if self.cfg.curriculum.enabled:
+            earned = self.reference_end_buf & ((self.episode_jumps > 0) | ~self._has_jumps[self.tracker.ref])
+            self.curriculum.update(done_ids, earned, self.fall_buf | self.tracking_failure_buf)
 
     def reset(self) -> TensorDict:
         """Reset every env (rsl-rl does not call this; scripts may)."""

@@ -12,8 +12,9 @@ standing height in stand and trot cycles, the apex of every pronk cycle against 
 feet's contacts against the schedule (a jump's flight only matches with the feet off the ground).
 
 The randomisation (`DomainRandomizer`), the sensor noise, the reward loop and the observation assembly
-are go2_locojump's (shared or inherited). The set-up, step, resets and terminations are this class's own:
-the parent's are built around its reference library (tracker, curriculum, lost-reference terminations).
+are go2_locojump's (shared or inherited), and so is the step, through its hooks (`_update_events` here
+follows the gait cycles). The set-up, resets and terminations are this class's own: the parent's are
+built around its reference library (tracker, curriculum, lost-reference terminations).
 A command episode that runs to its end is counted as completed, as a finished reference is
 (`reference_end_buf`), so `play` reports the same metrics for both tasks.
 """
@@ -23,7 +24,6 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict import TensorDict
 
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.gait_sequence import GAIT_NAMES, PRONK, STAND, GaitSequencer
@@ -35,7 +35,7 @@ from locojump.envs.locojump_env import Go2LocoJumpEnv, MeasuredState
 from locojump.envs.noref_commands import CommandSampler
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackingConfig
-from locojump.errors import LocoJumpError, TrainingInterrupted
+from locojump.errors import LocoJumpError
 from locojump.reference.library import POS, STATE_DIM, VEL
 from locojump.reference.srb import planning_model_from_go2
 
@@ -128,33 +128,12 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.action_scale = torch.tensor([s for name, _ in ACTION_LAYOUT for s in per_part[name]], device=self.device)
         self.sigma = {k: float(v) for k, v in fields_of(self.cfg.rewards.sigma).items()}
 
-    # ------------------------------------------------------------------ VecEnv
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """Hold the targets for `decimation` controller steps, then reward, terminate, reset, observe."""
-        if self.stop_requested:
-            raise TrainingInterrupted("stop requested")
-        clip = self.cfg.control.action_clip
-        self.raw_actions.copy_(actions)
-        torch.clamp(self.raw_actions, -clip, clip, out=self.actions)
-        self._set_residual(self.actions)
-        self.world.step(self.decimation, check_overflow=False)   # one Warp graph replay after the first call
-        self.episode_length_buf += 1
-        self.episode_steps += 1
-        self.domain_rand.push(self.episode_length_buf)
-        self._update_robot_state()
-        self._update_cycles()
-        self._check_termination()
-        reward = self._compute_reward()
-        self.tracking_sq_errors = self._tracking_sq_errors()
-        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics()}
-        done_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
-        self.last_actions.copy_(self.actions)
-        if done_ids.numel() > 0:
-            self.extras["log"].update(self._episode_metrics(done_ids))
-            self.reset_idx(done_ids)
-            self._update_robot_state()
-        self.obs_buf = self._build_observations()
-        return self.obs_buf, reward, self.reset_buf.clone(), self.extras
+    # ------------------------------------------------------------------ VecEnv: the parent's step, with these hooks
+    def _before_physics(self) -> None:
+        """Nothing to note: the cycles are compared with the last policy step's (`seen_cycles`)."""
+
+    def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
+        """No curriculum: commands are drawn afresh at each reset."""
 
     def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
         """New commands and a fresh start for these envs (`new_reference`: False keeps their commands)."""
@@ -234,7 +213,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.base_height = sim.base_pos[:, 2]
         self.lin_vel_heading = heading_to_world(self.com_vel, -self.rpy[:, 2])
 
-    def _update_cycles(self) -> None:
+    def _update_events(self) -> None:
         """Track each cycle's apex; where a pronk cycle ended since the last policy step, its apex error."""
         ended = self.gaits.clock.cycles != self.seen_cycles
         self.jump_ended = ended & (self.seen_gait == PRONK)

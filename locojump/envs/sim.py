@@ -17,6 +17,7 @@ import logging
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import overload
 
 import mujoco
 import numpy as np
@@ -81,6 +82,26 @@ def contact_budget(mjm: mujoco.MjModel, terrain_boxes: int) -> tuple[int, int]:
     rows_per_contact = 2 * (3 - 1) if mjm.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL else 1 + 2
     njmax = int(nconmax * rows_per_contact + mjm.njnt)
     return nconmax, njmax
+
+
+class _StateColumns:
+    """A read-only `Go2Sim` attribute: columns start:stop of its [N, ...] state array `view` ("qpos", ...),
+    as a torch view. A table of these, rather than a property each, shows qpos/qvel's layout at a glance."""
+
+    def __init__(self, view: str, start: int, stop: int, doc: str) -> None:
+        self.view, self.start, self.stop, self.__doc__ = view, start, stop, doc
+
+    @overload
+    def __get__(self, sim: None, owner: type | None = None) -> _StateColumns: ...
+    @overload
+    def __get__(self, sim: Go2Sim, owner: type | None = None) -> torch.Tensor: ...
+
+    def __get__(self, sim: Go2Sim | None, owner: type | None = None) -> torch.Tensor | _StateColumns:
+        # on the class (help, docs) the descriptor itself; on a sim a view made at each access, as a property did
+        return self if sim is None else getattr(sim, self.view)[:, self.start:self.stop]
+
+    def __set__(self, sim: Go2Sim, value: object) -> None:
+        raise AttributeError("Go2Sim's state views are read-only: write into them in place (sim.qpos[...] = ...)")
 
 
 class Go2Sim:
@@ -197,37 +218,17 @@ class Go2Sim:
         self.dt = float(self.mjm.opt.timestep)
 
     # ------------------------------------------------------------------ state views
-    @property
-    def base_pos(self) -> torch.Tensor:
-        return self.qpos[:, 0:3]
-
-    @property
-    def base_quat(self) -> torch.Tensor:
-        """Base orientation, quaternion wxyz."""
-        return self.qpos[:, 3:7]
-
-    @property
-    def base_lin_vel(self) -> torch.Tensor:
-        """Base linear velocity in the world frame."""
-        return self.qvel[:, 0:3]
-
-    @property
-    def base_ang_vel(self) -> torch.Tensor:
-        """Base angular velocity in the base frame (MuJoCo's free-joint convention)."""
-        return self.qvel[:, 3:6]
-
-    @property
-    def joint_pos(self) -> torch.Tensor:
-        return self.qpos[:, 7:19]
-
-    @property
-    def joint_vel(self) -> torch.Tensor:
-        return self.qvel[:, 6:18]
-
-    @property
-    def joint_bias_torque(self) -> torch.Tensor:
-        """Joint torques [N, 12] that hold the legs' own links against gravity and Coriolis forces."""
-        return self.qfrc_bias[:, 6:18]
+    # MuJoCo's free-joint layout: qpos = base position 3, quaternion 4, joints 12; qvel = base linear
+    # velocity 3, angular velocity 3, joints 12; joints in FL, FR, RL, RR x (hip, thigh, calf) order
+    base_pos = _StateColumns("qpos", 0, 3, "Base position [N, 3], world frame.")
+    base_quat = _StateColumns("qpos", 3, 7, "Base orientation [N, 4], quaternion wxyz.")
+    base_lin_vel = _StateColumns("qvel", 0, 3, "Base linear velocity [N, 3] in the world frame.")
+    base_ang_vel = _StateColumns("qvel", 3, 6, "Base angular velocity [N, 3] in the base frame (MuJoCo's "
+                                 "free-joint convention).")
+    joint_pos = _StateColumns("qpos", 7, 19, "Joint angles [N, 12].")
+    joint_vel = _StateColumns("qvel", 6, 18, "Joint velocities [N, 12].")
+    joint_bias_torque = _StateColumns("qfrc_bias", 6, 18, "Joint torques [N, 12] that hold the legs' own links "
+                                      "against gravity and Coriolis forces.")
 
     @property
     def com_pos(self) -> torch.Tensor:

@@ -41,7 +41,7 @@ class ReferenceTracker:
         self.states = library.states.to(self.device)
         self.contact = library.contact.to(self.device)
         self.lengths = library.lengths.to(self.device)
-        self.next_td = library.next_touchdown().to(self.device)
+        self.next_touchdown = library.next_touchdown().to(self.device)
         self.t_max = int(self.states.shape[1])
         self.num_envs, self.n_h = num_envs, horizon_steps
         self.spacing, self.window = horizon_spacing, touchdown_window
@@ -54,8 +54,7 @@ class ReferenceTracker:
         if kernel:
             from locojump.reference.tracker_kernel import TrackerAdvanceKernel
 
-            self._kernel = TrackerAdvanceKernel(self.ref, self.lengths, self.next_td, self.contact, self.ptr,
-                                                self.lag, self.pending, self.window)
+            self._kernel = TrackerAdvanceKernel(self)
 
     @property
     def done(self) -> Tensor:
@@ -91,7 +90,7 @@ class ReferenceTracker:
         target = self.ptr + int(steps)
         # first touchdown after the pointer, or at it while the pointer waits there for the robot
         start = self.ptr + (~self.pending).long()
-        nxt = self.next_td[self.ref, start.clamp(max=self.t_max)]                    # [B,4]
+        nxt = self.next_touchdown[self.ref, start.clamp(max=self.t_max)]               # [B,4]
         late = (nxt <= target[:, None]) & ~foot
         hold_at = torch.where(late, nxt, torch.full_like(nxt, big)).amin(-1)
         held = late.any(-1)
@@ -103,7 +102,7 @@ class ReferenceTracker:
 
         k = self._clamped(new_ptr)
         ref_c = self.contact[self.ref, k]
-        nxt2 = self.next_td[self.ref, k.clamp(max=self.t_max)]                      # first td >= k
+        nxt2 = self.next_touchdown[self.ref, k.clamp(max=self.t_max)]                 # first td >= k
         in_reach = (nxt2 - new_ptr[:, None] <= self.window) & (nxt2 < self.lengths[self.ref, None])
         early = ~ref_c & foot & in_reach
         skip_to = torch.where(early, nxt2, torch.full_like(nxt2, big)).amin(-1)

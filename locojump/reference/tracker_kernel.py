@@ -7,68 +7,88 @@ compare it with the torch rule there. The rule itself is documented in `locojump
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
 import warp as wp
 
+from locojump.warp_struct import struct_view
+
+if TYPE_CHECKING:   # tracker.py imports this module lazily, when it builds its kernel
+    from locojump.reference.tracker import ReferenceTracker
+
+
+@wp.struct
+class TrackerArrays:
+    """What the rule reads and writes of a `ReferenceTracker`, named as the tracker names it: each env's
+    own (written in place), the rule's constants, then the library's tables."""
+
+    ref: wp.array(dtype=wp.int64)
+    """[B] each env's reference."""
+    ptr: wp.array(dtype=wp.int64)
+    """[B] the pointer into it."""
+    lag: wp.array(dtype=wp.int64)
+    """[B] the steps held back at the pending touchdown."""
+    pending: wp.array(dtype=wp.bool)
+    """[B] waiting at a touchdown for the robot's foot."""
+    window: wp.int64
+    """W: the most steps the pointer is held back, or skips ahead, for one touchdown."""
+    t_max: wp.int64
+    """T: the library's padded length; also next_touchdown's "no touchdown" value."""
+    lengths: wp.array(dtype=wp.int64)
+    """[R] each reference's own length."""
+    next_touchdown: wp.array3d(dtype=wp.int64)
+    """[R, T+1, 4] the first touchdown at or after each step, per leg."""
+    contact: wp.array3d(dtype=wp.bool)
+    """[R, T, 4] the reference's contact flags."""
+
 
 @wp.kernel(enable_backward=False)
-def tracker_advance_kernel(
-    steps: wp.int64,
-    window: wp.int64,
-    t_max: wp.int64,
-    ref: wp.array(dtype=wp.int64),
-    lengths: wp.array(dtype=wp.int64),
-    next_touchdown: wp.array3d(dtype=wp.int64),
-    contact: wp.array3d(dtype=wp.bool),
-    foot_contact: wp.array2d(dtype=wp.bool),
-    ptr: wp.array(dtype=wp.int64),
-    lag: wp.array(dtype=wp.int64),
-    pending: wp.array(dtype=wp.bool),
-):
+def tracker_advance_kernel(tracker: TrackerArrays, steps: wp.int64, foot_contact: wp.array2d(dtype=wp.bool)):
     """Advance env b's pointer by `steps` under the hold/skip rule; ptr, lag and pending in place."""
     b = wp.tid()
-    r = ref[b]
-    p = ptr[b]
+    r = tracker.ref[b]
+    p = tracker.ptr[b]
     target = p + steps
-    big = t_max
+    big = tracker.t_max
     # hold: the first touchdown after the pointer (or at it, while waiting there) whose foot is not down
     start = p + wp.int64(1)
-    if pending[b]:
+    if tracker.pending[b]:
         start = p
-    start = wp.min(start, t_max)
+    start = wp.min(start, tracker.t_max)
     hold_at = big
     held = False
     for leg in range(4):
-        nxt = next_touchdown[r, int(start), leg]
+        nxt = tracker.next_touchdown[r, int(start), leg]
         if nxt <= target and not foot_contact[b, leg]:
             held = True
             hold_at = wp.min(hold_at, nxt)
     new_ptr = target
     if held:
-        floor = target - wp.max(window - lag[b], wp.int64(0))
+        floor = target - wp.max(tracker.window - tracker.lag[b], wp.int64(0))
         new_ptr = wp.max(wp.min(hold_at, target), floor)
     now_pending = held and new_ptr == hold_at
     if now_pending:
-        lag[b] = lag[b] + (target - new_ptr)
+        tracker.lag[b] = tracker.lag[b] + (target - new_ptr)
     else:
-        lag[b] = wp.int64(0)
-    pending[b] = now_pending
+        tracker.lag[b] = wp.int64(0)
+    tracker.pending[b] = now_pending
     # skip: a foot already down whose reference touchdown is within the window
-    length = lengths[r]
+    length = tracker.lengths[r]
     k = wp.min(new_ptr, length - wp.int64(1))
-    k_td = wp.min(k, t_max)
+    k_td = wp.min(k, tracker.t_max)
     skip_to = big
     early_any = False
     for leg in range(4):
-        nxt2 = next_touchdown[r, int(k_td), leg]
-        in_reach = (nxt2 - new_ptr <= window) and (nxt2 < length)
-        if (not contact[r, int(k), leg]) and foot_contact[b, leg] and in_reach:
+        nxt2 = tracker.next_touchdown[r, int(k_td), leg]
+        in_reach = (nxt2 - new_ptr <= tracker.window) and (nxt2 < length)
+        if (not tracker.contact[r, int(k), leg]) and foot_contact[b, leg] and in_reach:
             early_any = True
             skip_to = wp.min(skip_to, nxt2)
     if early_any and not held:
-        ptr[b] = skip_to
+        tracker.ptr[b] = skip_to
     else:
-        ptr[b] = new_ptr
+        tracker.ptr[b] = new_ptr
 
 
 class TrackerAdvanceKernel:
@@ -77,21 +97,16 @@ class TrackerAdvanceKernel:
     Graph-safe: the warp views are made once, the launch allocates nothing and, on CUDA, goes on torch's
     current stream."""
 
-    def __init__(self, ref: torch.Tensor, lengths: torch.Tensor, next_touchdown: torch.Tensor,
-                 contact: torch.Tensor, ptr: torch.Tensor, lag: torch.Tensor, pending: torch.Tensor,
-                 window: int) -> None:
+    def __init__(self, tracker: ReferenceTracker) -> None:
         wp.init()
-        self.device = ptr.device
+        self.device = tracker.ptr.device
         self.wp_device = wp.device_from_torch(self.device)
-        self.num_envs = int(ptr.shape[0])
-        self.window = int(window)
-        self.t_max = int(contact.shape[1])
-        self._views = [wp.from_torch(t) for t in (ref, lengths, next_touchdown, contact)]
-        self._state = [wp.from_torch(t) for t in (ptr, lag, pending)]
+        self.num_envs = int(tracker.ptr.shape[0])
+        self._tracker = struct_view(TrackerArrays, tracker)
         wp.load_module(tracker_advance_kernel.module, device=self.wp_device)
 
     def __call__(self, steps: int, foot_contact: torch.Tensor) -> None:
         foot = foot_contact.to(device=self.device, dtype=torch.bool).contiguous()
         stream = wp.stream_from_torch(torch.cuda.current_stream(self.device)) if self.device.type == "cuda" else None
         wp.launch(tracker_advance_kernel, dim=self.num_envs, device=self.wp_device, stream=stream,
-                  inputs=[int(steps), self.window, self.t_max, *self._views, wp.from_torch(foot), *self._state])
+                  inputs=[self._tracker, int(steps), wp.from_torch(foot)])
