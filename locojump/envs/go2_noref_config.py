@@ -71,6 +71,7 @@ class Go2NoRefCfg(BaseConfig):
         roll_pitch = 0.2             # rad
         feet = 0.05                  # m per foot and axis (heading frame), as go2_locojump's delta_feet
         action_clip = 1.0            # raw outputs clipped to +-action_clip before scaling
+        residual_filter = 0.0        # low-pass on the applied action, as go2_locojump's (0: off)
 
     class rewards:
         """Each term is `_reward_<name>` in locojump/envs/noref_env.py, times its scale and the policy dt."""

@@ -87,10 +87,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
-        if not 0.0 <= cfg.control.residual_filter < 1.0:
-            raise ValueError(f"cfg.control.residual_filter must be in [0, 1) (0: no filter), "
-                             f"got {cfg.control.residual_filter}")
-        self.residual_filter = float(cfg.control.residual_filter)
+        self._prepare_residual_filter()
         ref_cfg = cfg.reference
         if library is None:
             size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
@@ -177,6 +174,12 @@ class Go2LocoJumpEnv(VecEnv):
         if noise.add_noise:
             self.noise_half_widths = {name: float(scale) * noise.noise_level for name, scale in scales.items()
                                       if scale * noise.noise_level > 0}
+
+    def _prepare_residual_filter(self) -> None:
+        f = self.cfg.control.residual_filter
+        if not 0.0 <= f < 1.0:
+            raise ValueError(f"cfg.control.residual_filter must be in [0, 1) (0: no filter), got {f}")
+        self.residual_filter = float(f)
 
     def _prepare_scales(self) -> None:
         c, r = self.cfg.control, self.cfg.rewards

@@ -66,6 +66,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
+        self._prepare_residual_filter()
         planning = planning_model_from_go2(mu=cfg.controller.mu)
         self.stand_height = float(planning.stance_height)            # COM above the ground, standing
         g = cfg.gait
