@@ -1,5 +1,6 @@
 """`go2_locojump` env on the CPU: config, observation layout, rewards, residual = 0 is the controller,
-resets, time-outs. Two envs and a handful of steps: one controller step costs tens of ms here."""
+resets, time-outs. Two envs and a handful of steps: one controller step costs tens of ms here.
+(Over 400 lines: every test shares one module-scoped env, whose set-up costs more than most tests.)"""
 
 import pytest
 import torch
@@ -426,3 +427,22 @@ def test_residual_filter_outside_its_range_is_refused():
     cfg.control.residual_filter = 1.0
     with pytest.raises(ValueError, match=r"residual_filter must be in \[0, 1\)"):
         Go2LocoJumpEnv(cfg, "cpu")
+
+
+def test_one_envs_reset_leaves_the_others_trajectory_unchanged(env):
+    """Envs share one MuJoCo Warp batch, but a reset of env 1 must not change env 0's next steps at all
+    (it did: the reset's forward moved every world's sensors on by a step, so paired evaluations and
+    batches of different sizes disagreed)."""
+    twin = Go2LocoJumpEnv(small_cfg(episode_length_s=5.0), "cpu", seed=3)
+    paths = []
+    for e, reset_at in ((env, None), (twin, 2)):
+        e.generator.manual_seed(5)
+        e.assign_references(torch.tensor([0, 1]))
+        path = []
+        for k in range(8):
+            if k == reset_at:
+                e.reset_idx(torch.tensor([1]))
+            e.step(torch.zeros(2, NUM_ACTIONS))
+            path.append(e.sim.qpos[0].clone())
+        paths.append(torch.stack(path))
+    assert torch.equal(paths[0], paths[1])

@@ -41,13 +41,23 @@ def test_step_advances_and_falls_under_gravity(sim):
 
 
 def test_reset_subset_only_touches_those_worlds(sim):
+    """The other worlds keep their state and also what the controller and the env read of them: after a
+    step, sensors, site and body positions, subtree COMs and bias forces belong to the state before the
+    step (as MuJoCo's mj_step leaves them), and the reset's forward, which has no world mask, must not
+    move them on to the state after it (it did: one env's reset changed every env's next control step)."""
     sim.reset_worlds(torch.arange(4))
-    sim.step(10)
+    sim.step(10)                                     # mid-fall onto the floor: feet in contact, moving
     other = sim.qpos[[0, 2]].clone()
+    derived = {name: getattr(sim, name)[[0, 2]].clone()
+               for name in ("sensordata", "site_xpos", "xpos", "subtree_com", "qfrc_bias")}
+    assert (derived["sensordata"] > 0).any()         # the touch sensors have something to lose
     moved = sim.stand_qpos.expand(2, -1).clone()
     moved[:, 0] = 1.0
     sim.reset_worlds(torch.tensor([1, 3]), qpos=moved)
     assert torch.equal(sim.qpos[[0, 2]], other)
+    for name, value in derived.items():
+        assert torch.equal(getattr(sim, name)[[0, 2]], value), name
+    assert torch.allclose(sim.foot_pos[[1, 3], :, 0] - sim.foot_pos[[0, 2], :, 0], torch.ones(2, 4), atol=0.05)
     assert torch.allclose(sim.base_pos[[1, 3], 0], torch.ones(2))
     with pytest.raises(ValueError, match="reset states must be"):
         sim.reset_worlds(torch.tensor([0]), qpos=torch.zeros(1, 5))

@@ -197,6 +197,8 @@ class Go2Sim:
         self.overflow = t(d.overflow)
         self.qacc_warmstart = t(d.qacc_warmstart)
         self.qfrc_bias = t(d.qfrc_bias)        # [N, 18] gravity + Coriolis (RNE at zero acceleration)
+        # what the controller, the env and the renderer read of a world between two steps, besides its state
+        self._read_between_steps = (self.sensordata, self.site_xpos, self.xpos, self.subtree_com, self.qfrc_bias)
         self.contact_geom = t(d.contact.geom)  # [naconmax, 2] pooled over worlds
         self.contact_world = t(d.contact.worldid)
         self.contact_dist = t(d.contact.dist)
@@ -366,7 +368,16 @@ class Go2Sim:
         self.qvel[env_ids] = qvel.to(self.qvel.dtype)
         self.ctrl[env_ids] = 0.0
         self.qacc_warmstart[env_ids] = 0.0
+        # MuJoCo Warp's forward has no world mask: it would move every world's sensors and kinematics on to
+        # its current state, whereas after a step they belong to the state before it (as mj_step leaves
+        # them), so one env's reset changed what every other env's controller read next (touch forces by
+        # ~6 %). The other worlds get back what they had; their next step then does not depend on it.
+        others = torch.ones(self.num_envs, dtype=torch.bool, device=self.qpos.device)
+        others[env_ids] = False
+        kept = [(view, view.clone()) for view in self._read_between_steps]
         self.forward()
+        for view, before in kept:
+            torch.where(others.view(-1, *([1] * (view.dim() - 1))), before, view, out=view)
 
     def set_foot_friction(self, friction: torch.Tensor) -> None:
         """Sliding friction of the feet per world [N] (MuJoCo takes the max of the two geoms)."""
