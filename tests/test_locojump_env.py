@@ -209,7 +209,7 @@ def test_soak_random_policy_200k_env_steps():
     steps = 200_000 // cfg.env.num_envs
     resets = 0
     for _ in range(steps):
-        _, reward, dones, extras = env.step(torch.randn(16, NUM_ACTIONS, generator=gen))
+        _, reward, dones, extras = env.step(cfg.control.action_clip * torch.randn(16, NUM_ACTIONS, generator=gen))
         assert torch.isfinite(reward).all()
         resets += int(dones.sum())
     log = extras["log"]
@@ -406,13 +406,14 @@ def test_residual_filter_is_a_first_order_low_pass(env):
     """With f > 0 a constant action a reaches the controller as a (1 - f^k) after k policy steps (the
     closed form of a = f a_prev + (1 - f) a), clipped first, and the policy observes that filtered value."""
     env.reset()
-    action = torch.full((2, NUM_ACTIONS), 0.4)
-    action[:, 0] = 3.0                                        # beyond the clip: filtered from +1
+    clip = env.cfg.control.action_clip
+    action = torch.full((2, NUM_ACTIONS), 0.4 * clip)
+    action[:, 0] = 3.0 * clip                                 # beyond the clip: filtered from the clip
     env.residual_filter = 0.5
     try:
         for k in range(1, 4):
             env.step(action)
-            expected = action.clamp(-1.0, 1.0) * (1.0 - 0.5 ** k)
+            expected = action.clamp(-clip, clip) * (1.0 - 0.5 ** k)
             assert torch.allclose(env.actions, expected, atol=1e-6)
             assert torch.allclose(env.delta_state, expected[:, :12] * env.action_scale[:12], atol=1e-6)
             layout = dict(env.observation_layout()["policy"])
