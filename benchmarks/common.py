@@ -6,6 +6,7 @@ import json
 import os
 import platform
 import sys
+from pathlib import Path
 
 import torch
 
@@ -43,3 +44,26 @@ def time_cuda_graph(graph, repeats: int) -> list[float]:
         torch.cuda.synchronize()
         times.append(start.elapsed_time(end) / 1e3)
     return times
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "sequences"
+
+
+def example_world(name: str, num_envs: int, device: str, controller_cfg=None, capture_graph: bool = False):
+    """A TrackedGo2 of `num_envs` robots on example sequence `name` (examples/sequences/<name>.yaml), reset,
+    as `python -m locojump.evaluate` builds it (all envs on the one reference). Returns (world, its
+    reference length in steps). Eager stepping by default, so that one controller step can be timed
+    alone."""
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2, TrackingConfig
+    from locojump.reference import ReferenceConfig, ReferenceLibrary, build_reference, load_sequence
+
+    path = EXAMPLES / f"{name}.yaml"
+    if not path.is_file():
+        raise SystemExit(f"no example {name!r} (examples/sequences/{name}.yaml)")
+    reference = build_reference(load_sequence(path), cfg=ReferenceConfig())
+    library = ReferenceLibrary.from_references([reference], device=device)
+    world = TrackedGo2(library, SimConfig(num_envs=num_envs, device=device, overflow="warn"), controller_cfg,
+                       tracking=TrackingConfig(capture_graph=capture_graph))
+    world.reset()
+    return world, int(library.lengths[0])

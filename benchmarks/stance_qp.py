@@ -4,6 +4,8 @@
                                                       # launches and a captured CUDA graph; cpu: B in {16, 1024}
     python benchmarks/stance_qp.py --quick            # cpu only, B = 16
     python benchmarks/stance_qp.py --block-dims 32,64,128,256   # also sweep CUDA threads per block
+    python benchmarks/stance_qp.py --warm-example parkour      # the warm-start rows' closed loop (default
+                                                               # trot_jump_transitions)
 
 Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
 controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
@@ -12,6 +14,21 @@ and flight; accelerations up to the CAJun clips).
 Quality is measured on the float32 output against build_centroidal_qp in float64: the KKT residual
 (qp_solver.kkt_residual, with the kernel's multipliers) and the fraction reported SOLVED. For comparison,
 the torch solver (solve_centroidal_qp, float32, the controller's max_iter) is timed at B = 16 on the CPU.
+
+Warm start (``warm_start_*`` rows): sequences of consecutive QPs, each solved by a FusedStanceQP with the
+warm start (the previous solve's active set) and by one without, timed one solve at a time (on CUDA a
+captured graph of each, inputs copied in between), with how the warm start went (accepted: no interior
+point; rejected: then solved cold; none: nothing to start from) and the largest relative difference of the
+forces (where both are SOLVED). The first QP of a sequence primes the sets and is not counted. Two sources:
+
+  * ``closed_loop``: the stance QPs of a closed-loop rollout of an example sequence (``--warm-example``),
+    recorded at every physics step from the fused QP's inputs under the torch composition of the
+    controller (1 env, CPU, the controller's constants); B envs replay it from B start steps spread
+    evenly over the rollout (as the envs of a training batch are in different phases), each going on
+    through consecutive steps;
+  * ``perturbed``: tests/qp_instances.stance_sequence, the random instances above moved a small random
+    step per QP (joint angles ~2 mrad, accelerations ~1 % of their range, a leg switching between swing and
+    stance with probability 0.01).
 """
 
 from __future__ import annotations
@@ -28,10 +45,10 @@ import warp as wp
 wp.config.log_level = wp.LOG_WARNING  # warp's start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from common import device_name, emit, time_cuda_graph  # noqa: E402
+from common import device_name, emit, example_world, time_cuda_graph  # noqa: E402
 from qp_instances import KERNEL_ARGS as ARGS  # noqa: E402
 from qp_instances import STANCE_CONSTANTS as CONSTANTS  # noqa: E402
-from qp_instances import stance_instances, stance_problem  # noqa: E402
+from qp_instances import stance_instances, stance_problem, stance_sequence  # noqa: E402
 
 from locojump.controllers.centroidal_qp import (  # noqa: E402
     CentroidalQPParams,
@@ -39,7 +56,7 @@ from locojump.controllers.centroidal_qp import (  # noqa: E402
     solve_centroidal_qp,
 )
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
-from locojump.controllers.stance_qp_kernel import FusedStanceQP  # noqa: E402
+from locojump.controllers.stance_qp_kernel import FusedStanceQP, WarmStart  # noqa: E402
 
 
 def instances(B: int, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -130,7 +147,147 @@ def bench_torch_cpu(B: int, repeats: int) -> dict:
             "solved_fraction": float((status == QPStatus.SOLVED).double().mean())}
 
 
-def run(quick: bool = False, block_dims: list[int] | None = None) -> dict:
+def record_closed_loop(name: str) -> tuple[list[torch.Tensor], dict]:
+    """The stance QPs of a closed-loop rollout of example `name` (see the module docstring): the inputs of
+    FusedStanceQP.solve stacked over the physics steps ([T, ...] each), and the controller's QP constants."""
+    from locojump.controllers.locojump_controller import ControllerConfig
+
+    world, length = example_world(name, 1, "cpu", ControllerConfig(backend="torch"))
+    qp = world.controller.stance_qp
+    solve, steps = qp.solve, []
+
+    def recording(*args):
+        steps.append([a.detach().clone() for a in args])
+        return solve(*args)
+
+    qp.solve = recording  # LocoJumpController looks the method up at each step
+    for _ in range(int(1.5 * length)):
+        world.step(1)
+        if bool(world.tracker.done.all()):
+            break
+    p = world.controller.qp.params
+    constants = dict(mass=p.mass, mu=p.mu, f_min=p.f_min, f_max=p.f_max, weights=p.weights, reg=p.reg,
+                     gravity=p.gravity)
+    return [torch.cat([step[i] for step in steps]) for i in range(len(steps[0]))], constants
+
+
+def replayed(record: list[torch.Tensor], B: int, steps: int, device: str) -> list[list[torch.Tensor]]:
+    """`steps` consecutive QP batches from a recording: env b starts at step b T / B and goes on one step
+    per batch (wrapping around at the end)."""
+    T = record[0].shape[0]
+    record = [r.to(device) for r in record]
+    start = (torch.arange(B, device=device) * T) // B
+    return [[r[(start + t) % T].contiguous() for r in record] for t in range(steps)]
+
+
+def perturbed(B: int, steps: int, device: str) -> list[list[torch.Tensor]]:
+    """`steps` batches of tests/qp_instances.stance_sequence (float32, in FusedStanceQP.solve's order)."""
+    return [[inst[k].to(device, torch.float32) if inst[k].is_floating_point() else inst[k].to(device)
+             for k in ARGS] for inst in stance_sequence(B, steps, seed=0)]
+
+
+def _warm_summary(source: str, B: int, batches: list[list[torch.Tensor]], warm: FusedStanceQP,
+                  cold: FusedStanceQP, solve_warm, solve_cold) -> dict:
+    """Solve the batches in order with both solvers (solve_* time one solve of the current inputs, in
+    seconds); counts and differences from the second batch on."""
+    t_warm, t_cold, worst, it_warm, it_cold, solves = [], [], 0.0, 0, 0, 0
+    outcomes = torch.zeros(len(WarmStart), dtype=torch.long)
+    for t, args in enumerate(batches):
+        tc, tw = solve_cold(args), solve_warm(args)
+        if t == 0:
+            continue
+        t_cold.append(tc)
+        t_warm.append(tw)
+        has_qp = args[1].any(-1).cpu()
+        outcomes += torch.bincount(warm.warm.cpu()[has_qp].long(), minlength=len(WarmStart))
+        it_warm += int(warm.iterations.cpu()[has_qp].sum())
+        it_cold += int(cold.iterations.cpu()[has_qp].sum())
+        solves += int(has_qp.sum())
+        fw, fc = warm.forces.cpu().reshape(B, 12).double(), cold.forces.cpu().reshape(B, 12).double()
+        both = (warm.status.cpu() == QPStatus.SOLVED) & (cold.status.cpu() == QPStatus.SOLVED)
+        rel = (fw - fc).abs().amax(-1) / fc.abs().amax(-1).clamp(min=1.0)
+        worst = max(worst, float(rel[both].max()) if both.any() else 0.0)
+    counts = {w.name.lower(): int(outcomes[w]) for w in WarmStart}
+    med_w, med_c = float(np.median(t_warm)), float(np.median(t_cold))
+    return {"source": source, "B": B, "steps": len(t_warm), "warm_seconds_median": med_w,
+            "cold_seconds_median": med_c, "warm_seconds_mean": float(np.mean(t_warm)),
+            "cold_seconds_mean": float(np.mean(t_cold)), "speedup_median": med_c / med_w,
+            "solves_with_stance_legs": solves, "warm_outcomes": counts,
+            "warm_hit_rate": counts["accepted"] / max(solves, 1),
+            "iterations_mean_warm": it_warm / max(solves, 1), "iterations_mean_cold": it_cold / max(solves, 1),
+            "max_rel_force_diff_where_both_solved": worst}
+
+
+def bench_warm_cpu(source: str, batches: list[list[torch.Tensor]], constants: dict) -> dict:
+    B = batches[0][0].shape[0]
+    warm = FusedStanceQP(B, "cpu", warm_start=True, **constants)
+    cold = FusedStanceQP(B, "cpu", **constants)
+
+    def timer(qp: FusedStanceQP):
+        def solve(args: list[torch.Tensor]) -> float:
+            start = time.perf_counter()
+            qp.solve(*args)
+            return time.perf_counter() - start
+        return solve
+
+    return {"device": "cpu", **_warm_summary(source, B, batches, warm, cold, timer(warm), timer(cold))}
+
+
+def bench_warm_cuda(source: str, batches: list[list[torch.Tensor]], constants: dict) -> dict:
+    B = batches[0][0].shape[0]
+    static = [a.clone() for a in batches[0]]
+    solvers, replays = {}, {}
+    for warm_start in (True, False):
+        qp = FusedStanceQP(B, "cuda", warm_start=warm_start, **constants)
+        side = torch.cuda.Stream()
+        side.wait_stream(torch.cuda.current_stream())
+        with torch.cuda.stream(side):  # warm-up off the capture stream
+            qp.solve(*static)
+        torch.cuda.current_stream().wait_stream(side)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            qp.solve(*static)
+        torch.cuda.synchronize()
+        qp.reset_warm_start()  # the warm-up and capture solved the first batch: start the sequence afresh
+        solvers[warm_start], replays[warm_start] = qp, graph
+
+    def timer(graph: torch.cuda.CUDAGraph):
+        start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+
+        def solve(args: list[torch.Tensor]) -> float:
+            for dst, src in zip(static, args, strict=True):
+                dst.copy_(src)
+            start.record()
+            graph.replay()
+            end.record()
+            torch.cuda.synchronize()
+            return start.elapsed_time(end) / 1e3
+        return solve
+
+    return {"device": device_name("cuda"), **_warm_summary(source, B, batches, solvers[True], solvers[False],
+                                                           timer(replays[True]), timer(replays[False]))}
+
+
+def warm_start_rows(example: str, quick: bool, cuda: bool) -> dict:
+    """The warm-start rows (see the module docstring): CPU, and with `cuda` the GPU sizes."""
+    record, constants = record_closed_loop(example)
+    source = f"closed_loop:{example}"
+    T = record[0].shape[0]
+    rows: dict = {"closed_loop_recorded_steps": T}
+    cpu_steps = 200 if quick else T
+    rows["warm_start_cpu"] = [bench_warm_cpu(source, replayed(record, 16, cpu_steps + 1, "cpu"), constants)]
+    for B, steps in ((256, 10),) if quick else ((1024, 30),):
+        rows["warm_start_cpu"].append(bench_warm_cpu("perturbed", perturbed(B, steps + 1, "cpu"), CONSTANTS))
+    if cuda:
+        rows["warm_start_cuda"] = []
+        for B in (16, 1024, 4096, 16384):
+            rows["warm_start_cuda"].append(bench_warm_cuda(source, replayed(record, B, 201, "cuda"), constants))
+            rows["warm_start_cuda"].append(bench_warm_cuda("perturbed", perturbed(B, 51, "cuda"), CONSTANTS))
+    return rows
+
+
+def run(quick: bool = False, block_dims: list[int] | None = None,
+        warm_example: str = "trot_jump_transitions") -> dict:
     cuda = torch.cuda.is_available() and not quick
     report: dict = {
         "problem": "Go2 stance-force QP with joint-torque rows (n=12, up to 48 one-sided rows), fused Warp "
@@ -146,6 +303,7 @@ def run(quick: bool = False, block_dims: list[int] | None = None) -> dict:
         report["cuda_results"] = [bench_cuda(B, 50) for B in (16, 1024, 4096, 16384)]
         if block_dims:
             report["cuda_block_dim_sweep"] = [bench_cuda(B, 30, bd) for B in (4096, 16384) for bd in block_dims]
+    report.update(warm_start_rows(warm_example, quick, cuda))
     return report
 
 
@@ -153,9 +311,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CPU only, B = 16")
     ap.add_argument("--block-dims", type=str, default="", help="comma-separated CUDA block sizes to sweep")
+    ap.add_argument("--warm-example", type=str, default="trot_jump_transitions",
+                    help="example sequence whose closed-loop QPs the warm-start rows replay")
     args = ap.parse_args()
     dims = [int(v) for v in args.block_dims.split(",") if v]
-    emit(run(args.quick, dims))
+    emit(run(args.quick, dims, args.warm_example))
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
     python benchmarks/warp_controller.py            # CPU B = 16; on CUDA also B in {1024, 4096, 16384}
     python benchmarks/warp_controller.py --quick    # CPU only, fewer repeats
     python benchmarks/warp_controller.py --no-cpu   # CUDA only
+    python benchmarks/warp_controller.py --closed-loop single_pronk parkour   # along example rollouts (CPU)
 
 Both run what TrackedGo2.physics_step runs before the physics step: the reference at the tracker pointer and
 its contact horizon, the gait schedule, PD law, stance QP (torque rows on), swing legs over the terrain,
@@ -14,6 +15,15 @@ between two torch.cuda.synchronize calls:
   * torch, eager (CPU) / replayed from a captured CUDA graph (CUDA): tracker.current + horizon + compute;
   * warp, launch: WarpLocoJumpController.step (one kernel launch on torch's current stream);
   * warp, graph: the same step captured in a torch CUDA graph and replayed.
+These repeat one frozen state, so from the second step on the stance QP's warm start (the previous step's
+active set) is always right: each warp row is timed with it on (the default) and off.
+
+--closed-loop: the Warp controller step along a closed-loop rollout of example sequences (what
+`python -m locojump.evaluate --sequence examples/sequences/<name>.yaml --policy zero` runs, stepped eagerly
+so that the controller's launch can be timed alone; on the CPU a launch runs to completion), once with the
+warm start and once without: seconds per step (median, mean), and how each solve with a stance leg used
+the warm start (accepted: the polish on the previous set passed, no interior point; rejected: then solved
+cold; none: the first solve, a touchdown or lift-off, or the previous answer not verified by the polish).
 """
 
 from __future__ import annotations
@@ -29,14 +39,16 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # the start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import device_name, emit  # noqa: E402
+from common import device_name, emit, example_world  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
 from locojump.controllers.locojump_controller import (  # noqa: E402
+    ControllerConfig,
     LocoJumpController,
     ReferenceCommand,
     RobotState,
 )
+from locojump.controllers.stance_qp_kernel import WarmStart  # noqa: E402
 from locojump.controllers.warp_controller import WarpLocoJumpController  # noqa: E402
 from locojump.envs.terrain import ground_height  # noqa: E402
 from locojump.envs.tracking import TrackingConfig  # noqa: E402
@@ -156,20 +168,6 @@ def run(B: int, device: str, library: ReferenceLibrary, repeats: int) -> list[di
 
     torch_ctrl = LocoJumpController(B, device=device, control_dt=library.dt)
     torch_ctrl.reset(None, scene.feet(torch_ctrl))
-    start = time.perf_counter()
-    warp_ctrl = WarpLocoJumpController(B, scene.library, device=device, horizon_steps=tracking.horizon_steps,
-                                       horizon_spacing=tracking.horizon_spacing,
-                                       contact_threshold=tracking.contact_threshold, control_dt=library.dt)
-    load_s = time.perf_counter() - start
-    warp_ctrl.reset(None, scene.feet(torch_ctrl))
-    for _ in range(3):
-        out_t = scene.torch_step(torch_ctrl)
-        out_w = scene.warp_step(warp_ctrl)
-    sync()
-    agree = {"torque_max_abs_diff": float((out_t.torque - out_w.torque).abs().max()),
-             "qp_status_equal": bool(torch.equal(out_t.qp_status, out_w.qp_status)),
-             "qp_solved_fraction": float((out_w.qp_status == 1).float().mean())}
-
     if cuda:
         graph = _capture(lambda: scene.torch_step(torch_ctrl), device)
         t = _timed(graph.replay, repeats, sync)
@@ -177,14 +175,66 @@ def run(B: int, device: str, library: ReferenceLibrary, repeats: int) -> list[di
     else:
         t = _timed(lambda: scene.torch_step(torch_ctrl), max(3, repeats // 20), sync)
         rows.append({**base, "impl": "torch", "mode": "eager", "step_s": t, "per_env_us": 1e6 * t / B})
-    t = _timed(lambda: scene.warp_step(warp_ctrl), repeats, sync)
-    rows.append({**base, "impl": "warp", "mode": "launch", "step_s": t, "per_env_us": 1e6 * t / B,
-                 "module_load_s": load_s, **agree})
-    if cuda:
-        graph = _capture(lambda: scene.warp_step(warp_ctrl), device)
-        t = _timed(graph.replay, repeats, sync)
-        rows.append({**base, "impl": "warp", "mode": "graph", "step_s": t, "per_env_us": 1e6 * t / B})
+
+    for warm in (True, False):
+        torch_ctrl.reset(None, scene.feet(torch_ctrl))
+        start = time.perf_counter()
+        warp_ctrl = WarpLocoJumpController(B, scene.library, ControllerConfig(qp_warm_start=warm), device=device,
+                                           horizon_steps=tracking.horizon_steps,
+                                           horizon_spacing=tracking.horizon_spacing,
+                                           contact_threshold=tracking.contact_threshold, control_dt=library.dt)
+        load_s = time.perf_counter() - start
+        warp_ctrl.reset(None, scene.feet(torch_ctrl))
+        for _ in range(3):
+            out_t = scene.torch_step(torch_ctrl)
+            out_w = scene.warp_step(warp_ctrl)
+        sync()
+        agree = {"torque_max_abs_diff": float((out_t.torque - out_w.torque).abs().max()),
+                 "qp_status_equal": bool(torch.equal(out_t.qp_status, out_w.qp_status)),
+                 "qp_solved_fraction": float((out_w.qp_status == 1).float().mean())}
+        row = {**base, "impl": "warp", "qp_warm_start": warm}
+        t = _timed(lambda: scene.warp_step(warp_ctrl), repeats, sync)  # noqa: B023 (called here, in this pass)
+        rows.append({**row, "mode": "launch", "step_s": t, "per_env_us": 1e6 * t / B, "module_load_s": load_s,
+                     **agree})
+        if cuda:
+            graph = _capture(lambda: scene.warp_step(warp_ctrl), device)  # noqa: B023
+            t = _timed(graph.replay, repeats, sync)
+            rows.append({**row, "mode": "graph", "step_s": t, "per_env_us": 1e6 * t / B})
     return rows
+
+
+def closed_loop(name: str, num_envs: int, warm_start: bool) -> dict:
+    """The Warp controller step timed along a closed-loop rollout of example `name` on the CPU, with the warm
+    hit counts (see the module docstring)."""
+    world, length = example_world(name, num_envs, "cpu", ControllerConfig(qp_warm_start=warm_start))
+    ctrl = world.warp_controller
+    step_tracked, times = ctrl.step_tracked, []
+
+    def timed_step(*args, **kwargs):
+        start = time.perf_counter()
+        out = step_tracked(*args, **kwargs)
+        times.append(time.perf_counter() - start)
+        return out
+
+    ctrl.step_tracked = timed_step  # TrackedGo2.physics_step calls it
+    outcomes = torch.zeros(len(WarmStart), dtype=torch.long)
+    iterations = solves = 0
+    for _ in range(int(1.5 * length)):
+        world.step(1)
+        has_qp = ctrl.forces[..., 2].abs().sum(-1) > 0  # a stance leg carries at least f_min
+        outcomes += torch.bincount(ctrl.qp_warm[has_qp].long(), minlength=len(WarmStart))
+        iterations += int(ctrl.qp_iterations[has_qp].sum())
+        solves += int(has_qp.sum())
+        if bool(world.tracker.done.all()):
+            break
+    t = torch.tensor(times, dtype=torch.float64)
+    counts = {w.name.lower(): int(outcomes[w]) for w in WarmStart}
+    return {"example": name, "num_envs": num_envs, "qp_warm_start": warm_start, "physics_steps": len(times),
+            "controller_step_s_median": float(t.median()), "controller_step_s_mean": float(t.mean()),
+            "solves_with_stance_legs": solves, "warm_outcomes": counts,
+            "warm_hit_rate": counts["accepted"] / max(solves, 1),
+            "iterations_mean": iterations / max(solves, 1),
+            "qp_not_solved": int((ctrl.qp_status != 1).sum())}
 
 
 def main() -> None:
@@ -193,7 +243,20 @@ def main() -> None:
     parser.add_argument("--no-cpu", action="store_true", help="CUDA sizes only")
     parser.add_argument("--sizes", type=int, nargs="*", default=[1024, 4096, 16384], help="CUDA batch sizes")
     parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--closed-loop", type=str, nargs="+", default=None, metavar="NAME",
+                        help="instead: time the controller along closed-loop rollouts of these examples (CPU)")
+    parser.add_argument("--envs", type=int, default=16, help="envs of a --closed-loop rollout")
     args = parser.parse_args()
+    if args.closed_loop:
+        report = {"benchmark": "warp_controller_closed_loop", "cpu": device_name("cpu"), "torch": torch.__version__,
+                  "torch_threads": torch.get_num_threads(), "rows": []}
+        for name in args.closed_loop:
+            for warm in (True, False):
+                row = closed_loop(name, args.envs, warm)
+                print(json.dumps(row), file=sys.stderr, flush=True)
+                report["rows"].append(row)
+        emit(report)
+        return
     cuda = torch.cuda.is_available() and not args.quick
     library = ReferenceLibrary.build([SEQUENCE], device="cpu")
     report = {"benchmark": "warp_controller", "cpu": device_name("cpu"),

@@ -312,12 +312,15 @@ def test_wp_func_and_kernel_give_the_class_answer_in_place():
     out_s = wp.zeros(B, dtype=wp.int64)
     out_i = wp.zeros(B, dtype=wp.int32)
     out_y = wp.zeros((B, NUM_DUALS), dtype=wp.float32)
+    out_set = wp.zeros(B, dtype=wp.int64)
+    out_w = wp.zeros(B, dtype=wp.int32)
     wp.launch(stance_qp_kernel, dim=B, inputs=[
         qp.params, wp.from_torch(args[0], dtype=wp.vec3), wp.from_torch(args[1]), wp.from_torch(args[2]),
         wp.from_torch(args[3], dtype=wp.mat33), 1, wp.from_torch(args[4], dtype=wp.mat33),
-        wp.from_torch(args[5]), wp.from_torch(args[6]), out_f, out_s, out_i, out_y])
+        wp.from_torch(args[5]), wp.from_torch(args[6]), 0, out_set, out_f, out_s, out_i, out_y, out_w])
     assert torch.equal(wp.to_torch(out_f), forces) and torch.equal(wp.to_torch(out_s), status)
     assert torch.equal(wp.to_torch(out_y), qp.duals) and torch.equal(wp.to_torch(out_i), qp.iterations)
+    assert torch.equal(wp.to_torch(out_set), qp.active_set) and torch.equal(wp.to_torch(out_w), qp.warm)
 
     # the wp.func from a kernel of this module (per-leg blocks stacked as a 12 x 3 matrix)
     f2 = wp.zeros(B, dtype=mat43f)

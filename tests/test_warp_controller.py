@@ -5,7 +5,9 @@ Per piece: each ``@wp.func`` of warp_controller.py, called from a tiny kernel, a
 mirrors on random inputs. Whole step: N envs driven by the torch controller inside a real TrackedGo2 over a
 trot, a jump onto a step and a jump over a gap, with random residuals; at every physics step the Warp
 controller (its state started equal, then evolving on its own) gets the identical robot state, tracker
-pointer and residual, and its outputs and state must match.
+pointer and residual, and its outputs and state must match. Its stance QP is warm-started from the previous
+step's active set (the default), the oracle's fused QP solves cold: the force comparison checks the warm
+start along a closed loop too, and the warm start must be taken at most steps.
 
 Tolerances, and why:
   * exact (bool / int / identical float32 op sequences): schedule flags, qp status, landed flags, time in
@@ -58,6 +60,7 @@ from locojump.controllers.limits import available_torque as torch_available_torq
 from locojump.controllers.locojump_controller import ControllerConfig
 from locojump.controllers.rotations import quat_to_matrix as torch_quat_to_matrix
 from locojump.controllers.rotations import rotation_error as torch_rotation_error
+from locojump.controllers.stance_qp_kernel import WarmStart
 from locojump.controllers.swing import raibert_foothold as torch_raibert
 from locojump.controllers.swing import swing_trajectory as torch_swing_trajectory
 from locojump.controllers.swing import terrain_swing_shape as torch_terrain_swing_shape
@@ -448,6 +451,7 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
     seen = {"stance": 0, "swing": 0, "flight": 0, "late": 0, "touchdown": 0, "on_step": 0, "over_gap": 0}
     gap_start, gap_end = float(library.terrain[0, 1, 1]), float(library.terrain[0, 2, 0])  # between blocks 1, 2
     prev_contact = None
+    warm_outcomes = torch.zeros(len(WarmStart), dtype=torch.long)
 
     def check(name: str, actual: torch.Tensor, expected: torch.Tensor, atol: float, rtol: float = 0.0) -> None:
         diff = (actual.double() - expected.double()).abs()
@@ -462,6 +466,8 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
         w = warp_ctrl.step_tracked(world, world.delta_state, world.delta_feet)   # before the sim moves
         t = world.physics_step(world.delta_state, world.delta_feet)
         sched = t.schedule
+        has_qp = w.forces[..., 2].abs().sum(-1) > 0   # a stance leg carries at least f_min
+        warm_outcomes += torch.bincount(warp_ctrl.qp_warm[has_qp].long(), minlength=len(WarmStart))
 
         assert torch.equal(w.schedule.contact, sched.contact)
         assert torch.equal(w.qp_status, t.qp_status)
@@ -505,7 +511,10 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
 
     assert all(v > 0 for v in seen.values()), seen
     assert seen["flight"] >= 200 and seen["touchdown"] >= 50, seen
-    print("\nworst differences:", {k: f"{v:.3g}" for k, v in worst.items()}, "\nphases (env-steps):", seen)
+    hit_rate = float(warm_outcomes[WarmStart.ACCEPTED] / warm_outcomes.sum())
+    print("\nworst differences:", {k: f"{v:.3g}" for k, v in worst.items()}, "\nphases (env-steps):", seen,
+          f"\nstance QP warm start (none, accepted, rejected): {warm_outcomes.tolist()}, hit rate {hit_rate:.3f}")
+    assert hit_rate >= 0.8
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -549,6 +558,9 @@ def test_step_allocates_nothing_and_reuses_its_outputs(library):
             assert torch.equal(x, y)
     assert torch.equal(ctrl, ctrls[1].torque)
     assert (first.qp_status == 1).all()
+    # the same state again: the stance QP's warm start (on by default) is accepted, with no interior point
+    assert (ctrls[0].qp_warm == WarmStart.ACCEPTED).all() and (ctrls[0].qp_iterations == 0).all()
+    assert (ctrls[0].qp_active_set != 0).all()
     np.testing.assert_allclose(first.forces[:, :, 2].sum(-1).numpy(), DESC.mass * 9.81, rtol=0.2)
     # resets: by index and by a [B] mask with [B,4,3] feet run no graph-unsafe op and touch only their envs
     c = ctrls[0]
@@ -561,4 +573,5 @@ def test_step_allocates_nothing_and_reuses_its_outputs(library):
     assert not [op for op in rec.ops if any(bad in op for bad in ("_local_scalar_dense", "nonzero", "lift_fresh"))]
     assert torch.equal(c.time_in_state[0], before[0]) and (c.time_in_state[1:] == 0).all()
     assert not c.started[1:].any() and c.started[0]
+    assert c.qp_active_set[0] != 0 and (c.qp_active_set[1:] == 0).all()  # a new episode solves cold
     torch.testing.assert_close(c.liftoff_pos[1:], feet[1:] + torch.tensor([1.0, 2.0]).view(2, 1, 1))

@@ -113,6 +113,10 @@ class ControllerConfig:
     qp_weights: tuple[float, ...] = (1.0, 1.0, 10.0, 100.0, 30.0, 1.0)
     qp_reg: float = 1e-4
     qp_torque_limits: bool = True     # joint torque-speed limits as QP rows (not only f_max)
+    # Warp backend: each env's stance QP first tries the previous step's active set (stance_qp_kernel,
+    # "warm start"): the same optimum, without the interior point when the set is still right, as it is at
+    # most 500 Hz steps. The torch composition (the test oracle) always solves cold.
+    qp_warm_start: bool = True
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
     # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one

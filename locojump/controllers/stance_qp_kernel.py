@@ -35,6 +35,21 @@ Algorithm (:func:`solve_stance_qp`):
    interior point runs on to ``tol``. A leg whose rows contradict each other is caught by a Farkas
    certificate of its multipliers after a few iterations (PRIMAL_INFEASIBLE). Each thread exits as soon as
    it is done.
+4. Warm start (optional): consecutive 500 Hz QPs of one environment are nearly the same, so the last
+   active set is almost always still right. Each solve returns the active set its polish verified as one
+   int64 word (``active_set``: bit 12 leg + kind for each active row, kinds _FX_UP .. _TAU_LO + 2; bits
+   48 + leg for the stance legs; 0 for none). Given back as ``warm_set``, and if it fits this problem
+   (the same stance legs, every row it names present; see the comment in :func:`solve_stance_qp`), the
+   polish runs on it first, from the initial point with multipliers 0, without the interior point. Its
+   answer must pass the polish's own acceptance test (stationary, primal feasible, active rows met,
+   multipliers >= 0: a KKT point, so the optimum the cold solve finds, to rounding); a rejected try
+   leaves no trace and the cold solve (1. - 3.) runs from its start, bit for bit as without a warm set.
+   ``iterations`` is 0 and ``warm`` ACCEPTED where the warm start was taken. The caller keeps the words
+   (one int64 per environment, written in place) and zeroes them when an environment is reset. Along the
+   examples' closed loops 96-99 % of the solves take it and the mean interior point iterations drop from
+   ~5 to ~0.1-0.3; on the CPU the QP runs 1.7-2.9x faster (benchmarks/RESULTS.md). On a GPU a warp waits
+   for its slowest thread, so one cold solve (or rejected try) among 32 costs the warp about a cold solve:
+   the gain there depends on how often all 32 hit, which a GPU run of benchmarks/stance_qp.py measures.
 
 A kernel that calls :func:`solve_stance_qp` should be declared ``@wp.kernel(enable_backward=False)``: the
 solver has no useful gradient, and its adjoint code would triple the compile time.
@@ -50,13 +65,16 @@ Status values are those of :class:`~locojump.controllers.qp_solver.QPStatus`: SO
 last iterate), PRIMAL_INFEASIBLE (3: f_min > f_max on a stance leg, forces 0; or a Farkas certificate of one
 leg's rows at the end of the budget, the last iterate), INVALID_INPUT (6: NaN/inf in the data, NaN in the
 torque bounds, or mass <= 0, mu < 0, reg < 0, a negative weight; forces 0). The forces are always finite.
+How the warm start went is a :class:`WarmStart` value (NONE, ACCEPTED, REJECTED).
 
-Use from torch through :class:`FusedStanceQP`; from a larger Warp kernel call :func:`solve_stance_qp`
-(see its docstring for the argument types).
+Use from torch through :class:`FusedStanceQP` (``warm_start=True`` for a loop); from a larger Warp kernel
+call :func:`solve_stance_qp` (see its docstring for the argument types; the controller kernel of
+warp_controller.py keeps each environment's word in its state).
 """
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Sequence
 
@@ -67,10 +85,12 @@ from locojump.controllers.centroidal_qp import CAJUN_WEIGHTS, GRAVITY, ROWS_PER_
 from locojump.controllers.qp_solver import QPStatus
 
 __all__ = [
+    "NO_WARM_SET",
     "NUM_DUALS",
     "FusedStanceQP",
     "StanceQPParams",
     "StanceQPSolution",
+    "WarmStart",
     "make_stance_qp_params",
     "mat43f",
     "mat123f",
@@ -98,10 +118,27 @@ vec78d = wp.types.vector(length=78, dtype=wp.float64)  # packed lower triangle o
 mat43d = wp.types.matrix(shape=(4, 3), dtype=wp.float64)
 mat123d = wp.types.matrix(shape=(12, 3), dtype=wp.float64)
 
+
+
+class WarmStart(enum.IntEnum):
+    """How a solve used its warm start (:attr:`StanceQPSolution.warm`, :attr:`FusedStanceQP.warm`)."""
+
+    NONE = 0
+    """Solved cold: no warm set given (0: none, or reset), or it does not fit (other stance legs, or it
+    names a row this problem lacks), or nothing to solve (flight, invalid input)."""
+    ACCEPTED = 1
+    """The polish on the warm set passed the polish's acceptance test: no interior point (iterations 0)."""
+    REJECTED = 2
+    """Tried and rejected: then solved cold from the start, exactly as without a warm set."""
+
+
 _SOLVED = wp.constant(int(QPStatus.SOLVED))
 _MAX_ITER = wp.constant(int(QPStatus.MAX_ITER))
 _PRIMAL_INFEASIBLE = wp.constant(int(QPStatus.PRIMAL_INFEASIBLE))
 _INVALID_INPUT = wp.constant(int(QPStatus.INVALID_INPUT))
+_WARM_NONE = wp.constant(int(WarmStart.NONE))
+_WARM_ACCEPTED = wp.constant(int(WarmStart.ACCEPTED))
+_WARM_REJECTED = wp.constant(int(WarmStart.REJECTED))
 
 # Kinds of one-sided row (``rid``), per stance leg.
 _FX_UP = wp.constant(0)  # f_x - mu f_z <= 0
@@ -136,6 +173,24 @@ _POLISH_PASSES = wp.constant(6)
 with a negative multiplier)."""
 _POLISH_ATTEMPTS = wp.constant(4)
 """Polish attempts (one per interior point iteration once the loose test passes) before giving up."""
+_WARM_PASSES = wp.constant(3)
+"""Active-set guesses of a warm try: its own set, then up to two corrections. Why fewer than the polish's:
+a rejected try is paid on top of the cold solve, and on a GPU a warp waits for its slowest thread. Along
+a closed-loop rollout (trot <-> jump example) 98.6 % of the accepted tries take one guess and 0.2 % more
+than three; on the CPU 1, 2, 3 or 6 guesses time the same within noise."""
+
+# ---- warm start: an active set as one int64 word (see solve_stance_qp's warm_set) ----
+_KINDS_PER_LEG = wp.constant(12)
+"""Row kinds of one stance leg (_FX_UP .. _TAU_LO + 2): the bits of one leg in an active-set word."""
+_STANCE_SHIFT = wp.constant(wp.int64(4 * _KINDS_PER_LEG))
+"""Bit of leg 0 in the word's stance-leg field (bits 48-51, one per leg); the row bits are 0-47."""
+_ROW_BITS = wp.constant(wp.int64((1 << (4 * _KINDS_PER_LEG)) - 1))
+NO_WARM_SET = wp.constant(wp.int64(0))
+"""The ``warm_set`` of a cold solve (and the ``active_set`` of one whose answer the polish did not verify)."""
+_GUESS_IP = wp.constant(1)
+"""Polish guess from the interior point's iterate (active where lam > s)."""
+_GUESS_WARM = wp.constant(2)
+"""Polish guess from the previous step's active set."""
 
 
 @wp.struct
@@ -177,7 +232,14 @@ class StanceQPSolution:
     status: wp.int32
     """A :class:`~locojump.controllers.qp_solver.QPStatus` value."""
     iterations: wp.int32
-    """Interior point iterations done."""
+    """Interior point iterations done (0 when the warm start was accepted, or in flight)."""
+    active_set: wp.int64
+    """The active set of the answer as a warm start for the next, similar problem (``warm_set``): bit
+    12 leg + kind for each active row of stance leg `leg` (kind: _FX_UP .. _TAU_LO + 2), bit 48 + leg for
+    each stance leg. NO_WARM_SET (0) unless the polish verified it (SOLVED through the polish; a SOLVED by
+    the interior point alone, rare, gives no set, so the next solve is cold)."""
+    warm: wp.int32
+    """A :class:`WarmStart` value: how the solve went (no warm start / accepted / rejected)."""
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -292,6 +354,26 @@ def _normal(j: int, t: wp.vec3d, c1: wp.float64, c2: wp.float64) -> wp.vec3d:
 
 
 @wp.func
+def _row_bit(leg: int, kind: int) -> wp.int64:
+    """The bit of row kind `kind` (0 .. 11) of leg `leg` (0 .. 3) in an active-set word.
+
+    Why by (leg, kind) and not by the row's place in the compacted list: the place shifts whenever an
+    earlier row comes or goes (a stance leg, a torque row with an infinite bound), the pair names the same
+    constraint from one step to the next."""
+    return wp.int64(1) << wp.int64(_KINDS_PER_LEG * leg + kind)
+
+
+@wp.func
+def _stance_bits(contact: wp.vec4i) -> wp.int64:
+    """The stance-leg field of an active-set word: bit 48 + leg for each leg with contact[leg] != 0."""
+    bits = wp.int64(0)
+    for leg in range(4):
+        if contact[leg] != 0:
+            bits = bits | (wp.int64(1) << (_STANCE_SHIFT + wp.int64(leg)))
+    return bits
+
+
+@wp.func
 def _weighted_wrench_error(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
                            ba: wp.vec3d):
     """Q (A x - b) split into its force and moment parts: the wrench the stance legs' forces x make about
@@ -372,6 +454,7 @@ def solve_stance_qp(
     torque_blocks: mat123f,
     torque_lower: vec12f,
     torque_upper: vec12f,
+    warm_set: wp.int64 = NO_WARM_SET,
 ) -> StanceQPSolution:
     """Build and solve the stance-force QP of one environment (callable from any Warp kernel).
 
@@ -389,6 +472,11 @@ def solve_stance_qp(
             ``build_centroidal_qp``'s torque_map).
         torque_lower, torque_upper: ``vec12f`` joint-torque bounds (leg-major, as torque_map's rows); they
             are widened to contain 0 (min(lower, 0), max(upper, 0)); +-inf means no bound, NaN is invalid.
+        warm_set: the ``active_set`` of the previous solve of this environment (0: none, solve cold). If it
+            fits this problem (same stance legs; every row it names present) the polish is tried on it
+            first, without the interior point; the answer is taken only if it passes the polish's own
+            acceptance test, so it is the optimum the cold solve finds, and otherwise the cold solve runs
+            from the start, unchanged (see "warm start" in the body).
 
     Returns:
         :class:`StanceQPSolution` (forces, duals, status, iterations).
@@ -398,6 +486,8 @@ def solve_stance_qp(
     sol.duals = vec32f()
     sol.status = _INVALID_INPUT
     sol.iterations = 0
+    sol.active_set = wp.int64(0)
+    sol.warm = _WARM_NONE
 
     # ---- validation: INVALID_INPUT leaves zero forces ----
     w = params.weights
@@ -451,6 +541,7 @@ def solve_stance_qp(
             hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
             hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
             hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+    stance_bits = _stance_bits(contact)
     kappa = one
     if hdiag > zero:
         kappa = one / hdiag
@@ -536,51 +627,86 @@ def solve_stance_qp(
     dblk = mat123d()  # rows 3p .. 3p + 2: sum_j w_j a_j a_j^T of stance leg p (in the polish: rho_j)
     # (Everything is written out in this one function: a helper taking these arrays by value would get
     # its own copies of them in local memory on a GPU.)
-    for it in range(params.max_iter + 1):
+
+    # ---- warm start: does the previous step's active set fit this problem? ----
+    # It fits when it was made for the same stance legs and every row it names is one of this problem's
+    # rows. Why the same stance legs: a touchdown or lift-off changes the variables and moves a large part
+    # of the load between legs, so the old set is almost never right there, and a rejected try costs
+    # about two interior point iterations; the legs' bits of a leg now in swing would also name rows
+    # that do not exist. Why every named row present: a torque row whose bound became infinite is no
+    # constraint (its bit cannot be honoured). Either test only saves work: correctness never rests on
+    # it, since a warm answer is accepted only by the polish's own test (and the cold solve follows if not).
+    new_set = wp.int64(0)
+    warm_try = wp.int32(0)
+    if warm_set != wp.int64(0) and n_rows > 0 and (warm_set & ~_ROW_BITS) == stance_bits:
+        named = warm_set & _ROW_BITS
+        for p in range(n_st):
+            for k in range(off[p], off[p] + cnt[p]):
+                bit = _row_bit(legs[p], rid[k])
+                if (named & bit) != wp.int64(0):
+                    named = named ^ bit
+        if named == wp.int64(0):
+            warm_try = 1
+    warm_outcome = _WARM_NONE
+    # The interior point's iteration `it` (a while loop: a rejected warm try runs iteration 0 again, cold).
+    # rd, rhs: the row pass's r_d and the Newton right-hand side, written in place (entries 3 n_st.. stay 0).
+    # Why not rebuilt in each iteration: assigned inside the `if` below they would be copied at its end
+    # (192 B more local memory per thread on a GPU).
+    rd = vec12d()
+    rhs = vec12d()
+    it = wp.int32(0)
+    while True:
         iters = it
-        # ---- one pass over the rows: residuals r_d = grad + C^T lam and r_p = C x + s - beta,
-        # complementarity, the Newton matrix's diagonal blocks and the predictor's right-hand side ----
-        rd = _gradient(x, n_st, r, wl_q, wa_q, kreg, bl, ba)
-        rhs = vec12d()
-        n_grad = zero
-        n_ctl = zero
+        # the row pass's scalar results (the warm try needs none of them: it goes straight to the polish)
         n_rd = zero
-        n_x = zero
         prim = zero
         comp = zero
         mu_sum = zero
-        for p in range(n_st):
-            xl = _leg(x, p)
-            ctl = wp.vec3d()
-            vp = wp.vec3d()
-            blk = wp.mat33d()
-            for k in range(off[p], off[p] + cnt[p]):
-                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                sk = s[k]
-                lk = lam[k]
-                ctl = ctl + lk * a
-                rpk = wp.dot(a, xl) + sk - brow[k]
-                rp[k] = rpk
-                prim = wp.max(prim, wp.abs(rpk))
-                comp = wp.max(comp, wp.min(sk, lk))
-                mu_sum = mu_sum + sk * lk
-                isk = one / sk
-                wk = lk * isk
-                inv_s[k] = isk
-                blk = blk + wk * wp.outer(a, a)
-                vp = vp + (wk * (rpk - sk)) * a  # predictor (r_c = s lam): lam (r_p - s) / s
-            gl = _leg(rd, p)
-            rdl = gl + ctl
-            for c in range(3):
-                rd[3 * p + c] = rdl[c]
-                rhs[3 * p + c] = -rdl[c] - vp[c]
-                dblk[3 * p + c] = blk[c]
-            n_rd = wp.max(n_rd, _inf_norm3(rdl))
-            n_grad = wp.max(n_grad, _inf_norm3(gl))
-            n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
-            n_x = wp.max(n_x, _inf_norm3(xl))
-        d_scale = one + wp.max(n_grad, n_ctl)
-        p_scale = one + n_x
+        d_scale = one
+        p_scale = one
+        if warm_try == 0:
+            # ---- one pass over the rows: residuals r_d = grad + C^T lam and r_p = C x + s - beta,
+            # complementarity, the Newton matrix's diagonal blocks and the predictor's right-hand side ----
+            g_x = _gradient(x, n_st, r, wl_q, wa_q, kreg, bl, ba)
+            n_grad = zero
+            n_ctl = zero
+            n_rd = zero
+            n_x = zero
+            prim = zero
+            comp = zero
+            mu_sum = zero
+            for p in range(n_st):
+                xl = _leg(x, p)
+                ctl = wp.vec3d()
+                vp = wp.vec3d()
+                blk = wp.mat33d()
+                for k in range(off[p], off[p] + cnt[p]):
+                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                    sk = s[k]
+                    lk = lam[k]
+                    ctl = ctl + lk * a
+                    rpk = wp.dot(a, xl) + sk - brow[k]
+                    rp[k] = rpk
+                    prim = wp.max(prim, wp.abs(rpk))
+                    comp = wp.max(comp, wp.min(sk, lk))
+                    mu_sum = mu_sum + sk * lk
+                    isk = one / sk
+                    wk = lk * isk
+                    inv_s[k] = isk
+                    blk = blk + wk * wp.outer(a, a)
+                    vp = vp + (wk * (rpk - sk)) * a  # predictor (r_c = s lam): lam (r_p - s) / s
+                gl = _leg(g_x, p)
+                rdl = gl + ctl
+                for c in range(3):
+                    rd[3 * p + c] = rdl[c]
+                    rhs[3 * p + c] = -rdl[c] - vp[c]
+                    dblk[3 * p + c] = blk[c]
+                n_rd = wp.max(n_rd, _inf_norm3(rdl))
+                n_grad = wp.max(n_grad, _inf_norm3(gl))
+                n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
+                n_x = wp.max(n_x, _inf_norm3(xl))
+            d_scale = one + wp.max(n_grad, n_ctl)
+            p_scale = one + n_x
 
         # ---- active-set polish, once the interior point is loosely converged ----
         # Why: the interior point alone stops at a complementarity of ~tol, and the reg-only curvature
@@ -591,10 +717,31 @@ def solve_stance_qp(
         # active rows, one factorisation per guess, steps in residual form), which copes with dependent
         # active rows. Up to _POLISH_PASSES guesses are tried, each adding the rows the previous answer
         # violates and dropping those with a negative multiplier. The answer is accepted only if it is
-        # stationary and primal feasible to tol and its multipliers are >= 0 (to tol kreg: see tol_neg).
+        # stationary and primal feasible to tol, meets its active rows as equalities to tol and its
+        # multipliers are >= 0 (to tol kreg: see tol_neg): a KKT point, so the optimum (reg > 0 makes it
+        # unique). (Meeting the active rows was not tested before the warm start, whose multipliers start
+        # far off; from the interior point's it failed in 2 of 8 100 random instances, whose forces the
+        # next pass then brought from 5.7e-4 to 4e-5 N of proxsuite's.)
         # corr is free here (the predictor below recomputes it) and holds the active rows' penalties.
-        if n_rows > 0 and attempts < _POLISH_ATTEMPTS:
+        # The warm try is the same polish on the previous step's set, its multipliers from 0 (as those of
+        # the rows a pass adds; where 4 iterations leave an active row unmet, the next pass goes on).
+        guess = wp.int32(0)
+        if warm_try != 0:
+            guess = _GUESS_WARM
+        elif n_rows > 0 and attempts < _POLISH_ATTEMPTS:
             if n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale and comp <= polish_tol:
+                guess = _GUESS_IP
+        if guess != 0:
+            n_passes = wp.int32(_POLISH_PASSES)
+            if guess == _GUESS_WARM:
+                n_passes = wp.int32(_WARM_PASSES)
+                for p in range(n_st):
+                    for k in range(off[p], off[p] + cnt[p]):
+                        corr[k] = zero
+                        lp[k] = zero
+                        if (warm_set & _row_bit(legs[p], rid[k])) != wp.int64(0):
+                            corr[k] = _RHO
+            else:
                 attempts += 1
                 for k in range(n_rows):
                     corr[k] = zero
@@ -602,95 +749,113 @@ def solve_stance_qp(
                     if lam[k] > s[k]:
                         corr[k] = _RHO
                         lp[k] = lam[k]
-                xp = x
-                accepted = wp.int32(0)
-                for _pass in range(wp.int32(_POLISH_PASSES)):  # wp.int32: a loop, not unrolled
-                    for p in range(n_st):
-                        blk = wp.mat33d()
-                        for k in range(off[p], off[p] + cnt[p]):
-                            a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                            blk = blk + corr[k] * wp.outer(a, a)
-                        for c in range(3):
-                            dblk[3 * p + c] = blk[c]
-                    Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
-                    if okp == 0:
-                        break
-                    for _t in range(wp.int32(_POLISH_ITERS)):
-                        # minimise the augmented Lagrangian for the current multipliers (one exact Newton
-                        # step), then update them
-                        gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
-                        rhs_p = vec12d()
-                        for p in range(n_st):
-                            xl = _leg(xp, p)
-                            v = wp.vec3d()
-                            for k in range(off[p], off[p] + cnt[p]):
-                                if corr[k] > zero:
-                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                                    v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
-                            for c in range(3):
-                                rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
-                        xp = xp + _cholesky_solve(Lp, rhs_p)
-                        for p in range(n_st):
-                            xl = _leg(xp, p)
-                            for k in range(off[p], off[p] + cnt[p]):
-                                if corr[k] > zero:
-                                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                                    lp[k] = lp[k] + _RHO * (wp.dot(a, xl) - brow[k])
-                    # acceptance: stationarity, then primal feasibility of every row and the multipliers' sign
-                    gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
-                    p_rd = zero
-                    p_grad = zero
-                    p_ctl = zero
-                    p_x = zero
-                    for p in range(n_st):
-                        ctl = wp.vec3d()
-                        for k in range(off[p], off[p] + cnt[p]):
-                            if corr[k] > zero:
-                                ctl = ctl + lp[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                        gl = _leg(gvec, p)
-                        p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
-                        p_grad = wp.max(p_grad, _inf_norm3(gl))
-                        p_ctl = wp.max(p_ctl, _inf_norm3(ctl))
-                        p_x = wp.max(p_x, _inf_norm3(_leg(xp, p)))
-                    if not wp.isfinite(xp) or not wp.isfinite(lp) or p_rd > tol * (one + wp.max(p_grad, p_ctl)):
-                        break
-                    tol_p = tol * (one + p_x)
-                    # a multiplier of -eps moves x by up to eps / kreg along the reg-only directions: judge
-                    # its sign on that scale, floored at the rounding of the _RHO-scaled updates
-                    tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
-                    changed = wp.int32(0)
-                    for p in range(n_st):
-                        xl = _leg(xp, p)
-                        for k in range(off[p], off[p] + cnt[p]):
-                            j = rid[k]
-                            if corr[k] > zero:
-                                if lp[k] < -tol_neg:  # pulls the wrong way: not active
-                                    corr[k] = zero
-                                    lp[k] = zero
-                                    changed = 1
-                            elif wp.dot(_normal(j, tn[3 * p + _tau_c(j)], c1, c2), xl) - brow[k] > tol_p:
-                                corr[k] = _RHO  # violated: active
-                                changed = 1
-                    if changed == 0:
-                        accepted = 1
-                        break
-                if accepted != 0:
-                    x = xp
-                    for k in range(n_rows):
-                        lam[k] = wp.max(lp[k], zero)
-                    converged = 1
-                    break
-                # rejected: the polish used dblk for its penalty blocks; rebuild the interior point's
-                # sum_j w_j a_j a_j^T exactly as the row pass did (same order, same bits). Why not a second
-                # 12 x 3 array: it would add 288 B to every thread's local memory, while this runs at most
-                # _POLISH_ATTEMPTS times per solve.
+            xp = x
+            accepted = wp.int32(0)
+            for _pass in range(n_passes):
                 for p in range(n_st):
                     blk = wp.mat33d()
                     for k in range(off[p], off[p] + cnt[p]):
                         a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
-                        blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                        blk = blk + corr[k] * wp.outer(a, a)
                     for c in range(3):
                         dblk[3 * p + c] = blk[c]
+                Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
+                if okp == 0:
+                    break
+                for _t in range(wp.int32(_POLISH_ITERS)):
+                    # minimise the augmented Lagrangian for the current multipliers (one exact Newton
+                    # step), then update them
+                    gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+                    rhs_p = vec12d()
+                    for p in range(n_st):
+                        xl = _leg(xp, p)
+                        v = wp.vec3d()
+                        for k in range(off[p], off[p] + cnt[p]):
+                            if corr[k] > zero:
+                                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                                v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
+                        for c in range(3):
+                            rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
+                    xp = xp + _cholesky_solve(Lp, rhs_p)
+                    for p in range(n_st):
+                        xl = _leg(xp, p)
+                        for k in range(off[p], off[p] + cnt[p]):
+                            if corr[k] > zero:
+                                a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                                lp[k] = lp[k] + _RHO * (wp.dot(a, xl) - brow[k])
+                # acceptance: stationarity, then primal feasibility of every row, the active rows met and the
+                # multipliers' sign
+                gvec = _gradient(xp, n_st, r, wl_q, wa_q, kreg, bl, ba)
+                p_rd = zero
+                p_grad = zero
+                p_ctl = zero
+                p_x = zero
+                for p in range(n_st):
+                    ctl = wp.vec3d()
+                    for k in range(off[p], off[p] + cnt[p]):
+                        if corr[k] > zero:
+                            ctl = ctl + lp[k] * _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                    gl = _leg(gvec, p)
+                    p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
+                    p_grad = wp.max(p_grad, _inf_norm3(gl))
+                    p_ctl = wp.max(p_ctl, _inf_norm3(ctl))
+                    p_x = wp.max(p_x, _inf_norm3(_leg(xp, p)))
+                if not wp.isfinite(xp) or not wp.isfinite(lp) or p_rd > tol * (one + wp.max(p_grad, p_ctl)):
+                    break
+                tol_p = tol * (one + p_x)
+                # a multiplier of -eps moves x by up to eps / kreg along the reg-only directions: judge
+                # its sign on that scale, floored at the rounding of the _RHO-scaled updates
+                tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
+                changed = wp.int32(0)
+                for p in range(n_st):
+                    xl = _leg(xp, p)
+                    for k in range(off[p], off[p] + cnt[p]):
+                        j = rid[k]
+                        viol = wp.dot(_normal(j, tn[3 * p + _tau_c(j)], c1, c2), xl) - brow[k]
+                        if corr[k] > zero:
+                            if lp[k] < -tol_neg:  # pulls the wrong way: not active
+                                corr[k] = zero
+                                lp[k] = zero
+                                changed = 1
+                            elif wp.abs(viol) > tol_p:
+                                # an active row not yet met as an equality (the augmented Lagrangian
+                                # has not converged: multipliers started far off): another pass, same set
+                                changed = 1
+                        elif viol > tol_p:
+                            corr[k] = _RHO  # violated: active
+                            changed = 1
+                if changed == 0:
+                    accepted = 1
+                    break
+            if accepted != 0:
+                x = xp
+                new_set = stance_bits  # the verified active set, the next step's warm start
+                for p in range(n_st):
+                    for k in range(off[p], off[p] + cnt[p]):
+                        lam[k] = wp.max(lp[k], zero)
+                        if corr[k] > zero:
+                            new_set = new_set | _row_bit(legs[p], rid[k])
+                if guess == _GUESS_WARM:
+                    warm_outcome = _WARM_ACCEPTED
+                converged = 1
+                break
+            if guess == _GUESS_WARM:
+                # rejected: iteration 0 again, cold. The warm try changed only corr, lp and dblk, which
+                # the row pass rebuilds, so the cold solve is exactly the one without a warm set.
+                warm_try = 0
+                warm_outcome = _WARM_REJECTED
+                continue
+            # rejected: the polish used dblk for its penalty blocks; rebuild the interior point's
+            # sum_j w_j a_j a_j^T exactly as the row pass did (same order, same bits). Why not a second
+            # 12 x 3 array: it would add 288 B to every thread's local memory, while this runs at most
+            # _POLISH_ATTEMPTS times per solve.
+            for p in range(n_st):
+                blk = wp.mat33d()
+                for k in range(off[p], off[p] + cnt[p]):
+                    a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                    blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                for c in range(3):
+                    dblk[3 * p + c] = blk[c]
         if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
             converged = 1
             break
@@ -773,6 +938,7 @@ def solve_stance_qp(
             s[k] = s[k] + alpha * rp[k]
             lam[k] = lam[k] + alpha * corr[k]
         x = x + alpha * dx
+        it += 1
 
     # ---- status ----
     status = wp.int32(_MAX_ITER)
@@ -782,6 +948,7 @@ def solve_stance_qp(
         status = wp.int32(_PRIMAL_INFEASIBLE)
     sol.status = status
     sol.iterations = iters
+    sol.warm = warm_outcome
 
     # ---- unscale: forces, and the multipliers of build_centroidal_qp's rows ----
     inv_kF = one / (kappa * F)
@@ -819,8 +986,10 @@ def solve_stance_qp(
     if not wp.isfinite(forces) or not wp.isfinite(duals):
         forces = mat43f()
         duals = vec32f()
+        new_set = wp.int64(0)
         if status == _SOLVED:
             sol.status = _MAX_ITER
+    sol.active_set = new_set
     sol.forces = forces
     sol.duals = duals
     return sol
@@ -837,15 +1006,21 @@ def stance_qp_kernel(
     torque_blocks: wp.array2d(dtype=wp.mat33),
     torque_lower: wp.array2d(dtype=wp.float32),
     torque_upper: wp.array2d(dtype=wp.float32),
+    warm_start: wp.int32,
+    active_set: wp.array(dtype=wp.int64),
     forces: wp.array2d(dtype=wp.vec3),
     status: wp.array(dtype=wp.int64),
     iterations: wp.array(dtype=wp.int32),
     duals: wp.array2d(dtype=wp.float32),
+    warm: wp.array(dtype=wp.int32),
 ):
-    """One thread per environment b: forces[b] [4] vec3, status[b], iterations[b], duals[b] [32].
+    """One thread per environment b: forces[b] [4] vec3, status[b], iterations[b], duals[b] [32], warm[b]
+    (a WarmStart value).
 
     Inputs: foot_pos_rel [B,4] vec3, contact [B,4] bool, desired_acc [B,6], inertia_world [B] mat33; torque
     rows (read only when use_torque_rows != 0): torque_blocks [B,4] mat33, torque_lower/upper [B,12].
+    active_set [B]: read as the warm start when warm_start != 0, then overwritten with this solve's (always,
+    so that a cold run also leaves the sets for a later warm one).
     """
     b = wp.tid()
     feet = mat43f()
@@ -867,14 +1042,19 @@ def stance_qp_kernel(
         for i in range(12):
             lower[i] = torque_lower[b, i]
             upper[i] = torque_upper[b, i]
+    warm_set = wp.int64(0)
+    if warm_start != 0:
+        warm_set = active_set[b]
     sol = solve_stance_qp(params, feet, legs, acc_lin, acc_ang, inertia_world[b], use_torque_rows, blocks,
-                          lower, upper)
+                          lower, upper, warm_set)
     for leg in range(4):
         forces[b, leg] = sol.forces[leg]
     status[b] = wp.int64(sol.status)
     iterations[b] = sol.iterations
     for i in range(NUM_DUALS):
         duals[b, i] = sol.duals[i]
+    active_set[b] = sol.active_set
+    warm[b] = sol.warm
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -960,21 +1140,30 @@ class FusedStanceQP:
     """Solves the stance QP of ``num_envs`` environments with one launch of :data:`stance_qp_kernel`.
 
     The results are written in place into preallocated tensors (``forces`` [B,4,3] float32, ``status`` [B]
-    int64, ``iterations`` [B] int32, ``duals`` [B,32] float32), so :meth:`solve` allocates no tensor (for
-    float32 contiguous inputs on the right device), does no host synchronisation and no host-to-device copy,
-    and can be captured in a CUDA graph: on CUDA it launches on torch's current stream. The module is
-    compiled and loaded in ``__init__`` (capture would refuse a module load).
+    int64, ``iterations`` [B] int32, ``duals`` [B,32] float32, ``warm`` [B] int32 :class:`WarmStart`), so
+    :meth:`solve` allocates no tensor (for float32 contiguous inputs on the right device), does no host
+    synchronisation and no host-to-device copy, and can be captured in a CUDA graph: on CUDA it launches on
+    torch's current stream. The module is compiled and loaded in ``__init__`` (capture would refuse a
+    module load).
+
+    Warm start: every solve writes each environment's verified active set into ``active_set`` [B] int64
+    (0: none). With ``warm_start`` True the next solve tries the polish on it first (see
+    :func:`solve_stance_qp`), which pays when consecutive calls solve nearly the same problems (a control
+    loop); :meth:`reset_warm_start` forgets the sets (an episode reset). ``warm_start`` is read at each
+    :meth:`solve` (a captured graph keeps the value it had at capture). Off by default: the same answers
+    either way, but unrelated batches (tests, benchmarks of random instances) only pay for tries that fail.
 
     The constants are those of :func:`make_stance_qp_params`; ``block_dim`` (CUDA threads per block)
     defaults to one warp (see _CUDA_BLOCK_DIM).
     """
 
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
-                 **constants: float | Sequence[float] | torch.Tensor) -> None:
+                 warm_start: bool = False, **constants: float | Sequence[float] | torch.Tensor) -> None:
         """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = num_envs
+        self.warm_start = bool(warm_start)
         self.device = torch.device(device)
         if self.device.type == "cuda" and self.device.index is None:
             self.device = torch.device("cuda", torch.cuda.current_device())
@@ -987,11 +1176,15 @@ class FusedStanceQP:
         self.status = torch.zeros(B, dtype=torch.int64, device=dev)
         self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
         self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
+        self.warm = torch.zeros(B, dtype=torch.int32, device=dev)
+        self.active_set = torch.zeros(B, dtype=torch.int64, device=dev)
+        self._wp_active_set = wp.from_torch(self.active_set)
         self._wp_out = [
             wp.from_torch(self.forces, dtype=wp.vec3),
             wp.from_torch(self.status),
             wp.from_torch(self.iterations),
             wp.from_torch(self.duals),
+            wp.from_torch(self.warm),
         ]
         # stand-ins for the torque rows when they are not used (never read by the kernel)
         self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
@@ -1001,6 +1194,20 @@ class FusedStanceQP:
     def warm_up(self) -> None:
         """Compile (or load from the kernel cache) and load the module for this device and block size."""
         wp.load_module(stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+
+    def reset_warm_start(self, env_ids: torch.Tensor | None = None) -> None:
+        """Forget the active sets of these environments (None: all; int indices or a [B] bool mask), so
+        that their next solve is cold. In place and graph-safe (no host sync) for indices and masks."""
+        if env_ids is None:
+            self.active_set.zero_()
+            return
+        ids = env_ids.to(self.device)
+        if ids.dtype == torch.bool:
+            if ids.shape != (self.num_envs,):
+                raise ValueError(f"a reset mask must be [{self.num_envs}], got {tuple(ids.shape)}")
+            self.active_set.masked_fill_(ids, 0)
+        else:
+            self.active_set.index_fill_(0, ids.long().reshape(-1), 0)
 
     def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
         if tuple(t.shape) != shape:
@@ -1055,6 +1262,8 @@ class FusedStanceQP:
             blocks,
             lower,
             upper,
+            int(self.warm_start),
+            self._wp_active_set,
             *self._wp_out,
         ]
         stream = None

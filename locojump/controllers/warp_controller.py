@@ -20,7 +20,9 @@ Per env b the kernel does what ``TrackedGo2.physics_step`` does before the physi
    ``current`` / ``horizon``: entries spaced ``horizon_spacing`` steps, clamped at the reference's last
    step), plus the policy residual (``delta_state``, ``delta_feet``);
 2. ``ReferenceContactSchedule.update``, the landed / late / early-lift-off logic of ``compute``;
-3. ``desired_acceleration`` and the stance QP with the joint-torque rows;
+3. ``desired_acceleration`` and the stance QP with the joint-torque rows, warm-started from the env's last
+   verified active set (``qp_active_set``, ``ControllerConfig.qp_warm_start``; a reset zeroes it, a
+   touchdown or lift-off makes it not fit, and the QP then solves cold);
 4. the swing legs (``SwingLegController.compute`` with the terrain of ref[b] for the landing heights and
    the swing path), torque assembly and the torque-speed limits.
 
@@ -47,6 +49,7 @@ from locojump.controllers.locojump_controller import (
     stance_force_max,
 )
 from locojump.controllers.stance_qp_kernel import (
+    NO_WARM_SET,
     StanceQPParams,
     default_block_dim,
     make_stance_qp_params,
@@ -140,6 +143,7 @@ class ControllerParams:
     use_early_lift_off: wp.int32
     early_lift_off_window: wp.float32
     qp_torque_limits: wp.int32
+    qp_warm_start: wp.int32        # the stance QP starts from the env's previous active set (qp_active_set)
     torque_speed_limit: wp.int32
     # ---- swing legs ----
     flight_clearance: wp.float32
@@ -565,11 +569,14 @@ def controller_step_kernel(
     last_forces: wp.array3d(dtype=wp.float32),      # [B,4,3]
     liftoff_pos: wp.array3d(dtype=wp.float32),      # [B,4,3]
     liftoff_set: wp.array(dtype=wp.bool),           # [B]
+    qp_active_set: wp.array(dtype=wp.int64),        # [B] the stance QP's last verified active set (0: none)
     # outputs
     torque: wp.array2d(dtype=wp.float32),           # [B,12]
     ctrl: wp.array2d(dtype=wp.float32),             # [B,12] a second copy of the torque (MuJoCo's ctrl), or torque
     forces: wp.array3d(dtype=wp.float32),           # [B,4,3]
     qp_status: wp.array(dtype=wp.int64),            # [B]
+    qp_iterations: wp.array(dtype=wp.int32),        # [B] interior point iterations (0: warm start accepted)
+    qp_warm: wp.array(dtype=wp.int32),              # [B] a WarmStart value
     desired_acc: wp.array2d(dtype=wp.float32),      # [B,6]
     foot_target: wp.array3d(dtype=wp.float32),      # [B,4,3]
     com_pos_out: wp.array2d(dtype=wp.float32),      # [B,3]
@@ -695,9 +702,17 @@ def controller_step_kernel(
     for c in range(3):
         desired_acc[b, c] = acc_lin[c]
         desired_acc[b, 3 + c] = acc_ang[c]
+    # the warm start: the previous step's active set (it fits only the same QP legs: a touchdown or
+    # lift-off solves cold; a reset zeroes it)
+    warm_set = wp.int64(NO_WARM_SET)
+    if p.qp_warm_start != 0:
+        warm_set = qp_active_set[b]
     sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia_world(rot, p.inertia_body),
-                          p.qp_torque_limits, blocks, lower, upper)
+                          p.qp_torque_limits, blocks, lower, upper, warm_set)
     qp_status[b] = wp.int64(sol.status)
+    qp_iterations[b] = sol.iterations
+    qp_warm[b] = sol.warm
+    qp_active_set[b] = sol.active_set
 
     # ---- swing legs and torques ----
     in_flight = stance[0] == 0 and stance[1] == 0 and stance[2] == 0 and stance[3] == 0
@@ -844,6 +859,7 @@ def make_controller_params(cfg: ControllerConfig, horizon_steps: int, horizon_sp
     p.use_early_lift_off = int(cfg.early_lift_off_window is not None)
     p.early_lift_off_window = float(cfg.early_lift_off_window or 0.0)
     p.qp_torque_limits = int(cfg.qp_torque_limits)
+    p.qp_warm_start = int(cfg.qp_warm_start)
     p.torque_speed_limit = int(cfg.torque_speed_limit)
     p.flight_clearance = float(cfg.flight_clearance)
     p.swing_clearance = float(sw.clearance)
@@ -872,14 +888,18 @@ class WarpLocoJumpController:
 
     State (updated in place by :meth:`step`, reset by :meth:`reset`): ``time_in_state`` [B,4],
     ``last_contact`` [B,4], ``started`` [B] (the gait schedule), ``landed`` [B,4], ``last_forces`` [B,4,3],
-    ``liftoff_pos`` [B,4,3] (swing legs; ``liftoff_set`` [B] says it holds lift-off points).
+    ``liftoff_pos`` [B,4,3] (swing legs; ``liftoff_set`` [B] says it holds lift-off points),
+    ``qp_active_set`` [B] int64 (the stance QP's last verified active set, its warm start when
+    ``cfg.qp_warm_start``; 0: none, the next solve is cold).
 
     Outputs (preallocated; :meth:`step` returns ``self.output``, the same :class:`ControllerOutput` of the same
     tensors every call, overwritten by the next step): ``torque`` [B,12] (usable as MuJoCo's ctrl),
     ``forces`` [B,4,3], ``qp_status`` [B] int64, ``desired_acc`` [B,6], the schedule (``contact`` [B,4],
     ``swing_progress``, ``stance_duration``, ``swing_duration`` [B,4]), ``foot_target`` [B,4,3], ``com_pos``,
     ``com_vel`` [B,3], and in ``self.reference`` (:class:`TrackedReference`) the reference tracked, before the
-    residual.
+    residual. Beside them (not in ControllerOutput): ``qp_iterations`` [B] int32, the interior point
+    iterations of the stance QP (0 where the warm start was accepted), and ``qp_warm`` [B] int32, how it
+    used the warm start (:class:`~locojump.controllers.stance_qp_kernel.WarmStart`).
 
     `library` is a :class:`~locojump.reference.library.ReferenceLibrary` (or anything with its ``states``,
     ``contact``, ``lengths``, ``terrain`` and ``terrain_mask`` tensors); they are moved to `device` once (no
@@ -922,10 +942,13 @@ class WarpLocoJumpController:
         self.last_forces = torch.zeros(B, 4, 3, **f32)
         self.liftoff_pos = torch.zeros(B, 4, 3, **f32)
         self.liftoff_set = torch.zeros(B, dtype=torch.bool, device=dev)
+        self.qp_active_set = torch.zeros(B, dtype=torch.int64, device=dev)
         # outputs
         self.torque = torch.zeros(B, 12, **f32)
         self.forces = torch.zeros(B, 4, 3, **f32)
         self.qp_status = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.qp_iterations = torch.zeros(B, dtype=torch.int32, device=dev)
+        self.qp_warm = torch.zeros(B, dtype=torch.int32, device=dev)
         self.desired_acc = torch.zeros(B, 6, **f32)
         self.foot_target = torch.zeros(B, 4, 3, **f32)
         self.com_pos = torch.zeros(B, 3, **f32)
@@ -949,8 +972,10 @@ class WarpLocoJumpController:
         self._library_args = [wrap(t) for t in (self.ref_states, self.ref_contact, self.ref_lengths, self.terrain,
                                                  self.terrain_mask)]
         self._state_args = [wrap(t) for t in (self.time_in_state, self.last_contact, self.started, self.landed,
-                                               self.last_forces, self.liftoff_pos, self.liftoff_set)]
-        self._output_args = [wrap(t) for t in (self.torque, self.forces, self.qp_status, self.desired_acc,
+                                               self.last_forces, self.liftoff_pos, self.liftoff_set,
+                                               self.qp_active_set)]
+        self._output_args = [wrap(t) for t in (self.torque, self.forces, self.qp_status, self.qp_iterations,
+                                                self.qp_warm, self.desired_acc,
                                                 self.foot_target, self.com_pos, self.com_vel, self.contact,
                                                 self.swing_progress, self.stance_duration, self.swing_duration,
                                                 *self.reference)]
@@ -979,10 +1004,13 @@ class WarpLocoJumpController:
 
         `env_ids`: None (all), int indices [n] or a bool mask [B]. `foot_pos_world` (world, [4,3] per env):
         [n,4,3] for indices, [B,4,3] (rows of the masked envs used) or [n,4,3] for a mask, [B,4,3] for all.
-        Indices and a mask with [B,4,3] feet are graph-safe (no host sync, no host data).
+        Indices and a mask with [B,4,3] feet are graph-safe (no host sync, no host data). The stance QP's
+        warm start of these envs is forgotten (their next solve is cold: a new episode's first problem has
+        nothing to do with the last one's).
         """
         B = self.num_envs
         if env_ids is None:
+            self.qp_active_set.zero_()
             self.time_in_state.zero_()
             self.started.fill_(False)
             self.last_forces.zero_()
@@ -995,6 +1023,7 @@ class WarpLocoJumpController:
         if ids.dtype == torch.bool:
             if ids.shape != (B,):
                 raise ValueError(f"a reset mask must be [{B}], got {tuple(ids.shape)}")
+            self.qp_active_set.masked_fill_(ids, 0)
             self.time_in_state.masked_fill_(ids[:, None], 0.0)
             self.started.masked_fill_(ids, False)
             self.last_forces.masked_fill_(ids[:, None, None], 0.0)
@@ -1008,6 +1037,7 @@ class WarpLocoJumpController:
                 self.liftoff_set.logical_or_(ids)
             return
         ids = ids.long().reshape(-1)
+        self.qp_active_set.index_fill_(0, ids, 0)
         self.time_in_state.index_fill_(0, ids, 0.0)
         self.started.index_fill_(0, ids, False)
         self.last_forces.index_fill_(0, ids, 0.0)
