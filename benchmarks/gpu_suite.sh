@@ -26,4 +26,7 @@ run() {  # name, timeout, command...
 [ -n "${SKIP_TESTS:-}" ] || run cuda_tests 240 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py -k cuda
 run env_throughput 240 python benchmarks/env_throughput.py --no-cpu --steps 30 --repeats 30 --ppo-iterations 2
 run warp_controller 50 python benchmarks/warp_controller.py --no-cpu
-run stance_qp 40 python benchmarks/stance_qp.py
+run stance_qp 40 python benchmarks/stance_qp.py --no-warm
+# the stance QP's warm start: QPs of a closed-loop rollout recorded on the CPU, and perturbed random ones,
+# timed warm and cold on CUDA (about 2 minutes); WARM=1 adds it (with the tests, past one 10-minute command)
+[ -z "${WARM:-}" ] || run stance_qp_warm 180 python benchmarks/stance_qp.py --warm-only

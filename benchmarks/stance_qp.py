@@ -6,6 +6,7 @@
     python benchmarks/stance_qp.py --block-dims 32,64,128,256   # also sweep CUDA threads per block
     python benchmarks/stance_qp.py --warm-example parkour      # the warm-start rows' closed loop (default
                                                                # trot_jump_transitions)
+    python benchmarks/stance_qp.py --warm-only                 # the warm-start rows alone (--no-warm: without)
 
 Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
 controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
@@ -34,8 +35,11 @@ forces (where both are SOLVED). The first QP of a sequence primes the sets and i
 from __future__ import annotations
 
 import argparse
+import itertools
+import json
 import sys
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -171,29 +175,34 @@ def record_closed_loop(name: str) -> tuple[list[torch.Tensor], dict]:
     return [torch.cat([step[i] for step in steps]) for i in range(len(steps[0]))], constants
 
 
-def replayed(record: list[torch.Tensor], B: int, steps: int, device: str) -> list[list[torch.Tensor]]:
-    """`steps` consecutive QP batches from a recording: env b starts at step b T / B and goes on one step
-    per batch (wrapping around at the end)."""
+def replayed(record: list[torch.Tensor], B: int, steps: int, device: str) -> Iterator[list[torch.Tensor]]:
+    """`steps` consecutive QP batches from a recording (made one at a time): env b starts at step b T / B
+    and goes on one step per batch (wrapping around at the end)."""
     T = record[0].shape[0]
     record = [r.to(device) for r in record]
     start = (torch.arange(B, device=device) * T) // B
-    return [[r[(start + t) % T].contiguous() for r in record] for t in range(steps)]
+    for t in range(steps):
+        yield [r[(start + t) % T].contiguous() for r in record]
 
 
-def perturbed(B: int, steps: int, device: str) -> list[list[torch.Tensor]]:
+def perturbed(B: int, steps: int, device: str) -> Iterator[list[torch.Tensor]]:
     """`steps` batches of tests/qp_instances.stance_sequence (float32, in FusedStanceQP.solve's order)."""
-    return [[inst[k].to(device, torch.float32) if inst[k].is_floating_point() else inst[k].to(device)
-             for k in ARGS] for inst in stance_sequence(B, steps, seed=0)]
+    for inst in stance_sequence(B, steps, seed=0):
+        yield [inst[k].to(device, torch.float32) if inst[k].is_floating_point() else inst[k].to(device)
+               for k in ARGS]
 
 
-def _warm_summary(source: str, B: int, batches: list[list[torch.Tensor]], warm: FusedStanceQP,
+def _warm_summary(source: str, B: int, batches: Iterable[list[torch.Tensor]], warm: FusedStanceQP,
                   cold: FusedStanceQP, solve_warm, solve_cold) -> dict:
-    """Solve the batches in order with both solvers (solve_* time one solve of the current inputs, in
-    seconds); counts and differences from the second batch on."""
+    """Solve the batches in order with both solvers (solve_* solve the current inputs and return the time
+    in seconds); counts and differences from the second batch on."""
     t_warm, t_cold, worst, it_warm, it_cold, solves = [], [], 0.0, 0, 0, 0
     outcomes = torch.zeros(len(WarmStart), dtype=torch.long)
     for t, args in enumerate(batches):
-        tc, tw = solve_cold(args), solve_warm(args)
+        if t % 2 == 0:  # alternating which goes first: a shared machine's speed drifts
+            tc, tw = solve_cold(args), solve_warm(args)
+        else:
+            tw, tc = solve_warm(args), solve_cold(args)
         if t == 0:
             continue
         t_cold.append(tc)
@@ -218,8 +227,10 @@ def _warm_summary(source: str, B: int, batches: list[list[torch.Tensor]], warm: 
             "max_rel_force_diff_where_both_solved": worst}
 
 
-def bench_warm_cpu(source: str, batches: list[list[torch.Tensor]], constants: dict) -> dict:
-    B = batches[0][0].shape[0]
+def bench_warm_cpu(source: str, batches: Iterator[list[torch.Tensor]], constants: dict) -> dict:
+    first = next(batches)
+    batches = itertools.chain([first], batches)
+    B = first[0].shape[0]
     warm = FusedStanceQP(B, "cpu", warm_start=True, **constants)
     cold = FusedStanceQP(B, "cpu", **constants)
 
@@ -233,9 +244,11 @@ def bench_warm_cpu(source: str, batches: list[list[torch.Tensor]], constants: di
     return {"device": "cpu", **_warm_summary(source, B, batches, warm, cold, timer(warm), timer(cold))}
 
 
-def bench_warm_cuda(source: str, batches: list[list[torch.Tensor]], constants: dict) -> dict:
-    B = batches[0][0].shape[0]
-    static = [a.clone() for a in batches[0]]
+def bench_warm_cuda(source: str, batches: Iterator[list[torch.Tensor]], constants: dict) -> dict:
+    first = next(batches)
+    batches = itertools.chain([first], batches)
+    B = first[0].shape[0]
+    static = [a.clone() for a in first]
     solvers, replays = {}, {}
     for warm_start in (True, False):
         qp = FusedStanceQP(B, "cuda", warm_start=warm_start, **constants)
@@ -281,13 +294,15 @@ def warm_start_rows(example: str, quick: bool, cuda: bool) -> dict:
     if cuda:
         rows["warm_start_cuda"] = []
         for B in (16, 1024, 4096, 16384):
-            rows["warm_start_cuda"].append(bench_warm_cuda(source, replayed(record, B, 201, "cuda"), constants))
-            rows["warm_start_cuda"].append(bench_warm_cuda("perturbed", perturbed(B, 51, "cuda"), CONSTANTS))
+            for row in (bench_warm_cuda(source, replayed(record, B, 201, "cuda"), constants),
+                        bench_warm_cuda("perturbed", perturbed(B, 51, "cuda"), CONSTANTS)):
+                print(json.dumps(row), file=sys.stderr, flush=True)  # as they come: a cut-off run keeps them
+                rows["warm_start_cuda"].append(row)
     return rows
 
 
-def run(quick: bool = False, block_dims: list[int] | None = None,
-        warm_example: str = "trot_jump_transitions") -> dict:
+def run(quick: bool = False, block_dims: list[int] | None = None, warm_example: str = "trot_jump_transitions",
+        warm: bool = True, others: bool = True) -> dict:
     cuda = torch.cuda.is_available() and not quick
     report: dict = {
         "problem": "Go2 stance-force QP with joint-torque rows (n=12, up to 48 one-sided rows), fused Warp "
@@ -296,14 +311,16 @@ def run(quick: bool = False, block_dims: list[int] | None = None,
         "cpu": device_name("cpu"),
         "cpu_threads": torch.get_num_threads(),
         "cuda_device": device_name("cuda") if cuda else None,
-        "cpu_results": [bench_cpu(B, 200 if B <= 16 else 10) for B in ([16] if quick else [16, 1024])],
-        "torch_solve_qp_cpu": bench_torch_cpu(16, 3 if quick else 10),
     }
-    if cuda:
+    if others:
+        report["cpu_results"] = [bench_cpu(B, 200 if B <= 16 else 10) for B in ([16] if quick else [16, 1024])]
+        report["torch_solve_qp_cpu"] = bench_torch_cpu(16, 3 if quick else 10)
+    if cuda and others:
         report["cuda_results"] = [bench_cuda(B, 50) for B in (16, 1024, 4096, 16384)]
         if block_dims:
             report["cuda_block_dim_sweep"] = [bench_cuda(B, 30, bd) for B in (4096, 16384) for bd in block_dims]
-    report.update(warm_start_rows(warm_example, quick, cuda))
+    if warm:
+        report.update(warm_start_rows(warm_example, quick, cuda))
     return report
 
 
@@ -313,9 +330,12 @@ def main() -> None:
     ap.add_argument("--block-dims", type=str, default="", help="comma-separated CUDA block sizes to sweep")
     ap.add_argument("--warm-example", type=str, default="trot_jump_transitions",
                     help="example sequence whose closed-loop QPs the warm-start rows replay")
+    group = ap.add_mutually_exclusive_group()
+    group.add_argument("--warm-only", action="store_true", help="only the warm-start rows")
+    group.add_argument("--no-warm", action="store_true", help="without the warm-start rows")
     args = ap.parse_args()
     dims = [int(v) for v in args.block_dims.split(",") if v]
-    emit(run(args.quick, dims, args.warm_example))
+    emit(run(args.quick, dims, args.warm_example, warm=not args.no_warm, others=not args.warm_only))
 
 
 if __name__ == "__main__":

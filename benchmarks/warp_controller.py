@@ -19,11 +19,12 @@ These repeat one frozen state, so from the second step on the stance QP's warm s
 active set) is always right: each warp row is timed with it on (the default) and off.
 
 --closed-loop: the Warp controller step along a closed-loop rollout of example sequences (what
-`python -m locojump.evaluate --sequence examples/sequences/<name>.yaml --policy zero` runs, stepped eagerly
-so that the controller's launch can be timed alone; on the CPU a launch runs to completion), once with the
-warm start and once without: seconds per step (median, mean), and how each solve with a stance leg used
-the warm start (accepted: the polish on the previous set passed, no interior point; rejected: then solved
-cold; none: the first solve, a touchdown or lift-off, or the previous answer not verified by the polish).
+`python -m locojump.evaluate --sequence examples/sequences/<name>.yaml --policy zero` runs, stepped eagerly).
+Two twins of the rollout's controller, one with the warm start and one without, get its robot state at every
+physics step and are timed one after the other (alternating which goes first; on the CPU a launch runs to
+completion): seconds per step (median, mean), and how each solve with a stance leg used the warm start
+(accepted: the polish on the previous set passed, no interior point; rejected: then solved cold; none: the
+first solve, a touchdown or lift-off, or the previous answer not verified by the polish).
 """
 
 from __future__ import annotations
@@ -203,38 +204,46 @@ def run(B: int, device: str, library: ReferenceLibrary, repeats: int) -> list[di
     return rows
 
 
-def closed_loop(name: str, num_envs: int, warm_start: bool) -> dict:
+def closed_loop(name: str, num_envs: int) -> list[dict]:
     """The Warp controller step timed along a closed-loop rollout of example `name` on the CPU, with the warm
-    hit counts (see the module docstring)."""
-    world, length = example_world(name, num_envs, "cpu", ControllerConfig(qp_warm_start=warm_start))
-    ctrl = world.warp_controller
-    step_tracked, times = ctrl.step_tracked, []
-
-    def timed_step(*args, **kwargs):
-        start = time.perf_counter()
-        out = step_tracked(*args, **kwargs)
-        times.append(time.perf_counter() - start)
-        return out
-
-    ctrl.step_tracked = timed_step  # TrackedGo2.physics_step calls it
-    outcomes = torch.zeros(len(WarmStart), dtype=torch.long)
-    iterations = solves = 0
-    for _ in range(int(1.5 * length)):
+    start and without, and the warm hit counts (see the module docstring)."""
+    world, length = example_world(name, num_envs, "cpu")
+    # Two twins of the world's controller, fed its state at every step (as in tests/test_warp_controller.py),
+    # timed in alternating order: this machine's speed drifts by tens of percent within a minute, so two
+    # separate rollouts would not compare
+    twins = {warm: WarpLocoJumpController.from_tracked(world, ControllerConfig(qp_warm_start=warm))
+             for warm in (True, False)}
+    stats = {warm: {"times": [], "outcomes": torch.zeros(len(WarmStart), dtype=torch.long), "iterations": 0,
+                    "solves": 0, "not_solved": 0} for warm in twins}
+    for twin in twins.values():
+        twin.reset(None, world.sim.foot_pos.clone())
+    for step in range(int(1.5 * length)):
+        for warm in ((True, False) if step % 2 == 0 else (False, True)):
+            start = time.perf_counter()
+            twins[warm].step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+            stats[warm]["times"].append(time.perf_counter() - start)
         world.step(1)
-        has_qp = ctrl.forces[..., 2].abs().sum(-1) > 0  # a stance leg carries at least f_min
-        outcomes += torch.bincount(ctrl.qp_warm[has_qp].long(), minlength=len(WarmStart))
-        iterations += int(ctrl.qp_iterations[has_qp].sum())
-        solves += int(has_qp.sum())
+        for warm, twin in twins.items():
+            st = stats[warm]
+            has_qp = twin.forces[..., 2].abs().sum(-1) > 0  # a stance leg carries at least f_min
+            st["outcomes"] += torch.bincount(twin.qp_warm[has_qp].long(), minlength=len(WarmStart))
+            st["iterations"] += int(twin.qp_iterations[has_qp].sum())
+            st["solves"] += int(has_qp.sum())
+            st["not_solved"] += int((twin.qp_status != 1).sum())
         if bool(world.tracker.done.all()):
             break
-    t = torch.tensor(times, dtype=torch.float64)
-    counts = {w.name.lower(): int(outcomes[w]) for w in WarmStart}
-    return {"example": name, "num_envs": num_envs, "qp_warm_start": warm_start, "physics_steps": len(times),
-            "controller_step_s_median": float(t.median()), "controller_step_s_mean": float(t.mean()),
-            "solves_with_stance_legs": solves, "warm_outcomes": counts,
-            "warm_hit_rate": counts["accepted"] / max(solves, 1),
-            "iterations_mean": iterations / max(solves, 1),
-            "qp_not_solved": int((ctrl.qp_status != 1).sum())}
+    rows = []
+    for warm, st in stats.items():
+        t = torch.tensor(st["times"], dtype=torch.float64)
+        counts = {w.name.lower(): int(st["outcomes"][w]) for w in WarmStart}
+        solves = max(st["solves"], 1)
+        rows.append({"example": name, "num_envs": num_envs, "qp_warm_start": warm, "physics_steps": len(t),
+                     "controller_step_s_median": float(t.median()), "controller_step_s_mean": float(t.mean()),
+                     "solves_with_stance_legs": st["solves"], "warm_outcomes": counts,
+                     "warm_hit_rate": counts["accepted"] / solves, "iterations_mean": st["iterations"] / solves,
+                     "qp_not_solved": st["not_solved"]})
+    rows[0]["speedup_median"] = rows[1]["controller_step_s_median"] / rows[0]["controller_step_s_median"]
+    return rows
 
 
 def main() -> None:
@@ -251,8 +260,7 @@ def main() -> None:
         report = {"benchmark": "warp_controller_closed_loop", "cpu": device_name("cpu"), "torch": torch.__version__,
                   "torch_threads": torch.get_num_threads(), "rows": []}
         for name in args.closed_loop:
-            for warm in (True, False):
-                row = closed_loop(name, args.envs, warm)
+            for row in closed_loop(name, args.envs):
                 print(json.dumps(row), file=sys.stderr, flush=True)
                 report["rows"].append(row)
         emit(report)

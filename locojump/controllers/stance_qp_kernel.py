@@ -47,9 +47,10 @@ Algorithm (:func:`solve_stance_qp`):
    ``iterations`` is 0 and ``warm`` ACCEPTED where the warm start was taken. The caller keeps the words
    (one int64 per environment, written in place) and zeroes them when an environment is reset. Along the
    examples' closed loops 96-99 % of the solves take it and the mean interior point iterations drop from
-   ~5 to ~0.1-0.3; on the CPU the QP runs 1.7-2.9x faster (benchmarks/RESULTS.md). On a GPU a warp waits
-   for its slowest thread, so one cold solve (or rejected try) among 32 costs the warp about a cold solve:
-   the gain there depends on how often all 32 hit, which a GPU run of benchmarks/stance_qp.py measures.
+   ~5 to ~0.1-0.4; on the CPU the QP alone runs 1.5x (16 envs, launch included) to 2.4x (1024 envs)
+   faster, the controller step 1.4-1.6x (benchmarks/RESULTS.md). On a GPU a warp waits for its slowest
+   thread, so one cold solve (or rejected try) among 32 costs the warp about a cold solve: the gain there
+   depends on how often all 32 hit, which a GPU run of benchmarks/stance_qp.py measures.
 
 A kernel that calls :func:`solve_stance_qp` should be declared ``@wp.kernel(enable_backward=False)``: the
 solver has no useful gradient, and its adjoint code would triple the compile time.
@@ -630,12 +631,14 @@ def solve_stance_qp(
 
     # ---- warm start: does the previous step's active set fit this problem? ----
     # It fits when it was made for the same stance legs and every row it names is one of this problem's
-    # rows. Why the same stance legs: a touchdown or lift-off changes the variables and moves a large part
-    # of the load between legs, so the old set is almost never right there, and a rejected try costs
-    # about two interior point iterations; the legs' bits of a leg now in swing would also name rows
-    # that do not exist. Why every named row present: a torque row whose bound became infinite is no
-    # constraint (its bit cannot be honoured). Either test only saves work: correctness never rests on
-    # it, since a warm answer is accepted only by the polish's own test (and the cold solve follows if not).
+    # rows. Why the same stance legs: a touchdown or lift-off changes the variables and moves load between
+    # the legs, so the old set is often wrong there, and a rejected try costs ~0.6 of a cold solve on top
+    # of it (3 guesses); starting those steps cold keeps a solve where the legs change at one cold solve.
+    # (Measured alternative: the set with the swing legs' bits dropped was accepted at 71 % of the leg
+    # switches of a trot <-> jump rollout and rejected at 28 %.) Why every named row present: a torque row
+    # whose bound became infinite is no constraint, its bit cannot be honoured. Either test only saves
+    # work: correctness never rests on it, since a warm answer is accepted only by the polish's own test
+    # (and the cold solve follows if not).
     new_set = wp.int64(0)
     warm_try = wp.int32(0)
     if warm_set != wp.int64(0) and n_rows > 0 and (warm_set & ~_ROW_BITS) == stance_bits:
