@@ -13,7 +13,9 @@ Per env count (one JSON object per line as it is measured, so a cut-off run keep
   * with --ppo, one PPO iteration (collection + learning) of rsl-rl at that env count x 24 steps.
 The CPU row times one controller step for 16 envs: the Warp kernel, the torch composition with the
 fused QP, and the torch composition with the torch QP (`backend="torch", qp_solver="torch"`, what every
-step ran before the fused kernels).
+step ran before the fused kernels). These repeat one frozen state, where the stance QP's warm start is
+always right; its effect on the loop is the last figure: policy steps/s of two envs, with and without the
+warm start (`ControllerConfig.qp_warm_start`), stepped in alternation (this shared machine's speed drifts).
 """
 
 from __future__ import annotations
@@ -71,11 +73,31 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
     return time_calls(graph.replay, device, repeats)
 
 
-def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused") -> Go2LocoJumpEnv:
+def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
+             qp_warm_start: bool = True) -> Go2LocoJumpEnv:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
+    cfg.controller.qp_warm_start = qp_warm_start
     return Go2LocoJumpEnv(cfg, device, library=library)
+
+
+def warm_start_policy_steps(num_envs: int, library, steps: int) -> dict:
+    """Policy steps/s (zero actions, CPU) of an env with the stance QP's warm start and one without, one
+    step of each in turn (which goes first alternating): medians over `steps` steps each."""
+    envs = {warm: make_env(num_envs, "cpu", library, qp_warm_start=warm) for warm in (True, False)}
+    actions = torch.zeros(num_envs, NUM_ACTIONS)
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for env in envs.values():
+        env.step(actions)  # the first call captures the loop's graph
+    for i in range(steps):
+        for warm in ((True, False) if i % 2 == 0 else (False, True)):
+            start = time.perf_counter()
+            envs[warm].step(actions)
+            times[warm].append(time.perf_counter() - start)
+    median = {warm: float(torch.tensor(t).median()) for warm, t in times.items()}
+    return {"policy_steps_per_s_zero_warm_start": num_envs / median[True],
+            "policy_steps_per_s_zero_cold": num_envs / median[False], "warm_start_steps_timed": steps}
 
 
 def policy_steps_per_s(env: Go2LocoJumpEnv, steps: int, random_actions: bool) -> float:
@@ -172,6 +194,7 @@ def cpu_row(num_envs: int, library, repeats: int) -> dict:
     env.step(torch.zeros(num_envs, NUM_ACTIONS))
     row["controller_step_ms_torch_torch_qp"] = controller_and_qp_times(env, max(2, repeats // 4))[
         "controller_step_ms_torch"]
+    row.update(warm_start_policy_steps(num_envs, library, max(20, 5 * repeats)))
     return row
 
 
