@@ -3,6 +3,7 @@
     python benchmarks/warp_controller.py            # CPU B = 16; on CUDA also B in {1024, 4096, 16384}
     python benchmarks/warp_controller.py --quick    # CPU only, fewer repeats
     python benchmarks/warp_controller.py --no-cpu   # CUDA only
+    python benchmarks/warp_controller.py --closed-loop single_pronk parkour   # along example rollouts (CPU)
 
 Both run what TrackedGo2.physics_step runs before the physics step: the reference at the tracker pointer and
 its contact horizon, the gait schedule, PD law, stance QP (torque rows on), swing legs over the terrain,
@@ -14,6 +15,16 @@ between two torch.cuda.synchronize calls:
   * torch, eager (CPU) / replayed from a captured CUDA graph (CUDA): tracker.current + horizon + compute;
   * warp, launch: WarpLocoJumpController.step (one kernel launch on torch's current stream);
   * warp, graph: the same step captured in a torch CUDA graph and replayed.
+These repeat one frozen state, so from the second step on the stance QP's warm start (the previous step's
+active set) is always right: each warp row is timed with it on (the default) and off.
+
+--closed-loop: the Warp controller step along a closed-loop rollout of example sequences (what
+`python -m locojump.evaluate --sequence examples/sequences/<name>.yaml --policy zero` runs, stepped eagerly).
+Two twins of the rollout's controller, one with the warm start and one without, get its robot state at every
+physics step and are timed one after the other (alternating which goes first; on the CPU a launch runs to
+completion): seconds per step (median, mean), and how each solve with a stance leg used the warm start
+(accepted: the polish on the previous set passed, no interior point; rejected: then solved cold; none: the
+first solve, a touchdown or lift-off, or the previous answer not verified by the polish).
 """
 
 from __future__ import annotations
@@ -29,14 +40,16 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING  # the start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import device_name, emit  # noqa: E402
+from common import device_name, emit, example_world  # noqa: E402
 
 from locojump.assets import go2_description  # noqa: E402
 from locojump.controllers.locojump_controller import (  # noqa: E402
+    ControllerConfig,
     LocoJumpController,
     ReferenceCommand,
     RobotState,
 )
+from locojump.controllers.stance_qp_kernel import WarmStart  # noqa: E402
 from locojump.controllers.warp_controller import WarpLocoJumpController  # noqa: E402
 from locojump.envs.terrain import ground_height  # noqa: E402
 from locojump.envs.tracking import TrackingConfig  # noqa: E402
@@ -156,20 +169,6 @@ def run(B: int, device: str, library: ReferenceLibrary, repeats: int) -> list[di
 
     torch_ctrl = LocoJumpController(B, device=device, control_dt=library.dt)
     torch_ctrl.reset(None, scene.feet(torch_ctrl))
-    start = time.perf_counter()
-    warp_ctrl = WarpLocoJumpController(B, scene.library, device=device, horizon_steps=tracking.horizon_steps,
-                                       horizon_spacing=tracking.horizon_spacing,
-                                       contact_threshold=tracking.contact_threshold, control_dt=library.dt)
-    load_s = time.perf_counter() - start
-    warp_ctrl.reset(None, scene.feet(torch_ctrl))
-    for _ in range(3):
-        out_t = scene.torch_step(torch_ctrl)
-        out_w = scene.warp_step(warp_ctrl)
-    sync()
-    agree = {"torque_max_abs_diff": float((out_t.torque - out_w.torque).abs().max()),
-             "qp_status_equal": bool(torch.equal(out_t.qp_status, out_w.qp_status)),
-             "qp_solved_fraction": float((out_w.qp_status == 1).float().mean())}
-
     if cuda:
         graph = _capture(lambda: scene.torch_step(torch_ctrl), device)
         t = _timed(graph.replay, repeats, sync)
@@ -177,13 +176,73 @@ def run(B: int, device: str, library: ReferenceLibrary, repeats: int) -> list[di
     else:
         t = _timed(lambda: scene.torch_step(torch_ctrl), max(3, repeats // 20), sync)
         rows.append({**base, "impl": "torch", "mode": "eager", "step_s": t, "per_env_us": 1e6 * t / B})
-    t = _timed(lambda: scene.warp_step(warp_ctrl), repeats, sync)
-    rows.append({**base, "impl": "warp", "mode": "launch", "step_s": t, "per_env_us": 1e6 * t / B,
-                 "module_load_s": load_s, **agree})
-    if cuda:
-        graph = _capture(lambda: scene.warp_step(warp_ctrl), device)
-        t = _timed(graph.replay, repeats, sync)
-        rows.append({**base, "impl": "warp", "mode": "graph", "step_s": t, "per_env_us": 1e6 * t / B})
+
+    for warm in (True, False):
+        torch_ctrl.reset(None, scene.feet(torch_ctrl))
+        start = time.perf_counter()
+        warp_ctrl = WarpLocoJumpController(B, scene.library, ControllerConfig(qp_warm_start=warm), device=device,
+                                           horizon_steps=tracking.horizon_steps,
+                                           horizon_spacing=tracking.horizon_spacing,
+                                           contact_threshold=tracking.contact_threshold, control_dt=library.dt)
+        load_s = time.perf_counter() - start
+        warp_ctrl.reset(None, scene.feet(torch_ctrl))
+        for _ in range(3):
+            out_t = scene.torch_step(torch_ctrl)
+            out_w = scene.warp_step(warp_ctrl)
+        sync()
+        agree = {"torque_max_abs_diff": float((out_t.torque - out_w.torque).abs().max()),
+                 "qp_status_equal": bool(torch.equal(out_t.qp_status, out_w.qp_status)),
+                 "qp_solved_fraction": float((out_w.qp_status == 1).float().mean())}
+        row = {**base, "impl": "warp", "qp_warm_start": warm}
+        t = _timed(lambda: scene.warp_step(warp_ctrl), repeats, sync)  # noqa: B023 (called here, in this pass)
+        rows.append({**row, "mode": "launch", "step_s": t, "per_env_us": 1e6 * t / B, "module_load_s": load_s,
+                     **agree})
+        if cuda:
+            graph = _capture(lambda: scene.warp_step(warp_ctrl), device)  # noqa: B023
+            t = _timed(graph.replay, repeats, sync)
+            rows.append({**row, "mode": "graph", "step_s": t, "per_env_us": 1e6 * t / B})
+    return rows
+
+
+def closed_loop(name: str, num_envs: int) -> list[dict]:
+    """The Warp controller step timed along a closed-loop rollout of example `name` on the CPU, with the warm
+    start and without, and the warm hit counts (see the module docstring)."""
+    world, length = example_world(name, num_envs, "cpu")
+    # Two twins of the world's controller, fed its state at every step (as in tests/test_warp_controller.py),
+    # timed in alternating order: this machine's speed drifts by tens of percent within a minute, so two
+    # separate rollouts would not compare
+    twins = {warm: WarpLocoJumpController.from_tracked(world, ControllerConfig(qp_warm_start=warm))
+             for warm in (True, False)}
+    stats = {warm: {"times": [], "outcomes": torch.zeros(len(WarmStart), dtype=torch.long), "iterations": 0,
+                    "solves": 0, "not_solved": 0} for warm in twins}
+    for twin in twins.values():
+        twin.reset(None, world.sim.foot_pos.clone())
+    for step in range(int(1.5 * length)):
+        for warm in ((True, False) if step % 2 == 0 else (False, True)):
+            start = time.perf_counter()
+            twins[warm].step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+            stats[warm]["times"].append(time.perf_counter() - start)
+        world.step(1)
+        for warm, twin in twins.items():
+            st = stats[warm]
+            has_qp = twin.forces[..., 2].abs().sum(-1) > 0  # a stance leg carries at least f_min
+            st["outcomes"] += torch.bincount(twin.qp_warm[has_qp].long(), minlength=len(WarmStart))
+            st["iterations"] += int(twin.qp_iterations[has_qp].sum())
+            st["solves"] += int(has_qp.sum())
+            st["not_solved"] += int((twin.qp_status != 1).sum())
+        if bool(world.tracker.done.all()):
+            break
+    rows = []
+    for warm, st in stats.items():
+        t = torch.tensor(st["times"], dtype=torch.float64)
+        counts = {w.name.lower(): int(st["outcomes"][w]) for w in WarmStart}
+        solves = max(st["solves"], 1)
+        rows.append({"example": name, "num_envs": num_envs, "qp_warm_start": warm, "physics_steps": len(t),
+                     "controller_step_s_median": float(t.median()), "controller_step_s_mean": float(t.mean()),
+                     "solves_with_stance_legs": st["solves"], "warm_outcomes": counts,
+                     "warm_hit_rate": counts["accepted"] / solves, "iterations_mean": st["iterations"] / solves,
+                     "qp_not_solved": st["not_solved"]})
+    rows[0]["speedup_median"] = rows[1]["controller_step_s_median"] / rows[0]["controller_step_s_median"]
     return rows
 
 
@@ -193,7 +252,19 @@ def main() -> None:
     parser.add_argument("--no-cpu", action="store_true", help="CUDA sizes only")
     parser.add_argument("--sizes", type=int, nargs="*", default=[1024, 4096, 16384], help="CUDA batch sizes")
     parser.add_argument("--repeats", type=int, default=None)
+    parser.add_argument("--closed-loop", type=str, nargs="+", default=None, metavar="NAME",
+                        help="instead: time the controller along closed-loop rollouts of these examples (CPU)")
+    parser.add_argument("--envs", type=int, default=16, help="envs of a --closed-loop rollout")
     args = parser.parse_args()
+    if args.closed_loop:
+        report = {"benchmark": "warp_controller_closed_loop", "cpu": device_name("cpu"), "torch": torch.__version__,
+                  "torch_threads": torch.get_num_threads(), "rows": []}
+        for name in args.closed_loop:
+            for row in closed_loop(name, args.envs):
+                print(json.dumps(row), file=sys.stderr, flush=True)
+                report["rows"].append(row)
+        emit(report)
+        return
     cuda = torch.cuda.is_available() and not args.quick
     library = ReferenceLibrary.build([SEQUENCE], device="cpu")
     report = {"benchmark": "warp_controller", "cpu": device_name("cpu"),
