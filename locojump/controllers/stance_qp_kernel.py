@@ -899,10 +899,10 @@ def solve_stance_qp(
             v2l = wp.vec3d()
             for k in range(off[p], off[p] + cnt[p]):
                 a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                ds = -rp[k] - wp.dot(a, dxl)   # the row's slack step, then its multiplier's
                 sk = s[k]
                 lk = lam[k]
                 isk = inv_s[k]
-                ds = -rp[k] - wp.dot(a, dxl)
                 dl = -lk - lk * isk * ds
                 alpha = _step_limit(sk, ds, alpha)
                 alpha = _step_limit(lk, dl, alpha)
