@@ -433,17 +433,17 @@ def test_residual_filter_outside_its_range_is_refused():
 def test_one_envs_reset_leaves_the_others_trajectory_unchanged(env):
     """Envs share one MuJoCo Warp batch, but a reset of env 1 must not change env 0's next steps at all
     (it did: the reset's forward moved every world's sensors on by a step, so paired evaluations and
-    batches of different sizes disagreed)."""
-    twin = Go2LocoJumpEnv(small_cfg(episode_length_s=5.0), "cpu", seed=3)
+    batches of different sizes disagreed). The same start twice, once with env 1 reset on the way, after
+    a first pass that captures the loop's graph (the eager first step differs from replay by rounding)."""
     paths = []
-    for e, reset_at in ((env, None), (twin, 2)):
-        e.generator.manual_seed(5)
-        e.assign_references(torch.tensor([0, 1]))
+    for reset_at in (None, None, 2):
+        env.generator.manual_seed(5)
+        env.assign_references(torch.tensor([0, 1]))
         path = []
         for k in range(8):
             if k == reset_at:
-                e.reset_idx(torch.tensor([1]))
-            e.step(torch.zeros(2, NUM_ACTIONS))
-            path.append(e.sim.qpos[0].clone())
+                env.reset_idx(torch.tensor([1]))
+            env.step(torch.zeros(2, NUM_ACTIONS))
+            path.append(env.sim.qpos[0].clone())
         paths.append(torch.stack(path))
-    assert torch.equal(paths[0], paths[1])
+    assert torch.equal(paths[1], paths[2])
