@@ -32,7 +32,7 @@ def test_config_instances_are_independent_and_round_trip():
     a, b = Go2LocoJumpCfg(), Go2LocoJumpCfg()
     a.env.num_envs = 3
     a.reference.sampler.n_primitives = (1, 1)
-    assert b.env.num_envs == Go2LocoJumpCfg.env.num_envs == 4096
+    assert b.env.num_envs == Go2LocoJumpCfg.env.num_envs != 3           # a's edit stayed in a
     c = Go2LocoJumpCfg()
     c.update_from_dict(a.to_dict())
     assert c.to_dict() == a.to_dict() and c.reference.sampler.n_primitives == (1, 1)
