@@ -234,9 +234,9 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _update_events(self) -> None:
         """Which planned landings and lift-offs the tracker passed in this step (before any reset)."""
-        ref = self.tracker.ref
-        self.passed_landings = crossed_events(self.ptr_before_step, self.tracker.ptr, self.landing_events[0][ref])
-        self.passed_lift_offs = crossed_events(self.ptr_before_step, self.tracker.ptr, self.lift_off_events[0][ref])
+        ref, before, now = self.tracker.ref, self.ptr_before_step, self.tracker.ptr
+        self.passed_landings.copy_(crossed_events(before, now, self.landing_events[0][ref]))   # in place
+        self.passed_lift_offs.copy_(crossed_events(before, now, self.lift_off_events[0][ref]))
         self.episode_jumps += self.passed_lift_offs.sum(-1)
 
     def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
