@@ -11,6 +11,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from locojump.controllers.qp_solver import QPStatus
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.reference.library import ReferenceLibrary
@@ -36,7 +37,7 @@ def _run(world: TrackedGo2, policy_steps: int, decimation: int = 5) -> dict[str,
         world.step(decimation)
         states.append(torch.cat([world.sim.qpos, world.sim.qvel], dim=-1).clone())
     return {"states": torch.stack(states), "ptr": world.tracker.ptr.clone(),
-            "torque_sq": world.torque_sq_mean.clone()}
+            "torque_sq": world.torque_sq_mean.clone(), "qp_iterations": world.qp_iterations_mean.clone()}
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +55,7 @@ def test_cpu_graph_replay_matches_eager_physics(library):
     assert torch.equal(graphed["ptr"], eager["ptr"])
     torch.testing.assert_close(graphed["torque_sq"], eager["torque_sq"], rtol=1e-5, atol=1e-3)
     assert graphed["torque_sq"].min() > 0
+    torch.testing.assert_close(graphed["qp_iterations"], eager["qp_iterations"])
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
@@ -69,6 +71,26 @@ def test_cuda_graph_replay_matches_eager_loop(library):
     torch.testing.assert_close(graphed["states"], eager["states"], atol=2e-3, rtol=2e-3)
     assert torch.equal(graphed["ptr"], eager["ptr"])
     torch.testing.assert_close(graphed["torque_sq"], eager["torque_sq"], rtol=1e-2, atol=1.0)
+
+
+def test_step_statistics_are_the_means_over_the_physics_steps(library):
+    """`torque_sq_mean`, `qp_failure_rate` and `qp_iterations_mean` of one `step(k)` are the plain means of
+    what the controller returned at each of its k physics steps."""
+    world = _world(library, "cpu", use_graph=False)
+    k = 5
+    torque_sq, failed, iterations = [], [], []
+    for i in range(3 * k):   # the last k steps are one policy step's
+        out = world.physics_step(world.delta_state, world.delta_feet, 1.0 / k, i % k == 0)
+        torque_sq.append((out.torque.double() ** 2).sum(-1))
+        failed.append((out.qp_status != QPStatus.SOLVED).double())
+        iterations.append(world.warp_controller.qp_iterations.double())
+    last = slice(2 * k, 3 * k)
+    torch.testing.assert_close(world.torque_sq_mean.double(), torch.stack(torque_sq[last]).mean(0),
+                               rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(world.qp_failure_rate.double(), torch.stack(failed[last]).mean(0))
+    torch.testing.assert_close(world.qp_iterations_mean.double(), torch.stack(iterations[last]).mean(0))
+    # from a reset the first solve is cold (interior point iterations > 0); the warm start then takes over
+    assert torch.stack(iterations).max() > 0 and (world.qp_iterations_mean < torch.stack(iterations[:k]).mean(0)).all()
 
 
 def test_torque_delay_applies_the_torque_commanded_that_many_steps_before(library):

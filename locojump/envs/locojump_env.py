@@ -541,6 +541,8 @@ class Go2LocoJumpEnv(VecEnv):
         out = {f"Metrics/{k}_error": v.sqrt().mean() for k, v in self.tracking_sq_errors.items()}
         out["Metrics/residual_norm"] = self.actions.norm(dim=-1).mean()
         out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
+        # how often the stance QP's warm start is taken: it needs no interior point iteration where it is
+        out["Metrics/qp_interior_point_iterations"] = self.world.qp_iterations_mean.mean()
         out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
 

@@ -75,9 +75,10 @@ def torque_delay_kernel(torque: wp.array2d(dtype=wp.float32), delay: wp.array(dt
 @wp.kernel
 def step_statistics_kernel(foot_touch_force: wp.array2d(dtype=wp.float32), threshold: float,
                            torque: wp.array2d(dtype=wp.float32), qp_status: wp.array(dtype=wp.int64),
-                           solved: wp.int64, weight: float, first: int,
+                           solved: wp.int64, qp_iterations: wp.array(dtype=wp.int32), weight: float, first: int,
                            foot_contact: wp.array2d(dtype=wp.bool), torque_sq_mean: wp.array(dtype=wp.float32),
-                           qp_failure_rate: wp.array(dtype=wp.float32)):
+                           qp_failure_rate: wp.array(dtype=wp.float32),
+                           qp_iterations_mean: wp.array(dtype=wp.float32)):
     """Per env, after a physics step: the feet touching (touch sensor above `threshold`, read by the
     tracker), and the running means over the physics steps of a policy step (`first`: the first of them)."""
     b = wp.tid()
@@ -92,8 +93,10 @@ def step_statistics_kernel(foot_touch_force: wp.array2d(dtype=wp.float32), thres
     if first != 0:
         torque_sq_mean[b] = 0.0
         qp_failure_rate[b] = 0.0
+        qp_iterations_mean[b] = 0.0
     torque_sq_mean[b] = torque_sq_mean[b] + weight * sq
     qp_failure_rate[b] = qp_failure_rate[b] + weight * failed
+    qp_iterations_mean[b] = qp_iterations_mean[b] + weight * wp.float32(qp_iterations[b])
 
 
 class TrackedGo2:
@@ -138,6 +141,9 @@ class TrackedGo2:
         # Per-env means over the physics steps of the last `step(k)`, for rewards and logs.
         self.torque_sq_mean = torch.zeros(n, device=dev)   # sum of tau^2 over the joints, N^2 m^2
         self.qp_failure_rate = torch.zeros(n, device=dev)  # fraction of QP solves not SOLVED
+        # interior point iterations per stance QP solve (0 where its warm start was accepted, and in flight);
+        # the torch controller does not report them, so it reads 0
+        self.qp_iterations_mean = torch.zeros(n, device=dev)
         self.foot_contact_buf = torch.zeros(n, 4, dtype=torch.bool, device=dev)   # after the last step
         adr = [int(a) for a in self.sim.touch_adr]
         if adr != list(range(adr[0], adr[0] + 4)):
@@ -146,7 +152,10 @@ class TrackedGo2:
         self.foot_touch_force = self.sim.sensordata[:, adr[0]:adr[0] + 4]
         self._wp_device = self.sim.wp_device
         self._stats_outputs = [wp.from_torch(t) for t in (self.foot_contact_buf, self.torque_sq_mean,
-                                                           self.qp_failure_rate)]
+                                                           self.qp_failure_rate, self.qp_iterations_mean)]
+        # the stance QP's interior point iterations of the last controller step (zeros: torch controller)
+        self._qp_iterations = (wp.from_torch(self.warp_controller.qp_iterations) if self.warp_controller is not None
+                               else wp.zeros(n, dtype=wp.int32, device=self._wp_device))
         self._foot_touch_force = wp.from_torch(self.foot_touch_force)
         self._sim_ctrl = wp.from_torch(self.sim.ctrl)
         wp.load_module(step_statistics_kernel.module, device=self._wp_device)
@@ -253,7 +262,7 @@ class TrackedGo2:
         self.sim.step_raw(replay_graph=not in_capture)
         wp.launch(step_statistics_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
                   inputs=[self._foot_touch_force, float(self.tracking.contact_threshold),
-                          torque, wp.from_torch(out.qp_status), int(QPStatus.SOLVED),
+                          torque, wp.from_torch(out.qp_status), int(QPStatus.SOLVED), self._qp_iterations,
                           float(weight), int(first)], outputs=self._stats_outputs)
         self.tracker.advance(1, self.foot_contact_buf)
         self.last_output = out

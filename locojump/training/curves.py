@@ -21,7 +21,8 @@ PANELS = {
     "Tracking error (m, m/s, rad)": "Metrics/",
     "Episode endings (fraction)": "Episode_Termination/",
 }
-SKIP = {"Metrics/qp_failure_rate", "Metrics/residual_norm", "Episode_Reward/total"}
+SKIP = {"Metrics/qp_failure_rate", "Metrics/qp_interior_point_iterations", "Metrics/residual_norm",
+        "Episode_Reward/total"}
 
 
 def read_scalars(run_dirs: list[Path]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
