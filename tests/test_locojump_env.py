@@ -415,7 +415,7 @@ def test_residual_filter_is_a_first_order_low_pass(env):
             env.step(action)
             expected = action.clamp(-clip, clip) * (1.0 - 0.5 ** k)
             assert torch.allclose(env.actions, expected, atol=1e-6)
-            assert torch.allclose(env.delta_state, expected[:, :12] * env.action_scale[:12], atol=1e-6)
+            assert torch.allclose(env.delta_state, (expected @ env.residual_map_t)[:, :12], atol=1e-6)
             layout = dict(env.observation_layout()["policy"])
             start = sum(list(layout.values())[:list(layout).index("last_actions")])
             assert torch.allclose(env.obs_buf["policy"][:, start:start + NUM_ACTIONS], expected, atol=1e-6)
@@ -428,6 +428,22 @@ def test_residual_filter_outside_its_range_is_refused():
     cfg.control.residual_filter = 1.0
     with pytest.raises(ValueError, match=r"residual_filter must be in \[0, 1\)"):
         Go2LocoJumpEnv(cfg, "cpu")
+
+
+def test_sagittal_action_space_drives_the_controller_in_the_x_z_plane_only():
+    """With 10 sagittal outputs the policy observes 10 last actions, and the residual the controller holds
+    has no lateral, roll or yaw part, and equal left and right feet."""
+    cfg = small_cfg()
+    cfg.control.action_space = "sagittal"
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=3)
+    assert env.num_actions == 10 and dict(env.observation_layout()["policy"])["last_actions"] == 10
+    obs, rew, *_ = env.step(0.5 * torch.randn(2, 10, generator=torch.Generator().manual_seed(0)))
+    assert obs["policy"].shape[-1] == sum(s for _, s in env.observation_layout()["policy"])
+    assert torch.isfinite(rew).all()
+    state, feet = env.delta_state.reshape(2, 4, 3), env.delta_feet
+    assert (state[:, :, 0] != 0).any() and (state[:, 0, 1] == 0).all() and (state[:, 2, 1] == 0).all()
+    assert (state[:, 1, 0] == 0).all() and (state[:, 1, 2] == 0).all() and (state[:, 3, 0] == 0).all()
+    assert (feet[..., 1] == 0).all() and torch.equal(feet[:, 0], feet[:, 1]) and torch.equal(feet[:, 2], feet[:, 3])
 
 
 def test_one_envs_reset_leaves_the_others_trajectory_unchanged(env):

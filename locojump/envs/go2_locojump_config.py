@@ -171,6 +171,10 @@ class Go2LocoJumpCfg(BaseConfig):
     class control:
         """Residual scales: a policy output of 1 moves the reference (or a landing target) this much."""
 
+        # Which residual entries the policy sets (locojump/envs/action_spaces.py): "full", all 24 of the
+        # report's [dx_ref, dr]; "sagittal", the 10 of the x-z plane the references move in (x, z, pitch and
+        # their rates; front and hind feet's x and z, mirrored left/right), the rest held at zero.
+        action_space = "full"
         delta_pos = 0.05             # m
         delta_rpy = 0.10             # rad
         delta_vel = 0.30             # m/s

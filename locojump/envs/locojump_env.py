@@ -34,6 +34,7 @@ from tensordict import TensorDict
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
+from locojump.envs.action_spaces import RESIDUAL_SIZE, residual_map
 from locojump.envs.curriculum import ReferenceCurriculum
 from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
@@ -44,7 +45,7 @@ from locojump.metrics import crossed_events, fallen, tracking_sq_errors, wrap_an
 from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
-NUM_ACTIONS = 24            # dx_ref: d pos 3, d rpy 3, d vel 3, d omega 3; dr: 4 feet x 3
+NUM_ACTIONS = RESIDUAL_SIZE  # policy outputs of the default ("full") action space: one per residual entry
 
 
 class MeasuredState(NamedTuple):
@@ -81,7 +82,7 @@ class Go2LocoJumpEnv(VecEnv):
                  seed: int = 0) -> None:
         self.cfg = cfg
         self.num_envs = int(cfg.env.num_envs)
-        self.num_actions = NUM_ACTIONS
+        self._prepare_action_space()
         self.decimation = int(cfg.env.decimation)
         self.dt = self.decimation * cfg.env.physics_dt               # policy step, s
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
@@ -110,7 +111,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_steps = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
-        self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
+        self.actions = torch.zeros(n, self.num_actions, device=dev)
         self.raw_actions = torch.zeros_like(self.actions)   # before clipping: what the residual penalty sees
         self.last_actions = torch.zeros_like(self.actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
@@ -175,6 +176,11 @@ class Go2LocoJumpEnv(VecEnv):
             self.noise_half_widths = {name: float(scale) * noise.noise_level for name, scale in scales.items()
                                       if scale * noise.noise_level > 0}
 
+    def _prepare_action_space(self) -> None:
+        """The policy's outputs and their map to the residual (`cfg.control.action_space`)."""
+        self.residual_map_t = residual_map(self.cfg.control).T.contiguous()   # [num_actions, 24], moved later
+        self.num_actions = self.residual_map_t.shape[0]
+
     def _prepare_residual_filter(self) -> None:
         f = self.cfg.control.residual_filter
         if not 0.0 <= f < 1.0:
@@ -182,10 +188,10 @@ class Go2LocoJumpEnv(VecEnv):
         self.residual_filter = float(f)
 
     def _prepare_scales(self) -> None:
-        c, r = self.cfg.control, self.cfg.rewards
+        r = self.cfg.rewards
         dev = self.device
-        self.action_scale = torch.tensor([c.delta_pos] * 3 + [c.delta_rpy] * 3 + [c.delta_vel] * 3
-                                         + [c.delta_omega] * 3 + [c.delta_feet] * 12, device=dev)
+        self.residual_map_t = self.residual_map_t.to(dev)
+        self.residual = torch.zeros(self.num_envs, RESIDUAL_SIZE, device=dev)   # physical units, written in place
         self.tracking_weights = {k: torch.tensor(getattr(r.tracking_weights, k), device=dev)
                                  for k in ("pos", "rpy", "lin_vel", "ang_vel")}
         self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k))
@@ -290,8 +296,8 @@ class Go2LocoJumpEnv(VecEnv):
     # ------------------------------------------------------------------ residual
     def _set_residual(self, actions: torch.Tensor) -> None:
         """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets."""
-        scaled = actions * self.action_scale
-        self.world.set_residual(scaled[:, :12], scaled[:, 12:])
+        torch.matmul(actions, self.residual_map_t, out=self.residual)
+        self.world.set_residual(self.residual[:, :12], self.residual[:, 12:])
 
     # ------------------------------------------------------------------ state
     def _update_base_state(self) -> None:
