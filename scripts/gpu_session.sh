@@ -2,6 +2,7 @@
 # One GPU session of this project, as a chain of device commands (each <= 10 minutes; the machine goes
 # back after 30 s idle, so the calls run back to back). Results land in $OUT as they come.
 #   first:  the CUDA checks, the 4096-env throughput, then training for the rest of the command
+#   bench:  the CUDA checks, then the fast-loop benchmarks (every env count, the PPO iterations, the QP)
 #   train:  one more training chunk (resumes the newest run)
 #   eval:   paired evaluation of the newest run (zero residual beside the policy) on the GPU
 # LIMIT: seconds this command may take in all (default 580).
@@ -25,6 +26,19 @@ case $stage in
     note "env_throughput rc=$?"
     CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$OUT/train.log" 2>&1
     note "train rc=$?"
+    ;;
+  bench)
+    timeout 170 python -m pytest -q -x -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py \
+      tests/test_stance_qp_warm_start.py -k cuda > "$OUT/cuda_tests.log" 2>&1
+    note "cuda_tests rc=$?"
+    timeout $(( $(left) - 110 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 1024 32768 \
+      --ppo 4096 16384 --steps 20 --repeats 20 --ppo-iterations 2 > "$OUT/env_throughput.json" 2> "$OUT/env_throughput.log"
+    note "env_throughput rc=$?"
+    timeout 45 python benchmarks/stance_qp.py --no-warm > "$OUT/stance_qp.json" 2> "$OUT/stance_qp.log"
+    note "stance_qp rc=$?"
+    timeout $(( $(left) - 5 )) python benchmarks/stance_qp.py --warm-only > "$OUT/stance_qp_warm.json" \
+      2> "$OUT/stance_qp_warm.log"
+    note "stance_qp_warm rc=$?"
     ;;
   train)
     CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$OUT/train.log" 2>&1
