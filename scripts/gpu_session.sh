@@ -3,6 +3,7 @@
 # back after 30 s idle, so the calls run back to back). Results land in $OUT as they come.
 #   first:  the CUDA checks, the 4096-env throughput, then training for the rest of the command
 #   bench:  the CUDA checks, then the fast-loop benchmarks (every env count, the PPO iterations, the QP)
+#   quick:  the CUDA checks, then 4096 envs only (policy steps/s, one PPO iteration), then the QP
 #   train:  one more training chunk (resumes the newest run)
 #   eval:   paired evaluation of the newest run (zero residual beside the policy) on the GPU
 # LIMIT: seconds this command may take in all (default 580).
@@ -39,6 +40,16 @@ case $stage in
     timeout $(( $(left) - 5 )) python benchmarks/stance_qp.py --warm-only > "$OUT/stance_qp_warm.json" \
       2> "$OUT/stance_qp_warm.log"
     note "stance_qp_warm rc=$?"
+    ;;
+  quick)
+    timeout 150 python -m pytest -q -x -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py \
+      -k cuda > "$OUT/cuda_tests.log" 2>&1
+    note "cuda_tests rc=$?"
+    timeout $(( $(left) - 50 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 --steps 10 \
+      --repeats 10 --ppo-iterations 2 > "$OUT/env_throughput.json" 2> "$OUT/env_throughput.log"
+    note "env_throughput rc=$?"
+    timeout $(( $(left) - 5 )) python benchmarks/stance_qp.py --no-warm > "$OUT/stance_qp.json" 2> "$OUT/stance_qp.log"
+    note "stance_qp rc=$?"
     ;;
   train)
     CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$OUT/train.log" 2>&1
