@@ -40,6 +40,8 @@ _BUILTIN = (
          "locojump.training.stand_task:train"),
     Task("go2_locojump", "Residual PPO on the centroidal-QP controller tracking random references",
          "locojump.training.locojump_task:train", "locojump.training.locojump_task:play"),
+    Task("go2_locojump_sagittal", "go2_locojump with 10 sagittal-plane residual outputs instead of 24",
+         "locojump.training.locojump_task:train_sagittal", "locojump.training.locojump_task:play_sagittal"),
     Task("go2_locojump_noref", "Ablation without reference: PPO sets the controller's targets, gait per cycle",
          "locojump.training.noref_task:train", "locojump.training.noref_task:play"),
 )

@@ -15,7 +15,8 @@ def test_unknown_task_is_one_line():
     proc = _run("train.py", "--task", "go2_backflip")
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "error: unknown task 'go2_backflip'; registered tasks: go2_locojump, go2_locojump_noref, go2_stand"]
+        "error: unknown task 'go2_backflip'; registered tasks: go2_locojump, go2_locojump_noref, "
+        "go2_locojump_sagittal, go2_stand"]
 
 
 def test_cuda_without_gpu_is_one_line():

@@ -376,3 +376,16 @@ class Go2LocoJumpPPOCfg(BaseConfig):
                 "activation": p.activation, "obs_normalization": p.obs_normalization,
             },
         }
+
+
+class Go2LocoJumpSagittalCfg(Go2LocoJumpCfg):
+    """`go2_locojump_sagittal`: the same task with the sagittal action space, 10 policy outputs instead of
+    24 (x, z, pitch and their rates; the front and hind feet's x and z, mirrored left/right)."""
+
+    class control(Go2LocoJumpCfg.control):
+        action_space = "sagittal"
+
+
+class Go2LocoJumpSagittalPPOCfg(Go2LocoJumpPPOCfg):
+    class runner(Go2LocoJumpPPOCfg.runner):
+        experiment_name = "go2_locojump_sagittal"
