@@ -2,8 +2,7 @@
 # Everything LocoJump measures on a GPU machine, in one go; results land in $OUT (default ./out).
 #   WARP_CACHE_PATH=/tmp/wc bash benchmarks/gpu_suite.sh      (SKIP_TESTS=1: the benchmarks alone)
 set -u
-OUT=${OUT:-out}; mkdir -p "$OUT"
-export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/wc} PYTHONUNBUFFERED=1 PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+. "$(dirname "${BASH_SOURCE[0]}")/gpu_common.sh"
 # The GPU image has no proxsuite; a cp312 wheel carried in .devwheels/px (pip download --no-deps
 # --python-version 3.12 proxsuite==0.8.0 -d .devwheels/px) lets the controller benchmark time it there.
 if ls .devwheels/px/*.whl >/dev/null 2>&1; then
@@ -11,15 +10,6 @@ if ls .devwheels/px/*.whl >/dev/null 2>&1; then
   pip install -q --no-deps --no-index --target /tmp/px .devwheels/px/*.whl &&
     export PYTHONPATH="$(echo /tmp/px/cmeel.prefix/lib/python3*/site-packages):$PYTHONPATH"
 fi
-# proxsuite from the device wheels (cmeel layout) for the QP tests' oracle
-for d in /tmp/site/cmeel.prefix/lib/python3*/site-packages; do [ -d "$d" ] && export PYTHONPATH="$PYTHONPATH:$d"; done
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv > "$OUT/gpu.txt" 2>&1
-run() {  # name, timeout, command...
-  local name=$1 limit=$2; shift 2
-  local start=$(date +%s)
-  timeout "$limit" "$@" > "$OUT/$name.json" 2> "$OUT/$name.log"
-  echo "$name rc=$? $(( $(date +%s) - start ))s" | tee -a "$OUT/summary.txt"
-}
 # the captured loop and the fused QP on CUDA first (correctness; on a fresh machine its first ~2 minutes
 # compile every kernel into WARP_CACHE_PATH), then the throughput of the whole loop (about 9 minutes in
 # all, the most one GPU command may run; sim_throughput.py is measured alone)
