@@ -348,7 +348,10 @@ class Go2LocoJumpPPOCfg(BaseConfig):
         gamma = 0.99
         lam = 0.95
         value_loss_coef = 1.0
-        entropy_coef = 0.005
+        # No entropy bonus: training starts at a working controller, and every unit of exploration noise is
+        # tracking error. With 0.005 the bonus outweighed that on 24 outputs: in a 300-iteration CPU pilot
+        # (128 envs) the std grew from 0.10 to 0.13 and the policy's held-out tracking got worse than with 0.
+        entropy_coef = 0.0
         learning_rate = 1.0e-3
         max_grad_norm = 1.0
         schedule = "adaptive"

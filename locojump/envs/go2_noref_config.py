@@ -127,3 +127,8 @@ class Go2NoRefPPOCfg(Go2LocoJumpPPOCfg):
 
     class policy(Go2LocoJumpPPOCfg.policy):
         init_std = 0.3               # in units of the control scales (0.45 m/s of vertical velocity target)
+
+    class algorithm(Go2LocoJumpPPOCfg.algorithm):
+        # Unlike the residual task, which starts at a working controller, this one must find its jumps:
+        # it keeps an entropy bonus
+        entropy_coef = 0.005
