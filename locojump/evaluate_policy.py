@@ -26,11 +26,12 @@ HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training 
 
 
 def _group_metrics(sums: dict[str, torch.Tensor], steps: torch.Tensor, fell: torch.Tensor, done: torch.Tensor,
-                   landing: torch.Tensor, ids: slice, per_jump: bool) -> dict:
+                   landing: torch.Tensor, timing: dict[str, torch.Tensor], ids: slice, per_jump: bool) -> dict:
     count = steps[ids].clamp(min=1)
     out = {f"{k}_mse": float((v[ids] / count).mean()) for k, v in sums.items()}
     out.update({"falls": int(fell[ids].sum()), "completed": float(done[ids].float().mean()),
                 "num_envs": int(steps[ids].numel())})
+    out.update({f"reference_{k}_s": float(v[ids].mean()) for k, v in timing.items()})
     errors = landing[ids].cpu().numpy()                    # [envs, jumps], NaN: that landing was not reached
     reached = np.isfinite(errors)
     out["landing_error_mean"] = float(errors[reached].mean()) if reached.any() else None
@@ -52,6 +53,8 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
     fell, done = torch.zeros_like(active), torch.zeros_like(active)
     sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
+    # s of reference the tracker skipped ahead / held back over the episode (metrics.reference_time_shift)
+    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in ("skipped", "held")}
     landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=dev)
     obs = env.get_observations()
     ticker = Ticker(label)
@@ -69,12 +72,14 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         for key, value in env.tracking_sq_errors.items():
             sums[key] += torch.where(active, value, 0.0).double()
         steps += active.double()
+        timing["skipped"] += torch.where(active, env.reference_skipped_s, 0.0).double()
+        timing["held"] += torch.where(active, env.reference_held_s, 0.0).double()
         fell |= active & env.fall_buf
         done |= active & env.reference_end_buf
         active &= ~dones
         if not bool(active.any()):
             break
-    return {"sums": sums, "steps": steps, "fell": fell, "done": done, "landing": landing}
+    return {"sums": sums, "steps": steps, "fell": fell, "done": done, "landing": landing, "timing": timing}
 
 
 def _run_configs(run_dir: Path, checkpoint: Path) -> list:
@@ -135,8 +140,8 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     common = {"run": run_dir.name if run_dir is not None else None,
               "checkpoint": checkpoint.name if checkpoint is not None else None, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
-    return {**common, **{name: _group_metrics(r["sums"], r["steps"], r["fell"], r["done"], r["landing"], ids,
-                                              per_jump) for name, ids in groups.items()}}
+    return {**common, **{name: _group_metrics(r["sums"], r["steps"], r["fell"], r["done"], r["landing"], r["timing"],
+                                              ids, per_jump) for name, ids in groups.items()}}
 
 
 def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,

@@ -1,4 +1,5 @@
-"""One definition of what LocoJump measures: tracking errors against the reference, and a fall.
+"""One definition of what LocoJump measures: tracking errors against the reference, a fall, and how
+far the tracker moved off the plan's clock.
 
 The RL env (rewards, terminations, logs), `play` and `python -m locojump.evaluate` all use these, so a
 "fall" or a "position error" means the same wherever it is reported.
@@ -40,6 +41,16 @@ def crossed_events(ptr_before: torch.Tensor, ptr_after: torch.Tensor, event_step
     this step, ptr_before < step <= ptr_after. The tracker holds at a touchdown until the foot lands (or
     its window ends), so passing a touchdown step is the moment the robot lands."""
     return (ptr_before[:, None] < event_steps) & (ptr_after[:, None] >= event_steps) & (event_steps >= 0)
+
+
+def reference_time_shift(ptr_before: torch.Tensor, ptr_after: torch.Tensor, steps: int,
+                         physics_dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """([N], [N]) seconds of reference the tracker skipped ahead (early touchdowns) and held back (late
+    touchdowns) while the robot ran `steps` physics steps: a robot on the plan's timing moves the pointer
+    exactly `steps`. A policy can lower its tracking error for a moment by putting a foot down early, so
+    the skipped time is reported beside the errors."""
+    shift = (ptr_after - ptr_before - steps).float() * physics_dt
+    return shift.clamp(min=0.0), (-shift).clamp(min=0.0)
 
 
 def fallen(criteria: FallCriteria, rpy: torch.Tensor, base_height: torch.Tensor,

@@ -228,3 +228,26 @@ def test_warp_kernel_advance_is_the_torch_rule():
         holds += int((torch_rule.ptr < before + steps).sum())
         skips += int((torch_rule.ptr > before + steps).sum())
     assert holds > 50 and skips > 50
+
+
+def test_reference_time_shift_is_the_skip_and_the_hold_of_the_rule():
+    """metrics.reference_time_shift reads the hold/skip rule's outcome off the pointer: an early touchdown
+    10 steps ahead skips 10 steps; a late one holds the pointer at the touchdown; on the plan's timing
+    both are zero."""
+    from locojump.metrics import reference_time_shift
+
+    dt = 0.002
+    _, tr = _tracker([_jump_contacts(100, 30, 60)] * 3, touchdown_window=10)
+    tr.ptr[:] = torch.tensor([46, 56, 10])
+    before = tr.ptr.clone()
+    feet = torch.tensor([[True] * 4, [False] * 4, [True] * 4])
+    tr.advance(4, feet)   # env 0 lands early (50 -> skip to 60), env 1 still in the air (held at 60), env 2 stands
+    assert tr.ptr.tolist() == [60, 60, 14]
+    skipped, held = reference_time_shift(before, tr.ptr, 4, dt)
+    assert skipped.tolist() == pytest.approx([10 * dt, 0.0, 0.0])
+    assert held.tolist() == pytest.approx([0.0, 0.0, 0.0])    # env 1 moved 4 to the touchdown: on time so far
+    before = tr.ptr.clone()
+    tr.advance(4, feet)   # env 1 still in the air: held at 60 for all 4 steps
+    skipped, held = reference_time_shift(before, tr.ptr, 4, dt)
+    assert tr.ptr.tolist() == [64, 60, 18]
+    assert held.tolist() == pytest.approx([0.0, 4 * dt, 0.0]) and skipped.tolist() == pytest.approx([0.0] * 3)

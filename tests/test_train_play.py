@@ -305,6 +305,7 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, m
     assert evaluate_main(["--sampled", "2", *args]) == 0
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["sampled"] == 2 and metrics["zero"] == metrics["policy"] and metrics["zero"]["num_envs"] == 2
+    assert metrics["zero"]["reference_skipped_s"] >= 0.0 and metrics["zero"]["reference_held_s"] >= 0.0
     assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
     assert "training library's seed" in capsys.readouterr().err
     # the task's default sampler, set to the tiny run's

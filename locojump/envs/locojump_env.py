@@ -41,7 +41,7 @@ from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.errors import TrainingInterrupted
-from locojump.metrics import crossed_events, fallen, tracking_sq_errors, wrap_angle
+from locojump.metrics import crossed_events, fallen, reference_time_shift, tracking_sq_errors, wrap_angle
 from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 
@@ -130,6 +130,9 @@ class Go2LocoJumpEnv(VecEnv):
         # [N, J] bool: the landings / lift-offs of each env's reference that its tracker passed in the last step
         self.passed_landings = torch.zeros(n, self.landing_events[0].shape[1], dtype=torch.bool, device=dev)
         self.passed_lift_offs = torch.zeros(n, self.lift_off_events[0].shape[1], dtype=torch.bool, device=dev)
+        # [N] s of reference the tracker skipped ahead / held back in the last step (metrics.reference_time_shift)
+        self.reference_skipped_s = torch.zeros(n, device=dev)
+        self.reference_held_s = torch.zeros(n, device=dev)
         # lift-offs passed since the reset: the curriculum promotes only an episode that jumped (or whose
         # reference has no jump), not one that random-started after the last jump and trotted to the end
         self.episode_jumps = torch.zeros(n, dtype=torch.long, device=dev)
@@ -243,6 +246,9 @@ class Go2LocoJumpEnv(VecEnv):
         ref, before, now = self.tracker.ref, self.ptr_before_step, self.tracker.ptr
         self.passed_landings.copy_(crossed_events(before, now, self.landing_events[0][ref]))   # in place
         self.passed_lift_offs.copy_(crossed_events(before, now, self.lift_off_events[0][ref]))
+        skipped, held = reference_time_shift(before, now, self.decimation, self.sim.dt)
+        self.reference_skipped_s.copy_(skipped)
+        self.reference_held_s.copy_(held)
         self.episode_jumps += self.passed_lift_offs.sum(-1)
 
     def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
@@ -549,8 +555,15 @@ class Go2LocoJumpEnv(VecEnv):
         out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
         # how often the stance QP's warm start is taken: it needs no interior point iteration where it is
         out["Metrics/qp_interior_point_iterations"] = self.world.qp_iterations_mean.mean()
+        out.update(self._reference_timing_metrics())
         out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
+
+    def _reference_timing_metrics(self) -> dict[str, torch.Tensor]:
+        """The fraction of the step's time the tracker skipped ahead of the plan or held back (early and
+        late touchdowns), mean over envs."""
+        return {"Metrics/reference_skipped_fraction": self.reference_skipped_s.mean() / self.dt,
+                "Metrics/reference_held_fraction": self.reference_held_s.mean() / self.dt}
 
     def _episode_common_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-term reward rates (episode sum / duration, per s), falls, simulation faults and the episode

@@ -227,6 +227,9 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.seen_cycles.copy_(self.gaits.clock.cycles)
         self.seen_gait.copy_(self.gaits.gait)
 
+    def _reference_timing_metrics(self) -> dict[str, torch.Tensor]:
+        return {}                      # no reference, no tracker to skip or hold
+
     def _check_termination(self) -> None:
         """Falls and time-outs, and simulation faults as the parent handles them (a world that went
         non-finite or dropped contacts is reset and counted in `fault_counts`)."""
