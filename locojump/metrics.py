@@ -46,9 +46,9 @@ def crossed_events(ptr_before: torch.Tensor, ptr_after: torch.Tensor, event_step
 def reference_time_shift(ptr_before: torch.Tensor, ptr_after: torch.Tensor, steps: int,
                          physics_dt: float) -> tuple[torch.Tensor, torch.Tensor]:
     """([N], [N]) seconds of reference the tracker skipped ahead (early touchdowns) and held back (late
-    touchdowns) while the robot ran `steps` physics steps: a robot on the plan's timing moves the pointer
-    exactly `steps`. A policy can lower its tracking error for a moment by putting a foot down early, so
-    the skipped time is reported beside the errors."""
+    touchdowns), net, while the robot ran `steps` physics steps: a robot on the plan's timing moves the
+    pointer exactly `steps`. Feet put down early move the reference ahead of the robot, and late ones
+    leave it behind; both show up in the tracking errors, and these say which of the two it was."""
     shift = (ptr_after - ptr_before - steps).float() * physics_dt
     return shift.clamp(min=0.0), (-shift).clamp(min=0.0)
 
