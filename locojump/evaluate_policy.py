@@ -54,7 +54,7 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
     sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
     # s of reference the tracker skipped ahead / held back over the episode (metrics.reference_time_shift)
-    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in ("skipped", "held")}
+    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.reference_time_shift_s}
     landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=dev)
     obs = env.get_observations()
     ticker = Ticker(label)
@@ -72,8 +72,8 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         for key, value in env.tracking_sq_errors.items():
             sums[key] += torch.where(active, value, 0.0).double()
         steps += active.double()
-        timing["skipped"] += torch.where(active, env.reference_skipped_s, 0.0).double()
-        timing["held"] += torch.where(active, env.reference_held_s, 0.0).double()
+        for key, value in env.reference_time_shift_s.items():
+            timing[key] += torch.where(active, value, 0.0).double()
         fell |= active & env.fall_buf
         done |= active & env.reference_end_buf
         active &= ~dones

@@ -49,13 +49,13 @@ case $stage in
     train_rest
     ;;
   eval)
-    run=$(basename "$(ls -d logs/go2_locojump/*/ | tail -1)")
-    timeout $(( $(left) / 2 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$run" \
+    latest_run=$(basename "$(ls -d logs/go2_locojump/*/ | tail -1)")
+    timeout $(( $(left) / 2 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$latest_run" \
       --json "$OUT/eval_sampled100.json" > "$OUT/eval_sampled100.log" 2>&1
     note "eval sampled rc=$?"
     for f in examples/sequences/*.yaml; do
       n=$(basename "$f" .yaml)
-      timeout 60 python -m locojump.evaluate --sequence "$f" --num_envs 16 --paired --load_run "$run" \
+      timeout 60 python -m locojump.evaluate --sequence "$f" --num_envs 16 --paired --load_run "$latest_run" \
         --json "$OUT/eval_$n.json" > "$OUT/eval_$n.log" 2>&1
       note "eval $n rc=$?"
       [ "$(left)" -gt 70 ] || break

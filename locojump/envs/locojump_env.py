@@ -130,9 +130,9 @@ class Go2LocoJumpEnv(VecEnv):
         # [N, J] bool: the landings / lift-offs of each env's reference that its tracker passed in the last step
         self.passed_landings = torch.zeros(n, self.landing_events[0].shape[1], dtype=torch.bool, device=dev)
         self.passed_lift_offs = torch.zeros(n, self.lift_off_events[0].shape[1], dtype=torch.bool, device=dev)
-        # [N] s of reference the tracker skipped ahead / held back in the last step (metrics.reference_time_shift)
-        self.reference_skipped_s = torch.zeros(n, device=dev)
-        self.reference_held_s = torch.zeros(n, device=dev)
+        # {"skipped", "held"}: [N] s of reference the tracker skipped ahead / held back in the last step
+        # (metrics.reference_time_shift), as the logs and the evaluation name them
+        self.reference_time_shift_s = {k: torch.zeros(n, device=dev) for k in ("skipped", "held")}
         # lift-offs passed since the reset: the curriculum promotes only an episode that jumped (or whose
         # reference has no jump), not one that random-started after the last jump and trotted to the end
         self.episode_jumps = torch.zeros(n, dtype=torch.long, device=dev)
@@ -246,9 +246,9 @@ class Go2LocoJumpEnv(VecEnv):
         ref, before, now = self.tracker.ref, self.ptr_before_step, self.tracker.ptr
         self.passed_landings.copy_(crossed_events(before, now, self.landing_events[0][ref]))   # in place
         self.passed_lift_offs.copy_(crossed_events(before, now, self.lift_off_events[0][ref]))
-        skipped, held = reference_time_shift(before, now, self.decimation, self.sim.dt)
-        self.reference_skipped_s.copy_(skipped)
-        self.reference_held_s.copy_(held)
+        shifts = reference_time_shift(before, now, self.decimation, self.sim.dt)
+        for buf, value in zip(self.reference_time_shift_s.values(), shifts, strict=True):
+            buf.copy_(value)
         self.episode_jumps += self.passed_lift_offs.sum(-1)
 
     def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
@@ -562,8 +562,7 @@ class Go2LocoJumpEnv(VecEnv):
     def _reference_timing_metrics(self) -> dict[str, torch.Tensor]:
         """The fraction of the step's time the tracker skipped ahead of the plan or held back (early and
         late touchdowns), mean over envs."""
-        return {"Metrics/reference_skipped_fraction": self.reference_skipped_s.mean() / self.dt,
-                "Metrics/reference_held_fraction": self.reference_held_s.mean() / self.dt}
+        return {f"Metrics/reference_{k}_fraction": v.mean() / self.dt for k, v in self.reference_time_shift_s.items()}
 
     def _episode_common_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-term reward rates (episode sum / duration, per s), falls, simulation faults and the episode
