@@ -11,15 +11,15 @@ from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 def _control(space: str):
     control = Go2LocoJumpCfg().control
     control.action_space = space
-    control.delta_pos, control.delta_rpy, control.delta_vel, control.delta_omega, control.delta_feet = (
-        0.05, 0.1, 0.3, 0.5, 0.07)
+    (control.delta_pos, control.delta_rpy, control.delta_vel, control.delta_omega, control.delta_feet,
+     control.delta_feet_z) = (0.05, 0.1, 0.3, 0.5, 0.07, 0.02)
     return control
 
 
 def test_full_space_scales_each_entry_by_its_delta():
     action = torch.randn(5, RESIDUAL_SIZE, generator=torch.Generator().manual_seed(0))
     residual = action @ residual_map(_control("full")).T
-    scales = torch.tensor([0.05] * 3 + [0.1] * 3 + [0.3] * 3 + [0.5] * 3 + [0.07] * 12)
+    scales = torch.tensor([0.05] * 3 + [0.1] * 3 + [0.3] * 3 + [0.5] * 3 + [0.07, 0.07, 0.02] * 4)
     torch.testing.assert_close(residual, action * scales, rtol=0, atol=0)
 
 
@@ -39,7 +39,7 @@ def test_sagittal_space_moves_only_the_x_z_plane_and_mirrors_the_feet():
     legs = {name: feet[:, i] for i, name in enumerate(LEG_NAMES)}
     for pair, (cx, cz) in ((("FL", "FR"), (6, 7)), (("RL", "RR"), (8, 9))):
         for leg in pair:
-            expected = torch.stack([0.07 * action[:, cx], torch.zeros(5), 0.07 * action[:, cz]], -1)
+            expected = torch.stack([0.07 * action[:, cx], torch.zeros(5), 0.02 * action[:, cz]], -1)
             torch.testing.assert_close(legs[leg], expected, rtol=0, atol=0)
 
 

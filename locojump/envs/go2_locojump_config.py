@@ -179,7 +179,10 @@ class Go2LocoJumpCfg(BaseConfig):
         delta_rpy = 0.10             # rad
         delta_vel = 0.30             # m/s
         delta_omega = 0.50           # rad/s
-        delta_feet = 0.05            # m, per foot and axis
+        delta_feet = 0.05            # m, per foot, x and y of its landing target
+        # m, per foot, z of its landing target. The terrain sets where a foot lands in height; its target's z
+        # only sets when (below the ground: early, and the tracker skips reference; above: late, it holds).
+        delta_feet_z = 0.05
         action_clip = 1.0            # raw policy outputs are clipped to +-action_clip before scaling
         # First-order low-pass on the applied residual, once per policy step: a = f a_prev + (1 - f) a_clip.
         # An exploring policy's residual is white noise at 100 Hz, which the 500 Hz controller passes on
