@@ -50,7 +50,8 @@ def residual_map(control: object) -> torch.Tensor:
         raise ValueError(f"cfg.control.action_space {space!r} is unknown; allowed: {', '.join(ACTION_SPACES)}")
     s = _scales(control)
     if space == "full":
-        per_entry = [s[block] for block in _STATE_BLOCKS for _ in range(3)] + [_foot_scale(s, axis) for _ in LEG_NAMES for axis in range(3)]
+        per_entry = [s[block] for block in _STATE_BLOCKS for _ in range(3)]
+        per_entry += [_foot_scale(s, axis) for _ in LEG_NAMES for axis in range(3)]
         return torch.diag(torch.tensor(per_entry, dtype=torch.float32))
     out = torch.zeros(RESIDUAL_SIZE, len(_SAGITTAL))
     for col, (what, axis) in enumerate(_SAGITTAL):

@@ -182,7 +182,10 @@ class Go2LocoJumpCfg(BaseConfig):
         delta_feet = 0.05            # m, per foot, x and y of its landing target
         # m, per foot, z of its landing target. The terrain sets where a foot lands in height; its target's z
         # only sets when (below the ground: early, and the tracker skips reference; above: late, it holds).
-        delta_feet_z = 0.05
+        # In CPU pilots (128 envs x 24, 300 iterations, 30 held-out references) a 5 cm scale let the policy
+        # put its feet down early: the tracker skipped 0.14 s of reference per episode (0.03 s with the
+        # controller alone) and position MSE rose 0.00070 -> 0.00093; at 1 cm it skipped 0.04 s, 0.00078.
+        delta_feet_z = 0.01
         action_clip = 1.0            # raw policy outputs are clipped to +-action_clip before scaling
         # First-order low-pass on the applied residual, once per policy step: a = f a_prev + (1 - f) a_clip.
         # An exploring policy's residual is white noise at 100 Hz, which the 500 Hz controller passes on
