@@ -76,6 +76,9 @@ def test_play_prints_metrics_and_exports(trained_run, capsys, caplog):
     metrics = json.loads(out)                       # stdout is the JSON alone
     assert metrics["checkpoint"] == "model_1.pt" and metrics["num_envs"] == 2
     assert metrics["mean_episode_length_s"] <= 0.08 + 1e-9 and metrics["position_mse"] >= 0
+    # the tracker can hold its pointer for at most the time that passed; it skips only ahead
+    assert 0.0 <= metrics["reference_held_s"] <= metrics["mean_episode_length_s"] + 1e-9
+    assert metrics["reference_skipped_s"] >= 0.0
     assert {"policy.pt", "policy.onnx"} <= set(metrics["exported"])
     assert (run / "exported" / "policy.pt").is_file()
     # torch.onnx logs one warning per torchvision op when torchvision is missing; the export silences them

@@ -555,14 +555,12 @@ class Go2LocoJumpEnv(VecEnv):
         out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
         # how often the stance QP's warm start is taken: it needs no interior point iteration where it is
         out["Metrics/qp_interior_point_iterations"] = self.world.qp_iterations_mean.mean()
-        out.update(self._reference_timing_metrics())
+        # the fraction of the step's time the tracker skipped ahead of the plan or held back (early and
+        # late touchdowns), mean over envs
+        out.update({f"Metrics/reference_{k}_fraction": shift.mean() / self.dt
+                    for k, shift in self.reference_time_shift_s.items()})
         out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
-
-    def _reference_timing_metrics(self) -> dict[str, torch.Tensor]:
-        """The fraction of the step's time the tracker skipped ahead of the plan or held back (early and
-        late touchdowns), mean over envs."""
-        return {f"Metrics/reference_{k}_fraction": v.mean() / self.dt for k, v in self.reference_time_shift_s.items()}
 
     def _episode_common_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-term reward rates (episode sum / duration, per s), falls, simulation faults and the episode

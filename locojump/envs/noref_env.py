@@ -63,6 +63,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.num_actions = NUM_ACTIONS
         self.decimation = int(cfg.env.decimation)
         self.dt = self.decimation * cfg.env.physics_dt
+        self.reference_time_shift_s: dict[str, torch.Tensor] = {}   # no reference: no tracker to skip or hold
         self.max_episode_length = int(math.ceil(cfg.env.episode_length_s / self.dt))
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
@@ -226,9 +227,6 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.jump_error_sum += self.jump_apex_error.abs()
         self.seen_cycles.copy_(self.gaits.clock.cycles)
         self.seen_gait.copy_(self.gaits.gait)
-
-    def _reference_timing_metrics(self) -> dict[str, torch.Tensor]:
-        return {}                      # no reference, no tracker to skip or hold
 
     def _check_termination(self) -> None:
         """Falls and time-outs, and simulation faults as the parent handles them (a world that went

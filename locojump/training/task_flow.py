@@ -227,6 +227,8 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
     sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
     steps = torch.zeros(n, dtype=torch.float64, device=dev)
     ret = torch.zeros(n, dtype=torch.float64, device=dev)
+    # s of reference the tracker skipped / held per episode (none for a task without a reference)
+    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.reference_time_shift_s}
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
     completed = torch.zeros_like(fell)
     start = time.perf_counter()
@@ -245,6 +247,8 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
             sums[k] += torch.where(active, v, 0.0).double()
         steps += active.double()
         ret += torch.where(active, reward, 0.0).double()
+        for k, v in env.reference_time_shift_s.items():
+            timing[k] += torch.where(active, v, 0.0).double()
         fell |= active & env.fall_buf
         completed |= active & env.reference_end_buf
         active &= ~dones
@@ -258,4 +262,5 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
         "mean_episode_length_s": float(steps.mean()) * env.dt, "mean_return": float(ret.mean()),
         "policy_steps_per_s": steps_taken * n / elapsed,
     })
+    out.update({f"reference_{k}_s": float(v.mean()) for k, v in timing.items()})
     return out
