@@ -20,18 +20,14 @@ import numpy as np
 import torch
 
 from locojump.errors import LocoJumpError
+from locojump.metrics import FirstEpisodeSums
 from locojump.progress import Ticker
 
 HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
 
 
-def _group_metrics(sums: dict[str, torch.Tensor], steps: torch.Tensor, fell: torch.Tensor, done: torch.Tensor,
-                   landing: torch.Tensor, timing: dict[str, torch.Tensor], ids: slice, per_jump: bool) -> dict:
-    count = steps[ids].clamp(min=1)
-    out = {f"{k}_mse": float((v[ids] / count).mean()) for k, v in sums.items()}
-    out.update({"falls": int(fell[ids].sum()), "completed": float(done[ids].float().mean()),
-                "num_envs": int(steps[ids].numel())})
-    out.update({f"reference_{k}_s": float(v[ids].mean()) for k, v in timing.items()})
+def _group_metrics(episodes: FirstEpisodeSums, landing: torch.Tensor, ids: slice, per_jump: bool) -> dict:
+    out = episodes.metrics(ids)
     errors = landing[ids].cpu().numpy()                    # [envs, jumps], NaN: that landing was not reached
     reached = np.isfinite(errors)
     out["landing_error_mean"] = float(errors[reached].mean()) if reached.any() else None
@@ -42,20 +38,14 @@ def _group_metrics(sums: dict[str, torch.Tensor], steps: torch.Tensor, fell: tor
 
 
 def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=None,
-             frame_every: int = 0) -> dict[str, torch.Tensor]:
+             frame_every: int = 0) -> dict:
     """Each env's first episode: tracking sums, falls, completion and the COM's distance to each planned
     landing point when the tracker crosses its touchdown step. The first `zero_envs` get a zero residual.
     With a `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps
     goes to `frame_sink`."""
-    n, dev = env.num_envs, env.device
     targets = env.landing_events[1][env.tracker.ref]      # [n, J, 3]: only first episodes are counted
-    active = torch.ones(n, dtype=torch.bool, device=dev)
-    fell, done = torch.zeros_like(active), torch.zeros_like(active)
-    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
-    steps = torch.zeros(n, dtype=torch.float64, device=dev)
-    # s of reference the tracker skipped ahead / held back over the episode (metrics.reference_time_shift)
-    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.reference_time_shift_s}
-    landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=dev)
+    episodes = FirstEpisodeSums(env)
+    landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=env.device)
     obs = env.get_observations()
     ticker = Ticker(label)
     for k in range(int(env.max_episode_length)):
@@ -66,20 +56,13 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         obs, _, dones, _ = env.step(actions)
         if recorder is not None and (k * env.decimation) % frame_every < env.decimation:
             frame_sink(recorder.render())
-        crossing = env.passed_landings & (active & ~dones)[:, None]     # passed before the resets
+        crossing = env.passed_landings & (episodes.active & ~dones)[:, None]     # passed before the resets
         distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
         landing = torch.where(crossing & landing.isnan(), distance, landing)
-        for key, value in env.tracking_sq_errors.items():
-            sums[key] += torch.where(active, value, 0.0).double()
-        steps += active.double()
-        for key, value in env.reference_time_shift_s.items():
-            timing[key] += torch.where(active, value, 0.0).double()
-        fell |= active & env.fall_buf
-        done |= active & env.reference_end_buf
-        active &= ~dones
-        if not bool(active.any()):
+        episodes.add_step(env, dones)
+        if not bool(episodes.active.any()):
             break
-    return {"sums": sums, "steps": steps, "fell": fell, "done": done, "landing": landing, "timing": timing}
+    return {"episodes": episodes, "landing": landing}
 
 
 def _run_configs(run_dir: Path, checkpoint: Path) -> list:
@@ -140,8 +123,8 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     common = {"run": run_dir.name if run_dir is not None else None,
               "checkpoint": checkpoint.name if checkpoint is not None else None, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
-    return {**common, **{name: _group_metrics(r["sums"], r["steps"], r["fell"], r["done"], r["landing"], r["timing"],
-                                              ids, per_jump) for name, ids in groups.items()}}
+    return {**common, **{name: _group_metrics(r["episodes"], r["landing"], ids, per_jump)
+                         for name, ids in groups.items()}}
 
 
 def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,

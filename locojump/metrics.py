@@ -61,3 +61,39 @@ def fallen(criteria: FallCriteria, rpy: torch.Tensor, base_height: torch.Tensor,
     if criteria.base_contact and base_touches_ground is not None:
         fall = fall | base_touches_ground
     return fall
+
+
+class FirstEpisodeSums:
+    """Per env, over its first episode only: the sums of the env's squared tracking errors and reference
+    time shifts, the steps it was active, and whether it fell or completed its reference. `play` and the
+    evaluation both roll out this way, so their per-episode metrics are the same definition."""
+
+    def __init__(self, env) -> None:
+        n, dev = env.num_envs, env.device
+        self.active = torch.ones(n, dtype=torch.bool, device=dev)
+        self.fell, self.completed = torch.zeros_like(self.active), torch.zeros_like(self.active)
+        self.steps = torch.zeros(n, dtype=torch.float64, device=dev)
+        self.sq_error_sums = {k: torch.zeros_like(self.steps) for k in env.tracking_sq_errors}
+        # s of reference the tracker skipped ahead / held back over the episode (reference_time_shift)
+        self.time_shift_sums = {k: torch.zeros_like(self.steps) for k in env.reference_time_shift_s}
+
+    def add_step(self, env, dones: torch.Tensor) -> None:
+        """Count the env's last step for the envs still in their first episode; `dones` ends it."""
+        a = self.active
+        for k, v in env.tracking_sq_errors.items():
+            self.sq_error_sums[k] += torch.where(a, v, 0.0).double()
+        for k, v in env.reference_time_shift_s.items():
+            self.time_shift_sums[k] += torch.where(a, v, 0.0).double()
+        self.steps += a.double()
+        self.fell |= a & env.fall_buf
+        self.completed |= a & env.reference_end_buf
+        a &= ~dones
+
+    def metrics(self, ids: slice = slice(None)) -> dict:
+        """MSE of each tracking error, falls, completed fraction, env count and reference time shifts of `ids`."""
+        count = self.steps[ids].clamp(min=1)
+        out = {f"{k}_mse": float((v[ids] / count).mean()) for k, v in self.sq_error_sums.items()}
+        out.update({"falls": int(self.fell[ids].sum()), "completed": float(self.completed[ids].float().mean()),
+                    "num_envs": int(self.steps[ids].numel())})
+        out.update({f"reference_{k}_s": float(v[ids].mean()) for k, v in self.time_shift_sums.items()})
+        return out

@@ -222,15 +222,11 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
     `frame_sink`."""
     import torch
 
-    n, dev = env.num_envs, env.device
-    active = torch.ones(n, dtype=torch.bool, device=dev)
-    sums = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.tracking_sq_errors}
-    steps = torch.zeros(n, dtype=torch.float64, device=dev)
-    ret = torch.zeros(n, dtype=torch.float64, device=dev)
-    # s of reference the tracker skipped / held per episode (none for a task without a reference)
-    timing = {k: torch.zeros(n, dtype=torch.float64, device=dev) for k in env.reference_time_shift_s}
-    fell = torch.zeros(n, dtype=torch.bool, device=dev)
-    completed = torch.zeros_like(fell)
+    from locojump.metrics import FirstEpisodeSums
+
+    n = env.num_envs
+    episodes = FirstEpisodeSums(env)
+    ret = torch.zeros(n, dtype=torch.float64, device=env.device)
     start = time.perf_counter()
     obs = env.get_observations()
     steps_taken = 0
@@ -243,24 +239,14 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
         if recorder is not None and (steps_taken * env.decimation) % frame_every < env.decimation:
             frame_sink(recorder.render())
         steps_taken += 1
-        for k, v in env.tracking_sq_errors.items():
-            sums[k] += torch.where(active, v, 0.0).double()
-        steps += active.double()
-        ret += torch.where(active, reward, 0.0).double()
-        for k, v in env.reference_time_shift_s.items():
-            timing[k] += torch.where(active, v, 0.0).double()
-        fell |= active & env.fall_buf
-        completed |= active & env.reference_end_buf
-        active &= ~dones
-        if not bool(active.any()):
+        ret += torch.where(episodes.active, reward, 0.0).double()
+        episodes.add_step(env, dones)
+        if not bool(episodes.active.any()):
             break
     elapsed = time.perf_counter() - start
-    count = steps.clamp(min=1)
-    out = {f"{k}_mse": float((v / count).mean()) for k, v in sums.items()}
+    out = episodes.metrics()
     out.update({
-        "num_envs": n, "falls": int(fell.sum()), "completed": float(completed.float().mean()),
-        "mean_episode_length_s": float(steps.mean()) * env.dt, "mean_return": float(ret.mean()),
+        "mean_episode_length_s": float(episodes.steps.mean()) * env.dt, "mean_return": float(ret.mean()),
         "policy_steps_per_s": steps_taken * n / elapsed,
     })
-    out.update({f"reference_{k}_s": float(v.mean()) for k, v in timing.items()})
     return out
