@@ -84,6 +84,7 @@ import warp as wp
 
 from locojump.controllers.centroidal_qp import CAJUN_WEIGHTS, GRAVITY, ROWS_PER_LEG
 from locojump.controllers.qp_solver import QPStatus
+from locojump.warp_streams import current_warp_stream
 
 __all__ = [
     "NO_WARM_SET",
@@ -1269,9 +1270,6 @@ class FusedStanceQP:
             self._wp_active_set,
             *self._wp_out,
         ]
-        stream = None
-        if self.device.type == "cuda":
-            stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
-        wp.launch(stance_qp_kernel, dim=B, inputs=inputs, device=self.wp_device, stream=stream,
-                  block_dim=self.block_dim)
+        wp.launch(stance_qp_kernel, dim=B, inputs=inputs, device=self.wp_device,
+                  stream=current_warp_stream(self.device), block_dim=self.block_dim)
         return self.forces, self.status

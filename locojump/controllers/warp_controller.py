@@ -59,6 +59,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
 )
 from locojump.reference.srb import planning_model_from_go2
+from locojump.warp_streams import current_warp_stream
 
 __all__ = [
     "MAX_PATH_SAMPLES",
@@ -980,7 +981,6 @@ class WarpLocoJumpController:
                                                 self.swing_progress, self.stance_duration, self.swing_duration,
                                                 *self.reference)]
         self._input_cache: dict[tuple, object] = {}
-        self._streams: dict[int, wp.Stream] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
 
@@ -1062,13 +1062,7 @@ class WarpLocoJumpController:
         return view
 
     def _stream(self) -> wp.Stream | None:
-        if self.device.type != "cuda":
-            return None
-        ts = torch.cuda.current_stream(self.device)
-        stream = self._streams.get(ts.cuda_stream)
-        if stream is None:
-            stream = self._streams[ts.cuda_stream] = wp.stream_from_torch(ts)
-        return stream
+        return current_warp_stream(self.device)
 
     def step(self, base_pos: torch.Tensor, base_quat: torch.Tensor, base_lin_vel: torch.Tensor,
              base_ang_vel: torch.Tensor, joint_pos: torch.Tensor, joint_vel: torch.Tensor,

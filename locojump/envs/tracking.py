@@ -40,6 +40,7 @@ from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
 from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
 from locojump.reference.tracker import ReferenceTracker
+from locojump.warp_streams import current_warp_stream
 
 
 @dataclass
@@ -165,6 +166,10 @@ class TrackedGo2:
                           and self.tracker._kernel is not None)
         self._graphs: dict[int, object] = {}
         self._capture_stream = wp.Stream(self._wp_device) if self.device.type == "cuda" else None
+        # While a capture records, every launch must name Warp's own capture stream object: Warp keys a
+        # capture (and MuJoCo Warp's conditional solver loop) by that object, not by the CUDA handle, so a
+        # second wrapper of the same handle reads as "not capturing" and the solver tries to synchronise.
+        self._recording_stream = None
         self._eager_steps_done: set[int] = set()
         # Actuator delay line (domain randomisation): the torque applied is the one `torque_delay` steps old
         max_delay = int(self.tracking.max_torque_delay_steps)
@@ -272,7 +277,9 @@ class TrackedGo2:
         """Torch's current stream as Warp's (None on the CPU): every launch keeps one order with torch's."""
         if self.device.type != "cuda":
             return None
-        return wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        if self._recording_stream is not None:
+            return self._recording_stream
+        return current_warp_stream(self.device)
 
     def set_residual(self, delta_state: torch.Tensor, delta_feet: torch.Tensor) -> None:
         """Hold this residual ([N,12] reference state, [N,4,3] landing targets) for the coming steps."""
@@ -329,9 +336,13 @@ class TrackedGo2:
         stream = self._capture_stream
         torch_stream = wp.stream_to_torch(stream)
         torch_stream.wait_stream(torch.cuda.current_stream(self.device))
-        with torch.cuda.stream(torch_stream), wp.ScopedCapture(device=self._wp_device, stream=stream,
-                                                                force_module_load=False) as capture:
-            self._steps(substeps, in_capture=True)
+        self._recording_stream = stream
+        try:
+            with torch.cuda.stream(torch_stream), wp.ScopedCapture(device=self._wp_device, stream=stream,
+                                                                    force_module_load=False) as capture:
+                self._steps(substeps, in_capture=True)
+        finally:
+            self._recording_stream = None
         torch.cuda.current_stream(self.device).wait_stream(torch_stream)
         return capture.graph
 

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import torch
 import warp as wp
 
+from locojump.warp_streams import current_warp_stream
 from locojump.warp_struct import struct_view
 
 if TYPE_CHECKING:   # tracker.py imports this module lazily, when it builds its kernel
@@ -107,6 +108,6 @@ class TrackerAdvanceKernel:
 
     def __call__(self, steps: int, foot_contact: torch.Tensor) -> None:
         foot = foot_contact.to(device=self.device, dtype=torch.bool).contiguous()
-        stream = wp.stream_from_torch(torch.cuda.current_stream(self.device)) if self.device.type == "cuda" else None
+        stream = current_warp_stream(self.device)
         wp.launch(tracker_advance_kernel, dim=self.num_envs, device=self.wp_device, stream=stream,
                   inputs=[self._tracker, int(steps), wp.from_torch(foot)])
