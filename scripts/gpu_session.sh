@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # One GPU session of this project, as a chain of device commands (each <= 10 minutes; the machine goes
-# back after 30 s idle, so the calls run back to back). Results land in $OUT as they come.
+# back after 30 s idle, so the calls run back to back). Results land in $OUT as they come: the JSON of
+# each benchmark, summary.txt, logs.tar (every log, and the examples' evaluation JSON) and run.tar (the
+# newest training run's configs, events and last checkpoint), since at most 8 files come back.
 #   first:  the CUDA checks, the 4096-env throughput, then training for the rest of the command
 #   bench:  the CUDA checks, then the fast-loop benchmarks (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, then 4096 and 16384 envs only (policy steps/s, PPO iterations at 4096), then the QP
@@ -17,11 +19,11 @@ limit=${LIMIT:-580}
 left() { echo $(( limit - ($(date +%s) - gpu_t0) )); }
 cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop and the fused QP
   local seconds=$1; shift
-  timeout "$seconds" python -m pytest -q -x -p no:cacheprovider "$@" -k cuda > "$OUT/cuda_tests.log" 2>&1
+  timeout "$seconds" python -m pytest -q -x -p no:cacheprovider "$@" -k cuda > "$LOGS/cuda_tests.log" 2>&1
   note "cuda_tests rc=$?"
 }
 train_rest() {  # one training chunk for what is left of this command, less 50 s to copy the run out
-  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$OUT/train.log" 2>&1
+  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$LOGS/train.log" 2>&1
   note "train rc=$?"
 }
 loop_and_qp_tests=(tests/test_captured_loop.py tests/test_stance_qp_kernel.py)
@@ -51,12 +53,12 @@ case $stage in
   eval)
     latest_run=$(basename "$(ls -d logs/go2_locojump/*/ | tail -1)")
     timeout $(( $(left) / 2 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$latest_run" \
-      --json "$OUT/eval_sampled100.json" > "$OUT/eval_sampled100.log" 2>&1
+      --json "$OUT/eval_sampled100.json" > "$LOGS/eval_sampled100.log" 2>&1
     note "eval sampled rc=$?"
     for f in examples/sequences/*.yaml; do
       n=$(basename "$f" .yaml)
       timeout 60 python -m locojump.evaluate --sequence "$f" --num_envs 16 --paired --load_run "$latest_run" \
-        --json "$OUT/eval_$n.json" > "$OUT/eval_$n.log" 2>&1
+        --json "$LOGS/eval_$n.json" > "$LOGS/eval_$n.log" 2>&1
       note "eval $n rc=$?"
       [ "$(left)" -gt 70 ] || break
     done

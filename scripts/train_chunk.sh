@@ -4,7 +4,9 @@
 # newest run when there is one. A chain of these is one training run, each chunk a new run folder
 # whose iterations continue the last (resume -> model_<N+1>...).
 #   CHUNK_SECONDS=480 bash scripts/train_chunk.sh --num_envs 4096
-# With OUT set, the runs' configs, TensorBoard events and newest checkpoint are copied there too.
+# With OUT set, the newest run's configs, TensorBoard events and last checkpoint are packed as $OUT/run.tar
+# (runs/<run>/...: one file, as the GPU machine returns at most 8); `tar -xf run.tar -C logs/<experiment>`
+# --strip-components 1 puts the run folder back.
 set -u
 budget=${CHUNK_SECONDS:-480}
 experiment=${EXPERIMENT:-go2_locojump}
@@ -14,18 +16,19 @@ if ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then resume=(--resume --
 timeout --preserve-status -s INT -k 60 "$budget" python train.py --task go2_locojump --experiment_name "$experiment" \
   --log_root "$root" --headless "${resume[@]}" "$@"
 rc=$?
-if [ -n "${OUT:-}" ]; then
-  for run in "$root/$experiment"/*/; do
-    dest="$OUT/runs/$(basename "$run")"; mkdir -p "$dest"
-    cp "$run"/*.yaml "$run"/*.json "$run"/events.* "$dest"/ 2>/dev/null
-    best=-1
-    for f in "$run"/model_*.pt; do
-      [ -f "$f" ] || continue
-      it=${f##*model_}; it=${it%.pt}
-      [ "$it" -gt "$best" ] && best=$it
-    done
-    [ "$best" -ge 0 ] && cp "$run/model_$best.pt" "$dest"/
+newest=$(ls -d "$root/$experiment"/*/ 2>/dev/null | tail -1)
+if [ -n "${OUT:-}" ] && [ -n "$newest" ]; then
+  name=$(basename "$newest"); stage=$(mktemp -d); dest="$stage/runs/$name"; mkdir -p "$dest"
+  cp "$newest"/*.yaml "$newest"/*.json "$newest"/events.* "$dest"/ 2>/dev/null
+  best=-1
+  for f in "$newest"/model_*.pt; do
+    [ -f "$f" ] || continue
+    it=${f##*model_}; it=${it%.pt}
+    [ "$it" -gt "$best" ] && best=$it
   done
+  [ "$best" -ge 0 ] && cp "$newest/model_$best.pt" "$dest"/
+  tar -cf "$OUT/run.tar.tmp" -C "$stage" runs && mv "$OUT/run.tar.tmp" "$OUT/run.tar"
+  rm -rf "$stage"
 fi
 # 130: stopped at the time budget with a checkpoint saved, as planned
 [ "$rc" = 130 ] && rc=0

@@ -373,6 +373,28 @@ def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing
     assert torch.allclose(paid, expected, rtol=1e-5)
 
 
+def test_curriculum_levels_load_from_a_checkpoint_of_any_env_count():
+    """A resumed run takes the saved levels: the same envs get them back as saved; another env count gets
+    the saved levels' distribution (sorted, evenly spread), and a level out of range is clamped."""
+    from locojump.envs.curriculum import ReferenceCurriculum
+
+    def curriculum(num_envs: int) -> ReferenceCurriculum:
+        return ReferenceCurriculum(torch.arange(6.0), num_envs, levels=10, start_level=2,
+                                   generator=torch.Generator().manual_seed(0))
+
+    same = curriculum(4)
+    same.load_levels(torch.tensor([7, 0, 9, 3]))
+    assert same.level.tolist() == [7, 0, 9, 3]
+    more = curriculum(8)
+    more.load_levels(torch.tensor([9, 0, 5, 0]))
+    assert more.level.tolist() == [0, 0, 0, 0, 5, 5, 9, 9]
+    fewer = curriculum(2)
+    fewer.load_levels(torch.tensor([1, 12, 4, -3]))
+    assert fewer.level.tolist() == [0, 4]                       # sorted [0, 1, 4, 9] at 0 and 2
+    with pytest.raises(ValueError, match="empty"):
+        same.load_levels(torch.zeros(0, dtype=torch.long))
+
+
 def test_curriculum_promotes_only_episodes_that_jumped():
     """A finished single pronk moves an env up a level only if its episode passed the lift-off: a random
     start after the jump that merely stands to the end earns nothing (and loses nothing)."""

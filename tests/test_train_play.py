@@ -130,10 +130,11 @@ def test_corrupted_and_foreign_checkpoints_are_one_line_errors(trained_run, caps
     assert "does not fit this task" in err[-1] and "(512, 17)" in err[-1]
 
 
-def test_resume_restores_models_normalisers_and_optimiser(trained_run):
+def test_resume_restores_models_normalisers_and_optimiser(trained_run, tmp_path):
     """What a resume matches exactly: every parameter and normaliser statistic of the actor and critic,
-    the optimiser state and the iteration (continued at N + 1). rsl-rl's action sampling and the env's
-    own random streams start afresh, so a resumed run is not bit-identical to an uninterrupted one."""
+    the optimiser state, the env's curriculum levels and the iteration (continued at N + 1). rsl-rl's
+    action sampling and the env's own random streams start afresh, so a resumed run is not bit-identical
+    to an uninterrupted one."""
     import torch
 
     from locojump.envs.locojump_env import Go2LocoJumpEnv
@@ -142,11 +143,18 @@ def test_resume_restores_models_normalisers_and_optimiser(trained_run):
 
     _, run = trained_run
     env_cfg, train_cfg = load_run_configs(run)
+    saved = read_checkpoint(run / "model_1.pt")
+    assert saved["env_state"]["curriculum_level"].shape == (2,)   # both envs' levels beside the models
+    # a checkpoint whose curriculum stood elsewhere than the start level: the resumed env takes it up
+    saved["env_state"]["curriculum_level"] = torch.tensor([7, 4])
+    torch.save(saved, tmp_path / "model_1.pt")
     env = Go2LocoJumpEnv(env_cfg, "cpu")
+    assert env.curriculum.level.tolist() == [env_cfg.curriculum.start_level] * 2
     runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device="cpu")
-    runner.resume(str(run / "model_1.pt"))
-    saved, now = read_checkpoint(run / "model_1.pt"), runner.alg.save()
+    runner.resume(str(tmp_path / "model_1.pt"))
+    now = runner.alg.save()
     assert runner.current_learning_iteration == 2
+    assert env.curriculum.level.tolist() == [7, 4]
     for key in ("actor_state_dict", "critic_state_dict"):
         assert saved[key].keys() == now[key].keys()
         assert any("normalizer" in k for k in now[key])

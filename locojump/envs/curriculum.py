@@ -27,6 +27,18 @@ class ReferenceCurriculum:
         level = self.level[env_ids] + finished[env_ids].long() - failed[env_ids].long()
         self.level[env_ids] = level.clamp(0, self.levels - 1)
 
+    def load_levels(self, saved: torch.Tensor) -> None:
+        """Take the levels of a checkpoint (`level` as it was saved), so that a resumed run trains where
+        the last chunk stopped, not at `start_level` again. With another env count the saved levels are
+        spread over these envs in sorted order, which keeps their distribution."""
+        saved = saved.to(device=self.level.device, dtype=torch.long).clamp(0, self.levels - 1).flatten()
+        if saved.numel() == 0:
+            raise ValueError("the checkpoint's curriculum levels are empty")
+        n = self.level.numel()
+        if saved.numel() != n:
+            saved = torch.sort(saved).values[torch.arange(n, device=saved.device) * saved.numel() // n]
+        self.level.copy_(saved)
+
     def draw(self, env_ids: torch.Tensor) -> torch.Tensor:
         """The next library reference of each of these envs, uniform among those its level allows."""
         refs = self.order.numel()

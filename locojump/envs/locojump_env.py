@@ -299,6 +299,17 @@ class Go2LocoJumpEnv(VecEnv):
         self._update_robot_state()
         self.obs_buf = self._build_observations()
 
+    def training_state(self) -> dict[str, torch.Tensor]:
+        """What a checkpoint keeps of the env beside the models, so that a resumed run carries on: the
+        curriculum levels (without them every chunk of a chained run climbed again from `start_level`)."""
+        return {"curriculum_level": self.curriculum.level.clone()} if self.cfg.curriculum.enabled else {}
+
+    def load_training_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Take back `training_state()` from a checkpoint (one from before it existed has none). The
+        episodes running now keep their references; each next one is drawn at the loaded level."""
+        if self.cfg.curriculum.enabled and "curriculum_level" in state:
+            self.curriculum.load_levels(state["curriculum_level"])
+
     # ------------------------------------------------------------------ residual
     def _set_residual(self, actions: torch.Tensor) -> None:
         """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets."""

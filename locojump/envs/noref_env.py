@@ -137,6 +137,13 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
         """No curriculum: commands are drawn afresh at each reset."""
 
+    def training_state(self) -> dict[str, torch.Tensor]:
+        """No curriculum, so nothing of the env to resume."""
+        return {}
+
+    def load_training_state(self, state: dict[str, torch.Tensor]) -> None:
+        """No curriculum, so nothing of the env to resume."""
+
     def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
         """New commands and a fresh start for these envs (`new_reference`: False keeps their commands)."""
         if env_ids.numel() == 0:

@@ -5,7 +5,8 @@
   that `--resume` or `play` would pick up. A disk-full or permission error is one `LocoJumpError` line.
 * `load` reads with `weights_only=True` (no code runs from a checkpoint), and says in one line what is
   wrong with a file that is not a checkpoint, or one whose observation or action size is not the task's.
-* `resume` continues at the iteration after the loaded one (rsl-rl alone runs the loaded one again).
+* `resume` continues at the iteration after the loaded one (rsl-rl alone runs the loaded one again), with
+  the env's own training state (its curriculum levels, `env_state` in the checkpoint) as it was saved.
 * TorchScript and ONNX exports are written atomically too.
 """
 
@@ -66,22 +67,33 @@ class LocoJumpRunner(OnPolicyRunner):
         state = self.alg.save()
         state["iter"] = self.current_learning_iteration
         state["infos"] = infos
+        training_state = getattr(self.env, "training_state", None)
+        if training_state is not None:
+            state["env_state"] = {k: v.detach().cpu() for k, v in training_state().items()}
         save_checkpoint(state, Path(path))
         self.logger.save_model(path, self.current_learning_iteration)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:
-        state = read_checkpoint(Path(path), map_location)
-        self._check_shapes(state, Path(path))
+        return self._load(Path(path), load_cfg, strict, map_location)["infos"]
+
+    def _load(self, path: Path, load_cfg: dict | None, strict: bool, map_location: str | None) -> dict:
+        """Read, check and load a checkpoint into the algorithm; the whole saved dict back."""
+        state = read_checkpoint(path, map_location)
+        self._check_shapes(state, path)
         load_iteration = self.alg.load(state, load_cfg, strict)
         if load_iteration:
             self.current_learning_iteration = state["iter"]
-        return state["infos"]
+        return state
 
     def resume(self, path: str, map_location: str | None = None) -> None:
-        """Load everything (models, normalisers, optimiser) and continue at the next iteration."""
-        self.load(path, map_location=map_location)
+        """Load everything (models, normalisers, optimiser, the env's curriculum) and continue at the next
+        iteration."""
+        state = self._load(Path(path), None, True, map_location)
         self.current_learning_iteration += 1
+        load_training_state = getattr(self.env, "load_training_state", None)
+        if load_training_state is not None:
+            load_training_state(state.get("env_state") or {})
 
     def _check_shapes(self, state: dict, path: Path) -> None:
         """The checkpoint's actor must take this task's observation and give its actions."""
