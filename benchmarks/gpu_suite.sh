@@ -14,6 +14,7 @@ fi
 # compile every kernel into WARP_CACHE_PATH), then the throughput of the whole loop (about 9 minutes in
 # all, the most one GPU command may run; sim_throughput.py is measured alone)
 [ -n "${SKIP_TESTS:-}" ] || run cuda_tests 240 python -m pytest -q -p no:cacheprovider tests/test_captured_loop.py tests/test_stance_qp_kernel.py -k cuda
+run profile_env_step 90 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 16384
 run env_throughput 240 python benchmarks/env_throughput.py --no-cpu --steps 30 --repeats 30 --ppo-iterations 2
 run warp_controller 50 python benchmarks/warp_controller.py --no-cpu
 run stance_qp 40 python benchmarks/stance_qp.py --no-warm

@@ -3,9 +3,11 @@
 # back after 30 s idle, so the calls run back to back). Results land in $OUT as they come: the JSON of
 # each benchmark, summary.txt, logs.tar (every log, and the examples' evaluation JSON) and run.tar (the
 # newest training run's configs, events and last checkpoint), since at most 8 files come back.
-#   first:  the CUDA checks, the 4096-env throughput, then training for the rest of the command
-#   bench:  the CUDA checks, then the fast-loop benchmarks (every env count, the PPO iterations, the QP)
-#   quick:  the CUDA checks, then 4096 and 16384 envs only (policy steps/s, PPO iterations at 4096), then the QP
+#   first:  the CUDA checks, the 4096-env throughput and profile, then training for the rest of the command
+#   bench:  the CUDA checks, the profile of one policy step (4096, 16384 envs), then the fast-loop benchmarks
+#           (every env count, the PPO iterations, the QP)
+#   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
+#           iterations at 4096), then the QP
 #   train:  one more training chunk (resumes the newest run)
 #   eval:   paired evaluation of the newest run (zero residual beside the policy) on the GPU
 # LIMIT: seconds this command may take in all (default 580).
@@ -32,10 +34,12 @@ case $stage in
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 --ppo 4096 --steps 20 --repeats 10 \
       --ppo-iterations 2
+    run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     train_rest
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
+    run profile_env_step 90 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 16384
     run env_throughput $(( $(left) - 110 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 1024 32768 \
       --ppo 4096 16384 --steps 20 --repeats 20 --ppo-iterations 2
     run stance_qp 45 python benchmarks/stance_qp.py --no-warm
@@ -43,6 +47,7 @@ case $stage in
     ;;
   quick)
     cuda_tests 150 "${loop_and_qp_tests[@]}"
+    run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     run env_throughput $(( $(left) - 50 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     run stance_qp $(( $(left) - 5 )) python benchmarks/stance_qp.py --no-warm

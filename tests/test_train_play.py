@@ -302,6 +302,17 @@ def test_a_shipped_policy_plays_as_the_run_it_came_from(trained_run, tmp_path, c
     assert not [p for p in dest.parent.iterdir() if p.name.startswith(".")]
 
 
+def test_playing_a_missing_shipped_policy_says_how_to_ship_one(tmp_path, capsys, monkeypatch):
+    import locojump.training.runs as runs
+
+    monkeypatch.setattr(runs, "pretrained_dir", lambda task: tmp_path / "policies" / task)
+    rc = play_script.main(["--task", "go2_locojump", "--device", "cpu", "--num_envs", "2", "--log_root",
+                           str(tmp_path), "--load_run", "pretrained"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "no pretrained policy for go2_locojump" in err
+    assert "python -m locojump.training.pretrained --load_run RUN" in err
+
+
 def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, monkeypatch):
     """`--sampled N --paired`: N held-out references, each run by the zero residual and by the policy from
     the same start; a zeroed actor is the zero residual, so both halves agree exactly. The training

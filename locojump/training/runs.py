@@ -47,7 +47,8 @@ def find_run(experiment_dir: Path, load_run: str | None, task: str) -> Path:
     if load_run == PRETRAINED_RUN:
         path = pretrained_dir(task)
         if not path.is_dir():
-            raise LocoJumpError(f"no pretrained policy for {task} in {path}")
+            raise LocoJumpError(f"no pretrained policy for {task} in {path}; ship a trained run there with "
+                                f"python -m locojump.training.pretrained --load_run RUN, or pass --load_run RUN")
         return path
     runs = list_runs(experiment_dir)
     if load_run in (None, "-1"):

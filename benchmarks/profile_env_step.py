@@ -1,0 +1,168 @@
+"""Where one policy step's time goes: `Go2LocoJumpEnv.step` under torch.profiler. Prints JSON.
+
+    python benchmarks/profile_env_step.py --device cuda --num_envs 4096      # the GPU table
+    python benchmarks/profile_env_step.py --device cpu --num_envs 16 --steps 5
+
+Per policy step (zero actions, after the warm-up steps that capture the physics loop):
+  * `policy_step_ms`: wall time, without the profiler, synchronised;
+  * `host_return_ms`: how long `env.step` takes to return without a final synchronisation, i.e. the
+    host's own time when nothing in the step waits for the GPU;
+  * `aten_ops` and `host_syncs` (aten ops that read device memory on the host: `nonzero`, `.item()`),
+    counted by torch's dispatcher;
+  * on CUDA, from the profiler: kernel launches issued by the host (runtime and driver API, Warp's
+    included) and graph launches, the GPU's busy time (the kernels' summed durations, those inside
+    graphs included), and the top kernels by device time;
+  * the top host ops by self time.
+Issue 12 asks for this table wherever a throughput target is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import torch
+from torch.autograd import DeviceType
+from torch.profiler import ProfilerActivity, profile
+from torch.utils._python_dispatch import TorchDispatchMode
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import device_name, emit  # noqa: E402
+
+from locojump.envs.go2_locojump_config import Go2LocoJumpCfg  # noqa: E402
+from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library  # noqa: E402
+
+# host API calls that put one kernel on a stream, and those that launch a whole captured graph
+KERNEL_LAUNCH_CALLS = ("cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx")
+GRAPH_LAUNCH_CALLS = ("cudaGraphLaunch", "cuGraphLaunch")
+HOST_SYNC_OPS = ("nonzero", "_local_scalar_dense")
+
+
+class _OpCounter(TorchDispatchMode):
+    """Counts the aten ops a call dispatches, and those among them that wait for the device."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.ops = 0
+        self.syncs: dict[str, int] = defaultdict(int)
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        self.ops += 1
+        name = str(func.overloadpacket).split(".")[-1]
+        if name in HOST_SYNC_OPS:
+            self.syncs[name] += 1
+        return func(*args, **(kwargs or {}))
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def _top(rows: dict[str, list[float]], steps: int, top: int, unit_key: str) -> list[dict]:
+    """rows: name -> [count, total us]; the `top` largest by total, per policy step."""
+    ranked = sorted(rows.items(), key=lambda kv: kv[1][1], reverse=True)[:top]
+    return [{"name": name[:120], "calls_per_step": count / steps, unit_key: total / steps / 1e3}
+            for name, (count, total) in ranked]
+
+
+def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_size: int, top: int) -> dict:
+    cfg = Go2LocoJumpCfg()
+    cfg.env.num_envs = num_envs
+    env = Go2LocoJumpEnv(cfg, device, library=build_library(cfg, library_size, device))
+    actions = torch.zeros(num_envs, NUM_ACTIONS, device=device)
+    for _ in range(warmup):        # the first steps load the kernels and capture the physics loop
+        env.step(actions)
+    _sync(device)
+
+    start = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    _sync(device)
+    policy_step_ms = (time.perf_counter() - start) / steps * 1e3
+    host_return = []
+    for _ in range(steps):
+        _sync(device)
+        start = time.perf_counter()
+        env.step(actions)
+        host_return.append(time.perf_counter() - start)
+    _sync(device)
+
+    counter = _OpCounter()
+    with counter:
+        env.step(actions)
+    _sync(device)
+
+    cuda = device.startswith("cuda")
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
+    with profile(activities=activities) as prof:
+        for _ in range(steps):
+            env.step(actions)
+        _sync(device)
+
+    host_ops: dict[str, list[float]] = defaultdict(lambda: [0, 0.0])
+    kernels: dict[str, list[float]] = defaultdict(lambda: [0, 0.0])
+    kernel_launches = graph_launches = 0
+    for event in prof.events():
+        if event.device_type == DeviceType.CUDA:
+            row = kernels[event.name]
+            row[0] += 1
+            row[1] += event.time_range.elapsed_us()
+            continue
+        if event.name in KERNEL_LAUNCH_CALLS:
+            kernel_launches += 1
+        elif event.name in GRAPH_LAUNCH_CALLS:
+            graph_launches += 1
+        row = host_ops[event.name]
+        row[0] += 1
+        row[1] += event.self_cpu_time_total
+    result = {
+        "num_envs": num_envs,
+        "device": device_name(device),
+        "torch": torch.__version__,
+        "steps_profiled": steps,
+        "policy_step_ms": policy_step_ms,
+        "policy_steps_per_s": num_envs / policy_step_ms * 1e3,
+        "host_return_ms": float(torch.tensor(host_return).median()) * 1e3,
+        "aten_ops_per_step": counter.ops,
+        "host_syncs_per_step": dict(counter.syncs),
+        "top_host_ops_by_self_time": _top(host_ops, steps, top, "self_ms_per_step"),
+    }
+    if cuda:
+        busy_us = sum(total for _, total in kernels.values())
+        result.update({
+            "kernel_launches_per_step": kernel_launches / steps,
+            "graph_launches_per_step": graph_launches / steps,
+            "kernels_run_per_step": sum(count for count, _ in kernels.values()) / steps,
+            "gpu_busy_ms_per_step": busy_us / steps / 1e3,
+            "gpu_busy_fraction": busy_us / steps / 1e3 / policy_step_ms,
+            "top_kernels_by_device_time": _top(kernels, steps, top, "device_ms_per_step"),
+        })
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--num_envs", type=int, nargs="+", default=None,
+                        help="env counts (default: 4096 on CUDA, 16 on the CPU)")
+    parser.add_argument("--steps", type=int, default=20, help="policy steps timed and profiled")
+    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--library", type=int, default=64, help="random references in the library")
+    parser.add_argument("--top", type=int, default=15, help="rows of each top table")
+    args = parser.parse_args()
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        parser.error("--device cuda: no CUDA device here; allowed on this machine: --device cpu")
+    if args.steps < 1 or args.warmup < 1:
+        parser.error(f"--steps and --warmup must be >= 1, got {args.steps} and {args.warmup}")
+    sizes = args.num_envs or ([4096] if args.device.startswith("cuda") else [16])
+    for n in sizes:
+        emit({"benchmark": "profile_env_step", **profile_step(n, args.device, args.steps, args.warmup,
+                                                              args.library, args.top)})
+
+
+if __name__ == "__main__":
+    main()
