@@ -74,9 +74,10 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
 
 
 def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
-             qp_warm_start: bool = True) -> Go2LocoJumpEnv:
+             qp_warm_start: bool = True, compile_backend: str | None = None) -> Go2LocoJumpEnv:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
+    cfg.env.compile_backend = compile_backend
     cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
     cfg.controller.qp_warm_start = qp_warm_start
     return Go2LocoJumpEnv(cfg, device, library=library)
@@ -158,8 +159,8 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     device = "cuda:0"
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
-    env = make_env(num_envs, device, library)
-    row: dict = {"num_envs": num_envs, "device": device_name(device)}
+    env = make_env(num_envs, device, library, compile_backend=args.compile_backend)
+    row: dict = {"num_envs": num_envs, "device": device_name(device), "compile_backend": args.compile_backend}
     row["policy_steps_per_s_zero"] = policy_steps_per_s(env, args.steps, random_actions=False)
     row["policy_steps_per_s_random"] = policy_steps_per_s(env, args.steps, random_actions=True)
     free_after, _ = torch.cuda.mem_get_info()
@@ -210,6 +211,8 @@ def main() -> None:
     parser.add_argument("--library", type=int, default=64, help="random references in the library")
     parser.add_argument("--cpu-envs", type=int, default=16)
     parser.add_argument("--cpu-only", action="store_true")
+    parser.add_argument("--compile-backend", default=None,
+                        help="cfg.env.compile_backend of the GPU rows (e.g. inductor; default: eager)")
     parser.add_argument("--no-cpu", action="store_true")
     args = parser.parse_args()
     cfg = Go2LocoJumpCfg()

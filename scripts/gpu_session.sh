@@ -40,6 +40,8 @@ case $stage in
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
     run profile_env_step 90 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 16384
+    run env_throughput_inductor 200 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
+      --steps 20 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     run env_throughput $(( $(left) - 110 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 1024 32768 \
       --ppo 4096 16384 --steps 20 --repeats 20 --ppo-iterations 2
     run stance_qp 45 python benchmarks/stance_qp.py --no-warm
@@ -48,6 +50,8 @@ case $stage in
   quick)
     cuda_tests 150 "${loop_and_qp_tests[@]}"
     run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
+    run profile_env_step_inductor 150 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
+      --compile-backend inductor
     run env_throughput $(( $(left) - 50 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     run stance_qp $(( $(left) - 5 )) python benchmarks/stance_qp.py --no-warm

@@ -373,6 +373,45 @@ def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing
     assert torch.allclose(paid, expected, rtol=1e-5)
 
 
+def test_compiled_step_math_steps_exactly_as_eager():
+    """`cfg.env.compile_backend` traces the per-step tensor math as whole graphs (fullgraph: a graph break
+    is an error), and with the aot_eager backend (the same aten ops, traced) the env steps bit-identically
+    to the eager one across resets: observations with measurement noise (drawn eagerly, in the same
+    order), rewards, dones and logged metrics. One graph per compiled method: no recompiles."""
+    import torch._dynamo
+    from torch._dynamo.utils import counters
+
+    from locojump.envs.locojump_env import COMPILED_STEP_MATH
+
+    torch._dynamo.reset()
+    counters.clear()
+    eager = Go2LocoJumpEnv(small_cfg(episode_length_s=0.1), "cpu", seed=3)
+    compiled = Go2LocoJumpEnv(small_cfg(episode_length_s=0.1, compile_backend="aot_eager"), "cpu", seed=3)
+    assert compiled.noise_half_widths and compiled.cfg.domain_rand.push_robots
+    gen = torch.Generator().manual_seed(0)
+    resets = 0
+    for step in range(25):
+        actions = 0.5 * torch.randn(2, NUM_ACTIONS, generator=gen)
+        obs_e, rew_e, done_e, extras_e = eager.step(actions)
+        obs_c, rew_c, done_c, extras_c = compiled.step(actions)
+        for group in ("policy", "critic"):
+            assert torch.equal(obs_e[group], obs_c[group]), (step, group)
+        assert torch.equal(rew_e, rew_c) and torch.equal(done_e, done_c), step
+        assert extras_e["log"].keys() == extras_c["log"].keys()
+        for key, value in extras_e["log"].items():
+            assert torch.equal(torch.as_tensor(value), torch.as_tensor(extras_c["log"][key])), (step, key)
+        resets += int(done_c.sum())
+    assert resets >= 4                                     # 10-step episodes: each env reset at least twice
+    assert counters["stats"]["unique_graphs"] == len(COMPILED_STEP_MATH)
+    assert not counters["graph_break"]
+
+
+def test_an_unknown_compile_backend_is_one_clear_error():
+    with pytest.raises(ValueError, match="cfg.env.compile_backend 'fast' is not a torch.compile backend; allowed: "
+                                         "None, .*inductor"):
+        Go2LocoJumpEnv(small_cfg(compile_backend="fast"), "cpu")
+
+
 def test_curriculum_levels_load_from_a_checkpoint_of_any_env_count():
     """A resumed run takes the saved levels: the same envs get them back as saved; another env count gets
     the saved levels' distribution (sorted, evenly spread), and a level out of range is clamped."""

@@ -44,6 +44,11 @@ class DomainRandomizer:
     def uniform(self, shape: tuple[int, ...], lo: float, hi: float) -> torch.Tensor:
         return lo + (hi - lo) * torch.rand(shape, generator=self.generator, device=self.device)
 
+    def uniform_(self, out: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
+        """`out` filled in place with the values `uniform(out.shape, lo, hi)` would draw."""
+        torch.rand(out.shape, generator=self.generator, device=self.device, out=out)
+        return out.mul_(hi - lo).add_(lo)
+
     def start_velocity_offset(self, env_ids: torch.Tensor) -> torch.Tensor | None:
         """[n, 6] added to the base velocity at a reset (world linear, body angular), or None."""
         c, n = self.cfg, env_ids.numel()

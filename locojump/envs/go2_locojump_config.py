@@ -145,6 +145,10 @@ class Go2LocoJumpCfg(BaseConfig):
         nconmax: int | None = None   # MuJoCo Warp buffers; None: sized from the model
         njmax: int | None = None
         overflow = "warn"            # a training run must not stop on one world's dropped contacts
+        # torch.compile backend for the env's per-step tensor math (state, events, terminations, rewards,
+        # observations: ~590 small ops per policy step, the uncaptured ~22 ms of a 4096-env step on an H100);
+        # None runs it eagerly. "inductor" fuses it into a few kernels on a GPU; "aot_eager" only traces it.
+        compile_backend: str | None = None
 
     class reference:
         library_size = 512           # random references sampled once at start-up

@@ -75,6 +75,12 @@ def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
                           max_torque_delay_steps=max_torque_delay_steps(cfg.domain_rand, cfg.env.physics_dt))
 
 
+# The per-step methods `cfg.env.compile_backend` compiles: all of a policy step's tensor math after the
+# physics except the resets (whose env ids vary in number) and the draws from the env's generator.
+COMPILED_STEP_MATH = ("_update_robot_state", "_update_events", "_check_termination", "_compute_reward",
+                      "_tracking_sq_errors", "_step_metrics", "_observation_tensors")
+
+
 class Go2LocoJumpEnv(VecEnv):
     """`num_envs` Go2 robots tracking random references, with a learned residual on the controller."""
 
@@ -89,6 +95,7 @@ class Go2LocoJumpEnv(VecEnv):
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
         self._prepare_residual_filter()
+        self._check_compile_backend()
         ref_cfg = cfg.reference
         if library is None:
             size = ref_cfg.library_size if str(device).startswith("cuda") else ref_cfg.library_size_cpu
@@ -154,8 +161,26 @@ class Go2LocoJumpEnv(VecEnv):
         self.nan_buf, self.overflow_buf = torch.zeros_like(self.fall_buf), torch.zeros_like(self.fall_buf)
         self.tracking_sq_errors = self._tracking_sq_errors()
         self.obs_buf = self._build_observations()
+        self._compile_step_math()
 
     # ------------------------------------------------------------------ set-up
+    def _check_compile_backend(self) -> str | None:
+        backend = self.cfg.env.compile_backend
+        if backend is not None and backend not in (allowed := torch._dynamo.list_backends(exclude_tags=())):
+            raise ValueError(f"cfg.env.compile_backend {backend!r} is not a torch.compile backend; allowed: None, "
+                             f"{', '.join(sorted(allowed))}")
+        return backend
+
+    def _compile_step_math(self) -> None:
+        """Compile the per-step tensor math with `cfg.env.compile_backend` (off: None). Each piece has
+        fixed shapes and no host read or random draw, so it compiles as one graph (fullgraph: a break
+        is an error, not a silent slow path); the resets and the generator's draws stay eager."""
+        backend = self._check_compile_backend()
+        if backend is None:
+            return
+        for name in COMPILED_STEP_MATH:
+            setattr(self, name, torch.compile(getattr(self, name), backend=backend, fullgraph=True, dynamic=False))
+
     def _prepare_rewards(self) -> None:
         """Keep the non-zero terms, scaled by the policy dt so sums do not depend on the control rate."""
         self.reward_scales: dict[str, float] = {}
@@ -175,6 +200,7 @@ class Go2LocoJumpEnv(VecEnv):
             raise ValueError(f"cfg.noise.scales.{sorted(unknown)[0]} names no measured quantity; "
                              f"allowed: {', '.join(MeasuredState._fields)}")
         self.noise_half_widths: dict[str, float] = {}
+        self.measurement_noise: dict[str, torch.Tensor] = {}   # this step's draw per noisy quantity
         if noise.add_noise:
             self.noise_half_widths = {name: float(scale) * noise.noise_level for name, scale in scales.items()
                                       if scale * noise.noise_level > 0}
@@ -462,18 +488,31 @@ class Go2LocoJumpEnv(VecEnv):
         return (self.fall_buf | self.tracking_failure_buf).float()
 
     # ------------------------------------------------------------------ observations
-    def _measured_state(self) -> MeasuredState:
-        """The robot's state with this step's measurement noise (`cfg.noise`), drawn once per quantity."""
+    def _exact_state(self) -> MeasuredState:
         sim = self.sim
-        exact = MeasuredState(self.com_pos, self.rpy, self.com_vel, sim.base_ang_vel, sim.joint_pos,
-                              sim.joint_vel, sim.foot_pos)
+        return MeasuredState(self.com_pos, self.rpy, self.com_vel, sim.base_ang_vel, sim.joint_pos, sim.joint_vel,
+                             sim.foot_pos)
+
+    def _draw_measurement_noise(self) -> None:
+        """This step's measurement noise (`cfg.noise`), one uniform draw per noisy quantity, into buffers
+        kept from step to step. Drawn eagerly, before the observation math, so that the env's generator
+        stays outside a compiled graph (`cfg.env.compile_backend`)."""
+        if not self.noise_half_widths:
+            return
+        for name, x in self._exact_state()._asdict().items():
+            half_width = self.noise_half_widths.get(name, 0.0)
+            if half_width > 0:
+                if name not in self.measurement_noise:
+                    self.measurement_noise[name] = torch.empty_like(x)
+                self.domain_rand.uniform_(self.measurement_noise[name], -half_width, half_width)
+
+    def _measured_state(self) -> MeasuredState:
+        """The robot's state with this step's measurement noise (`_draw_measurement_noise`)."""
+        exact = self._exact_state()
         if not self.noise_half_widths:
             return exact
-        noisy = {}
-        for name, x in exact._asdict().items():
-            half_width = self.noise_half_widths.get(name, 0.0)
-            noisy[name] = x + self.domain_rand.uniform(tuple(x.shape), -half_width, half_width) if half_width > 0 \
-                else x
+        noisy = {name: x + self.measurement_noise[name] if name in self.measurement_noise else x
+                 for name, x in exact._asdict().items()}
         # the feet are measured relative to the measured COM: they inherit its noise
         noisy["foot_pos"] = noisy["foot_pos"] + (noisy["com_pos"] - self.com_pos)[:, None]
         return MeasuredState(**noisy)
@@ -541,16 +580,21 @@ class Go2LocoJumpEnv(VecEnv):
         return self.tracker.horizon(ref_cfg.horizon_steps, ref_cfg.horizon_spacing)
 
     def _build_observations(self) -> TensorDict:
+        self._draw_measurement_noise()
+        policy, critic = self._observation_tensors()
+        return TensorDict({"policy": policy, "critic": critic}, batch_size=[self.num_envs], device=self.device)
+
+    def _observation_tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The policy and critic observations, clipped, from this step's state and measurement noise."""
         clip = self.cfg.normalization.clip_observations
         policy = torch.cat(list(self._policy_terms().values()), dim=-1)
         critic = torch.cat(list(self._critic_terms().values()), dim=-1)
-        groups = {k: torch.clamp(torch.nan_to_num(v, nan=0.0), -clip, clip)
-                  for k, v in (("policy", policy), ("critic", critic))}
-        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+        return (torch.clamp(torch.nan_to_num(policy, nan=0.0), -clip, clip),
+                torch.clamp(torch.nan_to_num(critic, nan=0.0), -clip, clip))
 
     def observation_layout(self) -> dict[str, list[tuple[str, int]]]:
         """(term, size) per observation group, in the order they are concatenated."""
-        return {"policy": [(k, v.shape[-1]) for k, v in self._policy_terms().items()],
+        return {"policy": [(k, v.shape[-1]) for k, v in self._policy_terms(self._exact_state()).items()],
                 "critic": [(k, v.shape[-1]) for k, v in self._critic_terms().items()]}
 
     # ------------------------------------------------------------------ logging

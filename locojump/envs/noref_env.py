@@ -68,6 +68,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self._prepare_rewards()                       # config mistakes fail before the slow set-up
         self._prepare_noise()
         self._prepare_residual_filter()
+        self._check_compile_backend()
         planning = planning_model_from_go2(mu=cfg.controller.mu)
         self.stand_height = float(planning.stance_height)            # COM above the ground, standing
         g = cfg.gait
@@ -122,6 +123,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self._update_robot_state()
         self.tracking_sq_errors = self._tracking_sq_errors()
         self.obs_buf = self._build_observations()
+        self._compile_step_math()
 
     def _prepare_scales(self) -> None:
         c = self.cfg.control
