@@ -21,10 +21,13 @@ def wrap_angle(a: torch.Tensor) -> torch.Tensor:
 def tracking_sq_errors(com_pos: torch.Tensor, com_vel: torch.Tensor, rpy: torch.Tensor, ref_pos: torch.Tensor,
                        ref_vel: torch.Tensor, ref_rpy: torch.Tensor) -> dict[str, torch.Tensor]:
     """Squared errors [N] of the COM against the reference itself: position (m^2), velocity ((m/s)^2) and
-    orientation (roll-pitch-yaw, wrapped, rad^2). Position MSE over an episode is the report's figure."""
-    return {"position": ((com_pos - ref_pos) ** 2).sum(-1),
+    orientation (roll-pitch-yaw, wrapped, rad^2). Position MSE over an episode is the report's figure;
+    its x, y and z parts (they sum to it) show what a policy trades: the first GPU run gave up x for z."""
+    position = (com_pos - ref_pos) ** 2
+    return {"position": position.sum(-1),
             "velocity": ((com_vel - ref_vel) ** 2).sum(-1),
-            "orientation": (wrap_angle(rpy - ref_rpy) ** 2).sum(-1)}
+            "orientation": (wrap_angle(rpy - ref_rpy) ** 2).sum(-1),
+            "position_x": position[..., 0], "position_y": position[..., 1], "position_z": position[..., 2]}
 
 
 @dataclass

@@ -258,6 +258,9 @@ def test_evaluate_a_run_paired_with_the_zero_residual(trained_run, tmp_path, cap
     assert {"position_mse", "velocity_mse", "orientation_mse", "falls", "completed", "landing_errors"} <= set(zero)
     assert zero == policy and zero["num_envs"] == 2
     assert zero["falls"] == 0 and zero["completed"] == 1.0 and 0 < zero["position_mse"] < 0.0032
+    # the position MSE's x, y and z parts: each a mean of per-episode means, so they add up to it
+    parts = [zero[f"position_{axis}_mse"] for axis in "xyz"]
+    assert min(parts) >= 0 and sum(parts) == pytest.approx(zero["position_mse"], rel=1e-6)
 
 
 def test_a_run_with_a_bad_saved_config_or_no_checkpoints_is_one_line(trained_run, capsys):
