@@ -224,7 +224,11 @@ class Go2LocoJumpCfg(BaseConfig):
             completion = 100.0
 
         class tracking_weights:      # diagonal of R, per component
-            pos = (1.0, 1.0, 2.0)    # height matters most for jumps
+            # Position weighs x, y and z alike, as the report's position MSE does. With z weighted twice
+            # (1, 1, 2), the first 4096-env GPU run traded x for z: held-out x +27 %, z -20 %, position
+            # MSE +4 %. A CPU pilot with (1, 1, 1) tracked held-out position 9 % better than the
+            # controller alone; one with (1, 1, 2) was 11 % worse (README, "Residual policy").
+            pos = (1.0, 1.0, 1.0)
             rpy = (1.0, 1.0, 0.5)
             lin_vel = (1.0, 1.0, 1.0)
             ang_vel = (0.5, 0.5, 0.5)
