@@ -1061,9 +1061,6 @@ class WarpLocoJumpController:
             view = self._input_cache[key] = wp.from_torch(t, return_ctype=self._ctype_args)
         return view
 
-    def _stream(self) -> wp.Stream | None:
-        return current_warp_stream(self.device)
-
     def step(self, base_pos: torch.Tensor, base_quat: torch.Tensor, base_lin_vel: torch.Tensor,
              base_ang_vel: torch.Tensor, joint_pos: torch.Tensor, joint_vel: torch.Tensor,
              bias_torque: torch.Tensor | None, foot_contact_force: torch.Tensor, ref_index: torch.Tensor,
@@ -1099,8 +1096,8 @@ class WarpLocoJumpController:
             self._output_args[0] if ctrl is None else self._input(ctrl, (B, 12), f, "ctrl"),
             *self._output_args[1:],
         ]
-        wp.launch(controller_step_kernel, dim=B, inputs=inputs, device=self.wp_device, stream=self._stream(),
-                  block_dim=self.block_dim)
+        wp.launch(controller_step_kernel, dim=B, inputs=inputs, device=self.wp_device,
+                  stream=current_warp_stream(self.device), block_dim=self.block_dim)
         return self.output
 
     def step_tracked(self, world, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,

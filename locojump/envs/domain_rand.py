@@ -42,10 +42,10 @@ class DomainRandomizer:
         self.push_interval = max(1, int(round(cfg.push_interval_s / policy_dt)))   # policy steps
 
     def uniform(self, shape: tuple[int, ...], lo: float, hi: float) -> torch.Tensor:
-        return lo + (hi - lo) * torch.rand(shape, generator=self.generator, device=self.device)
+        return self.uniform_(torch.empty(shape, device=self.device), lo, hi)
 
     def uniform_(self, out: torch.Tensor, lo: float, hi: float) -> torch.Tensor:
-        """`out` filled in place with the values `uniform(out.shape, lo, hi)` would draw."""
+        """`out` filled in place with uniform draws in [lo, hi) from the env's generator."""
         torch.rand(out.shape, generator=self.generator, device=self.device, out=out)
         return out.mul_(hi - lo).add_(lo)
 

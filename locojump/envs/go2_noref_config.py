@@ -36,10 +36,7 @@ class Go2NoRefCfg(BaseConfig):
         nconmax: int | None = None   # MuJoCo Warp buffers; None: sized from the model
         njmax: int | None = None
         overflow = "warn"
-        # torch.compile backend for the env's per-step tensor math (state, events, terminations, rewards,
-        # observations: ~590 small ops per policy step, the uncaptured ~22 ms of a 4096-env step on an H100);
-        # None runs it eagerly. "inductor" fuses it into a few kernels on a GPU; "aot_eager" only traces it.
-        compile_backend: str | None = None
+        compile_backend: str | None = None   # as Go2LocoJumpCfg.env.compile_backend
 
     class commands:
         """Drawn per episode (locojump/envs/noref_commands.py)."""

@@ -164,18 +164,17 @@ class Go2LocoJumpEnv(VecEnv):
         self._compile_step_math()
 
     # ------------------------------------------------------------------ set-up
-    def _check_compile_backend(self) -> str | None:
+    def _check_compile_backend(self) -> None:
         backend = self.cfg.env.compile_backend
         if backend is not None and backend not in (allowed := torch._dynamo.list_backends(exclude_tags=())):
             raise ValueError(f"cfg.env.compile_backend {backend!r} is not a torch.compile backend; allowed: None, "
                              f"{', '.join(sorted(allowed))}")
-        return backend
 
     def _compile_step_math(self) -> None:
         """Compile the per-step tensor math with `cfg.env.compile_backend` (off: None). Each piece has
         fixed shapes and no host read or random draw, so it compiles as one graph (fullgraph: a break
         is an error, not a silent slow path); the resets and the generator's draws stay eager."""
-        backend = self._check_compile_backend()
+        backend = self.cfg.env.compile_backend        # checked at the start of __init__
         if backend is None:
             return
         for name in COMPILED_STEP_MATH:

@@ -275,8 +275,6 @@ class TrackedGo2:
 
     def _stream(self):
         """Torch's current stream as Warp's (None on the CPU): every launch keeps one order with torch's."""
-        if self.device.type != "cuda":
-            return None
         if self._recording_stream is not None:
             return self._recording_stream
         return current_warp_stream(self.device)
