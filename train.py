@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--load_run", default=None, help="run folder to resume from; -1: the latest")
     parser.add_argument("--checkpoint", type=int, default=-1, help="model_<K>.pt to resume from; -1: the latest")
     parser.add_argument("--headless", action="store_true", help="accepted for legged_gym scripts; there is no viewer")
+    parser.add_argument("--compile_backend", default=None,
+                        help="torch.compile backend of the env's step math (cfg.env.compile_backend), e.g. inductor "
+                             "on a GPU (default: the task config's, eager)")
     parser.add_argument("--seconds", type=float, default=10.0, help="go2_stand only: demo length in seconds")
     return parser
 

@@ -74,12 +74,14 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
 
 
 def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
-             qp_warm_start: bool = True, compile_backend: str | None = None) -> Go2LocoJumpEnv:
+             qp_warm_start: bool = True, compile_backend: str | None = None,
+             single_pass_qp: bool = False) -> Go2LocoJumpEnv:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
     cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
     cfg.controller.qp_warm_start = qp_warm_start
+    cfg.controller.qp_deferred_cold_solves = not single_pass_qp
     return Go2LocoJumpEnv(cfg, device, library=library)
 
 
@@ -159,8 +161,10 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     device = "cuda:0"
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
-    env = make_env(num_envs, device, library, compile_backend=args.compile_backend)
-    row: dict = {"num_envs": num_envs, "device": device_name(device), "compile_backend": args.compile_backend}
+    env = make_env(num_envs, device, library, compile_backend=args.compile_backend,
+                   single_pass_qp=args.single_pass_qp)
+    row: dict = {"num_envs": num_envs, "device": device_name(device), "compile_backend": args.compile_backend,
+                 "qp_deferred_cold_solves": not args.single_pass_qp}
     row["policy_steps_per_s_zero"] = policy_steps_per_s(env, args.steps, random_actions=False)
     row["policy_steps_per_s_random"] = policy_steps_per_s(env, args.steps, random_actions=True)
     free_after, _ = torch.cuda.mem_get_info()
@@ -213,6 +217,9 @@ def main() -> None:
     parser.add_argument("--cpu-only", action="store_true")
     parser.add_argument("--compile-backend", default=None,
                         help="cfg.env.compile_backend of the GPU rows (e.g. inductor; default: eager)")
+    parser.add_argument("--single-pass-qp", action="store_true",
+                        help="GPU rows: the controller step as one launch (cfg.controller.qp_deferred_cold_solves "
+                             "False; default: a warm pass, then a cold pass over the envs that need one)")
     parser.add_argument("--no-cpu", action="store_true")
     args = parser.parse_args()
     cfg = Go2LocoJumpCfg()

@@ -4,17 +4,19 @@
 # each benchmark, summary.txt, logs.tar (every log, and the examples' evaluation JSON) and run.tar (the
 # newest training run's configs, events and last checkpoint), since at most 8 files come back.
 #   first:  the CUDA checks, the 4096-env throughput and profile, then training for the rest of the command
+#   measure: the CUDA checks, the profile of one policy step at 4096 envs (two-pass and one-pass controller),
+#           4096 and 16384 envs (policy steps/s, PPO at 4096), then 4096 envs with inductor (no training)
 #   bench:  the CUDA checks, the profile of one policy step (4096, 16384 envs), then the fast-loop benchmarks
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
-#   train:  one more training chunk (resumes the newest run)
+#   train:  one more training chunk (resumes the newest run; TRAIN_ARGS: more train.py flags)
 #   eval:   paired evaluation of the newest run (zero residual beside the policy) on the GPU
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | bench | quick | train | eval}
-case $stage in first|bench|quick|train|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, bench, quick, train, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | bench | quick | train | eval}
+case $stage in first|measure|bench|quick|train|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, bench, quick, train, eval" >&2; exit 2 ;;
 esac
 limit=${LIMIT:-580}
 . "$(dirname "${BASH_SOURCE[0]}")/../benchmarks/gpu_common.sh"   # $OUT, the environment, note, run
@@ -25,7 +27,8 @@ cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop an
   note "cuda_tests rc=$?"
 }
 train_rest() {  # one training chunk for what is left of this command, less 50 s to copy the run out
-  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 > "$LOGS/train.log" 2>&1
+  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 ${TRAIN_ARGS:-} \
+    > "$LOGS/train.log" 2>&1
   note "train rc=$?"
 }
 loop_and_qp_tests=(tests/test_captured_loop.py tests/test_stance_qp_kernel.py)
@@ -36,6 +39,16 @@ case $stage in
       --ppo-iterations 2
     run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     train_rest
+    ;;
+  measure)
+    cuda_tests 150 "${loop_and_qp_tests[@]}"
+    run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
+    run profile_env_step_one_pass 45 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
+      --single-pass-qp
+    run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
+      --steps 10 --repeats 10 --ppo-iterations 2
+    run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
+      --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py

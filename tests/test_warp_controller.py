@@ -517,6 +517,56 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
     assert hit_rate >= 0.8
 
 
+@pytest.mark.slow
+def test_two_pass_step_equals_one_pass_bit_for_bit(library):
+    """The two-launch step (a warm pass deferring every env whose QP needs the interior point, then a cold
+    pass over those alone) writes exactly what one launch writes, every output and every state tensor, along
+    a closed loop with stance changes, jumps and flights; the deferred list holds exactly the envs solved
+    cold."""
+    import dataclasses
+
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2, TrackingConfig
+
+    n = 12
+    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True), ControllerConfig(),
+                       tracking=TrackingConfig(capture_graph=False))
+    world.reset(random_start=True)
+    two = world.warp_controller
+    one = WarpLocoJumpController.from_tracked(world, dataclasses.replace(world.controller.cfg,
+                                                                         qp_deferred_cold_solves=False))
+    assert two.two_pass and not one.two_pass
+    one.reset(None, world.sim.foot_pos.clone())
+    gen = torch.Generator().manual_seed(5)
+    deferred_steps = 0
+    for step in range(300):
+        if step % 5 == 0:
+            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+        state_before = [t.clone() for t in (two.time_in_state, two.last_contact, two.started, two.landed,
+                                            two.last_forces, two.liftoff_pos, two.liftoff_set, two.qp_active_set)]
+        for src, dst in zip(state_before, (one.time_in_state, one.last_contact, one.started, one.landed,
+                                           one.last_forces, one.liftoff_pos, one.liftoff_set, one.qp_active_set),
+                            strict=True):
+            dst.copy_(src)
+        expected = one.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+        world.physics_step(world.delta_state, world.delta_feet)   # the two-pass controller drives the robots
+        names = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "desired_acc", "foot_target",
+                 "com_pos", "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration",
+                 "time_in_state", "last_contact", "started", "landed", "last_forces", "liftoff_pos",
+                 "liftoff_set", "qp_active_set")
+        for name in names:
+            assert torch.equal(getattr(two, name), getattr(one, name)), f"{name} differs at step {step}"
+        for a, b in zip(two.reference, one.reference, strict=True):
+            assert torch.equal(a, b)
+        has_qp = expected.forces[..., 2].abs().sum(-1) > 0
+        cold = has_qp & (one.qp_warm != int(WarmStart.ACCEPTED))
+        count = int(two.deferred_count[0])
+        assert count == int(cold.sum()), f"step {step}: {count} deferred, {int(cold.sum())} cold solves"
+        assert sorted(two.deferred_envs[:count].tolist()) == cold.nonzero().flatten().tolist()
+        deferred_steps += 0 < count < n
+    assert deferred_steps >= 10, deferred_steps
+
+
 # ---------------------------------------------------------------------------------------------------
 # graph safety
 # ---------------------------------------------------------------------------------------------------

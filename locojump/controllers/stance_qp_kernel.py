@@ -87,6 +87,7 @@ from locojump.controllers.qp_solver import QPStatus
 from locojump.warp_streams import current_warp_stream
 
 __all__ = [
+    "DEFERRED",
     "NO_WARM_SET",
     "NUM_DUALS",
     "FusedStanceQP",
@@ -141,6 +142,11 @@ _INVALID_INPUT = wp.constant(int(QPStatus.INVALID_INPUT))
 _WARM_NONE = wp.constant(int(WarmStart.NONE))
 _WARM_ACCEPTED = wp.constant(int(WarmStart.ACCEPTED))
 _WARM_REJECTED = wp.constant(int(WarmStart.REJECTED))
+DEFERRED = -1
+"""``StanceQPSolution.status`` of a solve called with ``defer_cold`` that needs the interior point: nothing
+was solved (forces 0). It never leaves a kernel: the caller solves that environment again without
+``defer_cold`` in a second launch (see the controller kernel's two passes)."""
+_DEFERRED = wp.constant(DEFERRED)
 
 # Kinds of one-sided row (``rid``), per stance leg.
 _FX_UP = wp.constant(0)  # f_x - mu f_z <= 0
@@ -232,7 +238,7 @@ class StanceQPSolution:
     torque rows, zero when these are not used), for its default cost scale 1 / (m g)^2: stationarity reads
     H f + g + C^T y = 0, y > 0 at an upper bound, y < 0 at a lower bound."""
     status: wp.int32
-    """A :class:`~locojump.controllers.qp_solver.QPStatus` value."""
+    """A :class:`~locojump.controllers.qp_solver.QPStatus` value (or :data:`DEFERRED`, see ``defer_cold``)."""
     iterations: wp.int32
     """Interior point iterations done (0 when the warm start was accepted, or in flight)."""
     active_set: wp.int64
@@ -457,6 +463,7 @@ def solve_stance_qp(
     torque_lower: vec12f,
     torque_upper: vec12f,
     warm_set: wp.int64 = NO_WARM_SET,
+    defer_cold: wp.int32 = 0,
 ) -> StanceQPSolution:
     """Build and solve the stance-force QP of one environment (callable from any Warp kernel).
 
@@ -479,6 +486,12 @@ def solve_stance_qp(
             first, without the interior point; the answer is taken only if it passes the polish's own
             acceptance test, so it is the optimum the cold solve finds, and otherwise the cold solve runs
             from the start, unchanged (see "warm start" in the body).
+        defer_cold: nonzero to stop where the interior point would start (no warm try, or a rejected one)
+            and return status :data:`DEFERRED` (``warm`` says which), leaving the cold solve to a later call
+            without it. Why: on a GPU a warp waits for its slowest thread, so one cold solve among 32 warm
+            ones costs the warp a cold solve; solving the deferred few in a second launch over a compacted
+            list of environments lets the warm ones finish at warm-start cost. A rejected warm try leaves
+            no trace, so the later call may pass ``warm_set`` 0 and gets the same answer.
 
     Returns:
         :class:`StanceQPSolution` (forces, duals, status, iterations).
@@ -651,6 +664,9 @@ def solve_stance_qp(
                     named = named ^ bit
         if named == wp.int64(0):
             warm_try = 1
+    if defer_cold != 0 and warm_try == 0 and n_rows > 0:
+        sol.status = _DEFERRED
+        return sol
     warm_outcome = _WARM_NONE
     # The interior point's iteration `it` (a while loop: a rejected warm try runs iteration 0 again, cold).
     # rd, rhs: the row pass's r_d and the Newton right-hand side, written in place (entries 3 n_st.. stay 0).
@@ -844,6 +860,10 @@ def solve_stance_qp(
                 converged = 1
                 break
             if guess == _GUESS_WARM:
+                if defer_cold != 0:
+                    sol.status = _DEFERRED
+                    sol.warm = _WARM_REJECTED
+                    return sol
                 # rejected: iteration 0 again, cold. The warm try changed only corr, lp and dblk, which
                 # the row pass rebuilds, so the cold solve is exactly the one without a warm set.
                 warm_try = 0

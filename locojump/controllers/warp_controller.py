@@ -49,8 +49,10 @@ from locojump.controllers.locojump_controller import (
     stance_force_max,
 )
 from locojump.controllers.stance_qp_kernel import (
+    DEFERRED,
     NO_WARM_SET,
     StanceQPParams,
+    WarmStart,
     default_block_dim,
     make_stance_qp_params,
     mat43f,
@@ -63,6 +65,9 @@ from locojump.warp_streams import current_warp_stream
 
 __all__ = [
     "MAX_PATH_SAMPLES",
+    "QP_COLD_PASS",
+    "QP_SINGLE_PASS",
+    "QP_WARM_PASS",
     "ControllerParams",
     "TrackedReference",
     "WarpLocoJumpController",
@@ -82,6 +87,7 @@ __all__ = [
     "progress_at_fraction",
     "progress_from_times",
     "quat_to_matrix",
+    "reset_deferred_count_kernel",
     "raibert_foothold",
     "rotation_error",
     "rpy_to_matrix",
@@ -537,11 +543,34 @@ def _store_leg3(a: wp.array3d(dtype=wp.float32), b: int, leg: int, v: wp.vec3):
 # the controller step
 # ---------------------------------------------------------------------------------------------------
 
+QP_SINGLE_PASS = 0
+"""One launch over all envs, each solving its own QP (warm try, then cold where needed)."""
+QP_WARM_PASS = 1
+"""First of two launches: envs whose QP needs the interior point are deferred (see WarpLocoJumpController)."""
+QP_COLD_PASS = 2
+"""Second of two launches, over the deferred envs only."""
+_QP_WARM_PASS = wp.constant(QP_WARM_PASS)
+_QP_COLD_PASS = wp.constant(QP_COLD_PASS)
+_DEFERRED_OUT = wp.constant(DEFERRED)
+_WARM_REJECTED_OUT = wp.constant(int(WarmStart.REJECTED))
+
+
+@wp.kernel(enable_backward=False)
+def reset_deferred_count_kernel(deferred_count: wp.array(dtype=wp.int32)):
+    """deferred_count[0] = 0 before a warm pass (a kernel, so that it is a node of the captured step)."""
+    deferred_count[0] = 0
+
+
 
 @wp.kernel(enable_backward=False)
 def controller_step_kernel(
     p: ControllerParams,
     qp: StanceQPParams,
+    # which pass (QP_SINGLE_PASS, QP_WARM_PASS, QP_COLD_PASS: see WarpLocoJumpController.step), and the
+    # envs the warm pass left to the cold one: deferred_envs[:deferred_count[0]]
+    qp_pass: wp.int32,
+    deferred_count: wp.array(dtype=wp.int32),       # [1]
+    deferred_envs: wp.array(dtype=wp.int32),        # [B]
     # reference library: states [N,T,15] (pos, vel, acc, rpy, omega), contact [N,T,4], lengths [N]
     ref_states: wp.array3d(dtype=wp.float32),
     ref_contact: wp.array3d(dtype=wp.bool),
@@ -592,8 +621,16 @@ def controller_step_kernel(
     out_ref_rpy: wp.array2d(dtype=wp.float32),
     out_ref_omega: wp.array2d(dtype=wp.float32),
 ):
-    """One physics step of LocoJumpController.compute (as TrackedGo2.physics_step calls it) for env b."""
+    """One physics step of LocoJumpController.compute (as TrackedGo2.physics_step calls it) for env b.
+
+    In the cold pass thread i does env deferred_envs[i] (i < deferred_count[0]). An env the warm pass defers
+    writes nothing but ``qp_warm`` (how its warm try went) and its slot in the list, so the cold pass starts
+    from the same state and computes exactly what a single pass would."""
     b = wp.tid()
+    if qp_pass == _QP_COLD_PASS:
+        if b >= deferred_count[0]:
+            return
+        b = deferred_envs[b]
 
     # ---- reference at the pointer (tracker.current) + residual ----
     r = wp.int32(ref_index[b])
@@ -626,6 +663,10 @@ def controller_step_kernel(
 
     # ---- schedule (ReferenceContactSchedule.update), landed / late legs, early lift-off ----
     was_started = started[b]
+    # the schedule's new state (time in state, contact, landed), written after the QP (see the docstring)
+    new_time_in_state = wp.vec4()
+    new_contact = wp.vec4i()
+    new_landed = wp.vec4i()
     stance = wp.vec4i()        # scheduled and landed
     late = wp.vec4i()          # scheduled, not yet touched
     qp_contact = wp.vec4i()    # legs the QP may load
@@ -645,8 +686,9 @@ def controller_step_kernel(
         tis = 0.0
         if now == last_contact[b, leg] and was_started:
             tis = time_in_state[b, leg] + p.control_dt
-        time_in_state[b, leg] = tis
-        last_contact[b, leg] = now
+        new_time_in_state[leg] = tis
+        if now:
+            new_contact[leg] = 1
         remaining = float(switch_index) * p.horizon_dt
         next_duration = float(return_index - switch_index) * p.horizon_dt
         current_duration = tis + remaining
@@ -668,7 +710,8 @@ def controller_step_kernel(
 
         touching = foot_force[b, leg] > p.contact_threshold
         has_landed = now and (landed[b, leg] or touching)
-        landed[b, leg] = has_landed
+        if has_landed:
+            new_landed[leg] = 1
         if now and not has_landed:
             late[leg] = 1
         if has_landed:
@@ -695,7 +738,6 @@ def controller_step_kernel(
             lo, hi = available_torque(joint_vel[b, j], p.torque_max[j], p.speed_max[j])
             lower[j] = lo - bias_torque[b, j]
             upper[j] = hi - bias_torque[b, j]
-    started[b] = True
 
     # ---- PD law and stance QP ----
     acc_lin, acc_ang = desired_acceleration(p, com_pos, com_vel, rot, ang_vel, ref_pos, ref_vel, ref_acc, ref_rpy,
@@ -708,8 +750,26 @@ def controller_step_kernel(
     warm_set = wp.int64(NO_WARM_SET)
     if p.qp_warm_start != 0:
         warm_set = qp_active_set[b]
+    # the cold pass skips a warm try the warm pass rejected (it leaves no trace: the same cold solve)
+    rejected = qp_pass == _QP_COLD_PASS and qp_warm[b] == _WARM_REJECTED_OUT
+    if rejected:
+        warm_set = wp.int64(NO_WARM_SET)
+    defer_cold = wp.int32(0)
+    if qp_pass == _QP_WARM_PASS:
+        defer_cold = 1
     sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia_world(rot, p.inertia_body),
-                          p.qp_torque_limits, blocks, lower, upper, warm_set)
+                          p.qp_torque_limits, blocks, lower, upper, warm_set, defer_cold)
+    if sol.status == _DEFERRED_OUT:
+        qp_warm[b] = sol.warm
+        deferred_envs[wp.atomic_add(deferred_count, 0, 1)] = b
+        return
+    if rejected:
+        sol.warm = _WARM_REJECTED_OUT
+    for leg in range(4):
+        time_in_state[b, leg] = new_time_in_state[leg]
+        last_contact[b, leg] = new_contact[leg] != 0
+        landed[b, leg] = new_landed[leg] != 0
+    started[b] = True
     qp_status[b] = wp.int64(sol.status)
     qp_iterations[b] = sol.iterations
     qp_warm[b] = sol.warm
@@ -944,6 +1004,10 @@ class WarpLocoJumpController:
         self.liftoff_pos = torch.zeros(B, 4, 3, **f32)
         self.liftoff_set = torch.zeros(B, dtype=torch.bool, device=dev)
         self.qp_active_set = torch.zeros(B, dtype=torch.int64, device=dev)
+        # the two-pass step's list of envs left to the cold pass (scratch, rewritten at every step)
+        self.two_pass = bool(cfg.qp_warm_start and cfg.qp_deferred_cold_solves)
+        self.deferred_count = torch.zeros(1, dtype=torch.int32, device=dev)
+        self.deferred_envs = torch.zeros(B, dtype=torch.int32, device=dev)
         # outputs
         self.torque = torch.zeros(B, 12, **f32)
         self.forces = torch.zeros(B, 4, 3, **f32)
@@ -980,6 +1044,7 @@ class WarpLocoJumpController:
                                                 self.foot_target, self.com_pos, self.com_vel, self.contact,
                                                 self.swing_progress, self.stance_duration, self.swing_duration,
                                                 *self.reference)]
+        self._deferred_args = [wrap(self.deferred_count), wrap(self.deferred_envs)]
         self._input_cache: dict[tuple, object] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
@@ -1079,7 +1144,7 @@ class WarpLocoJumpController:
         B = self.num_envs
         f = torch.float32
         inputs = [
-            self.params, self.qp_params, *self._library_args,
+            self.params, self.qp_params, QP_SINGLE_PASS, *self._deferred_args, *self._library_args,
             self._input(ref_index, (B,), torch.int64, "ref_index"),
             self._input(ref_ptr, (B,), torch.int64, "ref_ptr"),
             self._input(base_pos, (B, 3), f, "base_pos"),
@@ -1096,8 +1161,17 @@ class WarpLocoJumpController:
             self._output_args[0] if ctrl is None else self._input(ctrl, (B, 12), f, "ctrl"),
             *self._output_args[1:],
         ]
-        wp.launch(controller_step_kernel, dim=B, inputs=inputs, device=self.wp_device,
-                  stream=current_warp_stream(self.device), block_dim=self.block_dim)
+        stream = current_warp_stream(self.device)
+        if not self.two_pass:
+            wp.launch(controller_step_kernel, dim=B, inputs=inputs, device=self.wp_device, stream=stream,
+                      block_dim=self.block_dim)
+            return self.output
+        wp.launch(reset_deferred_count_kernel, dim=1, inputs=[self._deferred_args[0]], device=self.wp_device,
+                  stream=stream, block_dim=self.block_dim)
+        for qp_pass in (QP_WARM_PASS, QP_COLD_PASS):
+            # the cold pass launches B threads (a graph keeps its launch size); those past the count return
+            wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], qp_pass, *inputs[3:]],
+                      device=self.wp_device, stream=stream, block_dim=self.block_dim)
         return self.output
 
     def step_tracked(self, world, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,

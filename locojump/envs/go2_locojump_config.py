@@ -323,6 +323,9 @@ class Go2LocoJumpCfg(BaseConfig):
         self.curriculum.enabled = False
         self.termination.max_position_error = 0.0
         self.termination.max_tilt_error_deg = 0.0
+        # eager step math: an evaluation runs anywhere, often on a CPU, where inductor is slower (and
+        # the numbers do not depend on it)
+        self.env.compile_backend = None
 
     def sampler_config(self) -> SamplerConfig:
         """A validated copy of the sampler settings (`replace` runs its checks again after edits)."""

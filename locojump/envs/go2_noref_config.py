@@ -117,6 +117,7 @@ class Go2NoRefCfg(BaseConfig):
         dr = self.domain_rand
         dr.randomize_friction = dr.randomize_payload = dr.randomize_motor_strength = dr.push_robots = False
         dr.start_lin_vel = dr.start_ang_vel = 0.0
+        self.env.compile_backend = None   # as Go2LocoJumpCfg.for_evaluation
 
 
 class Go2NoRefPPOCfg(Go2LocoJumpPPOCfg):

@@ -93,6 +93,10 @@ def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None
     env_cfg = env_cfg or spec.env_cfg()
     train_cfg = train_cfg or spec.train_cfg()
     env_cfg.env.num_envs = args.num_envs or (env_cfg.env.num_envs if on_gpu else env_cfg.env.num_envs_cpu)
+    if getattr(args, "compile_backend", None):
+        if not hasattr(env_cfg.env, "compile_backend"):
+            raise LocoJumpError(f"--compile_backend: task {args.task!r} has no compiled step math; leave it out")
+        env_cfg.env.compile_backend = args.compile_backend
     if args.seed is not None:
         train_cfg.seed = args.seed
     if args.run_name:
