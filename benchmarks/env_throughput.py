@@ -9,6 +9,7 @@ Per env count (one JSON object per line as it is measured, so a cut-off run keep
   * raw MuJoCo Warp physics steps/s of the same scene and world count (a captured graph of
     `decimation` steps, no controller), divided by `decimation`, and the ratio of the two;
   * one controller step and one stance-QP solve, each replayed from a captured CUDA graph;
+  * one MuJoCo Warp forward (what a reset runs), replayed from its graph and eager;
   * peak GPU memory (torch's allocator, and the device-wide use including warp's buffers);
   * with --ppo, one PPO iteration (collection + learning) of rsl-rl at that env count x 24 steps.
 The CPU row times one controller step for 16 envs: the Warp kernel, the torch composition with the
@@ -75,13 +76,13 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
 
 def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
              qp_warm_start: bool = True, compile_backend: str | None = None,
-             single_pass_qp: bool = False) -> Go2LocoJumpEnv:
+             two_pass_qp: bool = False) -> Go2LocoJumpEnv:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
     cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
     cfg.controller.qp_warm_start = qp_warm_start
-    cfg.controller.qp_deferred_cold_solves = not single_pass_qp
+    cfg.controller.qp_deferred_cold_solves = two_pass_qp
     return Go2LocoJumpEnv(cfg, device, library=library)
 
 
@@ -120,6 +121,17 @@ def physics_limit(num_envs: int, device: str, substeps: int, repeats: int) -> fl
     sim = Go2Sim(SimConfig(num_envs=num_envs, device=device, overflow="warn"))
     per_call = time_calls(lambda: sim.step(substeps), device, repeats)
     return num_envs * substeps / per_call
+
+
+def forward_times(num_envs: int, device: str, repeats: int) -> dict:
+    """Milliseconds of one MuJoCo Warp forward (what a reset runs after writing the new states), replayed from
+    its captured graph (`SimConfig.use_graph`, the default) and eager."""
+    out = {}
+    for use_graph in (True, False):
+        sim = Go2Sim(SimConfig(num_envs=num_envs, device=device, use_graph=use_graph, overflow="warn"))
+        sim.step(2)
+        out["reset_forward_ms" + ("" if use_graph else "_eager")] = 1e3 * time_calls(sim.forward, device, repeats)
+    return out
 
 
 def controller_and_qp_times(env: Go2LocoJumpEnv, repeats: int) -> dict:
@@ -162,9 +174,9 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
     env = make_env(num_envs, device, library, compile_backend=args.compile_backend,
-                   single_pass_qp=args.single_pass_qp)
+                   two_pass_qp=args.two_pass_qp)
     row: dict = {"num_envs": num_envs, "device": device_name(device), "compile_backend": args.compile_backend,
-                 "qp_deferred_cold_solves": not args.single_pass_qp}
+                 "qp_deferred_cold_solves": args.two_pass_qp}
     row["policy_steps_per_s_zero"] = policy_steps_per_s(env, args.steps, random_actions=False)
     row["policy_steps_per_s_random"] = policy_steps_per_s(env, args.steps, random_actions=True)
     free_after, _ = torch.cuda.mem_get_info()
@@ -177,6 +189,7 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     del env
     torch.cuda.empty_cache()
     physics = physics_limit(num_envs, device, decimation, args.repeats)
+    row.update(forward_times(num_envs, device, args.repeats))
     row["physics_steps_per_s"] = physics
     row["physics_limit_policy_steps_per_s"] = physics / decimation
     row["fraction_of_physics_limit"] = row["policy_steps_per_s_zero"] / (physics / decimation)
@@ -199,6 +212,7 @@ def cpu_row(num_envs: int, library, repeats: int) -> dict:
     env.step(torch.zeros(num_envs, NUM_ACTIONS))
     row["controller_step_ms_torch_torch_qp"] = controller_and_qp_times(env, max(2, repeats // 4))[
         "controller_step_ms_torch"]
+    row.update(forward_times(num_envs, "cpu", max(4, repeats)))
     row.update(warm_start_policy_steps(num_envs, library, max(20, 5 * repeats)))
     return row
 
@@ -217,9 +231,9 @@ def main() -> None:
     parser.add_argument("--cpu-only", action="store_true")
     parser.add_argument("--compile-backend", default=None,
                         help="cfg.env.compile_backend of the GPU rows (e.g. inductor; default: eager)")
-    parser.add_argument("--single-pass-qp", action="store_true",
-                        help="GPU rows: the controller step as one launch (cfg.controller.qp_deferred_cold_solves "
-                             "False; default: a warm pass, then a cold pass over the envs that need one)")
+    parser.add_argument("--two-pass-qp", action="store_true",
+                        help="GPU rows: the controller step as a warm pass, then a cold pass over the envs that "
+                             "need one (cfg.controller.qp_deferred_cold_solves; default: one launch)")
     parser.add_argument("--no-cpu", action="store_true")
     args = parser.parse_args()
     cfg = Go2LocoJumpCfg()

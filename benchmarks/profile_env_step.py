@@ -70,11 +70,11 @@ def _top(rows: dict[str, list[float]], steps: int, top: int, unit_key: str) -> l
 
 
 def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_size: int, top: int,
-                 compile_backend: str | None = None, single_pass_qp: bool = False) -> dict:
+                 compile_backend: str | None = None, two_pass_qp: bool = False) -> dict:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
-    cfg.controller.qp_deferred_cold_solves = not single_pass_qp
+    cfg.controller.qp_deferred_cold_solves = two_pass_qp
     env = Go2LocoJumpEnv(cfg, device, library=build_library(cfg, library_size, device))
     actions = torch.zeros(num_envs, NUM_ACTIONS, device=device)
     for _ in range(warmup):        # the first steps load the kernels and capture the physics loop
@@ -126,7 +126,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "num_envs": num_envs,
         "device": device_name(device),
         "compile_backend": compile_backend,
-        "qp_deferred_cold_solves": not single_pass_qp,
+        "qp_deferred_cold_solves": two_pass_qp,
         "torch": torch.__version__,
         "steps_profiled": steps,
         "policy_step_ms": policy_step_ms,
@@ -159,8 +159,8 @@ def main() -> None:
     parser.add_argument("--library", type=int, default=64, help="random references in the library")
     parser.add_argument("--top", type=int, default=15, help="rows of each top table")
     parser.add_argument("--compile-backend", default=None, help="cfg.env.compile_backend (default: eager)")
-    parser.add_argument("--single-pass-qp", action="store_true",
-                        help="the controller step as one launch (cfg.controller.qp_deferred_cold_solves False)")
+    parser.add_argument("--two-pass-qp", action="store_true",
+                        help="the controller step as a warm and a cold pass (cfg.controller.qp_deferred_cold_solves)")
     args = parser.parse_args()
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device here; allowed on this machine: --device cpu")
@@ -170,7 +170,7 @@ def main() -> None:
     for n in sizes:
         emit({"benchmark": "profile_env_step", **profile_step(n, args.device, args.steps, args.warmup,
                                                               args.library, args.top, args.compile_backend,
-                                                              args.single_pass_qp)})
+                                                              args.two_pass_qp)})
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@
 # each benchmark, summary.txt, logs.tar (every log, and the examples' evaluation JSON) and run.tar (the
 # newest training run's configs, events and last checkpoint), since at most 8 files come back.
 #   first:  the CUDA checks, the 4096-env throughput and profile, then training for the rest of the command
-#   measure: the CUDA checks, the profile of one policy step at 4096 envs (two-pass and one-pass controller),
+#   measure: the CUDA checks, the profile of one policy step at 4096 envs (one-pass and two-pass controller),
 #           4096 and 16384 envs (policy steps/s, PPO at 4096), then 4096 envs with inductor (no training)
 #   bench:  the CUDA checks, the profile of one policy step (4096, 16384 envs), then the fast-loop benchmarks
 #           (every env count, the PPO iterations, the QP)
@@ -43,8 +43,8 @@ case $stage in
   measure)
     cuda_tests 150 "${loop_and_qp_tests[@]}"
     run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
-    run profile_env_step_one_pass 45 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
-      --single-pass-qp
+    run profile_env_step_two_pass 45 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
+      --two-pass-qp
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \

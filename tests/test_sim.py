@@ -63,6 +63,29 @@ def test_reset_subset_only_touches_those_worlds(sim):
         sim.reset_worlds(torch.tensor([0]), qpos=torch.zeros(1, 5))
 
 
+def test_graph_forward_of_a_reset_equals_the_eager_forward():
+    """A reset's forward replays a captured graph (use_graph) and computes exactly what MuJoCo Warp's eager
+    forward does: kinematics, contacts with their forces (the touch sensors need the constraint solve) and
+    the bias forces, mid-fall with feet on the floor; and it moves no state."""
+    sims = {g: Go2Sim(SimConfig(num_envs=3, device="cpu", use_graph=g)) for g in (True, False)}
+    moved = None
+    for s in sims.values():
+        s.reset_worlds(torch.arange(3))
+        s.step(12)                                   # landing: contacts, forces, motion
+        moved = s.stand_qpos.expand(2, -1).clone()
+        moved[:, 2] -= torch.tensor([0.01, 0.02])    # pressed into the floor: contact forces at once
+        moved[:, 7] += 0.1
+        s.reset_worlds(torch.tensor([0, 2]), qpos=moved, qvel=torch.full((2, 18), 0.1))
+    graph, eager = sims[True], sims[False]
+    assert graph._forward_graph is not None and eager._forward_graph is None
+    assert (graph.foot_contact_force[[0, 2]] > 1.0).any()
+    for name in ("qpos", "qvel", "sensordata", "site_xpos", "xpos", "subtree_com", "qfrc_bias"):
+        assert torch.equal(getattr(graph, name), getattr(eager, name)), name
+    qpos = graph.qpos.clone()
+    graph.forward()
+    assert torch.equal(graph.qpos, qpos)
+
+
 def test_terrain_boxes_and_floor_height_act_per_world(sim):
     """The unactuated Go2 settles on whatever is under it: a box top at 0 (worlds 0, 3), a 10 cm step
     (world 2), or, with no box, the lowered floor 0.5 m down (world 1). The robot is dropped from 0.15 m

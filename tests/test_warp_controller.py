@@ -529,8 +529,8 @@ def test_two_pass_step_equals_one_pass_bit_for_bit(library):
     from locojump.envs.tracking import TrackedGo2, TrackingConfig
 
     n = 12
-    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True), ControllerConfig(),
-                       tracking=TrackingConfig(capture_graph=False))
+    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True),
+                       ControllerConfig(qp_deferred_cold_solves=True), tracking=TrackingConfig(capture_graph=False))
     world.reset(random_start=True)
     two = world.warp_controller
     one = WarpLocoJumpController.from_tracked(world, dataclasses.replace(world.controller.cfg,

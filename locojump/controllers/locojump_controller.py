@@ -117,12 +117,14 @@ class ControllerConfig:
     # "warm start"): the same optimum, without the interior point when the set is still right, as it is at
     # most 500 Hz steps. The torch composition (the test oracle) always solves cold.
     qp_warm_start: bool = True
-    # Warp backend with qp_warm_start: a controller step is two launches, a warm pass over all envs that
-    # defers each env whose QP needs the interior point (no warm set that fits, or a rejected try), then a
-    # cold pass over the deferred envs alone. Why: a GPU warp waits for its slowest thread, so with one
-    # launch one cold solve among 32 warm ones costs the warp a cold solve, and with ~4 % cold solves most
-    # warps pay it at every step. The same answers either way, bit for bit (tests/test_warp_controller.py).
-    qp_deferred_cold_solves: bool = True
+    # Warp backend with qp_warm_start: True makes a controller step two launches, a warm pass over all envs
+    # that defers each env whose QP needs the interior point (no warm set that fits, or a rejected try), then
+    # a cold pass over the deferred envs alone, so that a GPU warp of warm envs does not wait for one cold
+    # solve. The same answers bit for bit (tests/test_warp_controller.py). Off: measured on an H200 at 4096
+    # envs (benchmarks/RESULTS.md), the warm pass alone cost as much as the one launch (2.2 ms per physics
+    # step: the warm path, not the cold solves, is what a thread spends its time on) and the cold pass added
+    # 1.1 ms (one serial cold solve per thread).
+    qp_deferred_cold_solves: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
     # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one

@@ -325,9 +325,25 @@ class Go2Sim:
         return capture.graph
 
     def forward(self) -> None:
-        """Recompute kinematics, contacts and sensors from qpos/qvel (after writing a state)."""
-        with self._wp.ScopedDevice(self.wp_device):
-            self._mjw.forward(self.m, self.d)
+        """Recompute kinematics, contacts and sensors from qpos/qvel (after writing a state).
+
+        With `use_graph` it replays a captured graph of MuJoCo Warp's forward. Why: run eagerly, its
+        constraint solver's loop reads its stop condition back from the device at every iteration and its
+        collision step allocates scratch arrays, which on an H200 made a reset cost ~45 host syncs and
+        allocations and ~110 kernel launches, paid at nearly every policy step of a 4096-env training run
+        (some env always resets). forward moves no state (qpos, qvel, ctrl, time, the warm start), so
+        recording it, which may execute it, is harmless."""
+        wp, mjw = self._wp, self._mjw
+        with wp.ScopedDevice(self.wp_device):
+            if not self.cfg.use_graph:
+                mjw.forward(self.m, self.d)
+                return
+            if self._forward_graph is None:
+                mjw.forward(self.m, self.d)   # loads every kernel first: a capture refuses module loads
+                with wp.ScopedCapture() as capture:
+                    mjw.forward(self.m, self.d)
+                self._forward_graph = capture.graph
+            wp.capture_launch(self._forward_graph)
 
     def check_overflow(self) -> None:
         """Raise or warn (SimConfig.overflow) if any world overflowed, then clear the flags."""
