@@ -36,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--load_run", default=None, help="run folder to resume from; -1: the latest")
     parser.add_argument("--checkpoint", type=int, default=-1, help="model_<K>.pt to resume from; -1: the latest")
     parser.add_argument("--headless", action="store_true", help="accepted for legged_gym scripts; there is no viewer")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="change one config field, e.g. --set rewards.tracking_sigma.pos=0.0025 (env config) or "
+                             "--set algorithm.entropy_coef=0.01 (PPO config); repeatable; saved with the run")
     parser.add_argument("--compile_backend", default=None,
                         help="torch.compile backend of the env's step math (cfg.env.compile_backend), e.g. inductor "
                              "on a GPU (default: the task config's, eager)")

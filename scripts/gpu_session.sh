@@ -10,8 +10,9 @@
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
-#   train:  one more training chunk (resumes the newest run; TRAIN_ARGS: more train.py flags)
-#   eval:   paired evaluation of the newest run (zero residual beside the policy) on the GPU
+#   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
+#           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
+#   eval:   paired evaluation of the newest run of $EXPERIMENT on 100 held-out sequences, on the GPU
 # LIMIT: seconds this command may take in all (default 580).
 set -u
 stage=${1:?stage: first | measure | bench | quick | train | eval}
@@ -31,7 +32,7 @@ train_rest() {  # one training chunk for what is left of this command, less 50 s
     > "$LOGS/train.log" 2>&1
   note "train rc=$?"
 }
-loop_and_qp_tests=(tests/test_captured_loop.py tests/test_stance_qp_kernel.py)
+loop_and_qp_tests=(tests/test_sim.py tests/test_captured_loop.py tests/test_stance_qp_kernel.py)
 case $stage in
   first)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
@@ -73,16 +74,12 @@ case $stage in
     train_rest
     ;;
   eval)
-    latest_run=$(basename "$(ls -d logs/go2_locojump/*/ | tail -1)")
-    timeout $(( $(left) / 2 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$latest_run" \
-      --json "$OUT/eval_sampled100.json" > "$LOGS/eval_sampled100.log" 2>&1
+    # the examples' references need CasADi (their transitions), which the device image lacks: evaluate
+    # those on the CPU
+    experiment=${EXPERIMENT:-go2_locojump}
+    latest_run=$(basename "$(ls -d logs/"$experiment"/*/ | tail -1)")
+    timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$latest_run" \
+      --experiment_name "$experiment" --json "$OUT/eval_sampled100.json" > "$LOGS/eval_sampled100.log" 2>&1
     note "eval sampled rc=$?"
-    for f in examples/sequences/*.yaml; do
-      n=$(basename "$f" .yaml)
-      timeout 60 python -m locojump.evaluate --sequence "$f" --num_envs 16 --paired --load_run "$latest_run" \
-        --json "$LOGS/eval_$n.json" > "$LOGS/eval_$n.log" 2>&1
-      note "eval $n rc=$?"
-      [ "$(left)" -gt 70 ] || break
-    done
     ;;
 esac

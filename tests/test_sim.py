@@ -63,19 +63,21 @@ def test_reset_subset_only_touches_those_worlds(sim):
         sim.reset_worlds(torch.tensor([0]), qpos=torch.zeros(1, 5))
 
 
-def test_graph_forward_of_a_reset_equals_the_eager_forward():
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(
+    not torch.cuda.is_available(), reason="needs a CUDA device"))])
+def test_graph_forward_of_a_reset_equals_the_eager_forward(device):
     """A reset's forward replays a captured graph (use_graph) and computes exactly what MuJoCo Warp's eager
     forward does: kinematics, contacts with their forces (the touch sensors need the constraint solve) and
     the bias forces, mid-fall with feet on the floor; and it moves no state."""
-    sims = {g: Go2Sim(SimConfig(num_envs=3, device="cpu", use_graph=g)) for g in (True, False)}
+    sims = {g: Go2Sim(SimConfig(num_envs=3, device=device, use_graph=g)) for g in (True, False)}
     moved = None
     for s in sims.values():
         s.reset_worlds(torch.arange(3))
         s.step(12)                                   # landing: contacts, forces, motion
         moved = s.stand_qpos.expand(2, -1).clone()
-        moved[:, 2] -= torch.tensor([0.01, 0.02])    # pressed into the floor: contact forces at once
+        moved[:, 2] -= torch.tensor([0.01, 0.02], device=moved.device)   # pressed into the floor: contact forces
         moved[:, 7] += 0.1
-        s.reset_worlds(torch.tensor([0, 2]), qpos=moved, qvel=torch.full((2, 18), 0.1))
+        s.reset_worlds(torch.tensor([0, 2]), qpos=moved, qvel=torch.full((2, 18), 0.1, device=moved.device))
     graph, eager = sims[True], sims[False]
     assert graph._forward_graph is not None and eager._forward_graph is None
     assert (graph.foot_contact_force[[0, 2]] > 1.0).any()

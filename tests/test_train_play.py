@@ -67,6 +67,25 @@ def test_resume_continues_from_the_checkpoint(trained_run, capsys):
     assert len(new) == 1 and sorted(p.name for p in new[0].glob("model_*.pt")) == ["model_2.pt"]
 
 
+def test_resume_keeps_the_runs_saved_config_and_set_changes_it(trained_run):
+    """A resume rebuilds the env and PPO configs from the run's saved files (a chained run keeps what its
+    first chunk was given, not today's defaults); --set changes a field on top, and both are saved."""
+    root, run = trained_run
+    other = _copy_run(run, "tuned_for_resume")
+    (other / "model_1.pt").write_bytes((run / "model_1.pt").read_bytes())
+    saved = yaml.safe_load((other / "env_cfg.yaml").read_text())
+    saved["rewards"]["tracking_sigma"]["pos"] = 0.0031
+    (other / "env_cfg.yaml").write_text(yaml.safe_dump(saved, sort_keys=False))
+    before = {p.name for p in (root / "go2_locojump").iterdir()}
+    assert _train(root, "--resume", "--load_run", other.name, "--checkpoint", "1", "--max_iterations", "1",
+                  "--set", "rewards.scales.alive=0.3", "--set", "algorithm.entropy_coef=0.002") == 0
+    (new,) = [root / "go2_locojump" / n for n in {p.name for p in (root / "go2_locojump").iterdir()} - before]
+    env_cfg = yaml.safe_load((new / "env_cfg.yaml").read_text())
+    assert env_cfg["rewards"]["tracking_sigma"]["pos"] == 0.0031 and env_cfg["rewards"]["scales"]["alive"] == 0.3
+    assert env_cfg["reference"]["library_size_cpu"] == 4            # the run's, not the task default (16)
+    assert yaml.safe_load((new / "train_cfg.yaml").read_text())["algorithm"]["entropy_coef"] == 0.002
+
+
 def test_play_prints_metrics_and_exports(trained_run, capsys, caplog):
     root, run = trained_run
     rc = play_script.main(["--task", "go2_locojump", "--load_run", run.name, "--device", "cpu",

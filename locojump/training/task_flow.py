@@ -85,6 +85,7 @@ def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None
     import yaml
 
     from locojump.envs.device import resolve_device
+    from locojump.training.overrides import apply_overrides
     from locojump.training.runner import LocoJumpRunner, read_checkpoint, zero_last_layer
 
     check_counts(args)
@@ -92,6 +93,16 @@ def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None
     on_gpu = device.startswith("cuda")
     env_cfg = env_cfg or spec.env_cfg()
     train_cfg = train_cfg or spec.train_cfg()
+    resume_from = None
+    if args.resume:                                      # checked before the slow set-up
+        name = getattr(args, "experiment_name", None) or train_cfg.runner.experiment_name
+        resumed_run = find_run(Path(args.log_root) / name, args.load_run, spec.name)
+        resume_from = find_checkpoint(resumed_run, args.checkpoint)
+        read_checkpoint(resume_from, map_location="cpu")
+        # a resume continues the run as it was configured (its saved files), not with today's defaults;
+        # --set and the flags below change it from there
+        env_cfg, train_cfg = load_run_configs(spec, resumed_run)
+    apply_overrides(env_cfg, train_cfg, getattr(args, "set", None) or [])
     env_cfg.env.num_envs = args.num_envs or (env_cfg.env.num_envs if on_gpu else env_cfg.env.num_envs_cpu)
     if getattr(args, "compile_backend", None):
         if not hasattr(env_cfg.env, "compile_backend"):
@@ -107,10 +118,6 @@ def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None
     iterations = args.max_iterations or (runner_cfg.max_iterations if on_gpu else runner_cfg.max_iterations_cpu)
     runner_cfg.max_iterations = iterations
     experiment_dir = Path(args.log_root) / runner_cfg.experiment_name
-    resume_from = None
-    if args.resume:                                      # checked before the slow set-up
-        resume_from = find_checkpoint(find_run(experiment_dir, args.load_run, spec.name), args.checkpoint)
-        read_checkpoint(resume_from, map_location="cpu")
 
     seed_everything(train_cfg.seed)
     env = spec.make_env(env_cfg, device, train_cfg.seed)
