@@ -81,7 +81,8 @@ class TaskSpec:
 
 
 def train(spec: TaskSpec, args: argparse.Namespace, env_cfg=None, train_cfg=None) -> int:
-    """PPO on `spec`'s env. `env_cfg` / `train_cfg` (config objects) override the defaults, e.g. in tests."""
+    """PPO on `spec`'s env. `env_cfg` / `train_cfg` (config objects) override the defaults, e.g. in tests; a
+    resume takes the resumed run's saved configs instead. Then `args.set` (KEY=VALUE) and the flags apply."""
     import yaml
 
     from locojump.envs.device import resolve_device
