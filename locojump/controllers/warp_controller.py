@@ -26,6 +26,10 @@ Per env b the kernel does what ``TrackedGo2.physics_step`` does before the physi
 4. the swing legs (``SwingLegController.compute`` with the terrain of ref[b] for the landing heights and
    the swing path), torque assembly and the torque-speed limits.
 
+With ``ControllerConfig.qp_deferred_cold_solves`` a step is two launches of the kernel (QP_WARM_PASS over all
+envs, QP_COLD_PASS over the envs the first deferred to a cold QP solve), bit-identical to one launch; off
+by default, since on an H200 it was slower (see the config field).
+
 It updates the controller state in place and writes preallocated outputs; :class:`WarpLocoJumpController`
 holds both as torch tensors and launches the kernel on torch's current stream, allocating nothing, so the
 step can be captured in a CUDA graph.
