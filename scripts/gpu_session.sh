@@ -42,7 +42,8 @@ case $stage in
     train_rest
     ;;
   measure)
-    cuda_tests 150 "${loop_and_qp_tests[@]}"
+    # 150 s ran out while the kernels compiled on a fresh H200 (session 14): no verdict
+    cuda_tests 210 "${loop_and_qp_tests[@]}"
     run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     run profile_env_step_two_pass 45 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
       --two-pass-qp
