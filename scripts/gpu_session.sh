@@ -4,21 +4,29 @@
 # each benchmark, summary.txt, logs.tar (every log, and the examples' evaluation JSON) and run.tar (the
 # newest training run's configs, events and last checkpoint), since at most 8 files come back.
 #   first:  the CUDA checks, the 4096-env throughput and profile, then training for the rest of the command
-#   measure: the CUDA checks, the profile of one policy step at 4096 envs (one-pass and two-pass controller),
-#           4096 and 16384 envs (policy steps/s, PPO at 4096), then 4096 envs with inductor (no training)
+#   measure: the profile of one policy step at 4096 envs, 4096 and 16384 envs (policy steps/s, PPO at 4096),
+#           the CUDA checks, then 4096 envs with inductor (no training)
 #   bench:  the CUDA checks, the profile of one policy step (4096, 16384 envs), then the fast-loop benchmarks
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
+#   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
+#           all at once on the one GPU: a 4096-env run keeps it busy a third of the time (the loop is host-bound,
+#           benchmarks/RESULTS.md), so three runs share it at little cost each. Each variant's run.tar comes
+#           back as $OUT/<EXPERIMENT>/run.tar, its log in logs.tar (at most 8 files come back: keep to 5 variants)
 #   eval:   paired evaluation of the newest run of $EXPERIMENT on 100 held-out sequences, on the GPU
+# NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | bench | quick | train | eval}
-case $stage in first|measure|bench|quick|train|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, bench, quick, train, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | bench | quick | train | sweep | eval}
+case $stage in first|measure|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
+if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
+  echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
+fi
 limit=${LIMIT:-580}
 . "$(dirname "${BASH_SOURCE[0]}")/../benchmarks/gpu_common.sh"   # $OUT, the environment, note, run
 left() { echo $(( limit - ($(date +%s) - gpu_t0) )); }
@@ -28,9 +36,24 @@ cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop an
   note "cuda_tests rc=$?"
 }
 train_rest() {  # one training chunk for what is left of this command, less 50 s to copy the run out
-  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs 4096 ${TRAIN_ARGS:-} \
-    > "$LOGS/train.log" 2>&1
+  CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT" bash scripts/train_chunk.sh --num_envs "${NUM_ENVS:-4096}" \
+    ${TRAIN_ARGS:-} > "$LOGS/train.log" 2>&1
   note "train rc=$?"
+}
+sweep() {  # one chunk of every variant of $SWEEP side by side, each with its own experiment folder and $OUT/<name>
+  local names=() pids=() name flags i
+  while read -r name flags; do
+    case $name in ''|'#'*) continue ;; esac
+    mkdir -p "$OUT/$name"
+    # a few CPU threads each: the runs share the host, whose single Python thread per run is the bottleneck
+    OMP_NUM_THREADS=4 EXPERIMENT=$name CHUNK_SECONDS=$(( $(left) - 50 )) OUT="$OUT/$name" \
+      bash scripts/train_chunk.sh --num_envs "${NUM_ENVS:-4096}" $flags > "$LOGS/train_$name.log" 2>&1 &
+    names+=("$name"); pids+=($!)
+  done < "$SWEEP"
+  note "sweep: ${names[*]}"
+  for i in "${!pids[@]}"; do
+    wait "${pids[$i]}"; note "sweep ${names[$i]} rc=$? $(grep -c 'Learning iteration' "$LOGS/train_${names[$i]}.log") iterations"
+  done
 }
 loop_and_qp_tests=(tests/test_sim.py tests/test_captured_loop.py tests/test_stance_qp_kernel.py)
 case $stage in
@@ -42,13 +65,12 @@ case $stage in
     train_rest
     ;;
   measure)
-    # 150 s ran out while the kernels compiled on a fresh H200 (session 14): no verdict
-    cuda_tests 210 "${loop_and_qp_tests[@]}"
-    run profile_env_step 60 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
-    run profile_env_step_two_pass 45 python benchmarks/profile_env_step.py --device cuda --num_envs 4096 \
-      --two-pass-qp
+    # The timings first, then the CUDA checks on the kernels they compiled (150 s ran out while a fresh H200
+    # compiled them for the tests, session 14: no verdict), then inductor with what is left
+    run profile_env_step 90 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
+    cuda_tests 120 "${loop_and_qp_tests[@]}"
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
@@ -73,6 +95,9 @@ case $stage in
     ;;
   train)
     train_rest
+    ;;
+  sweep)
+    sweep
     ;;
   eval)
     # the examples' references need CasADi (their transitions), which the device image lacks: evaluate
