@@ -12,7 +12,11 @@ Per policy step (zero actions, after the warm-up steps that capture the physics 
   * on CUDA, from the profiler: kernel launches issued by the host (runtime and driver API, Warp's
     included) and graph launches, the GPU's busy time (the kernels' summed durations, those inside
     graphs included), and the top kernels by device time;
-  * the top host ops by self time.
+  * the top host ops by self time;
+  * on CUDA, `torch_sync_sites`: the lines of LocoJump whose torch calls synchronised with the GPU in
+    one step (torch.cuda.set_sync_debug_mode), with their counts: the profiler counts every
+    cudaStreamSynchronize, but only torch's own host reads (`host_syncs`) are aten ops, and a copy
+    from host memory to the GPU synchronises too.
 Issue 12 asks for this table wherever a throughput target is missed.
 """
 
@@ -21,6 +25,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import traceback
+import warnings
 from collections import defaultdict
 from pathlib import Path
 
@@ -62,6 +68,28 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
+def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, int]:
+    """file:line of the innermost LocoJump frame -> torch calls that synchronised there, over one step."""
+    sites: dict[str, int] = defaultdict(int)
+    project = str(Path(__file__).resolve().parents[1] / "locojump")
+
+    def record(message, category, filename, lineno, file=None, line=None):
+        frames = [f for f in traceback.extract_stack() if f.filename.startswith(project)]
+        where = f"{Path(frames[-1].filename).relative_to(project)}:{frames[-1].lineno}" if frames else filename
+        sites[where] += 1
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = record
+        torch.cuda.set_sync_debug_mode("warn")
+        try:
+            env.step(actions)
+            torch.cuda.synchronize()
+        finally:
+            torch.cuda.set_sync_debug_mode("default")
+    return dict(sorted(sites.items(), key=lambda kv: -kv[1]))
+
+
 def _top(rows: dict[str, list[float]], steps: int, top: int, unit_key: str) -> list[dict]:
     """rows: name -> [count, total us]; the `top` largest by total, per policy step."""
     ranked = sorted(rows.items(), key=lambda kv: kv[1][1], reverse=True)[:top]
@@ -100,6 +128,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
     _sync(device)
 
     cuda = device.startswith("cuda")
+    sync_sites = _torch_sync_sites(env, actions) if cuda else None
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
     with profile(activities=activities) as prof:
         for _ in range(steps):
@@ -145,6 +174,9 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
             "gpu_busy_ms_per_step": busy_us / steps / 1e3,
             "gpu_busy_fraction": busy_us / steps / 1e3 / policy_step_ms,
             "top_kernels_by_device_time": _top(kernels, steps, top, "device_ms_per_step"),
+            "stream_syncs_per_step": sum(host_ops[name][0] for name in ("cudaStreamSynchronize",
+                                                                         "cuStreamSynchronize")) / steps,
+            "torch_sync_sites": sync_sites,
         })
     return result
 

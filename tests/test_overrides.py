@@ -21,7 +21,8 @@ def test_fields_of_both_configs_and_of_the_controller_dataclass_are_set():
     assert env_cfg.controller.swing.kp == 70.0 and env_cfg.controller.swing.kd == Go2LocoJumpCfg().controller.swing.kd
     assert env_cfg.env.compile_backend == "inductor" and env_cfg.curriculum.enabled is False
     fresh = Go2LocoJumpCfg()                                      # class defaults untouched
-    assert fresh.rewards.tracking_sigma.pos == 0.01 and fresh.controller.swing.kp != 70.0
+    assert fresh.rewards.tracking_sigma.pos == Go2LocoJumpCfg.rewards.tracking_sigma.pos != 0.0025
+    assert fresh.controller.swing.kp != 70.0
 
 
 @pytest.mark.parametrize(("item", "message"), [

@@ -151,7 +151,12 @@ class Go2LocoJumpCfg(BaseConfig):
         compile_backend: str | None = None
 
     class reference:
-        library_size = 512           # random references sampled once at start-up
+        # Random references sampled once at start-up, one per env at 4096 envs. With 512, the second GPU run
+        # tracked its own training references 15 % better than the controller alone and held-out ones 16 %
+        # worse: it had learned the references, not the tracking. With 4096, all three variants of a sweep
+        # beat the controller on 100 held-out references after 288 iterations (README, "Residual policy").
+        # They cost ~50 s of sampling at start-up and ~1.7 GB of GPU memory.
+        library_size = 4096
         library_size_cpu = 16
         seed = 0
         random_start = True          # start episodes at a random step of the reference
@@ -202,7 +207,11 @@ class Go2LocoJumpCfg(BaseConfig):
 
         class scales:
             # exp(-||x - x_ref||^2_R / sigma) against the reference itself, never x_ref + dx (see the env)
-            tracking_pos = 2.5
+            # 5 (was 2.5) with sigma 0.001 (was 0.01): the evaluation measures position MSE, which the errors
+            # of 2-7 cm make; exp(-e^2/0.01) is nearly flat there (a constant 1.4 cm lead that cuts held-out
+            # position MSE by 31 % earned 0.7 % more reward). Held-out position MSE against the controller
+            # alone after 288 iterations at 4096 references: -12 % with 2.5, -19 % with 5 (one seed each).
+            tracking_pos = 5.0
             tracking_rpy = 0.5
             tracking_lin_vel = 1.0
             tracking_ang_vel = 0.5
@@ -234,7 +243,7 @@ class Go2LocoJumpCfg(BaseConfig):
             ang_vel = (0.5, 0.5, 0.5)
 
         class tracking_sigma:        # exp(-e^2 / sigma): an error of sqrt(sigma) gives exp(-1)
-            pos = 0.01               # 10 cm
+            pos = 0.001              # 3.2 cm (see scales.tracking_pos)
             rpy = 0.05               # 0.22 rad
             lin_vel = 0.25           # 0.5 m/s
             ang_vel = 1.0            # 1 rad/s

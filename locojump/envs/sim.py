@@ -181,7 +181,13 @@ class Go2Sim:
         self.base_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "base_collision")
         ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(self.cfg.terrain_boxes)]
         self.terrain_geom_ids = [i for i in ids if i >= 0]
-        self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32)
+        # On the device, like the index tensors: a reset copying them from the host would wait for the GPU
+        # (a copy from pageable host memory synchronises), and a reset happens at nearly every policy step
+        self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32, device=self.device)
+        base = self.base_body_id
+        self._nominal_base_ipos = torch.as_tensor(mjm.body_ipos[base], dtype=torch.float32, device=self.device)
+        self._nominal_base_inertia = torch.as_tensor(mjm.body_inertia[base], dtype=torch.float32, device=self.device)
+        self._parked_terrain_pos = torch.tensor([0.0, 0.0, TERRAIN_PARKED_Z], device=self.device)
 
     def _views(self) -> None:
         wp, d, m = self._wp, self.d, self.m
@@ -373,15 +379,15 @@ class Go2Sim:
         if env_ids.numel() == 0:
             return
         if qpos is None:
-            qpos = self.stand_qpos.to(self.qpos.device).expand(len(env_ids), -1)
+            qpos = self.stand_qpos.expand(len(env_ids), -1)
         if qvel is None:
             qvel = torch.zeros(len(env_ids), self.qvel.shape[1], device=self.qvel.device)
         if qpos.shape != (len(env_ids), self.qpos.shape[1]) or qvel.shape != (len(env_ids), self.qvel.shape[1]):
             raise ValueError(f"reset states must be [{len(env_ids)}, {self.qpos.shape[1]}] qpos and "
                              f"[{len(env_ids)}, {self.qvel.shape[1]}] qvel; got {tuple(qpos.shape)} and "
                              f"{tuple(qvel.shape)}")
-        self.qpos[env_ids] = qpos.to(self.qpos.dtype)
-        self.qvel[env_ids] = qvel.to(self.qvel.dtype)
+        self.qpos[env_ids] = qpos.to(self.qpos.device, self.qpos.dtype)
+        self.qvel[env_ids] = qvel.to(self.qvel.device, self.qvel.dtype)
         self.ctrl[env_ids] = 0.0
         self.qacc_warmstart[env_ids] = 0.0
         # MuJoCo Warp's forward has no world mask: it would move every world's sensors and kinematics on to
@@ -415,9 +421,9 @@ class Go2Sim:
         dtype = self.body_mass.dtype
         mass = mass.to(self.body_mass.device, dtype)
         self.body_mass[:, b] = nominal + mass
-        self.body_ipos[:, b] = torch.as_tensor(mjm.body_ipos[b], dtype=dtype, device=mass.device) + com_shift.to(mass)
+        self.body_ipos[:, b] = self._nominal_base_ipos.to(dtype) + com_shift.to(mass)
         scale = ((nominal + mass) / nominal)[:, None]
-        self.body_inertia[:, b] = torch.as_tensor(mjm.body_inertia[b], dtype=dtype, device=mass.device) * scale
+        self.body_inertia[:, b] = self._nominal_base_inertia.to(dtype) * scale
         for body in {0, b}:       # the world and the trunk (the robot's root) hold the whole robot
             self.body_subtreemass[:, body] = float(mjm.body_subtreemass[body]) + mass
 
@@ -442,7 +448,7 @@ class Go2Sim:
             raise ValueError(f"{centers.shape[1]} terrain boxes asked for but the model has {k}; "
                              "regenerate the scene with more (NUM_TERRAIN_BOXES)")
         ids = self.terrain_geom_ids[: centers.shape[1]]
-        parked = torch.tensor([0.0, 0.0, TERRAIN_PARKED_Z], device=centers.device)
+        parked = self._parked_terrain_pos.to(centers.device)
         pos = torch.where(valid[..., None], centers, parked)
         size = torch.where(valid[..., None], half_sizes, torch.full_like(half_sizes, 0.1))
         self.geom_pos[:, ids] = pos.to(self.geom_pos.dtype)
@@ -453,7 +459,8 @@ class Go2Sim:
         unused = self.terrain_geom_ids[centers.shape[1]:]
         if unused:
             self.geom_pos[:, unused] = parked.to(self.geom_pos.dtype)
-        floor = torch.as_tensor(floor_height, device=self.geom_pos.device, dtype=self.geom_pos.dtype)
+        # a float is written as a scalar: torch.as_tensor of it on a GPU would be a synchronising host copy
+        floor = floor_height.to(self.geom_pos.dtype) if isinstance(floor_height, torch.Tensor) else float(floor_height)
         self.geom_pos[:, self.floor_geom_id, 2] = floor
         # the world body sits at the origin with identity orientation: world pose = local pose
         static = [*self.terrain_geom_ids, self.floor_geom_id]

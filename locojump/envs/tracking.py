@@ -210,7 +210,7 @@ class TrackedGo2:
         self.tracker.reset(ids, random_start=random_start, generator=generator, new_reference=new_reference)
         self._place_terrain()
         state = self.tracker.current()["state"][ids]
-        qpos = self.sim.stand_qpos.to(self.device).expand(len(ids), -1).clone()
+        qpos = self.sim.stand_qpos.expand(len(ids), -1).clone()
         offset = self.controller.com_offset
         qpos[:, 0:3] = state[:, POS] - offset
         qvel = torch.zeros(len(ids), self.sim.qvel.shape[1], device=self.device)
