@@ -66,8 +66,10 @@ case $stage in
     ;;
   measure)
     # The timings first, then the CUDA checks on the kernels they compiled (150 s ran out while a fresh H200
-    # compiled them for the tests, session 14: no verdict), then inductor with what is left
-    run profile_env_step 90 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
+    # compiled them for the tests, session 14: no verdict), then inductor with what is left. The profile
+    # compiles every kernel on a fresh machine: 90 s ran out doing so on an H100 (session 15); warm, it
+    # takes 41 s.
+    run profile_env_step 200 python benchmarks/profile_env_step.py --device cuda --num_envs 4096
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     cuda_tests 120 "${loop_and_qp_tests[@]}"
