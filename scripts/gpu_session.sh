@@ -13,8 +13,8 @@
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
-#           all at once on the one GPU: a 4096-env run keeps it busy a third of the time (the loop is host-bound,
-#           benchmarks/RESULTS.md), so three runs share it at little cost each. Each variant's run.tar comes
+#           all at once on the one GPU, for comparisons: on an H100 three 4096-env runs did 1.2x the work of one
+#           (2.9 s per iteration each against 1.1 s alone; one keeps it busy half the time). Each variant's run.tar comes
 #           back as $OUT/<EXPERIMENT>/run.tar, its log in logs.tar (at most 8 files come back: keep to 5 variants)
 #   eval:   paired evaluation of the newest run of $EXPERIMENT on 100 held-out sequences, on the GPU
 # NUM_ENVS: envs of a training chunk (default 4096).

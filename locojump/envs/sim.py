@@ -334,11 +334,11 @@ class Go2Sim:
         """Recompute kinematics, contacts and sensors from qpos/qvel (after writing a state).
 
         With `use_graph` it replays a captured graph of MuJoCo Warp's forward. Why: run eagerly, its
-        constraint solver's loop reads its stop condition back from the device at every iteration and its
-        collision step allocates scratch arrays, which on an H200 made a reset cost ~45 host syncs and
-        allocations and ~110 kernel launches, paid at nearly every policy step of a 4096-env training run
-        (some env always resets). forward moves no state (qpos, qvel, ctrl, time, the warm start), so
-        recording it, which may execute it, is harmless."""
+        constraint solver's loop reads its stop condition back from the device at every iteration, its
+        collision step allocates scratch arrays, and it launches ~110 kernels one by one; a reset pays that
+        at nearly every policy step of a 4096-env training run (some env always resets). On an H100 at 4096
+        worlds the graph takes 0.43 ms against 13.2 ms eager (benchmarks/RESULTS.md). forward moves no
+        state (qpos, qvel, ctrl, time, the warm start), so recording it, which may execute it, is harmless."""
         wp, mjw = self._wp, self._mjw
         with wp.ScopedDevice(self.wp_device):
             if not self.cfg.use_graph:
