@@ -16,7 +16,9 @@ Per policy step (zero actions, after the warm-up steps that capture the physics 
   * on CUDA, `torch_sync_sites`: the lines of LocoJump whose torch calls synchronised with the GPU in
     one step (torch.cuda.set_sync_debug_mode), with their counts: the profiler counts every
     cudaStreamSynchronize, but only torch's own host reads (`host_syncs`) are aten ops, and a copy
-    from host memory to the GPU synchronises too.
+    from host memory to the GPU synchronises too;
+  * on CUDA, `stream_sync_callers`: every stream synchronisation of one step (Warp's too) by the innermost
+    LocoJump frame and aten op that issued it.
 Issue 12 asks for this table wherever a throughput target is missed.
 """
 
@@ -44,7 +46,19 @@ from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_librar
 # host API calls that put one kernel on a stream, and those that launch a whole captured graph
 KERNEL_LAUNCH_CALLS = ("cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx")
 GRAPH_LAUNCH_CALLS = ("cudaGraphLaunch", "cuGraphLaunch")
-HOST_SYNC_OPS = ("nonzero", "_local_scalar_dense")
+# aten ops that read device memory on the host (a GPU waits for them), seen on any device; indexing by a
+# boolean mask does too (it runs nonzero inside the op, out of the dispatcher's sight)
+HOST_SYNC_OPS = ("nonzero", "_local_scalar_dense", "is_nonzero", "masked_select", "repeat_interleave",
+                 "unique", "_unique2", "unique_consecutive", "argwhere")
+MASK_INDEX_OPS = ("index", "index_put", "index_put_", "_index_put_impl_")
+
+
+def _reads_on_host(name: str, args: tuple) -> bool:
+    if name in HOST_SYNC_OPS:
+        return True
+    if name in MASK_INDEX_OPS and len(args) > 1 and isinstance(args[1], (list, tuple)):
+        return any(isinstance(t, torch.Tensor) and t.dtype in (torch.bool, torch.uint8) for t in args[1])
+    return False
 
 
 class _OpCounter(TorchDispatchMode):
@@ -58,7 +72,7 @@ class _OpCounter(TorchDispatchMode):
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         self.ops += 1
         name = str(func.overloadpacket).split(".")[-1]
-        if name in HOST_SYNC_OPS:
+        if _reads_on_host(name, args):
             self.syncs[name] += 1
         return func(*args, **(kwargs or {}))
 
@@ -88,6 +102,32 @@ def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, i
         finally:
             torch.cuda.set_sync_debug_mode("default")
     return dict(sorted(sites.items(), key=lambda kv: -kv[1]))
+
+
+STREAM_SYNC_CALLS = ("cudaStreamSynchronize", "cuStreamSynchronize")
+
+
+def _stream_sync_callers(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, int]:
+    """Who issued each stream synchronisation of one step: the innermost LocoJump function, the innermost
+    aten op ("no aten op": Warp or MuJoCo Warp, say) and the direct caller around the call (profiler with
+    Python stacks). `torch_sync_sites` sees only torch's calls; this sees every one."""
+    with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA], with_stack=True) as prof:
+        env.step(actions)
+        torch.cuda.synchronize()
+    callers: dict[str, int] = defaultdict(int)
+    for event in prof.events():
+        if event.name not in STREAM_SYNC_CALLS:
+            continue
+        frame, op, parent = None, None, event.cpu_parent
+        caller = parent.name.rsplit("site-packages/", 1)[-1] if parent is not None else "?"
+        while parent is not None:
+            if op is None and parent.name.startswith("aten::"):
+                op = parent.name
+            if frame is None and "locojump/" in parent.name:
+                frame = parent.name.split("locojump/", 1)[1]
+            parent = parent.cpu_parent
+        callers[f"{frame or 'outside locojump'} | {op or 'no aten op'} | {caller}"] += 1
+    return dict(sorted(callers.items(), key=lambda kv: -kv[1]))
 
 
 def _top(rows: dict[str, list[float]], steps: int, top: int, unit_key: str) -> list[dict]:
@@ -129,6 +169,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
 
     cuda = device.startswith("cuda")
     sync_sites = _torch_sync_sites(env, actions) if cuda else None
+    sync_callers = _stream_sync_callers(env, actions) if cuda else None
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
     with profile(activities=activities) as prof:
         for _ in range(steps):
@@ -174,9 +215,9 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
             "gpu_busy_ms_per_step": busy_us / steps / 1e3,
             "gpu_busy_fraction": busy_us / steps / 1e3 / policy_step_ms,
             "top_kernels_by_device_time": _top(kernels, steps, top, "device_ms_per_step"),
-            "stream_syncs_per_step": sum(host_ops[name][0] for name in ("cudaStreamSynchronize",
-                                                                         "cuStreamSynchronize")) / steps,
+            "stream_syncs_per_step": sum(host_ops[name][0] for name in STREAM_SYNC_CALLS) / steps,
             "torch_sync_sites": sync_sites,
+            "stream_sync_callers": sync_callers,
         })
     return result
 

@@ -123,8 +123,41 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     common = {"run": run_dir.name if run_dir is not None else None,
               "checkpoint": checkpoint.name if checkpoint is not None else None, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
-    return {**common, **{name: _group_metrics(r["episodes"], r["landing"], ids, per_jump)
-                         for name, ids in groups.items()}}
+    out = {**common, **{name: _group_metrics(r["episodes"], r["landing"], ids, per_jump)
+                        for name, ids in groups.items()}}
+    if not per_jump:   # sampled references, one env each: which of them fell, and how well each was tracked
+        out["per_reference"] = _per_reference(library, {name: r["episodes"].per_env(ids)
+                                                        for name, ids in groups.items()})
+    return out
+
+
+def _describe_segments(segments: list[dict]) -> str:
+    """One reference's primitives in a line, e.g. "trot 1.13m/s 2.4s | jump d=0.56 h=0.10 gap=0.00 | stand 0.6s"."""
+    parts = []
+    for s in segments:
+        t, kind = s.get("target", {}), s["type"]
+        if kind == "jump":
+            parts.append(f"jump d={t['distance']:.2f} h={t['height']:.2f} gap={t['gap']:.2f}")
+        elif kind in ("trot", "approach"):
+            parts.append(f"{kind} {t['speed']:.2f}m/s {s['t_end'] - s['t_start']:.1f}s")
+        else:
+            parts.append(f"{kind} {s['t_end'] - s['t_start']:.1f}s")
+    return " | ".join(parts)
+
+
+def _per_reference(library, groups: dict[str, dict[str, list]]) -> list[dict]:
+    """Per held-out reference (env i of each group tracks reference i): its primitives and each group's
+    position MSE and fall, so that falls can be traced to the references that cause them."""
+    segments = getattr(library, "segments", None)
+    rows = []
+    for i in range(len(next(iter(groups.values()))["fell"])):
+        row = {"index": i}
+        if segments is not None:
+            row["segments"] = _describe_segments(segments[i])
+        for name, values in groups.items():
+            row[name] = {"position_mse": values["position_mse"][i], "fell": values["fell"][i]}
+        rows.append(row)
+    return rows
 
 
 def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,

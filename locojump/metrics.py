@@ -100,3 +100,9 @@ class FirstEpisodeSums:
                     "num_envs": int(self.steps[ids].numel())})
         out.update({f"reference_{k}_s": float(v[ids].mean()) for k, v in self.time_shift_sums.items()})
         return out
+
+    def per_env(self, ids: slice = slice(None)) -> dict[str, list]:
+        """The same episode figures env by env (lists over `ids`): position MSE, fell, completed."""
+        count = self.steps[ids].clamp(min=1)
+        return {"position_mse": (self.sq_error_sums["position"][ids] / count).tolist(),
+                "fell": self.fell[ids].tolist(), "completed": self.completed[ids].tolist()}

@@ -6,7 +6,8 @@
 #   CHUNK_SECONDS=480 bash scripts/train_chunk.sh --num_envs 4096
 # With OUT set, the newest run's configs, TensorBoard events and last checkpoint are packed as $OUT/run.tar
 # (runs/<run>/...: one file, as the GPU machine returns at most 8); `tar -xf run.tar -C logs/<experiment>`
-# --strip-components 1 puts the run folder back.
+# --strip-components 1 puts the run folder back. The chunk's other checkpoints come as actor-only copies in
+# $OUT/checkpoints.tar (scripts/actor_checkpoints.py; same layout), for evaluation only.
 set -u
 budget=${CHUNK_SECONDS:-480}
 experiment=${EXPERIMENT:-go2_locojump}
@@ -29,6 +30,8 @@ if [ -n "${OUT:-}" ] && [ -n "$newest" ]; then
   [ "$best" -ge 0 ] && cp "$newest/model_$best.pt" "$dest"/
   tar -cf "$OUT/run.tar.tmp" -C "$stage" runs && mv "$OUT/run.tar.tmp" "$OUT/run.tar"
   rm -rf "$stage"
+  # the chunk's other checkpoints, actor only (~1.3 MB each), to pick the best iteration afterwards
+  [ "$(ls "$newest"/model_*.pt 2>/dev/null | wc -l)" -gt 1 ] && python scripts/actor_checkpoints.py "$newest" "$OUT/checkpoints.tar"
 fi
 # 130: stopped at the time budget with a checkpoint saved, as planned
 [ "$rc" = 130 ] && rc=0

@@ -157,6 +157,22 @@ def test_moving_the_target_onto_the_robot_earns_nothing(env):
     assert tracking > 0 and "reference_pos" not in env.reward_scales
 
 
+def test_tracking_pos_sq_is_linear_in_the_squared_error_the_evaluation_averages(env):
+    """max(0, 1 - e^2 / sigma) for the same e^2 as the metric's position error, alike on every axis, 0 beyond."""
+    env.reset()
+    env.step(torch.zeros(2, NUM_ACTIONS))
+    sigma = env.tracking_sigma["pos_sq"]
+    ref = env.ref_state[:, 0:3].clone()
+    for offset, expected in (([0.03, 0.0, 0.0], 1 - 0.0009 / sigma), ([0.0, 0.0, 0.03], 1 - 0.0009 / sigma),
+                             ([0.02, 0.02, 0.01], 1 - 0.0009 / sigma), ([0.2, 0.0, 0.0], 0.0)):
+        env.com_pos = ref + torch.tensor(offset)
+        env._reward_errors = env._reference_errors()
+        torch.testing.assert_close(env._reward_tracking_pos_sq(), torch.full((2,), expected), rtol=0, atol=1e-5)
+        env.tracking_sq_errors = env._tracking_sq_errors()
+        torch.testing.assert_close(env.tracking_sq_errors["position"], torch.full((2,), sum(o * o for o in offset)),
+                                   rtol=1e-5, atol=1e-7)
+
+
 def test_sim_faults_reset_only_those_worlds_and_are_counted():
     """A world whose velocity turns NaN, or whose contact buffers overflow (flags as MuJoCo Warp sets
     them), ends its episode and restarts, counted under Health/; the other world steps on untouched."""

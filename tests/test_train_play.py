@@ -350,6 +350,12 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, m
     metrics = json.loads(capsys.readouterr().out)
     assert metrics["sampled"] == 2 and metrics["zero"] == metrics["policy"] and metrics["zero"]["num_envs"] == 2
     assert metrics["zero"]["reference_skipped_s"] >= 0.0 and metrics["zero"]["reference_held_s"] >= 0.0
+    rows = metrics["per_reference"]            # reference by reference: the same again, and their primitives
+    assert [r["index"] for r in rows] == [0, 1] and all(r["zero"] == r["policy"] for r in rows)
+    assert all(r["segments"].split(" | ")[0].split()[0] in ("stand", "trot", "approach", "jump") for r in rows)
+    mse = sum(r["zero"]["position_mse"] for r in rows) / 2
+    assert abs(mse - metrics["zero"]["position_mse"]) < 1e-12
+    assert sum(r["zero"]["fell"] for r in rows) == metrics["zero"]["falls"]
     assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
     assert "training library's seed" in capsys.readouterr().err
     # the task's default sampler, set to the tiny run's
@@ -359,6 +365,7 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, m
     assert evaluate_main(["--sampled", "2", "--device", "cpu"]) == 0
     alone = json.loads(capsys.readouterr().out)
     assert alone["zero"] == metrics["zero"] and "policy" not in alone and alone["run"] is None
+    assert [r["zero"] for r in alone["per_reference"]] == [r["zero"] for r in rows]
 
 
 def test_exported_policies_compute_the_runners_actions(trained_run):
@@ -400,3 +407,48 @@ def test_exported_policies_compute_the_runners_actions(trained_run):
     (onnx_out,) = onnx_model.run(None, {name: flat.numpy().astype(np.float32)})
     np.testing.assert_allclose(onnx_out, expected.numpy(), atol=1e-4, rtol=1e-4)
     assert expected.abs().max() > 0          # two PPO updates moved the zeroed last layer: not a comparison of zeros
+
+
+def test_actor_only_checkpoints_act_as_the_full_ones(trained_run, tmp_path):
+    """scripts/actor_checkpoints.py packs every checkpoint but the newest without critic and optimiser (a
+    sixth of the size); loaded for inference, each gives the full checkpoint's actions."""
+    import contextlib
+    import io
+    import subprocess
+    import sys
+    import tarfile
+
+    import torch
+
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import LocoJumpRunner
+
+    root, run = trained_run
+    newest = max(int(p.stem.split("_")[1]) for p in run.glob("model_*.pt"))
+    out = tmp_path / "checkpoints.tar"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "actor_checkpoints.py"), str(run), str(out)], check=True,
+                   capture_output=True)
+    with tarfile.open(out) as tar:
+        names = sorted(tar.getnames())
+        tar.extractall(tmp_path / "unpacked", filter="data")
+    expected = sorted(f"runs/{run.name}/{p.name}" for p in run.glob("model_*.pt") if p.name != f"model_{newest}.pt")
+    assert names == expected and names
+    env_cfg, train_cfg = load_run_configs(run)
+    env_cfg.env.num_envs = 2
+    env = Go2LocoJumpEnv(env_cfg, "cpu", seed=1)
+    obs = env.get_observations()
+    for _ in range(2):
+        obs, *_ = env.step(torch.randn(2, env.num_actions) * 0.1)
+    for name in names:
+        small = tmp_path / "unpacked" / name
+        full = run / small.name
+        assert small.stat().st_size < full.stat().st_size / 4
+        actions = []
+        for path in (full, small):
+            with contextlib.redirect_stdout(io.StringIO()):
+                runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device="cpu")
+            runner.load(str(path), load_cfg={"actor": True}, map_location="cpu")
+            with torch.inference_mode():
+                actions.append(runner.get_inference_policy("cpu")(obs))
+        torch.testing.assert_close(actions[0], actions[1], rtol=0, atol=0)

@@ -212,6 +212,9 @@ class Go2LocoJumpCfg(BaseConfig):
             # position MSE by 31 % earned 0.7 % more reward). Held-out position MSE against the controller
             # alone after 288 iterations at 4096 references: -12 % with 2.5, -19 % with 5 (one seed each).
             tracking_pos = 5.0
+            # max(0, 1 - ||p - p_ref||^2 / sigma_pos_sq): the evaluation's position MSE, linearly, on every axis
+            # alike (off by default)
+            tracking_pos_sq = 0.0
             tracking_rpy = 0.5
             tracking_lin_vel = 1.0
             tracking_ang_vel = 0.5
@@ -244,6 +247,7 @@ class Go2LocoJumpCfg(BaseConfig):
 
         class tracking_sigma:        # exp(-e^2 / sigma): an error of sqrt(sigma) gives exp(-1)
             pos = 0.001              # 3.2 cm (see scales.tracking_pos)
+            pos_sq = 0.01            # m^2: tracking_pos_sq falls linearly in e^2 to 0 at 10 cm
             rpy = 0.05               # 0.22 rad
             lin_vel = 0.25           # 0.5 m/s
             ang_vel = 1.0            # 1 rad/s

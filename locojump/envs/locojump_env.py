@@ -223,7 +223,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.tracking_weights = {k: torch.tensor(getattr(r.tracking_weights, k), device=dev)
                                  for k in ("pos", "rpy", "lin_vel", "ang_vel")}
         self.tracking_sigma = {k: float(getattr(r.tracking_sigma, k))
-                               for k in ("pos", "rpy", "lin_vel", "ang_vel", "landing", "lift_off_vel")}
+                               for k in ("pos", "pos_sq", "rpy", "lin_vel", "ang_vel", "landing", "lift_off_vel")}
 
     # ------------------------------------------------------------------ VecEnv
     def get_observations(self) -> TensorDict:
@@ -431,6 +431,13 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _reward_tracking_pos(self) -> torch.Tensor:
         return self._tracking("pos", self._reward_errors["pos"])
+
+    def _reward_tracking_pos_sq(self) -> torch.Tensor:
+        """max(0, 1 - ||p - p_ref||^2 / sigma): linear in the squared COM error whose episode mean is the
+        evaluation's position MSE (locojump.metrics.tracking_sq_errors), so each m^2 of it is worth the same
+        on every axis and at every error up to sqrt(sigma). exp(-e^2 / sigma) of the summed error pays
+        little for x once z is off. Never negative: no reward for ending an episode early."""
+        return (1.0 - (self._reward_errors["pos"] ** 2).sum(-1) / self.tracking_sigma["pos_sq"]).clamp(min=0.0)
 
     def _reward_tracking_rpy(self) -> torch.Tensor:
         return self._tracking("rpy", self._reward_errors["rpy"])

@@ -50,6 +50,13 @@ def read_checkpoint(path: Path, map_location: str | torch.device | None = None) 
     return state
 
 
+def actor_only_checkpoint(state: dict) -> dict:
+    """The part of a checkpoint that evaluation and play load (the actor with its normaliser, the iteration,
+    the env's training state): a sixth of the file, without the critic and the optimiser's moments. It
+    cannot be resumed from."""
+    return {k: state[k] for k in ("actor_state_dict", "iter", "infos", "env_state") if k in state}
+
+
 def zero_last_layer(actor: torch.nn.Module) -> None:
     """Zero the weights and bias of the actor's output layer, so that the untrained policy's mean residual
     is exactly 0 and training starts at the model-based controller (a default-initialised actor's mean
