@@ -7,8 +7,9 @@ Per policy step (zero actions, after the warm-up steps that capture the physics 
   * `policy_step_ms`: wall time, without the profiler, synchronised;
   * `host_return_ms`: how long `env.step` takes to return without a final synchronisation, i.e. the
     host's own time when nothing in the step waits for the GPU;
-  * `aten_ops` and `host_syncs` (aten ops that read device memory on the host: `nonzero`, `.item()`),
-    counted by torch's dispatcher;
+  * `aten_ops` and `host_syncs` (aten ops that make the host wait for a GPU: `nonzero`, `.item()`,
+    boolean-mask indexing, host scalars written by index; locojump.host_reads), counted by torch's
+    dispatcher on any device, and `host_sync_sites`, the LocoJump lines that issued them;
   * on CUDA, from the profiler: kernel launches issued by the host (runtime and driver API, Warp's
     included) and graph launches, the GPU's busy time (the kernels' summed durations, those inside
     graphs included), and the top kernels by device time;
@@ -35,46 +36,17 @@ from pathlib import Path
 import torch
 from torch.autograd import DeviceType
 from torch.profiler import ProfilerActivity, profile
-from torch.utils._python_dispatch import TorchDispatchMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import device_name, emit  # noqa: E402
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg  # noqa: E402
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library  # noqa: E402
+from locojump.host_reads import HostReadCounter  # noqa: E402
 
 # host API calls that put one kernel on a stream, and those that launch a whole captured graph
 KERNEL_LAUNCH_CALLS = ("cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx")
 GRAPH_LAUNCH_CALLS = ("cudaGraphLaunch", "cuGraphLaunch")
-# aten ops that read device memory on the host (a GPU waits for them), seen on any device; indexing by a
-# boolean mask does too (it runs nonzero inside the op, out of the dispatcher's sight)
-HOST_SYNC_OPS = ("nonzero", "_local_scalar_dense", "is_nonzero", "masked_select", "repeat_interleave",
-                 "unique", "_unique2", "unique_consecutive", "argwhere")
-MASK_INDEX_OPS = ("index", "index_put", "index_put_", "_index_put_impl_")
-
-
-def _reads_on_host(name: str, args: tuple) -> bool:
-    if name in HOST_SYNC_OPS:
-        return True
-    if name in MASK_INDEX_OPS and len(args) > 1 and isinstance(args[1], (list, tuple)):
-        return any(isinstance(t, torch.Tensor) and t.dtype in (torch.bool, torch.uint8) for t in args[1])
-    return False
-
-
-class _OpCounter(TorchDispatchMode):
-    """Counts the aten ops a call dispatches, and those among them that wait for the device."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.ops = 0
-        self.syncs: dict[str, int] = defaultdict(int)
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        self.ops += 1
-        name = str(func.overloadpacket).split(".")[-1]
-        if _reads_on_host(name, args):
-            self.syncs[name] += 1
-        return func(*args, **(kwargs or {}))
 
 
 def _sync(device: str) -> None:
@@ -162,7 +134,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         host_return.append(time.perf_counter() - start)
     _sync(device)
 
-    counter = _OpCounter()
+    counter = HostReadCounter()
     with counter:
         env.step(actions)
     _sync(device)
@@ -203,7 +175,8 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "policy_steps_per_s": num_envs / policy_step_ms * 1e3,
         "host_return_ms": float(torch.tensor(host_return).median()) * 1e3,
         "aten_ops_per_step": counter.ops,
-        "host_syncs_per_step": dict(counter.syncs),
+        "host_syncs_per_step": dict(counter.waits),
+        "host_sync_sites": dict(counter.sites),
         "top_host_ops_by_self_time": _top(host_ops, steps, top, "self_ms_per_step"),
     }
     if cuda:

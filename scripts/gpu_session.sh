@@ -14,8 +14,9 @@
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
 #           all at once on the one GPU, for comparisons: on an H100 three 4096-env runs did 1.2x the work of one
-#           (2.9 s per iteration each against 1.1 s alone; one keeps it busy half the time). Each variant's run.tar comes
-#           back as $OUT/<EXPERIMENT>/run.tar, its log in logs.tar (at most 8 files come back: keep to 5 variants)
+#           (2.9 s per iteration each against 1.1 s alone; one keeps it busy half the time). Each variant's run.tar and
+#           checkpoints.tar come back as $OUT/<EXPERIMENT>/, its log in logs.tar: at most 8 files come back, so at most
+#           3 variants (checked)
 #   eval:   paired evaluation of the newest run of $EXPERIMENT on 100 held-out sequences, on the GPU
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
@@ -26,6 +27,10 @@ case $stage in first|measure|bench|quick|train|sweep|eval) ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
+fi
+if [ "$stage" = sweep ] && [ "$(grep -cvE '^[[:space:]]*(#|$)' "$SWEEP")" -gt 3 ]; then
+  echo "error: $SWEEP has $(grep -cvE '^[[:space:]]*(#|$)' "$SWEEP") variants; allowed: at most 3 (two files each of the 8 that come back)" >&2
+  exit 2
 fi
 limit=${LIMIT:-580}
 . "$(dirname "${BASH_SOURCE[0]}")/../benchmarks/gpu_common.sh"   # $OUT, the environment, note, run

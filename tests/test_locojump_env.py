@@ -540,3 +540,36 @@ def test_one_envs_reset_leaves_the_others_trajectory_unchanged(env):
             path.append(env.sim.qpos[0].clone())
         paths.append(torch.stack(path))
     assert torch.equal(paths[1], paths[2])
+
+
+def test_a_policy_step_with_resets_waits_for_the_device_only_for_the_done_ids():
+    """A policy step in which envs time out and reset makes one host read, `reset_buf.nonzero()`: no host
+    scalars written by index (each a synchronising copy on a GPU; the reset path had 40), no boolean-mask
+    indexing, no `.item()` (the domain randomiser's ranges are checked when it is built). Domain
+    randomisation, pushes and noise on: their reset paths run too."""
+    from locojump.host_reads import HostReadCounter, waits_for_device
+
+    ids, x = torch.tensor([1]), torch.zeros(3)
+    with HostReadCounter() as probe:                      # the counter sees what it is meant to see
+        x[ids] = 0.0
+        x.index_fill_(0, ids, 0.0)
+        x[x > 0] = 1.0
+    assert dict(probe.waits) == {"index_put_": 2} and not waits_for_device("add", (x, x))
+    cfg = small_cfg()
+    cfg.env.num_envs = 4
+    env = Go2LocoJumpEnv(cfg, "cpu", seed=5)
+    zero = torch.zeros(4, NUM_ACTIONS)
+    env.step(zero)
+    env.episode_length_buf[:2] = env.max_episode_length  # two time-outs in the next step
+    with HostReadCounter() as counter:
+        _, _, dones, _ = env.step(zero)
+    assert dones[:2].all()
+    assert dict(counter.waits) == {"nonzero": 1}, dict(counter.sites)
+
+
+def test_a_payload_range_that_leaves_the_trunk_no_mass_is_refused_when_the_env_is_built():
+    """The randomiser checks its range once (a per-reset check would read the GPU at every reset)."""
+    cfg = small_cfg()
+    cfg.domain_rand.payload_mass_range = (-8.0, 1.0)          # the trunk weighs 7.3 kg
+    with pytest.raises(ValueError, match=r"payload_mass_range must stay above -\d"):
+        Go2LocoJumpEnv(cfg, "cpu", seed=1)

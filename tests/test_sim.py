@@ -82,7 +82,14 @@ def test_graph_forward_of_a_reset_equals_the_eager_forward(device):
     assert graph._forward_graph is not None and eager._forward_graph is None
     assert (graph.foot_contact_force[[0, 2]] > 1.0).any()
     for name in ("qpos", "qvel", "sensordata", "site_xpos", "xpos", "subtree_com", "qfrc_bias"):
-        assert torch.equal(getattr(graph, name), getattr(eager, name)), name
+        if device == "cpu":
+            assert torch.equal(getattr(graph, name), getattr(eager, name)), name
+        else:
+            # Two CUDA sims do not step bit-identically: MuJoCo Warp's contacts gather through atomics, whose
+            # order varies run to run (an H200, session 16: the twelve steps before the reset left the qpos
+            # of the two sims unequal). The forward itself is checked to float32 round-off there.
+            torch.testing.assert_close(getattr(graph, name), getattr(eager, name), rtol=1e-4, atol=1e-4,
+                                       msg=lambda m, n=name: f"{n}: {m}")
     qpos = graph.qpos.clone()
     graph.forward()
     assert torch.equal(graph.qpos, qpos)

@@ -34,6 +34,10 @@ class DomainRandomizer:
         self.cfg, self.world, self.sim, self.generator = cfg, world, sim, generator
         n, dev = sim.num_envs, sim.qpos.device
         self.device = dev
+        trunk = float(sim.mjm.body_mass[sim.base_body_id])
+        if cfg.randomize_payload and cfg.payload_mass_range[0] <= -trunk:
+            raise ValueError(f"cfg.domain_rand.payload_mass_range must stay above -{trunk:.3g} kg (the trunk's "
+                             f"mass), got {tuple(cfg.payload_mass_range)}")
         model_friction = float(sim.geom_friction[0, sim.foot_geom_ids[0], 0])
         self.friction = torch.full((n,), model_friction, device=dev)
         self.payload_mass = torch.zeros(n, device=dev)               # kg on the trunk
@@ -68,7 +72,7 @@ class DomainRandomizer:
         if c.randomize_payload:
             self.payload_mass[env_ids] = self.uniform((n,), *c.payload_mass_range)
             self.payload_com[env_ids] = self.uniform((n, 3), -c.payload_com_range, c.payload_com_range)
-            self.sim.set_base_payload(self.payload_mass, self.payload_com)
+            self.sim.set_base_payload(self.payload_mass, self.payload_com, check=False)   # range checked above
         if c.randomize_motor_strength:
             self.motor_strength[env_ids] = self.uniform((n, self.motor_strength.shape[1]), *c.motor_strength_range)
             self.sim.set_motor_strength(self.motor_strength)
@@ -76,7 +80,8 @@ class DomainRandomizer:
             # whole physics steps: the delay line runs at the 500 Hz of the controller
             lo, hi = (ms * 1e-3 / self.sim.dt for ms in c.torque_delay_ms)
             steps = torch.floor(self.uniform((n,), lo, hi) + 0.5).long()
-            self.world.set_torque_delay(env_ids, steps.clamp(0, self.world.tracking.max_torque_delay_steps))
+            self.world.set_torque_delay(env_ids, steps.clamp(0, self.world.tracking.max_torque_delay_steps),
+                                        check=False)
 
     def push(self, episode_steps: torch.Tensor) -> None:
         """Every `push_interval` policy steps of its episode, an env's base gets a random horizontal kick

@@ -301,16 +301,12 @@ class Go2LocoJumpEnv(VecEnv):
                          generator=self.generator,
                          base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids))
         self.domain_rand.on_reset(env_ids)
-        self.episode_length_buf[env_ids] = 0
-        self.episode_steps[env_ids] = 0
-        self.episode_jumps[env_ids] = 0
-        self.actions[env_ids] = 0.0
-        self.raw_actions[env_ids] = 0.0
-        self.last_actions[env_ids] = 0.0
-        self.delta_state[env_ids] = 0.0
-        self.delta_feet[env_ids] = 0.0
-        for sums in self.episode_sums.values():
-            sums[env_ids] = 0.0
+        # index_fill_, not `buf[env_ids] = 0`: that writes a host scalar tensor, a copy that waits for the
+        # GPU (15 of the 43 stream syncs of an H200 policy step came from this loop alone)
+        for buf in (self.episode_length_buf, self.episode_steps, self.episode_jumps, self.actions,
+                    self.raw_actions, self.last_actions, self.delta_state, self.delta_feet,
+                    *self.episode_sums.values()):
+            buf.index_fill_(0, env_ids, 0)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
         """Restart every env on the given library reference [num_envs] (evaluation: env i runs

@@ -187,11 +187,10 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.domain_rand.on_reset(env_ids)
         for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions, self.last_actions,
                     self.delta_state, self.delta_feet, *self.episode_sums.values()):
-            buf[env_ids] = 0
-        self.cycle_apex[env_ids] = self.stand_height
-        self.jump_count[env_ids] = 0
-        self.jump_error_sum[env_ids] = 0.0
-        self.seen_cycles[env_ids] = 0
+            buf.index_fill_(0, env_ids, 0)      # a host scalar written by index would sync with the GPU
+        self.cycle_apex.index_fill_(0, env_ids, float(self.stand_height))
+        for buf in (self.jump_count, self.jump_error_sum, self.seen_cycles):
+            buf.index_fill_(0, env_ids, 0)
         self.seen_gait[env_ids] = self.gaits.gait[env_ids]
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:

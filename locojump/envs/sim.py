@@ -181,6 +181,10 @@ class Go2Sim:
         self.base_geom_id = name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, "base_collision")
         ids = [name2id(mjm, mujoco.mjtObj.mjOBJ_GEOM, f"terrain_{i}") for i in range(self.cfg.terrain_boxes)]
         self.terrain_geom_ids = [i for i in ids if i >= 0]
+        self._foot_geom_index = torch.tensor(self.foot_geom_ids, device=self.device)
+        self._ground_geom_index = torch.tensor([self.floor_geom_id, *self.terrain_geom_ids], device=self.device)
+        self._terrain_geom_index = torch.tensor(self.terrain_geom_ids, dtype=torch.long, device=self.device)
+        self._static_geom_index = torch.tensor([*self.terrain_geom_ids, self.floor_geom_id], device=self.device)
         # On the device, like the index tensors: a reset copying them from the host would wait for the GPU
         # (a copy from pageable host memory synchronises), and a reset happens at nearly every policy step
         self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32, device=self.device)
@@ -388,14 +392,14 @@ class Go2Sim:
                              f"{tuple(qvel.shape)}")
         self.qpos[env_ids] = qpos.to(self.qpos.device, self.qpos.dtype)
         self.qvel[env_ids] = qvel.to(self.qvel.device, self.qvel.dtype)
-        self.ctrl[env_ids] = 0.0
-        self.qacc_warmstart[env_ids] = 0.0
+        self.ctrl.index_fill_(0, env_ids, 0.0)        # not `[env_ids] = 0.0`: a host scalar copy syncs
+        self.qacc_warmstart.index_fill_(0, env_ids, 0.0)
         # MuJoCo Warp's forward has no world mask: it would move every world's sensors and kinematics on to
         # its current state, whereas after a step they belong to the state before it (as mj_step leaves
         # them), so one env's reset changed what every other env's controller read next (touch forces by
         # ~6 %). The other worlds get back what they had; their next step then does not depend on it.
         others = torch.ones(self.num_envs, dtype=torch.bool, device=self.qpos.device)
-        others[env_ids] = False
+        others.index_fill_(0, env_ids, False)
         kept = [(view, view.clone()) for view in self._read_between_steps]
         self.forward()
         for view, before in kept:
@@ -403,20 +407,20 @@ class Go2Sim:
 
     def set_foot_friction(self, friction: torch.Tensor) -> None:
         """Sliding friction of the feet per world [N] (MuJoCo takes the max of the two geoms)."""
-        ids = self.foot_geom_ids
-        self.geom_friction[:, ids, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
+        self.geom_friction[:, self._foot_geom_index, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
 
-    def set_base_payload(self, mass: torch.Tensor, com_shift: torch.Tensor) -> None:
+    def set_base_payload(self, mass: torch.Tensor, com_shift: torch.Tensor, check: bool = True) -> None:
         """A payload on the trunk per world: `mass` [N] kg added (may be negative) and the trunk's COM
         moved by `com_shift` [N, 3] m (trunk frame), its inertia scaled with its mass.
 
         The subtree masses of the trunk and the world are kept consistent, since MuJoCo Warp divides by
         them for the subtree COMs; the constraint solver's `invweight0` scalings stay those of the nominal
-        model (they only set the soft-contact regularisation).
+        model (they only set the soft-contact regularisation). `check=False` skips the check that the
+        trunk keeps a mass, which reads `mass` on the host (a GPU sync at every reset).
         """
         b, mjm = self.base_body_id, self.mjm
         nominal = float(mjm.body_mass[b])
-        if bool((mass <= -nominal).any()):
+        if check and bool((mass <= -nominal).any()):
             raise ValueError(f"a payload of {float(mass.min()):.3g} kg leaves the {nominal:.3g} kg trunk no mass")
         dtype = self.body_mass.dtype
         mass = mass.to(self.body_mass.device, dtype)
@@ -433,8 +437,7 @@ class Go2Sim:
         self.actuator_gainprm[:, :, 0] = strength.to(self.actuator_gainprm)
 
     def set_ground_friction(self, friction: torch.Tensor) -> None:
-        ids = [self.floor_geom_id, *self.terrain_geom_ids]
-        self.geom_friction[:, ids, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
+        self.geom_friction[:, self._ground_geom_index, 0] = friction.to(self.geom_friction.dtype).reshape(-1, 1)
 
     def set_terrain(self, centers: torch.Tensor, half_sizes: torch.Tensor, valid: torch.Tensor,
                     floor_height: torch.Tensor | float = 0.0) -> None:
@@ -447,21 +450,23 @@ class Go2Sim:
         if centers.shape[1] > k:
             raise ValueError(f"{centers.shape[1]} terrain boxes asked for but the model has {k}; "
                              "regenerate the scene with more (NUM_TERRAIN_BOXES)")
-        ids = self.terrain_geom_ids[: centers.shape[1]]
+        # device index tensors (a list index is a host copy, which waits for the GPU), and index_fill_ for
+        # scalars for the same reason
+        m = centers.shape[1]
+        ids = self._terrain_geom_index[:m]
         parked = self._parked_terrain_pos.to(centers.device)
         pos = torch.where(valid[..., None], centers, parked)
         size = torch.where(valid[..., None], half_sizes, torch.full_like(half_sizes, 0.1))
         self.geom_pos[:, ids] = pos.to(self.geom_pos.dtype)
         self.geom_size[:, ids] = size.to(self.geom_size.dtype)
-        self.geom_aabb[:, ids, 0] = 0.0
+        self.geom_aabb[:, :, 0].index_fill_(1, ids, 0.0)
         self.geom_aabb[:, ids, 1] = size.to(self.geom_aabb.dtype)
         self.geom_rbound[:, ids] = size.norm(dim=-1).to(self.geom_rbound.dtype)
-        unused = self.terrain_geom_ids[centers.shape[1]:]
-        if unused:
-            self.geom_pos[:, unused] = parked.to(self.geom_pos.dtype)
+        if m < k:
+            self.geom_pos[:, self._terrain_geom_index[m:]] = parked.to(self.geom_pos.dtype)
         # a float is written as a scalar: torch.as_tensor of it on a GPU would be a synchronising host copy
         floor = floor_height.to(self.geom_pos.dtype) if isinstance(floor_height, torch.Tensor) else float(floor_height)
         self.geom_pos[:, self.floor_geom_id, 2] = floor
         # the world body sits at the origin with identity orientation: world pose = local pose
-        static = [*self.terrain_geom_ids, self.floor_geom_id]
+        static = self._static_geom_index
         self.geom_xpos[:, static] = self.geom_pos[:, static]

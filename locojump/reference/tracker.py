@@ -121,9 +121,9 @@ class ReferenceTracker:
         if random_start:
             self.ptr[ids] = self._random_stance_steps(ids, generator)
         else:
-            self.ptr[ids] = 0
-        self.lag[ids] = 0
-        self.pending[ids] = False
+            self.ptr.index_fill_(0, ids, 0)           # index_fill_: a host scalar written by index would sync
+        self.lag.index_fill_(0, ids, 0)
+        self.pending.index_fill_(0, ids, False)
 
     def _random_stance_steps(self, ids: Tensor, generator: torch.Generator | None, tries: int = 16) -> Tensor:
         """A uniformly random step of each env's reference where at least two reference feet are down.

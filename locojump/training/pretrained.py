@@ -32,10 +32,9 @@ def ship_policy(run_dir: Path, checkpoint: Path, dest: Path) -> Path:
     """The run's configs and the actor of `checkpoint` into `dest` (written beside it, then renamed)."""
     import torch
 
-    from locojump.training.runner import read_checkpoint, save_checkpoint
+    from locojump.training.runner import actor_only_checkpoint, read_checkpoint, save_checkpoint
 
-    state = read_checkpoint(checkpoint, map_location="cpu")
-    slim = {"actor_state_dict": state["actor_state_dict"], "iter": state["iter"], "infos": None}
+    slim = actor_only_checkpoint(read_checkpoint(checkpoint, map_location="cpu"))
     dest.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{dest.name}-", dir=dest.parent))
     try:

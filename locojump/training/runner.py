@@ -51,10 +51,10 @@ def read_checkpoint(path: Path, map_location: str | torch.device | None = None) 
 
 
 def actor_only_checkpoint(state: dict) -> dict:
-    """The part of a checkpoint that evaluation and play load (the actor with its normaliser, the iteration,
-    the env's training state): a sixth of the file, without the critic and the optimiser's moments. It
-    cannot be resumed from."""
-    return {k: state[k] for k in ("actor_state_dict", "iter", "infos", "env_state") if k in state}
+    """The part of a checkpoint that evaluation and play load, the actor with its observation normaliser
+    and the iteration: a sixth of the file, without the critic, the optimiser's moments or the env's
+    training state. It cannot be resumed from."""
+    return {"actor_state_dict": state["actor_state_dict"], "iter": state["iter"], "infos": None}
 
 
 def zero_last_layer(actor: torch.nn.Module) -> None:
