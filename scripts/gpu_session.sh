@@ -17,7 +17,11 @@
 #           (2.9 s per iteration each against 1.1 s alone; one keeps it busy half the time). Each variant's run.tar and
 #           checkpoints.tar come back as $OUT/<EXPERIMENT>/, its log in logs.tar: at most 8 files come back, so at most
 #           3 variants (checked)
-#   eval:   paired evaluation of the newest run of $EXPERIMENT on 100 held-out sequences, on the GPU
+#   eval:   paired evaluation on the GPU of checkpoints $CHECKPOINTS (iterations; default -1, each experiment's newest)
+#           of every experiment in $EXPERIMENTS (default $EXPERIMENT), on $SAMPLED (default 100) sampled sequences
+#           from $SAMPLE_SEED (default 1000003, the held-out set); one JSON line per checkpoint in $OUT/evals.jsonl.
+#           To pick a checkpoint, use a validation seed (1000004) and keep the held-out set for the one picked:
+#           on 50 sequences the validation ranking was off by 12 points of position MSE (session 16)
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
@@ -109,10 +113,26 @@ case $stage in
   eval)
     # the examples' references need CasADi (their transitions), which the device image lacks: evaluate
     # those on the CPU
-    experiment=${EXPERIMENT:-go2_locojump}
-    latest_run=$(basename "$(ls -d logs/"$experiment"/*/ | tail -1)")
-    timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled 100 --paired --load_run "$latest_run" \
-      --experiment_name "$experiment" --json "$OUT/eval_sampled100.json" > "$LOGS/eval_sampled100.log" 2>&1
-    note "eval sampled rc=$?"
+    root=${LOG_ROOT:-logs}
+    for experiment in ${EXPERIMENTS:-${EXPERIMENT:-go2_locojump}}; do
+      for it in ${CHECKPOINTS:--1}; do
+        if [ "$it" = -1 ]; then
+          run_dir=$(ls -d "$root/$experiment"/*/ | tail -1)
+        else
+          found=$(ls "$root/$experiment"/*/model_"$it".pt 2>/dev/null | tail -1)
+          run_dir=${found:+$(dirname "$found")}
+        fi
+        [ -n "$run_dir" ] && [ -d "$run_dir" ] || { note "eval $experiment $it: no such checkpoint"; continue; }
+        name=eval_${experiment}_${it}
+        timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled "${SAMPLED:-100}" \
+          --sample_seed "${SAMPLE_SEED:-1000003}" --paired --load_run "$(basename "$run_dir")" --checkpoint "$it" \
+          --experiment_name "$experiment" --log_root "$root" --json "$LOGS/$name.json" > "$LOGS/$name.log" 2>&1
+        rc=$?
+        # one line per checkpoint, appended as it comes (a cut-off command still returns the ones done)
+        [ "$rc" = 0 ] && python -c "import json, sys; print(json.dumps({'experiment': sys.argv[1], 'iteration': \
+int(sys.argv[2]), **json.load(open(sys.argv[3]))}))" "$experiment" "$it" "$LOGS/$name.json" >> "$OUT/evals.jsonl"
+        note "eval $experiment $it rc=$rc"
+      done
+    done
     ;;
 esac
