@@ -9,7 +9,10 @@ observations it was trained on. With `paired`, the first half of the envs gets a
 model-based controller alone) and the second half the policy, on the same references from the same
 starts: the two metric sets differ only by the residual. Metrics are those of `evaluate_sequence`
 (locojump.metrics), sampled at the policy rate; a landing error is the COM's distance to the planned
-landing point p_d when the tracker reaches that jump's touchdown step.
+landing point p_d when the tracker reaches that jump's touchdown step. Sampled references add
+`per_reference` (each one's primitives, position MSE and fall) and, paired, `paired_position_change`: the
+policy's relative change of position MSE with a 95 % bootstrap interval over the references
+(locojump.metrics.paired_change), the spread that the choice of references alone gives.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 import torch
 
 from locojump.errors import LocoJumpError
-from locojump.metrics import FirstEpisodeSums
+from locojump.metrics import FirstEpisodeSums, paired_change
 from locojump.progress import Ticker
 
 HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
@@ -128,6 +131,10 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     if not per_jump:   # sampled references, one env each: which of them fell, and how well each was tracked
         out["per_reference"] = _per_reference(library, {name: r["episodes"].per_env(ids)
                                                         for name, ids in groups.items()})
+        if "zero" in groups and "policy" in groups:
+            rows = out["per_reference"]
+            out["paired_position_change"] = paired_change([row["zero"]["position_mse"] for row in rows],
+                                                          [row["policy"]["position_mse"] for row in rows])
     return out
 
 

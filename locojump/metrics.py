@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 
@@ -106,3 +107,21 @@ class FirstEpisodeSums:
         count = self.steps[ids].clamp(min=1)
         return {"position_mse": (self.sq_error_sums["position"][ids] / count).tolist(),
                 "fell": self.fell[ids].tolist(), "completed": self.completed[ids].tolist()}
+
+
+def paired_change(baseline: list[float] | np.ndarray, candidate: list[float] | np.ndarray, resamples: int = 2000,
+                  seed: int = 0) -> dict[str, float]:
+    """Relative change of the mean of `candidate` over the mean of `baseline` (per-reference values of the
+    same references, e.g. position MSE with the zero residual and with a policy), with a 95 % bootstrap
+    interval over the references (resampled in pairs, `resamples` times, from `seed`): how much of a
+    held-out difference the choice of references alone could make. `better` is the fraction of references
+    where the candidate's value is lower."""
+    a, b = np.asarray(baseline, dtype=np.float64), np.asarray(candidate, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"paired values must be two equal, non-empty lists; got {a.shape} and {b.shape}")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, a.size, size=(resamples, a.size))
+    ratios = b[picks].mean(1) / a[picks].mean(1) - 1.0
+    low, high = np.quantile(ratios, [0.025, 0.975])
+    return {"change": float(b.mean() / a.mean() - 1.0), "ci95_low": float(low), "ci95_high": float(high),
+            "better": float((b < a).mean()), "references": int(a.size)}

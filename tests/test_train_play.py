@@ -356,6 +356,8 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, m
     mse = sum(r["zero"]["position_mse"] for r in rows) / 2
     assert abs(mse - metrics["zero"]["position_mse"]) < 1e-12
     assert sum(r["zero"]["fell"] for r in rows) == metrics["zero"]["falls"]
+    change = metrics["paired_position_change"]          # a zeroed actor changes nothing, on any resample
+    assert change["change"] == change["ci95_low"] == change["ci95_high"] == 0.0 and change["references"] == 2
     assert evaluate_main(["--sampled", "2", "--sample_seed", "0", *args]) == 2
     assert "training library's seed" in capsys.readouterr().err
     # the task's default sampler, set to the tiny run's
