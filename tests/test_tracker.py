@@ -186,6 +186,15 @@ def test_library_from_sampled_sequences_batched():
     assert lib.terrain_mask.any(1).all()
 
 
+def test_a_smaller_library_is_the_first_references_of_a_larger_one_of_the_same_seed():
+    """`play` samples only as many references as it has envs, which must then be the training library's
+    first ones: a library is a prefix of its seed's sequence of references."""
+    small, large = ReferenceLibrary.sample(2, seed=5), ReferenceLibrary.sample(4, seed=5)
+    assert small.segments == large.segments[:2]
+    n = int(small.lengths.max())
+    assert torch.equal(small.states, large.states[:2, :n]) and torch.equal(small.lengths, large.lengths[:2])
+
+
 def _trot_contacts(T=400, period=40, seed=0):
     """A diagonal trot with a flight gap and random-length phases, so holds and skips both happen."""
     rng = np.random.default_rng(seed)

@@ -194,6 +194,12 @@ def play(spec: TaskSpec, args: argparse.Namespace) -> int:
     default_envs = env_cfg.env.num_envs_play if device.startswith("cuda") else env_cfg.env.num_envs_cpu
     env_cfg.env.num_envs = args.num_envs or default_envs
     env_cfg.for_evaluation()
+    reference = getattr(env_cfg, "reference", None)
+    if reference is not None and hasattr(reference, "library_size"):
+        # No more references than envs: a library is the first sequences its seed draws (a prefix), so these
+        # are the training library's first ones, and sampling all 4 096 of a GPU run took ~50 s
+        reference.library_size = min(reference.library_size, env_cfg.env.num_envs)
+        reference.library_size_cpu = min(reference.library_size_cpu, env_cfg.env.num_envs)
 
     video, every = None, 0
     if getattr(args, "video", None):
