@@ -147,6 +147,9 @@ DEFERRED = -1
 was solved (forces 0). It never leaves a kernel: the caller solves that environment again without
 ``defer_cold`` in a second launch (see the controller kernel's two passes)."""
 _DEFERRED = wp.constant(DEFERRED)
+# The two a caller's kernel compares a solution with (the controller kernel's passes), as Warp constants
+WP_DEFERRED = _DEFERRED
+WP_WARM_REJECTED = _WARM_REJECTED
 
 # Kinds of one-sided row (``rid``), per stance leg.
 _FX_UP = wp.constant(0)  # f_x - mu f_z <= 0

@@ -53,10 +53,10 @@ from locojump.controllers.locojump_controller import (
     stance_force_max,
 )
 from locojump.controllers.stance_qp_kernel import (
-    DEFERRED,
     NO_WARM_SET,
+    WP_DEFERRED,
+    WP_WARM_REJECTED,
     StanceQPParams,
-    WarmStart,
     default_block_dim,
     make_stance_qp_params,
     mat43f,
@@ -555,8 +555,6 @@ QP_COLD_PASS = 2
 """Second of two launches, over the deferred envs only."""
 _QP_WARM_PASS = wp.constant(QP_WARM_PASS)
 _QP_COLD_PASS = wp.constant(QP_COLD_PASS)
-_DEFERRED_OUT = wp.constant(DEFERRED)
-_WARM_REJECTED_OUT = wp.constant(int(WarmStart.REJECTED))
 
 
 @wp.kernel(enable_backward=False)
@@ -755,7 +753,7 @@ def controller_step_kernel(
     if p.qp_warm_start != 0:
         warm_set = qp_active_set[b]
     # the cold pass skips a warm try the warm pass rejected (it leaves no trace: the same cold solve)
-    rejected = qp_pass == _QP_COLD_PASS and qp_warm[b] == _WARM_REJECTED_OUT
+    rejected = qp_pass == _QP_COLD_PASS and qp_warm[b] == WP_WARM_REJECTED
     if rejected:
         warm_set = wp.int64(NO_WARM_SET)
     defer_cold = wp.int32(0)
@@ -763,12 +761,12 @@ def controller_step_kernel(
         defer_cold = 1
     sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia_world(rot, p.inertia_body),
                           p.qp_torque_limits, blocks, lower, upper, warm_set, defer_cold)
-    if sol.status == _DEFERRED_OUT:
+    if sol.status == WP_DEFERRED:
         qp_warm[b] = sol.warm
         deferred_envs[wp.atomic_add(deferred_count, 0, 1)] = b
         return
     if rejected:
-        sol.warm = _WARM_REJECTED_OUT
+        sol.warm = WP_WARM_REJECTED
     for leg in range(4):
         time_in_state[b, leg] = new_time_in_state[leg]
         last_contact[b, leg] = new_contact[leg] != 0
