@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import traceback
 import warnings
 from collections import defaultdict
 from pathlib import Path
@@ -42,7 +41,7 @@ from common import device_name, emit  # noqa: E402
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg  # noqa: E402
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library  # noqa: E402
-from locojump.host_reads import HostReadCounter  # noqa: E402
+from locojump.host_reads import HostReadCounter, innermost_project_site  # noqa: E402
 
 # host API calls that put one kernel on a stream, and those that launch a whole captured graph
 KERNEL_LAUNCH_CALLS = ("cudaLaunchKernel", "cudaLaunchKernelExC", "cuLaunchKernel", "cuLaunchKernelEx")
@@ -57,12 +56,9 @@ def _sync(device: str) -> None:
 def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, int]:
     """file:line of the innermost LocoJump frame -> torch calls that synchronised there, over one step."""
     sites: dict[str, int] = defaultdict(int)
-    project = str(Path(__file__).resolve().parents[1] / "locojump")
 
     def record(message, category, filename, lineno, file=None, line=None):
-        frames = [f for f in traceback.extract_stack() if f.filename.startswith(project)]
-        where = f"{Path(frames[-1].filename).relative_to(project)}:{frames[-1].lineno}" if frames else filename
-        sites[where] += 1
+        sites[innermost_project_site() or filename] += 1
 
     with warnings.catch_warnings():
         warnings.simplefilter("always")

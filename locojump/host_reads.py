@@ -40,6 +40,13 @@ def waits_for_device(name: str, args: tuple) -> bool:
     return False
 
 
+def innermost_project_site() -> str | None:
+    """"path:line" (relative to the package) of the innermost LocoJump frame of the current call stack,
+    this module's own frames left out; None outside LocoJump."""
+    frames = [f for f in traceback.extract_stack() if f.filename.startswith(_PROJECT) and f.filename != __file__]
+    return f"{Path(frames[-1].filename).relative_to(_PROJECT)}:{frames[-1].lineno}" if frames else None
+
+
 class HostReadCounter(TorchDispatchMode):
     """Inside `with HostReadCounter() as c:`, every aten op is counted (`ops`), and those that wait for the
     device by op name (`waits`) and by the innermost LocoJump file:line that called them (`sites`)."""
@@ -55,8 +62,5 @@ class HostReadCounter(TorchDispatchMode):
         name = str(func.overloadpacket).split(".")[-1]
         if waits_for_device(name, args):
             self.waits[name] += 1
-            frames = [f for f in traceback.extract_stack()
-                      if f.filename.startswith(_PROJECT) and f.filename != __file__]
-            where = f"{Path(frames[-1].filename).relative_to(_PROJECT)}:{frames[-1].lineno}" if frames else "?"
-            self.sites[f"{where} {name}"] += 1
+            self.sites[f"{innermost_project_site() or '?'} {name}"] += 1
         return func(*args, **(kwargs or {}))

@@ -103,10 +103,10 @@ class FirstEpisodeSums:
         return out
 
     def per_env(self, ids: slice = slice(None)) -> dict[str, list]:
-        """The same episode figures env by env (lists over `ids`): position MSE, fell, completed."""
+        """Two of the episode figures env by env (lists over `ids`): position MSE and fell."""
         count = self.steps[ids].clamp(min=1)
         return {"position_mse": (self.sq_error_sums["position"][ids] / count).tolist(),
-                "fell": self.fell[ids].tolist(), "completed": self.completed[ids].tolist()}
+                "fell": self.fell[ids].tolist()}
 
 
 def paired_change(baseline: list[float] | np.ndarray, candidate: list[float] | np.ndarray, resamples: int = 2000,

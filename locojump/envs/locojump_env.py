@@ -301,11 +301,15 @@ class Go2LocoJumpEnv(VecEnv):
                          generator=self.generator,
                          base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids))
         self.domain_rand.on_reset(env_ids)
-        # index_fill_, not `buf[env_ids] = 0`: that writes a host scalar tensor, a copy that waits for the
-        # GPU (15 of the 43 stream syncs of an H200 policy step came from this loop alone)
-        for buf in (self.episode_length_buf, self.episode_steps, self.episode_jumps, self.actions,
-                    self.raw_actions, self.last_actions, self.delta_state, self.delta_feet,
-                    *self.episode_sums.values()):
+        self._clear_episode_buffers(env_ids)
+        self.episode_jumps.index_fill_(0, env_ids, 0)
+
+    def _clear_episode_buffers(self, env_ids: torch.Tensor) -> None:
+        """Zero these envs' episode counters, actions, residuals and reward sums (shared with noref).
+        index_fill_, not `buf[env_ids] = 0`: that writes a host scalar tensor, a copy that waits for the GPU
+        (15 of the 43 stream syncs of an H200 policy step came from this loop alone)."""
+        for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions,
+                    self.last_actions, self.delta_state, self.delta_feet, *self.episode_sums.values()):
             buf.index_fill_(0, env_ids, 0)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:

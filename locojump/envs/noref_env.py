@@ -185,9 +185,8 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.world.reset(env_ids, generator=self.generator,
                          base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids), start_state=start)
         self.domain_rand.on_reset(env_ids)
-        for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions, self.last_actions,
-                    self.delta_state, self.delta_feet, *self.episode_sums.values()):
-            buf.index_fill_(0, env_ids, 0)      # a host scalar written by index would sync with the GPU
+        self._clear_episode_buffers(env_ids)
+        # index_fill_: a host scalar written by index would sync with the GPU
         self.cycle_apex.index_fill_(0, env_ids, float(self.stand_height))
         for buf in (self.jump_count, self.jump_error_sum, self.seen_cycles):
             buf.index_fill_(0, env_ids, 0)

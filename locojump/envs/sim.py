@@ -184,7 +184,6 @@ class Go2Sim:
         self._foot_geom_index = torch.tensor(self.foot_geom_ids, device=self.device)
         self._ground_geom_index = torch.tensor([self.floor_geom_id, *self.terrain_geom_ids], device=self.device)
         self._terrain_geom_index = torch.tensor(self.terrain_geom_ids, dtype=torch.long, device=self.device)
-        self._static_geom_index = torch.tensor([*self.terrain_geom_ids, self.floor_geom_id], device=self.device)
         # On the device, like the index tensors: a reset copying them from the host would wait for the GPU
         # (a copy from pageable host memory synchronises), and a reset happens at nearly every policy step
         self.stand_qpos = torch.tensor(self.mjd.qpos.copy(), dtype=torch.float32, device=self.device)
@@ -468,5 +467,5 @@ class Go2Sim:
         floor = floor_height.to(self.geom_pos.dtype) if isinstance(floor_height, torch.Tensor) else float(floor_height)
         self.geom_pos[:, self.floor_geom_id, 2] = floor
         # the world body sits at the origin with identity orientation: world pose = local pose
-        static = self._static_geom_index
+        static = self._ground_geom_index           # the floor and the terrain boxes
         self.geom_xpos[:, static] = self.geom_pos[:, static]
