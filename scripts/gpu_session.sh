@@ -18,8 +18,9 @@
 #           checkpoints.tar come back as $OUT/<EXPERIMENT>/, its log in logs.tar: at most 8 files come back, so at most
 #           3 variants (checked)
 #   eval:   paired evaluation on the GPU of checkpoints $CHECKPOINTS (iterations; default -1, each experiment's newest)
-#           of every experiment in $EXPERIMENTS (default $EXPERIMENT), on $SAMPLED (default 100) sampled sequences
-#           from $SAMPLE_SEED (default 1000003, the held-out set); one JSON line per checkpoint in $OUT/evals.jsonl.
+#           of every experiment in $EXPERIMENTS (default $EXPERIMENT; the experiments side by side, the checkpoints of
+#           each in turn), on $SAMPLED (default 100) sampled sequences from $SAMPLE_SEED (default 1000003, the
+#           held-out set); one JSON line per checkpoint in $OUT/evals.jsonl.
 #           To pick a checkpoint, use a validation seed (1000004) and keep the held-out set for the one picked:
 #           on 50 sequences the validation ranking was off by 12 points of position MSE (session 16)
 # NUM_ENVS: envs of a training chunk (default 4096).
@@ -112,9 +113,14 @@ case $stage in
     ;;
   eval)
     # the examples' references need CasADi (their transitions), which the device image lacks: evaluate
-    # those on the CPU
+    # those on the CPU. One chain of checkpoints per experiment, the chains side by side (each process is
+    # host-bound, the GPU has room); each chain keeps its own lines and $OUT/evals.jsonl is rebuilt from
+    # all of them after every checkpoint (temporary name, then rename), so a cut-off command returns the
+    # ones done
     root=${LOG_ROOT:-logs}
-    for experiment in ${EXPERIMENTS:-${EXPERIMENT:-go2_locojump}}; do
+    gather_evals() { cat "$LOGS"/evals_*.jsonl > "$OUT/evals.jsonl.tmp" 2>/dev/null; mv "$OUT/evals.jsonl.tmp" "$OUT/evals.jsonl"; }
+    eval_chain() {  # experiment: its checkpoints one after another
+      local experiment=$1 it run_dir found name rc
       for it in ${CHECKPOINTS:--1}; do
         if [ "$it" = -1 ]; then
           run_dir=$(ls -d "$root/$experiment"/*/ | tail -1)
@@ -124,15 +130,20 @@ case $stage in
         fi
         [ -n "$run_dir" ] && [ -d "$run_dir" ] || { note "eval $experiment $it: no such checkpoint"; continue; }
         name=eval_${experiment}_${it}
-        timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled "${SAMPLED:-100}" \
+        OMP_NUM_THREADS=4 timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled "${SAMPLED:-100}" \
           --sample_seed "${SAMPLE_SEED:-1000003}" --paired --load_run "$(basename "$run_dir")" --checkpoint "$it" \
           --experiment_name "$experiment" --log_root "$root" --json "$LOGS/$name.json" > "$LOGS/$name.log" 2>&1
         rc=$?
-        # one line per checkpoint, appended as it comes (a cut-off command still returns the ones done)
         [ "$rc" = 0 ] && python -c "import json, sys; print(json.dumps({'experiment': sys.argv[1], 'iteration': \
-int(sys.argv[2]), **json.load(open(sys.argv[3]))}))" "$experiment" "$it" "$LOGS/$name.json" >> "$OUT/evals.jsonl"
+int(sys.argv[2]), **json.load(open(sys.argv[3]))}))" "$experiment" "$it" "$LOGS/$name.json" >> "$LOGS/evals_$experiment.jsonl"
+        gather_evals
         note "eval $experiment $it rc=$rc"
       done
+    }
+    pids=()
+    for experiment in ${EXPERIMENTS:-${EXPERIMENT:-go2_locojump}}; do
+      eval_chain "$experiment" & pids+=($!)
     done
+    wait "${pids[@]}"
     ;;
 esac
