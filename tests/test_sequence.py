@@ -301,3 +301,24 @@ def test_a_gap_lies_where_no_foot_stands():
 # --------------------------------------------------------------------------------------------------
 # bad input: every mistake is one SequenceError line in the file's terms (index, type, line, field, range)
 # --------------------------------------------------------------------------------------------------
+
+
+def test_a_short_chained_jump_resteps_inside_the_landing_transition():
+    """Two chained 0.3 m jumps: the planted feet would carry the COM ~0.29 m (transition + stance), below
+    `jump_restep_span` but above `chain_restep_span`, so one diagonal pair swings inside the landing
+    transition; with the chained span at the jump re-step's (the old rule) all four feet stay down."""
+    seq = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8}, {"type": "jump", "distance": 0.3},
+                          {"type": "jump", "distance": 0.3}, {"type": "stand", "duration": 0.3}]}
+
+    def chained_transition_swings(cfg: ReferenceConfig) -> np.ndarray:
+        ref = build_reference(seq, 0.002, cfg)
+        _check_continuity(ref)
+        kinds = [s["type"] for s in ref.segments]
+        i = next(k for k in range(1, len(kinds) - 1) if kinds[k - 1:k + 2] == ["jump", "transition", "jump"])
+        tr = ref.segments[i]
+        inside = (ref.t >= tr["t_start"]) & (ref.t < tr["t_end"] - 0.001)
+        return (~ref.contact[inside]).any(0)
+
+    assert CFG.chain_restep_span < CFG.jump_restep_span
+    assert chained_transition_swings(CFG).tolist() == [True, False, False, True]   # one diagonal pair re-steps
+    assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None)).any()

@@ -77,6 +77,13 @@ class ReferenceConfig:
     chain_restep_swing: float | None = 0.12
     chain_restep_margin: float = 0.02
     chain_restep_min: float = 0.06
+    # The span above which a chained jump re-steps (None: `jump_restep_span`). 0.25, 5 cm below the jump
+    # re-step's 0.3, because the estimate above counts the travel from the planned touchdown while the Go2
+    # lands 4-8 cm short of it (`touchdown_margin`), so its planted feet carry the COM that much further.
+    # Measured on 100 validation sampled sequences (seed 1000004, zero residual): 4 of the 115 chained jumps
+    # had no re-step and 3 of those 4 fell (rear feet off the ground for the last 0.15 s of the stance, body
+    # pitching at 7-8 rad/s before lift-off); one was a 0.3 m jump chained after another, at 0.295 m here.
+    chain_restep_span: float | None = 0.25
     # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
     # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
     # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,

@@ -292,7 +292,8 @@ class _Planner:
             return False
         transition = 0.5 * (abs(self.vel[0]) + abs(v_entry)) * cfg.transition_time_guess
         travel = abs(rung.plan.p_lo[0] - rung.plan.p0[0])
-        return transition + travel > cfg.jump_restep_span
+        span = cfg.jump_restep_span if cfg.chain_restep_span is None else cfg.chain_restep_span
+        return transition + travel > span
 
     def _foot_free_span(self, plan: PronkPlan, v_entry: float, restep: np.ndarray | None,
                         restep_time: float) -> tuple[float, float]:
