@@ -56,3 +56,28 @@ def test_unknown_saved_fields_are_errors():
     data["controller"]["kp_pso"] = [1.0, 1.0, 1.0]
     with pytest.raises(KeyError, match="kp_pso"):
         Go2LocoJumpCfg().update_from_dict(data)
+
+
+def test_a_run_saved_before_a_builder_field_existed_rebuilds_its_old_references():
+    """`chain_restep_span` came after runs had been saved: a saved builder config without it rebuilds the rule
+    those runs were trained with (None: `jump_restep_span`), so a chained 0.3 m jump builds the old reference,
+    while a config saved with the field keeps its value."""
+    import numpy as np
+
+    from locojump.reference.builder import build_reference
+
+    saved = Go2LocoJumpCfg().to_dict()
+    assert saved["reference"]["builder"]["chain_restep_span"] == 0.25
+    assert _saved_and_loaded(Go2LocoJumpCfg()).reference.builder.chain_restep_span == 0.25
+    del saved["reference"]["builder"]["chain_restep_span"]
+    old = Go2LocoJumpCfg()
+    old.update_from_dict(yaml.safe_load(yaml.safe_dump(saved)))
+    assert old.reference.builder.chain_restep_span is None
+
+    seq = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8}, {"type": "jump", "distance": 0.3},
+                          {"type": "jump", "distance": 0.3}, {"type": "stand", "duration": 0.3}]}
+    rebuilt = build_reference(seq, 0.002, old.reference.builder)
+    before = build_reference(seq, 0.002, dataclasses.replace(old.reference.builder, chain_restep_span=None))
+    now = build_reference(seq, 0.002, Go2LocoJumpCfg().reference.builder)
+    assert np.array_equal(rebuilt.contact, before.contact) and np.array_equal(rebuilt.pos, before.pos)
+    assert not np.array_equal(now.contact, before.contact)     # the new default plans this jump differently

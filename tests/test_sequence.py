@@ -298,11 +298,6 @@ def test_a_gap_lies_where_no_foot_stands():
     assert not tgt["rear_feet_clear"] and g1 < tgt["p_d"][0]
 
 
-# --------------------------------------------------------------------------------------------------
-# bad input: every mistake is one SequenceError line in the file's terms (index, type, line, field, range)
-# --------------------------------------------------------------------------------------------------
-
-
 def test_a_short_chained_jump_resteps_inside_the_landing_transition():
     """Two chained 0.3 m jumps: the planted feet would carry the COM ~0.29 m (transition + stance), below
     `jump_restep_span` but above `chain_restep_span`, so one diagonal pair swings inside the landing
@@ -322,3 +317,8 @@ def test_a_short_chained_jump_resteps_inside_the_landing_transition():
     assert CFG.chain_restep_span < CFG.jump_restep_span
     assert chained_transition_swings(CFG).tolist() == [True, False, False, True]   # one diagonal pair re-steps
     assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None)).any()
+
+
+# --------------------------------------------------------------------------------------------------
+# bad input: every mistake is one SequenceError line in the file's terms (index, type, line, field, range)
+# --------------------------------------------------------------------------------------------------

@@ -87,7 +87,8 @@ def _restored(current: Any, value: Any, where: str) -> Any:
         if not isinstance(value, dict):
             raise KeyError(f"{where} must be a mapping of {type(current).__name__} fields, got {value!r}")
         names = {f.name for f in fields(current)}
-        changes = {}
+        # a field the saved dict lacks was added later: take the value that rebuilds the run as it was trained
+        changes = {k: v for k, v in getattr(current, "FOR_CONFIGS_SAVED_WITHOUT", {}).items() if k not in value}
         for key, item in value.items():
             if key not in names:
                 raise KeyError(f"{where} has no field {key!r}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 from locojump.reference.junction import transition_config_for
 from locojump.reference.pronk import PronkParams
@@ -84,6 +85,9 @@ class ReferenceConfig:
     # had no re-step and 3 of those 4 fell (rear feet off the ground for the last 0.15 s of the stance, body
     # pitching at 7-8 rad/s before lift-off); one was a 0.3 m jump chained after another, at 0.295 m here.
     chain_restep_span: float | None = 0.25
+    # Fields added after runs were saved, with the value that rebuilds such a run as it was trained (a saved
+    # config lacks them; the new default would change its references). Read by the config loader.
+    FOR_CONFIGS_SAVED_WITHOUT: ClassVar[dict[str, Any]] = {"chain_restep_span": None}
     # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
     # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
     # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,
