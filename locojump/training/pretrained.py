@@ -37,6 +37,7 @@ def ship_policy(run_dir: Path, checkpoint: Path, dest: Path) -> Path:
     slim = actor_only_checkpoint(read_checkpoint(checkpoint, map_location="cpu"))
     dest.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{dest.name}-", dir=dest.parent))
+    staging.chmod(0o755)          # mkdtemp makes it private; the shipped folder is for every user of the clone
     try:
         for name in (ENV_CFG_FILE, TRAIN_CFG_FILE, RSL_RL_CFG_FILE):
             if not (run_dir / name).is_file():
