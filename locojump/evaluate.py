@@ -218,6 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sample_seed", type=int, default=HELD_OUT_SEED,
                         help=f"with --sampled: the sampler's seed (default {HELD_OUT_SEED}; never the training "
                              "library's)")
+    parser.add_argument("--sampler", default="run", choices=("run", "task"),
+                        help="with --sampled and a policy: draw from the run's own sampler (default) or the task's "
+                             "default one, so that runs trained on different samplers see the same sequences")
     parser.add_argument("--policy", default="zero", choices=("zero", "run", "pretrained"),
                         help="zero: the QP controller alone (default); run: the policy of --load_run; "
                              "pretrained: the policy shipped in resources/policies/")
@@ -256,7 +259,7 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     run_dir, checkpoint = resolve_run(load_run, args.checkpoint, Path(args.log_root), args.experiment_name)
     if args.sampled is not None:
         metrics = evaluate_run_on_sampled(args.sampled, run_dir, checkpoint, args.sample_seed, args.device,
-                                          paired=args.paired)
+                                          paired=args.paired, sampler=args.sampler)
     else:
         video, every = None, 0
         if args.video:

@@ -185,19 +185,29 @@ def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Pa
     return {"sequence": str(sequence), **result}
 
 
+SAMPLERS = ("run", "task")
+"""Where held-out sequences are drawn from: the run's own sampler, or the task's default one (runs trained on
+different samplers are then measured on the same sequences)."""
+
+
 def evaluate_run_on_sampled(count: int, run_dir: Path | None, checkpoint: Path | None, seed: int = HELD_OUT_SEED,
-                            device: str = "auto", paired: bool = False, max_time_factor: float = 1.5) -> dict:
-    """The run's policy on `count` held-out random references (one env each) from the run's own sampler,
-    drawn with `seed`, which must differ from the training library's; `paired` adds the zero residual.
-    With no run (`run_dir` None), the controller alone on the task's default sampler and configs."""
+                            device: str = "auto", paired: bool = False, max_time_factor: float = 1.5,
+                            sampler: str = "run") -> dict:
+    """The run's policy on `count` held-out random references (one env each) from the run's own sampler
+    (`sampler` "run") or the task's default one ("task"), drawn with `seed`, which must differ from the
+    training library's; `paired` adds the zero residual. The references are built with the run's builder
+    settings either way. With no run (`run_dir` None), the controller alone on the task's default sampler
+    and configs."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary
 
+    from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+
     if count < 1:
         raise LocoJumpError(f"--sampled must be >= 1 sequences, got {count}")
+    if sampler not in SAMPLERS:
+        raise LocoJumpError(f"--sampler {sampler!r} is unknown; allowed: {', '.join(SAMPLERS)}")
     if run_dir is None:
-        from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
-
         env_cfg, train_cfg, checkpoint = Go2LocoJumpCfg(), Go2LocoJumpPPOCfg(), None
     else:
         env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
@@ -205,11 +215,11 @@ def evaluate_run_on_sampled(count: int, run_dir: Path | None, checkpoint: Path |
         raise LocoJumpError(f"--sample_seed {seed} is the training library's seed: those references are not "
                             "held out; pick another")
     device = resolve_device(device)
-    library = ReferenceLibrary.sample(count, seed, env_cfg.sampler_config(), cfg=env_cfg.reference.builder,
-                                      device=device)
+    sampler_cfg = (env_cfg if sampler == "run" else Go2LocoJumpCfg()).sampler_config()
+    library = ReferenceLibrary.sample(count, seed, sampler_cfg, cfg=env_cfg.reference.builder, device=device)
     result = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, count, device, paired, max_time_factor,
                        f"evaluate {count} sampled", per_jump=False)
-    return {"sampled": count, "sample_seed": seed, **result}
+    return {"sampled": count, "sample_seed": seed, "sampler": sampler, **result}
 
 
 def resolve_run(load_run: str, checkpoint: int, log_root: Path, experiment_name: str | None) -> tuple[Path, Path]:

@@ -20,7 +20,8 @@
 #   eval:   paired evaluation on the GPU of checkpoints $CHECKPOINTS (iterations; default -1, each experiment's newest)
 #           of every experiment in $EXPERIMENTS (default $EXPERIMENT; the experiments side by side, the checkpoints of
 #           each in turn), on $SAMPLED (default 100) sampled sequences from $SAMPLE_SEED (default 1000003, the
-#           held-out set); one JSON line per checkpoint in $OUT/evals.jsonl.
+#           held-out set); one JSON line per checkpoint in $OUT/evals.jsonl. EVAL_ARGS: more evaluate flags, e.g.
+#           "--sampler task" (the task's default sampler for every run, whatever sampler it was trained on).
 #           To pick a checkpoint, use a validation seed (1000004) and keep the held-out set for the one picked:
 #           on 50 sequences the validation ranking was off by 12 points of position MSE (session 16)
 # NUM_ENVS: envs of a training chunk (default 4096).
@@ -132,7 +133,7 @@ case $stage in
         name=eval_${experiment}_${it}
         OMP_NUM_THREADS=4 timeout $(( $(left) - 5 )) python -m locojump.evaluate --sampled "${SAMPLED:-100}" \
           --sample_seed "${SAMPLE_SEED:-1000003}" --paired --load_run "$(basename "$run_dir")" --checkpoint "$it" \
-          --experiment_name "$experiment" --log_root "$root" --json "$LOGS/$name.json" > "$LOGS/$name.log" 2>&1
+          --experiment_name "$experiment" --log_root "$root" ${EVAL_ARGS:-} --json "$LOGS/$name.json" > "$LOGS/$name.log" 2>&1
         rc=$?
         [ "$rc" = 0 ] && python -c "import json, sys; print(json.dumps({'experiment': sys.argv[1], 'iteration': \
 int(sys.argv[2]), **json.load(open(sys.argv[3]))}))" "$experiment" "$it" "$LOGS/$name.json" >> "$LOGS/evals_$experiment.jsonl"

@@ -368,6 +368,13 @@ def test_held_out_sampled_evaluation_pairs_each_reference(trained_run, capsys, m
     alone = json.loads(capsys.readouterr().out)
     assert alone["zero"] == metrics["zero"] and "policy" not in alone and alone["run"] is None
     assert [r["zero"] for r in alone["per_reference"]] == [r["zero"] for r in rows]
+    # --sampler task: the task's sampler (here jumps only), not the run's, with the run's policy
+    assert metrics["sampler"] == "run"
+    monkeypatch.setattr(sampler, "type_weights", (0.0, 0.0, 1.0))
+    assert evaluate_main(["--sampled", "2", "--sampler", "task", *args]) == 0
+    task = json.loads(capsys.readouterr().out)
+    assert task["sampler"] == "task" and all("jump" in r["segments"] for r in task["per_reference"])
+    assert [r["segments"] for r in task["per_reference"]] != [r["segments"] for r in rows]
 
 
 def test_exported_policies_compute_the_runners_actions(trained_run):
