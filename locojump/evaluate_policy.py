@@ -199,9 +199,8 @@ def evaluate_run_on_sampled(count: int, run_dir: Path | None, checkpoint: Path |
     settings either way. With no run (`run_dir` None), the controller alone on the task's default sampler
     and configs."""
     from locojump.envs.device import resolve_device
-    from locojump.reference import ReferenceLibrary
-
     from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+    from locojump.reference import ReferenceLibrary
 
     if count < 1:
         raise LocoJumpError(f"--sampled must be >= 1 sequences, got {count}")
