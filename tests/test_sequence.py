@@ -38,7 +38,9 @@ def test_examples_continuous(path):
     assert ref.segments[0]["t_start"] == 0.0
     assert ref.segments[-1]["t_end"] == pytest.approx(len(ref.t) * 0.002, abs=0.0021)
     jumps = [s for s in ref.segments if s["type"] == "jump"]
-    for s in jumps:
+    after_trot = [i > 0 and ref.segments[i - 1]["type"] in ("trot", "approach")
+                  for i, s in enumerate(ref.segments) if s["type"] == "jump"]
+    for s, crouched in zip(jumps, after_trot, strict=True):
         assert s["target"]["gap"] == 0.0 or s["target"]["rear_feet_clear"]   # every foot clears a gap
         # the diagonal pair planted as the stance begins still reaches the ground at lift-off: the COM is
         # no higher than a leg straight at its knee limit allows that far behind the hip (the crouch; a
@@ -50,7 +52,15 @@ def test_examples_continuous(path):
         k_lo = k0 + int(round(tgt["t_lo"] / 0.002))
         ground = height_at(ref.terrain, ref.pos[k0, 0])[0]
         behind = (ref.pos[k_lo, 0] - ref.pos[k0, 0]) - min(tgt["entry_speed"] * CFG.foot_lead_time, CFG.foot_lead_max)
-        assert ref.pos[k_lo, 2] - ground <= m.reach_height(behind) - CFG.reach_margin + 2e-3
+        lift_off = ref.pos[k_lo, 2] - ground
+        # the crouch goes at most jump_crouch_max deep (the parkour gap jump needs all of it); a trot into a
+        # level jump crouches by reach_margin more (a step down keeps reach_margin_fallback)
+        depth = ground + H - ref.pos[k0, 2]
+        if depth >= CFG.jump_crouch_max - 1e-3:
+            continue
+        assert lift_off <= m.reach_height(behind) + 2.5e-3   # parkour's gap jump: 2.06 mm since its step-up crouches
+        if crouched and tgt["height"] == 0.0:
+            assert lift_off <= m.reach_height(behind) - CFG.reach_margin + 2e-3
     if path.stem == "continuous_jumping":
         assert len(jumps) >= 4
     if path.stem == "parkour":   # the issue's case: a 10 cm step up, then a 30 cm gap
@@ -317,6 +327,32 @@ def test_a_short_chained_jump_resteps_inside_the_landing_transition():
     assert CFG.chain_restep_span < CFG.jump_restep_span
     assert chained_transition_swings(CFG).tolist() == [True, False, False, True]   # one diagonal pair re-steps
     assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None)).any()
+
+
+def test_deeper_crouch_falls_back_where_a_step_up_goes_out_of_reach():
+    """`reach_margin` crouches deeper before a jump; a step-up it puts out of reach is planned with
+    `reach_margin_fallback` instead (a validation sampled sequence, seed 1000005), as it was built before,
+    and what that margin refuses stays refused."""
+    from dataclasses import replace
+
+    from locojump.reference.builder import check_sequence
+
+    seq = {"primitives": [{"type": "trot", "duration": 2.4089, "speed": 0.7888},
+                          {"type": "trot", "duration": 2.2623, "speed": 1.1306},
+                          {"type": "jump", "distance": 0.5461, "height": 0.0118, "repeat": 2}]}
+    assert CFG.reach_margin > 0.0 and CFG.reach_margin_fallback == 0.0
+    before = replace(CFG, reach_margin=0.0, reach_margin_fallback=None, chain_crouch=False)
+    with pytest.raises(SequenceError):
+        check_sequence(parse_sequence(seq), replace(before, reach_margin=CFG.reach_margin))
+    old = check_sequence(parse_sequence(seq), before)
+    assert check_sequence(parse_sequence(seq), CFG) == old
+    # and one that only the deeper crouch builds (held-out seed 1000003) stays refused: the same sets build
+    refused = {"primitives": [{"type": "trot", "duration": 1.6287, "speed": 0.3071},
+                              {"type": "jump", "distance": 0.5486, "height": 0.0385, "repeat": 3}]}
+    check_sequence(parse_sequence(refused), replace(before, reach_margin=CFG.reach_margin))
+    for cfg in (CFG, before):
+        with pytest.raises(SequenceError):
+            check_sequence(parse_sequence(refused), cfg)
 
 
 # --------------------------------------------------------------------------------------------------

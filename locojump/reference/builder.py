@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TypedDict
 
@@ -114,6 +114,15 @@ def _plan(spec: SequenceSpec, dt: float, cfg: ReferenceConfig) -> Plan:
         raise SequenceError(f"{file_prefix(spec)}the stands and trots alone last {timed:g} s: "
                             f"{timed / dt:.3g} samples at dt = {dt:g} s, more than {MAX_SAMPLES}; "
                             "shorten the sequence or raise dt")
+    fallback = cfg.reach_margin_fallback
+    if fallback is not None and (fallback != cfg.reach_margin or cfg.chain_crouch) and cfg.jump_crouch_max:
+        # ReferenceConfig.reach_margin_fallback: what builds is what builds with the fallback margin and no
+        # chained crouch (its JumpRangeError otherwise); the deeper crouches are used wherever they build too
+        old = _plan(spec, dt, replace(cfg, reach_margin=fallback, reach_margin_fallback=None, chain_crouch=False))
+        try:
+            return plan_pieces(spec, dt, cfg)
+        except JumpProblem:
+            return old
     try:
         return plan_pieces(spec, dt, cfg)
     except JumpProblem as e:

@@ -87,7 +87,9 @@ class ReferenceConfig:
     chain_restep_span: float | None = 0.25
     # Fields added after runs were saved, with the value that rebuilds such a run as it was trained (a saved
     # config lacks them; the new default would change its references). Read by the config loader.
-    FOR_CONFIGS_SAVED_WITHOUT: ClassVar[dict[str, Any]] = {"chain_restep_span": None}
+    FOR_CONFIGS_SAVED_WITHOUT: ClassVar[dict[str, Any]] = {"chain_restep_span": None,
+                                                           "reach_margin_fallback": None,
+                                                           "chain_crouch": False}
     # A trot into a jump crouches by up to this much over its last `jump_crouch_time` (None: never) when
     # the diagonal pair that lands as the jump begins could not otherwise reach the lift-off height: that
     # pair stays down through the whole stance travel and ends (travel - Raibert lead) behind its hips,
@@ -97,7 +99,31 @@ class ReferenceConfig:
     # early at about 0.85 of the vertical speed asked, and landed short with its rear feet in the gap.
     jump_crouch_max: float | None = 0.06
     jump_crouch_time: float = 0.4
-    reach_margin: float = 0.0
+    # 0.03 (was 0): the pair that stood longest reaches its knee limit before lift-off and loses contact
+    # 20-40 ms early, so the last of the push is on the other diagonal alone, with the COM 4 cm off its
+    # support line; no foot force on that line has a moment about it, and the body left at 1-2 rad/s of
+    # roll (traced: validation seed 1000005 sequences 2, 24, 68: 20-26 deg of roll at touchdown, one rear
+    # foot off the step's edge, rolled over once the landing's re-step pair lifted). A deeper crouch keeps
+    # that pair in reach: those take-offs touch down at 4-6 deg. Measured on 100 sampled sequences each
+    # (zero residual, CPU): validation 1000004 falls 3 -> 2, position MSE 0.000620 -> 0.000564 m^2;
+    # 1000005 falls 8 -> 5, 0.000756 -> 0.000676; held-out 1000003 falls 7 -> 6, 0.000736 -> 0.000650.
+    # Chained jumps still left rolling: `chain_crouch` below.
+    reach_margin: float = 0.03
+    # The margin that decides which sequences build (None: `reach_margin` does): a sequence builds exactly
+    # when it builds with this margin, and with `reach_margin` wherever that builds too. A crouched step-up
+    # climbs further and changes its stance travel, so 0.03 alone refused 1 of 100 validation sequences
+    # that 0 built and built 1 of 100 held-out ones that 0 refused; the sampler would draw other sets.
+    reach_margin_fallback: float | None = 0.0
+    # A jump chained after a landing starts where its landing transition ends: with this, as low as a trot
+    # into it would crouch (`jump_crouch`, `reach_margin`; False: at stance height). Why: the same early
+    # loss of the diagonal that stood longest, traced on the chained take-offs left after the crouch above
+    # (validation seed 1000005 sequence 2: -0.8 rad/s at lift-off, -39 deg of roll at touchdown).
+    # Measured (zero residual, CPU, 100 sampled each, against reach_margin 0.03 alone): validation 1000004
+    # falls 2 -> 3, position MSE 0.000564 -> 0.000507 m^2; 1000005 falls 5 -> 3, 0.000676 -> 0.000532;
+    # held-out 1000003 falls 6 -> 3, 0.000650 -> 0.000535 (7 and 0.000736 with neither); mean landing
+    # error 0.058/0.062/0.058 -> 0.049/0.051/0.049 m. The sets that build are those of
+    # `reach_margin_fallback` (its plan has no chained crouch).
+    chain_crouch: bool = True
     # The rear feet land up to this much behind where the SRB touchdown and the Raibert lead put them, so
     # no step edge or gap may start closer. Measured on the gap jump: the take-off reaches ~0.9 of eq. (4)'s
     # vertical speed, the COM lands 4-8 cm short and low, and the rear feet lag their swing curve.

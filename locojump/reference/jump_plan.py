@@ -145,7 +145,10 @@ def jump_crouch(spec: PrimitiveSpec, pos: np.ndarray, ground: float, cfg: Refere
     m = cfg.model
     params, v_entry, plan = rung
     behind = abs(plan.p_lo[0] - plan.p0[0]) - foot_lead(v_entry, cfg)
-    need = (plan.p_lo[2] - ground) - (float(m.reach_height(behind)) - cfg.reach_margin)
+    # a step down keeps the fallback margin: its touchdown and landing transition sit lower by the crouch,
+    # and the deepest drops that built with it found no landing transition (ReferenceConfig.reach_margin)
+    margin = cfg.reach_margin if spec.params.get("height", 0.0) >= 0.0 else (cfg.reach_margin_fallback or 0.0)
+    need = (plan.p_lo[2] - ground) - (float(m.reach_height(behind)) - margin)
     # the crouched stance's lowest point must stay within the planning model's height band
     above_floor = stance_profile(pos, np.zeros(3), m, params).extrema_z()[0] - (ground + m.z_min)
     depth = float(min(need, cfg.jump_crouch_max, above_floor))

@@ -169,6 +169,12 @@ class _Planner:
             crouch, low = jump_crouch(ps, start, ground, cfg, rung)
             if low is not None:
                 return low.v_entry, crouch
+        if (not self.settled and cfg.chain_crouch and cfg.optimize_transitions and not raw_landing
+                and ps.params.get("height", 0.0) >= 0.0):
+            # a chained jump: its landing transition ends as low as a trot's crouch would (ReferenceConfig.chain_crouch)
+            crouch, low = jump_crouch(ps, start, ground, cfg, rung)
+            if low is not None:
+                return low.v_entry, crouch
         return rung.v_entry, 0.0
 
     def _join(self, ps: PrimitiveSpec, r: float | None, crouch: float) -> None:
@@ -176,7 +182,7 @@ class _Planner:
         cfg = self.cfg
         if not self.settled:
             if cfg.optimize_transitions:
-                self._add_transition(ps.params["speed"] if r is None else r, ps.index)
+                self._add_transition(ps.params["speed"] if r is None else r, ps.index, crouch)
                 if ps.type == "trot" and cfg.trot_lead_in is not None:
                     lead = float(np.clip(cfg.trot_lead_in, 0.0, (1.0 - cfg.trot.duty) * cfg.trot.period))
                     # FL+RR's swing starts at clock duty * period; `lead` of it lies in the transition
@@ -192,10 +198,10 @@ class _Planner:
             else:
                 self._add_transition(r, ps.index)
 
-    def _add_transition(self, v_d: float, entry: int) -> None:
+    def _add_transition(self, v_d: float, entry: int, crouch: float = 0.0) -> None:
         cfg, pos, vel = self.cfg, self.pos, self.vel
         pos_d = np.array([pos[0] + 0.5 * (vel[0] + v_d) * cfg.transition_time_guess, pos[1],
-                          self.ground + cfg.model.stance_height])
+                          self.ground + cfg.model.stance_height - crouch])
         vel_d = np.array([v_d, 0.0, 0.0])
         self.pieces.append(Piece(None, TransitionRequest(pos.copy(), vel.copy(), pos_d, vel_d, self.ground), entry))
         self.pos, self.vel = pos_d, vel_d
