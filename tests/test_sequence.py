@@ -56,10 +56,8 @@ def test_examples_continuous(path):
         # the crouch goes at most jump_crouch_max deep (the parkour gap jump needs all of it); a trot into a
         # level jump crouches by reach_margin more (a step down keeps reach_margin_fallback)
         depth = ground + H - ref.pos[k0, 2]
-        if depth >= CFG.jump_crouch_max - 1e-3:
-            continue
         assert lift_off <= m.reach_height(behind) + 2.5e-3   # parkour's gap jump: 2.06 mm since its step-up crouches
-        if crouched and tgt["height"] == 0.0:
+        if crouched and tgt["height"] == 0.0 and depth < CFG.jump_crouch_max - 1e-3:
             assert lift_off <= m.reach_height(behind) - CFG.reach_margin + 2e-3
     if path.stem == "continuous_jumping":
         assert len(jumps) >= 4
