@@ -59,25 +59,30 @@ def test_unknown_saved_fields_are_errors():
 
 
 def test_a_run_saved_before_a_builder_field_existed_rebuilds_its_old_references():
-    """`chain_restep_span` came after runs had been saved: a saved builder config without it rebuilds the rule
-    those runs were trained with (None: `jump_restep_span`), so a chained 0.3 m jump builds the old reference,
-    while a config saved with the field keeps its value."""
+    """`chain_restep_span`, `reach_margin_fallback` and `chain_crouch` came after runs had been saved: a saved
+    builder config without them rebuilds the rules those runs were trained with, so a chained 0.3 m jump builds
+    the old reference, while a config saved with the fields keeps their values."""
     import numpy as np
 
     from locojump.reference.builder import build_reference
+    from locojump.reference.config import ReferenceConfig
 
+    added = ReferenceConfig.FOR_CONFIGS_SAVED_WITHOUT
     saved = Go2LocoJumpCfg().to_dict()
     assert saved["reference"]["builder"]["chain_restep_span"] == 0.25
     assert _saved_and_loaded(Go2LocoJumpCfg()).reference.builder.chain_restep_span == 0.25
-    del saved["reference"]["builder"]["chain_restep_span"]
+    for name in added:
+        del saved["reference"]["builder"][name]
+    saved["reference"]["builder"]["reach_margin"] = 0.0           # an older run's saved value
     old = Go2LocoJumpCfg()
     old.update_from_dict(yaml.safe_load(yaml.safe_dump(saved)))
-    assert old.reference.builder.chain_restep_span is None
+    assert {name: getattr(old.reference.builder, name) for name in added} == added
 
     seq = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8}, {"type": "jump", "distance": 0.3},
                           {"type": "jump", "distance": 0.3}, {"type": "stand", "duration": 0.3}]}
     rebuilt = build_reference(seq, 0.002, old.reference.builder)
-    before = build_reference(seq, 0.002, dataclasses.replace(old.reference.builder, chain_restep_span=None))
+    before = build_reference(seq, 0.002, dataclasses.replace(Go2LocoJumpCfg().reference.builder, reach_margin=0.0,
+                                                             **added))
     now = build_reference(seq, 0.002, Go2LocoJumpCfg().reference.builder)
     assert np.array_equal(rebuilt.contact, before.contact) and np.array_equal(rebuilt.pos, before.pos)
     assert not np.array_equal(now.contact, before.contact)     # the new default plans this jump differently
