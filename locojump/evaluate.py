@@ -205,7 +205,7 @@ def _emit(metrics: dict, json_path: Path | None) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from locojump.evaluate_policy import HELD_OUT_SEED
+    from locojump.evaluate_policy import HELD_OUT_SEED, SAMPLERS
 
     parser = argparse.ArgumentParser(prog="python -m locojump.evaluate",
                                      description="Tracking of a LocoJump sequence, by the controller alone or with "
@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sample_seed", type=int, default=HELD_OUT_SEED,
                         help=f"with --sampled: the sampler's seed (default {HELD_OUT_SEED}; never the training "
                              "library's)")
-    parser.add_argument("--sampler", default="run", choices=("run", "task"),
+    parser.add_argument("--sampler", default="run", choices=SAMPLERS,
                         help="with --sampled and a policy: draw from the run's own sampler (default) or the task's "
                              "default one, so that runs trained on different samplers see the same sequences")
     parser.add_argument("--policy", default="zero", choices=("zero", "run", "pretrained"),

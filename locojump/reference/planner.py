@@ -163,15 +163,13 @@ class _Planner:
             if geo is None:   # straight from a raw landing: its height is out of reach
                 raise JumpProblem(ps, "landing" if self.raw else "height")
             return geo.v_entry, 0.0
-        # a jump that a trot (or an approach trot) runs into may start from a crouch at its end
-        if self.settled and (self.pending_trot is not None
-                             or (cfg.approach_by_trot and abs(self.vel[0] - rung.v_entry) > 1e-9)):
-            crouch, low = jump_crouch(ps, start, ground, cfg, rung)
-            if low is not None:
-                return low.v_entry, crouch
-        if (not self.settled and cfg.chain_crouch and cfg.optimize_transitions and not raw_landing
-                and ps.params.get("height", 0.0) >= 0.0):
-            # a chained jump: its landing transition ends as low as a trot's crouch would (ReferenceConfig.chain_crouch)
+        # a jump that a trot (or an approach trot) runs into may start from a crouch at its end, and a chained
+        # one's landing transition may end as low (ReferenceConfig.chain_crouch; not before a step down)
+        after_trot = self.settled and (self.pending_trot is not None
+                                       or (cfg.approach_by_trot and abs(self.vel[0] - rung.v_entry) > 1e-9))
+        chained = (not self.settled and cfg.chain_crouch and cfg.optimize_transitions
+                   and ps.params.get("height", 0.0) >= 0.0)
+        if after_trot or chained:
             crouch, low = jump_crouch(ps, start, ground, cfg, rung)
             if low is not None:
                 return low.v_entry, crouch
