@@ -59,9 +59,9 @@ def test_unknown_saved_fields_are_errors():
 
 
 def test_a_run_saved_before_a_builder_field_existed_rebuilds_its_old_references():
-    """`chain_restep_span`, `reach_margin_fallback` and `chain_crouch` came after runs had been saved: a saved
-    builder config without them rebuilds the rules those runs were trained with, so a chained 0.3 m jump builds
-    the old reference, while a config saved with the fields keeps their values."""
+    """`chain_restep_span`, `reach_margin_fallback`, `chain_crouch` and `chain_restep_both` came after runs had
+    been saved: a saved builder config without them rebuilds the rules those runs were trained with, so a
+    chained 0.3 m jump builds the old reference, while a config saved with the fields keeps their values."""
     import numpy as np
 
     from locojump.reference.builder import build_reference

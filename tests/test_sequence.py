@@ -327,6 +327,42 @@ def test_a_short_chained_jump_resteps_inside_the_landing_transition():
     assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None)).any()
 
 
+def test_a_chained_step_up_without_room_resteps_both_pairs_inside_the_landing_transition():
+    """A chained step-up whose jump-start re-step would put the front foot past the step's edge (held-out
+    seed 1000003, sequence 22): both diagonal pairs re-step in the landing transition, one after the other
+    and never together, all four feet are down at the jump's start and the jump itself re-steps no leg.
+    The terrain and the COM reference are those of the old rule, under which no foot swings there."""
+    from dataclasses import replace
+
+    seq = {"primitives": [{"type": "trot", "duration": 1.8195, "speed": 0.7008}, {"type": "jump", "distance": 0.3275},
+                          {"type": "jump", "distance": 0.5427, "height": 0.0694, "repeat": 2},
+                          {"type": "stand", "duration": 0.3}]}
+
+    def first_chained(ref) -> tuple[np.ndarray, dict]:
+        kinds = [s["type"] for s in ref.segments]
+        i = next(k for k in range(1, len(kinds) - 1) if kinds[k - 1:k + 2] == ["jump", "transition", "jump"])
+        tr = ref.segments[i]
+        inside = (ref.t >= tr["t_start"]) & (ref.t < tr["t_end"] - 1e-9)
+        return ~ref.contact[inside], ref.segments[i + 1]["target"]
+
+    ref = build_reference(seq, 0.002, CFG)
+    _check_continuity(ref)
+    off, jump = first_chained(ref)
+    assert jump["height"] > 0.0 and not any(jump["restep_legs"])
+    first, then = off[:, 0], off[:, 1]                    # FL (with RR) swings first, then FR (with RL)
+    assert np.array_equal(off[:, 0], off[:, 3]) and np.array_equal(off[:, 1], off[:, 2])
+    assert first.any() and then.any() and not (first & then).any()
+    assert np.nonzero(first)[0].max() < np.nonzero(then)[0].min()
+    for legs in (first, then):                            # one swing each, of at least chain_restep_min
+        assert np.count_nonzero(np.diff(legs.astype(int)) == 1) == 1
+        assert np.count_nonzero(legs) * ref.dt >= CFG.chain_restep_min - 1e-9
+    assert not off[-int(round(CFG.chain_restep_margin / ref.dt)):].any()
+
+    old = build_reference(seq, 0.002, replace(CFG, chain_restep_both=False))
+    assert not first_chained(old)[0].any()
+    assert np.array_equal(old.terrain.blocks, ref.terrain.blocks) and np.array_equal(old.pos, ref.pos)
+
+
 def test_deeper_crouch_falls_back_where_a_step_up_goes_out_of_reach():
     """`reach_margin` crouches deeper before a jump; a step-up it puts out of reach is planned with
     `reach_margin_fallback` instead (a validation sampled sequence, seed 1000005), as it was built before,

@@ -181,7 +181,9 @@ def _assemble(plan: Plan, solutions: list, dt: float, cfg: ReferenceConfig) -> R
             p, v, a, c = seg.evaluate(local)
             if piece.gait_clock_end is not None:
                 c = _lead_in_contacts(c, local, seg.duration, piece.gait_clock_end, cfg)
-            if piece.restep_legs is not None:
+            if piece.restep_legs is not None and piece.restep_then is not None:
+                c = _chain_double_restep_contacts(c, local, seg.duration, piece.restep_legs, piece.restep_then, cfg)
+            elif piece.restep_legs is not None:
                 c = _chain_restep_contacts(c, local, seg.duration, piece.restep_legs, cfg)
             pos[sel], vel[sel], acc[sel], contact[sel] = p, v, a, c
         meta.append({"type": seg.type, "t_start": float(starts[i]), "t_end": float(starts[i + 1]),
@@ -214,6 +216,20 @@ def _chain_restep_contacts(contact: np.ndarray, local_t: np.ndarray, duration: f
     if end - start < cfg.chain_restep_min:
         return contact
     swinging = ((local_t >= start) & (local_t < end))[:, None] & np.asarray(legs, dtype=bool)
+    return contact & ~swinging
+
+
+def _chain_double_restep_contacts(contact: np.ndarray, local_t: np.ndarray, duration: float, first: np.ndarray,
+                                  then: np.ndarray, cfg: ReferenceConfig) -> np.ndarray:
+    """Contacts of a landing transition in which both diagonal pairs re-step (ReferenceConfig.chain_restep_both):
+    from `landing_settle` after touchdown to `chain_restep_margin` before the jump, `first` swings through the
+    first half and `then` through the second (no swing when a half is shorter than `chain_restep_min`)."""
+    start, end = cfg.landing_settle, duration - cfg.chain_restep_margin
+    mid = 0.5 * (start + end)
+    if mid - start < cfg.chain_restep_min:
+        return contact
+    swinging = (((local_t >= start) & (local_t < mid))[:, None] & np.asarray(first, dtype=bool)) | (
+        ((local_t >= mid) & (local_t < end))[:, None] & np.asarray(then, dtype=bool))
     return contact & ~swinging
 
 

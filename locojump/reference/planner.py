@@ -49,6 +49,9 @@ class Piece:
     gait_clock_end: float | None = None  # a landing transition into a trot: the trot's clock at its end
     # a landing transition into a chained jump: the legs that re-step inside it (ReferenceConfig.chain_restep_swing)
     restep_legs: np.ndarray | None = None
+    # and the pair that re-steps after them inside it, where the jump has no room to re-step it at its start
+    # (ReferenceConfig.chain_restep_both)
+    restep_then: np.ndarray | None = None
 
 
 @dataclass
@@ -249,6 +252,7 @@ class _Planner:
             # file's terms
             raise JumpProblem(ps, "landing" if self.raw else "reach")
         restep, restep_time, required = None, cfg.jump_restep_time or 0.0, False
+        last = self.pieces[-1] if self.pieces else None
         if cfg.jump_restep_time is not None:
             # the trailing pair stepped v * period / 2 further back; it steps again only when that and the
             # jump's own stance travel together exceed what a planted leg spans
@@ -257,7 +261,6 @@ class _Planner:
             if lag + travel > cfg.jump_restep_span:
                 restep = self._trailing_pair()
             required = lag + travel > cfg.jump_restep_required_span and restep is not None
-            last = self.pieces[-1] if self.pieces else None
             if last is not None and last.restep_legs is not None:
                 # the pair that stayed down through the landing transition steps at the jump's start
                 restep, required = ~last.restep_legs, False
@@ -265,10 +268,15 @@ class _Planner:
         if restep is not None and not required and not self._room_for(ps, front_stance, rear_touchdown):
             # A re-stepped front foot stands further on and can leave no room for the jump's step or gap;
             # where the re-step is not required (ReferenceConfig.jump_restep_required_span) the jump is
-            # built without it, as it was before, rather than refused.
+            # built without it rather than refused. A chained jump's pair re-steps in the landing
+            # transition instead, after the other pair (ReferenceConfig.chain_restep_both); else, as before,
+            # neither pair does.
             restep = None
-            if self.pieces and self.pieces[-1].restep_legs is not None:
-                self.pieces[-1].restep_legs = None
+            if last is not None and last.restep_legs is not None:
+                if cfg.chain_restep_both:
+                    last.restep_then = ~last.restep_legs
+                else:
+                    last.restep_legs = None
             front_stance, rear_touchdown = self._foot_free_span(plan, geo.v_entry, restep, restep_time)
         clears = self._lay_terrain(ps, plan, front_stance, rear_touchdown, geo.ground)
         try:
