@@ -92,15 +92,18 @@ def test_reset_of_a_subset_leaves_the_others(env):
 
 def test_time_out_is_flagged_and_resets(env):
     env.reset()
+    env.episode_log.clear()
     env.episode_length_buf[:] = env.max_episode_length - 1
     env.episode_length_buf[1] = 0
     _, _, dones, extras = env.step(torch.zeros(2, NUM_ACTIONS))
     assert extras["time_outs"].tolist() == [True, False] and dones.tolist() == [True, False]
     assert env.episode_length_buf.tolist() == [0, 1]                 # env 0 started a new episode
-    assert float(extras["log"]["Episode_Termination/time_out"]) == 1.0
-    assert float(extras["log"]["Episode_Termination/fall"]) == 0.0
+    episodes = extras["episode_log"].pop_means()                     # the one ended episode, env 0's
+    assert episodes["Episode_Termination/time_out"] == 1.0
+    assert episodes["Episode_Termination/fall"] == 0.0
     # statistics count the steps really taken, not the (rsl-rl randomised) time-out counter
-    assert float(extras["log"]["Episode/length_s"]) == pytest.approx(env.dt)
+    assert episodes["Episode/length_s"] == pytest.approx(env.dt)
+    assert extras["episode_log"].pop_means() == {}                   # read once, then afresh
 
 
 def test_zero_residual_is_the_model_based_controller():

@@ -37,6 +37,7 @@ from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to
 from locojump.envs.action_spaces import RESIDUAL_SIZE, residual_map
 from locojump.envs.curriculum import ReferenceCurriculum
 from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
+from locojump.envs.episode_log import EpisodeLog, EpisodeTerm
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, fields_of
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
@@ -161,6 +162,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.nan_buf, self.overflow_buf = torch.zeros_like(self.fall_buf), torch.zeros_like(self.fall_buf)
         self.tracking_sq_errors = self._tracking_sq_errors()
         self.obs_buf = self._build_observations()
+        self.episode_log = EpisodeLog(self._episode_terms(), dev)   # sums over the episodes that end
         self._compile_step_math()
 
     # ------------------------------------------------------------------ set-up
@@ -251,11 +253,12 @@ class Go2LocoJumpEnv(VecEnv):
         self._check_termination()
         reward = self._compute_reward()
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
-        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics()}
+        self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics(),
+                       "episode_log": self.episode_log}
+        self.episode_log.add(self.reset_buf, self._episode_terms())   # device sums: no host read
         done_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
         self.last_actions.copy_(self.actions)
         if done_ids.numel() > 0:
-            self.extras["log"].update(self._episode_metrics(done_ids))
             self._on_episodes_end(done_ids)
             self.reset_idx(done_ids)
             self._update_robot_state()
@@ -609,8 +612,9 @@ class Go2LocoJumpEnv(VecEnv):
         ref = self.ref_state
         return tracking_sq_errors(self.com_pos, self.com_vel, self.rpy, ref[:, POS], ref[:, VEL], ref[:, RPY])
 
-    def _step_metrics(self) -> dict[str, torch.Tensor]:
-        """Mean over envs of this step's tracking errors (m, m/s, rad), residual size and QP failures."""
+    def _common_step_metrics(self) -> dict[str, torch.Tensor]:
+        """Mean over envs of this step's tracking errors (m, m/s, rad), residual size and QP failures: what
+        every task logs at every step."""
         out = {f"Metrics/{k}_error": v.sqrt().mean() for k, v in self.tracking_sq_errors.items()}
         out["Metrics/residual_norm"] = self.actions.norm(dim=-1).mean()
         out["Metrics/qp_failure_rate"] = self.qp_failures.mean()
@@ -623,24 +627,30 @@ class Go2LocoJumpEnv(VecEnv):
         out.update({f"Health/{name}": count.float() for name, count in self.fault_counts.items()})
         return out
 
-    def _episode_common_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-term reward rates (episode sum / duration, per s), falls, simulation faults and the episode
-        length of `env_ids`: what every task logs."""
-        duration = self.episode_steps[env_ids].float().clamp(min=1) * self.dt
-        out = {f"Episode_Reward/{name}": (sums[env_ids] / duration).mean()
-               for name, sums in self.episode_sums.items()}
-        out["Episode_Termination/fall"] = self.fall_buf[env_ids].float().mean()
-        out["Episode_Termination/sim_fault"] = (self.nan_buf | self.overflow_buf)[env_ids].float().mean()
-        out["Episode/length_s"] = duration.mean()
-        return out
-
-    def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The common episode metrics and this task's termination causes of `env_ids`."""
-        out = self._episode_common_metrics(env_ids)
-        out["Episode_Termination/tracking_failure"] = self.tracking_failure_buf[env_ids].float().mean()
-        out["Episode_Termination/reference_end"] = self.reference_end_buf[env_ids].float().mean()
-        timed = self.time_out_buf[env_ids] & ~self.reference_end_buf[env_ids]
-        out["Episode_Termination/time_out"] = timed.float().mean()
+    def _step_metrics(self) -> dict[str, torch.Tensor]:
+        """The common step metrics and the curriculum's mean level over the envs (a property of the
+        population, not of the episodes that end: logged at every step, its mean over the iteration's)."""
+        out = self._common_step_metrics()
         if self.cfg.curriculum.enabled:
             out["Curriculum/mean_level"] = self.curriculum.level.float().mean()
+        return out
+
+    def _episode_common_terms(self) -> dict[str, EpisodeTerm]:
+        """Per env, what every task logs of an episode that ends now (`EpisodeLog`: means over the ended
+        episodes): per-term reward rates (episode sum / duration, per s), falls, simulation faults and the
+        episode length."""
+        duration = self.episode_steps.float().clamp(min=1) * self.dt
+        out: dict[str, EpisodeTerm] = {f"Episode_Reward/{name}": (sums / duration, None)
+                                       for name, sums in self.episode_sums.items()}
+        out["Episode_Termination/fall"] = (self.fall_buf.float(), None)
+        out["Episode_Termination/sim_fault"] = ((self.nan_buf | self.overflow_buf).float(), None)
+        out["Episode/length_s"] = (duration, None)
+        return out
+
+    def _episode_terms(self) -> dict[str, EpisodeTerm]:
+        """The common episode terms and this task's termination causes."""
+        out = self._episode_common_terms()
+        out["Episode_Termination/tracking_failure"] = (self.tracking_failure_buf.float(), None)
+        out["Episode_Termination/reference_end"] = (self.reference_end_buf.float(), None)
+        out["Episode_Termination/time_out"] = ((self.time_out_buf & ~self.reference_end_buf).float(), None)
         return out

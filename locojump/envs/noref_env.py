@@ -29,6 +29,7 @@ from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.gait_sequence import GAIT_NAMES, PRONK, STAND, GaitSequencer
 from locojump.envs.commanded_world import CommandedGo2
 from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
+from locojump.envs.episode_log import EpisodeLog, EpisodeTerm
 from locojump.envs.go2_locojump_config import fields_of
 from locojump.envs.go2_noref_config import Go2NoRefCfg
 from locojump.envs.locojump_env import Go2LocoJumpEnv, MeasuredState
@@ -123,6 +124,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self._update_robot_state()
         self.tracking_sq_errors = self._tracking_sq_errors()
         self.obs_buf = self._build_observations()
+        self.episode_log = EpisodeLog(self._episode_terms(), dev)   # sums over the episodes that end
         self._compile_step_math()
 
     def _prepare_scales(self) -> None:
@@ -315,12 +317,16 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         return {"velocity": (e["lin_vel"] ** 2).sum(-1), "yaw_rate": e["yaw_rate"] ** 2,
                 "height": e["height"] ** 2 * level}
 
-    def _episode_metrics(self, env_ids: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Per-term reward rates and termination causes of `env_ids`, plus the jumps' apex errors."""
-        out = self._episode_common_metrics(env_ids)
-        out["Episode_Termination/completed"] = self.reference_end_buf[env_ids].float().mean()
-        jumps = self.jump_count[env_ids]
-        out["Episode/jumps"] = jumps.float().mean()
-        if bool((jumps > 0).any()):        # episodes end at a host sync already (the reset ids)
-            out["Episode/jump_apex_error"] = self.jump_error_sum[env_ids].sum() / jumps.sum()
+    def _step_metrics(self) -> dict[str, torch.Tensor]:
+        """The common step metrics (no curriculum here)."""
+        return self._common_step_metrics()
+
+    def _episode_terms(self) -> dict[str, EpisodeTerm]:
+        """Per-term reward rates and termination causes, plus the jumps: their number per episode and
+        their |apex error| as a mean over the jumps of the ended episodes (a ratio of sums, weighted by
+        each episode's jump count; not logged while no ended episode jumped)."""
+        out = self._episode_common_terms()
+        out["Episode_Termination/completed"] = (self.reference_end_buf.float(), None)
+        out["Episode/jumps"] = (self.jump_count.float(), None)
+        out["Episode/jump_apex_error"] = (self.jump_error_sum, self.jump_count.float())
         return out

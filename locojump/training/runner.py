@@ -8,6 +8,8 @@
 * `resume` continues at the iteration after the loaded one (rsl-rl alone runs the loaded one again), with
   the env's own training state (its curriculum levels, `env_state` in the checkpoint) as it was saved.
 * TorchScript and ONNX exports are written atomically too.
+* The logger keeps rsl-rl's per-step bookkeeping on the device (locojump.training.device_logger): a PPO
+  step then reads nothing back from the GPU, and the iteration reads its statistics once, when it is logged.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from rsl_rl.runners import OnPolicyRunner
 
 from locojump.atomic import atomic_path
 from locojump.errors import LocoJumpError
+from locojump.training.device_logger import DeviceLogger
 
 
 def save_checkpoint(state: dict, path: Path) -> None:
@@ -68,7 +71,24 @@ def zero_last_layer(actor: torch.nn.Module) -> None:
 
 
 class LocoJumpRunner(OnPolicyRunner):
-    """OnPolicyRunner with atomic, safely loaded checkpoints (see the module docstring)."""
+    """OnPolicyRunner with atomic, safely loaded checkpoints and a logger without per-step host reads (see
+    the module docstring)."""
+
+    def __init__(self, env, train_cfg: dict, log_dir: str | None = None, device: str = "cpu") -> None:
+        super().__init__(env, train_cfg, log_dir, device)
+        self.logger = DeviceLogger(log_dir=log_dir, cfg=self.cfg, env_cfg=self.env.cfg, num_envs=self.env.num_envs,
+                                   is_distributed=self.is_distributed, gpu_world_size=self.gpu_world_size,
+                                   gpu_global_rank=self.gpu_global_rank, device=self.device)
+
+    def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
+        """rsl-rl's loop, with its per-step `check_nan` (four host reads per step) left to the logger, which
+        checks on the device and raises when the iteration is logged."""
+        check = self.cfg.get("check_for_nan", True)
+        self.cfg["check_for_nan"] = False
+        try:
+            super().learn(num_learning_iterations, init_at_random_ep_len)
+        finally:
+            self.cfg["check_for_nan"] = check
 
     def save(self, path: str, infos: dict | None = None) -> None:
         state = self.alg.save()
