@@ -120,3 +120,37 @@ def test_torque_delay_applies_the_torque_commanded_that_many_steps_before(librar
     torch.testing.assert_close(states[True], states[False], atol=1e-5, rtol=1e-5)
     with pytest.raises(ValueError, match="0..5 physics steps"):
         world.set_torque_delay(torch.arange(1), torch.tensor([6]))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_policy_steps_with_resets_and_ppo_steps_never_synchronise():
+    """With torch's sync debug mode on "error", policy steps in which envs time out and reset (masked: no
+    `nonzero`), and PPO collection steps through LocoJumpRunner's device-side logger, make no host sync.
+    Domain randomisation, random starts, the curriculum, pushes and noise on (the training config)."""
+    from ppo_steps import NoWriter, ppo_collection_steps
+
+    from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg
+    from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv
+    from locojump.training.runner import LocoJumpRunner
+
+    cfg = Go2LocoJumpCfg()
+    cfg.env.num_envs = 8
+    env = Go2LocoJumpEnv(cfg, "cuda", library=ReferenceLibrary.build([SEQUENCE], device="cuda"), seed=0)
+    runner = LocoJumpRunner(env, Go2LocoJumpPPOCfg().to_rsl_rl_dict(), log_dir=None, device="cuda")
+    runner.logger.writer = NoWriter()
+    zero = torch.zeros(8, NUM_ACTIONS, device="cuda")
+    for _ in range(3):                      # kernel loads and the physics graph's capture come first
+        env.step(zero)
+    ppo_collection_steps(env, runner, 2)
+    torch.cuda.synchronize()
+    torch.cuda.set_sync_debug_mode("error")
+    try:
+        for _ in range(3):
+            env.episode_length_buf[:3].fill_(env.max_episode_length)     # three time-outs in this step
+            _, _, dones, _ = env.step(zero)
+        env.episode_length_buf[5:].fill_(env.max_episode_length)
+        ppo_collection_steps(env, runner, 2)
+    finally:
+        torch.cuda.set_sync_debug_mode("default")
+    assert dones[:3].all()
+    assert runner.logger.windows["length"].read(), "no episode reached the logger's window"

@@ -109,7 +109,8 @@ def test_logged_episode_means_are_the_means_over_the_finished_episodes(capsys):
 def test_the_runners_logger_reads_nothing_from_the_device_in_ppo_steps():
     """PPO collection steps through LocoJumpRunner, with envs ending episodes: its logger makes no op that
     would wait for a GPU (rsl-rl's own made a `nonzero` and `.cpu()` copies per step, its check_nan four
-    reads), counted by torch's dispatcher."""
+    reads), nor does the env, counted by torch's dispatcher. The CPU twin of the CUDA sync-debug case
+    in test_captured_loop.py."""
     from ppo_steps import NoWriter, ppo_collection_steps
 
     from locojump.envs.go2_locojump_config import Go2LocoJumpPPOCfg
@@ -124,7 +125,5 @@ def test_the_runners_logger_reads_nothing_from_the_device_in_ppo_steps():
     env.episode_length_buf[:2] = env.max_episode_length
     with HostReadCounter() as counter:
         ppo_collection_steps(env, runner, 2)
-    # the env's own `reset_buf.nonzero()`, one per step, is all that is left (the logger's are gone)
-    assert dict(counter.waits) == {"nonzero": 2}, dict(counter.sites)
-    assert all("locojump_env.py" in site for site in counter.sites), dict(counter.sites)
+    assert dict(counter.waits) == {}, dict(counter.sites)   # the env's masked resets read nothing either
     assert len(runner.logger.windows["length"].read()) >= 2

@@ -338,12 +338,15 @@ def test_curriculum_levels_and_the_references_they_allow():
         assert env.tracker.ref.tolist() == [easiest, easiest]
     finished, failed = torch.tensor([True, False]), torch.tensor([False, True])
     curriculum = env.curriculum
+    both = torch.tensor([True, True])
     curriculum.level[:] = torch.tensor([3, 0])
-    curriculum.update(ids, finished, failed)
+    curriculum.update(both, finished, failed)
     assert curriculum.level.tolist() == [3, 0]         # clamped at both ends
     curriculum.level[:] = torch.tensor([1, 2])
-    curriculum.update(ids, finished, failed)
+    curriculum.update(both, finished, failed)
     assert curriculum.level.tolist() == [2, 1]
+    curriculum.update(torch.tensor([False, True]), finished, failed)
+    assert curriculum.level.tolist() == [2, 0]         # only the episodes that end are judged
     with pytest.raises(ValueError, match="start_level"):
         type(curriculum)(difficulty, 2, levels=4, start_level=4, generator=torch.Generator())
 
@@ -545,11 +548,13 @@ def test_one_envs_reset_leaves_the_others_trajectory_unchanged(env):
     assert torch.equal(paths[1], paths[2])
 
 
-def test_a_policy_step_with_resets_waits_for_the_device_only_for_the_done_ids():
-    """A policy step in which envs time out and reset makes one host read, `reset_buf.nonzero()`: no host
-    scalars written by index (each a synchronising copy on a GPU; the reset path had 40), no boolean-mask
-    indexing, no `.item()` (the domain randomiser's ranges are checked when it is built). Domain
-    randomisation, pushes and noise on: their reset paths run too."""
+def test_a_policy_step_with_resets_never_waits_for_the_device():
+    """A policy step in which envs time out and reset makes no host read: the reset is masked (no
+    `reset_buf.nonzero()`, the last one), no host scalars written by index (each a synchronising copy on a
+    GPU; the reset path had 40), no boolean-mask indexing, no `.item()` (the domain randomiser's ranges are
+    checked when it is built), and the episode statistics stay on the device. Domain randomisation, random
+    starts, the curriculum, pushes and noise on: their reset paths run too. A step without a reset is the
+    same path (nothing depends on how many envs reset)."""
     from locojump.host_reads import HostReadCounter, waits_for_device
 
     ids, x = torch.tensor([1]), torch.zeros(3)
@@ -557,17 +562,20 @@ def test_a_policy_step_with_resets_waits_for_the_device_only_for_the_done_ids():
         x[ids] = 0.0
         x.index_fill_(0, ids, 0.0)
         x[x > 0] = 1.0
-    assert dict(probe.waits) == {"index_put_": 2} and not waits_for_device("add", (x, x))
+        x.nonzero()
+    assert dict(probe.waits) == {"index_put_": 2, "nonzero": 1} and not waits_for_device("add", (x, x))
     cfg = small_cfg()
     cfg.env.num_envs = 4
+    assert cfg.curriculum.enabled and cfg.reference.random_start and cfg.domain_rand.randomize_torque_delay
     env = Go2LocoJumpEnv(cfg, "cpu", seed=5)
     zero = torch.zeros(4, NUM_ACTIONS)
     env.step(zero)
     env.episode_length_buf[:2] = env.max_episode_length  # two time-outs in the next step
     with HostReadCounter() as counter:
         _, _, dones, _ = env.step(zero)
-    assert dones[:2].all()
-    assert dict(counter.waits) == {"nonzero": 1}, dict(counter.sites)
+        _, _, later_dones, _ = env.step(zero)
+    assert dones[:2].all() and not later_dones.any()
+    assert dict(counter.waits) == {}, dict(counter.sites)
 
 
 def test_a_payload_range_that_leaves_the_trunk_no_mass_is_refused_when_the_env_is_built():

@@ -64,7 +64,7 @@ def test_the_controller_runs_the_gait_clock_through_a_switch(eval_env):
     env.assign_commands(torch.tensor([TROT_PRONK] * 2), torch.tensor([0.5, 0.5]), torch.tensor([0.10, 0.18]))
     env._set_residual(torch.zeros(2, NUM_ACTIONS))
     world, clock, kernel = env.world, env.gaits.clock, env.world.warp_controller
-    flight = env.commands.pronk_flight_time(torch.arange(2))
+    flight = env.commands.pronk_flight_time()
     gaits = []
     for _ in range(300):
         expected = clock.schedule().contact.clone()
@@ -187,3 +187,31 @@ def test_the_torch_controller_reads_the_same_command():
         states[backend] = env.sim.qpos.clone()
     assert (states["warp"][:, 0] > 0.1).all()                     # they moved
     torch.testing.assert_close(states["torch"], states["warp"], atol=1e-4, rtol=0)
+
+
+def test_a_step_with_a_reset_restarts_only_the_masked_env_and_never_waits_for_the_device():
+    """A time-out in env 0: its gait, commands and episode buffers start afresh through the masked reset,
+    env 1 goes on untouched, and the step makes no op that would wait for a GPU (torch's dispatcher)."""
+    from locojump.host_reads import HostReadCounter
+
+    env = Go2NoRefEnv(small_cfg(), "cpu", seed=7)
+    zero = torch.zeros(2, NUM_ACTIONS)
+    for _ in range(3):
+        env.step(zero)
+    env.episode_length_buf[0] = env.max_episode_length
+    gaits, commands = env.gaits, env.commands
+    kept = {"phase": gaits.clock.phase[1].clone(), "pattern": gaits.pattern[1].clone(),
+            "velocity": commands.velocity[1].clone(), "apex": env.cycle_apex[1].clone(),
+            "length": env.episode_length_buf[1].clone()}
+    with HostReadCounter() as counter:
+        _, _, dones, extras = env.step(zero)
+    assert dict(counter.waits) == {}, dict(counter.sites)
+    assert dones.tolist() == [True, False]
+    assert float(gaits.clock.phase[0]) == 0.0 and int(gaits.position[0]) == 0 and int(env.episode_length_buf[0]) == 0
+    assert float(env.cycle_apex[0]) == pytest.approx(env.stand_height) and int(env.jump_count[0]) == 0
+    assert gaits.clock.phase[1] != kept["phase"] and gaits.pattern[1] == kept["pattern"]
+    assert commands.velocity[1] == kept["velocity"] and env.episode_length_buf[1] == kept["length"] + 1
+    episodes = extras["episode_log"].pop_means()
+    # a time-out of the counter rsl-rl randomises, after 4 steps: not an episode run to its end
+    assert episodes["Episode_Termination/completed"] == 0.0 and episodes["Episode/jumps"] == 0.0
+    assert episodes["Episode/length_s"] == pytest.approx(4 * env.dt)

@@ -101,6 +101,11 @@ class ReferenceContactSchedule:
         self.time_in_state[ids] = 0.0
         self.started[ids] = False
 
+    def reset_masked(self, mask: torch.Tensor) -> None:
+        """`reset` of the envs of the bool `mask` [B] (masked writes: no host sync)."""
+        self.time_in_state.masked_fill_(mask[:, None], 0.0)
+        self.started.masked_fill_(mask, False)
+
     def update(self, contact_horizon: torch.Tensor, horizon_dt: float, control_dt: float) -> LegSchedule:
         """Advance by one control step of `control_dt` and read the schedule from [B,H,4] flags."""
         timing = contact_timing_from_horizon(contact_horizon, horizon_dt, dtype=self.time_in_state.dtype)
@@ -215,6 +220,12 @@ class PeriodicGait:
         self.cycles[ids] = 0
         self.wrapped[ids] = False
 
+    def reset_masked(self, mask: torch.Tensor, phase: float = 0.0) -> None:
+        """`reset` of the envs of the bool `mask` [B] (masked writes: no host sync)."""
+        self.phase.masked_fill_(mask, phase)
+        self.cycles.masked_fill_(mask, 0)
+        self.wrapped.masked_fill_(mask, False)
+
     def set_gait(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
                  env_ids: torch.Tensor | None = None) -> None:
         """Run this gait now and next (frequency, duty [n], offsets [n,4] for the n envs of `env_ids`)."""
@@ -223,6 +234,16 @@ class PeriodicGait:
                                   (self.offsets, self.next_offsets, offsets)):
             now[ids] = value
             later[ids] = value
+
+    def set_gait_masked(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
+                        mask: torch.Tensor) -> None:
+        """`set_gait` of the envs of the bool `mask` [B], from rows of frequency, duty [B] and offsets
+        [B,4] (masked writes: no host sync)."""
+        for now, later, value in ((self.frequency, self.next_frequency, frequency), (self.duty, self.next_duty, duty),
+                                  (self.offsets, self.next_offsets, offsets)):
+            rows = mask.view(-1, *([1] * (now.dim() - 1)))
+            torch.where(rows, value, now, out=now)
+            torch.where(rows, value, later, out=later)
 
     def set_next(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
                  mask: torch.Tensor | None = None) -> None:

@@ -90,14 +90,24 @@ class GaitSequencer:
                 self.offsets[gait])
 
     def reset(self, env_ids: torch.Tensor, pattern: torch.Tensor, pronk_flight_time: torch.Tensor) -> None:
-        """Start these envs on `pattern` [n] (indices into the patterns) at its first gait, phase 0."""
-        self.pattern[env_ids] = pattern
-        self.position[env_ids] = 0
-        self.set_pronk_flight(pronk_flight_time, env_ids)
-        self.clock.reset(env_ids)
-        self.clock.set_gait(*self._parameters(self.gait[env_ids], env_ids), env_ids=env_ids)
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        mask[env_ids] = True
+        """Start these envs on `pattern` [n] (indices into the patterns) at its first gait, phase 0, with
+        their pronk flight times [n] s (`reset_masked` on the mask of `env_ids`)."""
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        flight = torch.ones(self.num_envs, device=self.device).index_copy_(
+            0, ids, pronk_flight_time.to(self.device, torch.float32))
+        self.reset_masked(mask, self.pattern.index_copy(0, ids, pattern.to(self.pattern)), flight)
+
+    def reset_masked(self, mask: torch.Tensor, pattern: torch.Tensor, pronk_flight_time: torch.Tensor) -> None:
+        """`reset` of the envs of the bool `mask` [B], from the rows of `pattern` and `pronk_flight_time`
+        [B] (the other rows unused): masked writes only, no host sync."""
+        torch.where(mask, pattern.to(self.pattern), self.pattern, out=self.pattern)
+        self.position.masked_fill_(mask, 0)
+        period = self.pronk_stance_time + pronk_flight_time
+        self.frequency[:, PRONK] = torch.where(mask, 1.0 / period, self.frequency[:, PRONK])
+        self.duty[:, PRONK] = torch.where(mask, self.pronk_stance_time / period, self.duty[:, PRONK])
+        self.clock.reset_masked(mask)
+        self.clock.set_gait_masked(*self._parameters(self.gait, slice(None)), mask=mask)
         self.clock.set_next(*self._parameters(self.next_gait, slice(None)), mask=mask)
 
     def step(self, dt: float) -> None:

@@ -207,6 +207,15 @@ class LocoJumpController:
         if foot_pos_world is not None:
             self.swing.reset(foot_pos_world, env_ids)
 
+    def reset_masked(self, mask: torch.Tensor, foot_pos_world: torch.Tensor | None = None) -> None:
+        """`reset` of the envs of the bool `mask` [B], with their feet in the rows of `foot_pos_world`
+        [B,4,3]: masked writes only, no host sync."""
+        self.schedule.reset_masked(mask)
+        self.last_forces.masked_fill_(mask[:, None, None], 0.0)
+        self.landed.masked_fill_(mask[:, None], True)
+        if foot_pos_world is not None:
+            self.swing.reset_masked(foot_pos_world, mask)
+
     def _torque_rows(self, jacobian: torch.Tensor, rot: torch.Tensor,
                      robot: RobotState) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """tau_leg = M_leg f_leg with M_leg = -J_leg^T R^T ([B,4,3,3]), and the envelope left after the

@@ -253,6 +253,14 @@ class SwingLegController:
                                            device=foot_pos_world.device)
         self.liftoff_pos[env_ids] = foot_pos_world
 
+    def reset_masked(self, foot_pos_world: torch.Tensor, mask: torch.Tensor) -> None:
+        """Take the foot positions [B,4,3] (world) as lift-off points of the envs of the bool `mask` [B]
+        (a masked write: no host sync)."""
+        if self.liftoff_pos is None:
+            self.liftoff_pos = torch.zeros(self.num_envs, 4, 3, dtype=foot_pos_world.dtype,
+                                           device=foot_pos_world.device)
+        torch.where(mask[:, None, None], foot_pos_world.to(self.liftoff_pos), self.liftoff_pos, out=self.liftoff_pos)
+
     def compute(
         self,
         base_pos: torch.Tensor,

@@ -108,16 +108,34 @@ class CommandedGo2(TrackedGo2):
               generator: torch.Generator | None = None, base_velocity_offset: torch.Tensor | None = None,
               start_state: torch.Tensor | None = None) -> None:
         """Put these envs standing, upright and facing +x, at the position and velocity of `start_state`
-        [n,15] (COM; the ground is at 0), and the command at that state. The gait is the caller's to reset
-        (`gaits.reset`). `random_start` and `new_reference` are TrackedGo2's and ignored: there is no
-        reference to start in."""
-        ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else env_ids.to(self.device)
+        [n,15] (COM; the ground is at 0), and the command at that state (`reset_masked` on the mask of
+        `env_ids`, with the rows of `start_state` and `base_velocity_offset` [n,6] in place)."""
+        ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else torch.as_tensor(
+            env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        if ids.numel() == 0:
+            return
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        offset = None
+        if base_velocity_offset is not None:      # row i belongs to env ids[i]
+            offset = torch.zeros(self.num_envs, 6, device=self.device).index_copy_(
+                0, ids, base_velocity_offset.to(self.device, torch.float32))
+        start = None if start_state is None else self.command.index_copy(0, ids, start_state.to(self.command))
+        self.reset_masked(mask, random_start, new_reference, generator, offset, start)
+
+    def reset_masked(self, mask: torch.Tensor, random_start: bool = False, new_reference: bool = True,
+                     generator: torch.Generator | None = None, base_velocity_offset: torch.Tensor | None = None,
+                     start_state: torch.Tensor | None = None) -> None:
+        """`reset` of the envs of the bool `mask` [B], from the rows of `start_state` [B,15] and
+        `base_velocity_offset` [B,6]: masked writes only, no host sync. The gait is the caller's to reset
+        (`gaits.reset_masked`) first. `random_start` and `new_reference` are TrackedGo2's and ignored: there
+        is no reference to start in."""
         if start_state is not None:
-            self.command[ids] = start_state.to(self.command)
+            self.command.copy_(torch.where(mask[:, None], start_state.to(self.command), self.command))
         # the horizon of the gait's first step (later ones are written after each physics step)
-        self.command_contact[ids] = self.gaits.clock.contact_horizon(self.horizon_times)[ids]
-        super().reset(ids, random_start=False, new_reference=False, generator=generator,
-                      base_velocity_offset=base_velocity_offset)
+        horizon = self.gaits.clock.contact_horizon(self.horizon_times)
+        self.command_contact.copy_(torch.where(mask[:, None, None], horizon, self.command_contact))
+        super().reset_masked(mask, random_start=False, new_reference=False, generator=generator,
+                             base_velocity_offset=base_velocity_offset)
 
     def physics_step(self, *args, **kwargs) -> ControllerOutput:
         """TrackedGo2's step (same arguments) on the command, then two Warp launches: the gait clock moves

@@ -22,10 +22,11 @@ class ReferenceCurriculum:
         self.levels, self.generator = levels, generator
         self.level = torch.full((num_envs,), start_level, dtype=torch.long, device=difficulty.device)
 
-    def update(self, env_ids: torch.Tensor, finished: torch.Tensor, failed: torch.Tensor) -> None:
-        """Up a level where `finished`, down where `failed` ([num_envs] bool), for the envs of `env_ids`."""
-        level = self.level[env_ids] + finished[env_ids].long() - failed[env_ids].long()
-        self.level[env_ids] = level.clamp(0, self.levels - 1)
+    def update(self, done: torch.Tensor, finished: torch.Tensor, failed: torch.Tensor) -> None:
+        """Up a level where `finished`, down where `failed`, for the envs of the bool mask `done` (all three
+        [num_envs] bool); a masked write, no host sync."""
+        level = (self.level + finished.long() - failed.long()).clamp(0, self.levels - 1)
+        torch.where(done, level, self.level, out=self.level)
 
     def load_levels(self, saved: torch.Tensor) -> None:
         """Take the levels of a checkpoint (`level` as it was saved), so that a resumed run trains where
@@ -39,9 +40,10 @@ class ReferenceCurriculum:
             saved = torch.sort(saved).values[torch.arange(n, device=saved.device) * saved.numel() // n]
         self.level.copy_(saved)
 
-    def draw(self, env_ids: torch.Tensor) -> torch.Tensor:
-        """The next library reference of each of these envs, uniform among those its level allows."""
+    def draw(self) -> torch.Tensor:
+        """[num_envs] the next library reference of every env, uniform among those its level allows (drawn
+        for all envs: the caller keeps the rows of the envs it resets)."""
         refs = self.order.numel()
-        allowed = ((self.level[env_ids] + 1) * refs + self.levels - 1) // self.levels
-        u = torch.rand(env_ids.numel(), generator=self.generator, device=self.order.device)
+        allowed = ((self.level + 1) * refs + self.levels - 1) // self.levels
+        u = torch.rand(self.level.numel(), generator=self.generator, device=self.order.device)
         return self.order[(u * allowed).long().clamp(max=refs - 1)]

@@ -53,35 +53,47 @@ class DomainRandomizer:
         torch.rand(out.shape, generator=self.generator, device=self.device, out=out)
         return out.mul_(hi - lo).add_(lo)
 
-    def start_velocity_offset(self, env_ids: torch.Tensor) -> torch.Tensor | None:
-        """[n, 6] added to the base velocity at a reset (world linear, body angular), or None."""
-        c, n = self.cfg, env_ids.numel()
+    def start_velocity_offset(self) -> torch.Tensor | None:
+        """[N, 6] drawn for every env, added to the base velocity of the envs a reset starts (world linear,
+        body angular), or None."""
+        c, n = self.cfg, self.sim.num_envs
         if c.start_lin_vel <= 0 and c.start_ang_vel <= 0:
             return None
         return torch.cat([self.uniform((n, 3), -c.start_lin_vel, c.start_lin_vel),
                           self.uniform((n, 3), -c.start_ang_vel, c.start_ang_vel)], dim=-1)
 
     def on_reset(self, env_ids: torch.Tensor) -> None:
-        """Friction, payload and motor strength of these envs drawn afresh."""
-        c, n = self.cfg, env_ids.numel()
+        """Friction, payload and motor strength of these envs drawn afresh (`on_reset_masked`)."""
+        mask = torch.zeros(self.sim.num_envs, dtype=torch.bool, device=self.device)
+        self.on_reset_masked(mask.index_fill_(0, torch.as_tensor(env_ids, device=self.device).reshape(-1), True))
+
+    def _redraw(self, buf: torch.Tensor, mask: torch.Tensor, lo: float, hi: float) -> None:
+        """`buf` [N, ...] drawn afresh, uniform in [lo, hi), in the rows of `mask`; the draw is made for
+        every row (the generator moves on alike whichever envs reset)."""
+        draw = self.uniform(tuple(buf.shape), lo, hi)
+        torch.where(mask.view(-1, *([1] * (buf.dim() - 1))), draw, buf, out=buf)
+
+    def on_reset_masked(self, mask: torch.Tensor) -> None:
+        """`on_reset` of the envs of the bool `mask` [N]: every draw made for all envs and kept where the
+        mask is set, written in place; no host sync."""
+        c = self.cfg
         if c.randomize_friction:
             # MuJoCo takes the larger of two geoms' friction: feet and ground get the same value
-            self.friction[env_ids] = self.uniform((n,), *c.friction_range)
+            self._redraw(self.friction, mask, *c.friction_range)
             self.sim.set_foot_friction(self.friction)
             self.sim.set_ground_friction(self.friction)
         if c.randomize_payload:
-            self.payload_mass[env_ids] = self.uniform((n,), *c.payload_mass_range)
-            self.payload_com[env_ids] = self.uniform((n, 3), -c.payload_com_range, c.payload_com_range)
+            self._redraw(self.payload_mass, mask, *c.payload_mass_range)
+            self._redraw(self.payload_com, mask, -c.payload_com_range, c.payload_com_range)
             self.sim.set_base_payload(self.payload_mass, self.payload_com, check=False)   # range checked above
         if c.randomize_motor_strength:
-            self.motor_strength[env_ids] = self.uniform((n, self.motor_strength.shape[1]), *c.motor_strength_range)
+            self._redraw(self.motor_strength, mask, *c.motor_strength_range)
             self.sim.set_motor_strength(self.motor_strength)
         if c.randomize_torque_delay:
             # whole physics steps: the delay line runs at the 500 Hz of the controller
             lo, hi = (ms * 1e-3 / self.sim.dt for ms in c.torque_delay_ms)
-            steps = torch.floor(self.uniform((n,), lo, hi) + 0.5).long()
-            self.world.set_torque_delay(env_ids, steps.clamp(0, self.world.tracking.max_torque_delay_steps),
-                                        check=False)
+            steps = torch.floor(self.uniform((self.sim.num_envs,), lo, hi) + 0.5).long()
+            self.world.set_torque_delay_masked(mask, steps.clamp(0, self.world.tracking.max_torque_delay_steps))
 
     def push(self, episode_steps: torch.Tensor) -> None:
         """Every `push_interval` policy steps of its episode, an env's base gets a random horizontal kick

@@ -77,7 +77,8 @@ def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
 
 
 # The per-step methods `cfg.env.compile_backend` compiles: all of a policy step's tensor math after the
-# physics except the resets (whose env ids vary in number) and the draws from the env's generator.
+# physics except the masked resets and the episode log, which draw from the env's generator or run Warp's
+# forward, and the draws of the measurement noise.
 COMPILED_STEP_MATH = ("_update_robot_state", "_update_events", "_check_termination", "_compute_reward",
                       "_tracking_sq_errors", "_step_metrics", "_observation_tensors")
 
@@ -255,13 +256,14 @@ class Go2LocoJumpEnv(VecEnv):
         self.tracking_sq_errors = self._tracking_sq_errors()   # before resets: play reads them per env
         self.extras = {"time_outs": self.time_out_buf.clone(), "log": self._step_metrics(),
                        "episode_log": self.episode_log}
-        self.episode_log.add(self.reset_buf, self._episode_terms())   # device sums: no host read
-        done_ids = self.reset_buf.nonzero(as_tuple=False).flatten()
         self.last_actions.copy_(self.actions)
-        if done_ids.numel() > 0:
-            self._on_episodes_end(done_ids)
-            self.reset_idx(done_ids)
-            self._update_robot_state()
+        # the episodes that end are a mask, never a list of ids: its length would be a host read, which
+        # waits for the GPU (the last sync of a policy step); every env takes part in the masked reset
+        done = self.reset_buf
+        self.episode_log.add(done, self._episode_terms())
+        self._on_episodes_end(done)
+        self.reset_masked(done)
+        self._update_robot_state()
         self.obs_buf = self._build_observations()
         return self.obs_buf, reward, self.reset_buf.clone(), self.extras
 
@@ -279,11 +281,12 @@ class Go2LocoJumpEnv(VecEnv):
             buf.copy_(value)
         self.episode_jumps += self.passed_lift_offs.sum(-1)
 
-    def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
-        """The curriculum's verdict on the episodes `done_ids` that end in this step, before their reset."""
+    def _on_episodes_end(self, done: torch.Tensor) -> None:
+        """The curriculum's verdict on the episodes of the bool mask `done` [N] that end in this step,
+        before their reset."""
         if self.cfg.curriculum.enabled:
             earned = self.reference_end_buf & ((self.episode_jumps > 0) | ~self._has_jumps[self.tracker.ref])
-            self.curriculum.update(done_ids, earned, self.fall_buf | self.tracking_failure_buf)
+            self.curriculum.update(done, earned, self.fall_buf | self.tracking_failure_buf)
 
     def reset(self) -> TensorDict:
         """Reset every env (rsl-rl does not call this; scripts may)."""
@@ -294,26 +297,33 @@ class Go2LocoJumpEnv(VecEnv):
 
     def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
         """New reference (or the same again), start and randomised dynamics for these envs; their buffers
-        start afresh."""
-        if env_ids.numel() == 0:
+        start afresh. `reset_masked` on the mask of `env_ids` (the API's form: evaluation, `reset`)."""
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        if ids.numel() == 0:
             return
-        if new_reference and self.cfg.curriculum.enabled:
-            self.tracker.ref[env_ids] = self.curriculum.draw(env_ids)
-            new_reference = False
-        self.world.reset(env_ids, random_start=self.cfg.reference.random_start, new_reference=new_reference,
-                         generator=self.generator,
-                         base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids))
-        self.domain_rand.on_reset(env_ids)
-        self._clear_episode_buffers(env_ids)
-        self.episode_jumps.index_fill_(0, env_ids, 0)
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        self.reset_masked(mask.index_fill_(0, ids, True), new_reference)
 
-    def _clear_episode_buffers(self, env_ids: torch.Tensor) -> None:
-        """Zero these envs' episode counters, actions, residuals and reward sums (shared with noref).
-        index_fill_, not `buf[env_ids] = 0`: that writes a host scalar tensor, a copy that waits for the GPU
-        (15 of the 43 stream syncs of an H200 policy step came from this loop alone)."""
+    def reset_masked(self, mask: torch.Tensor, new_reference: bool = True) -> None:
+        """`reset_idx` of the envs of the bool mask `mask` [num_envs]: fixed-shape tensor ops and masked
+        writes only, so no host sync and nothing whose shape depends on the mask (CUDA-graph capturable).
+        Every random draw is made for all envs and kept where the mask is set: the generator moves on by
+        the same amount at every step, so training draws differ from those of the index resets before."""
+        if new_reference and self.cfg.curriculum.enabled:
+            torch.where(mask, self.curriculum.draw(), self.tracker.ref, out=self.tracker.ref)
+            new_reference = False
+        self.world.reset_masked(mask, random_start=self.cfg.reference.random_start, new_reference=new_reference,
+                                generator=self.generator, base_velocity_offset=self.domain_rand.start_velocity_offset())
+        self.domain_rand.on_reset_masked(mask)
+        self._clear_episode_buffers(mask)
+        self.episode_jumps.masked_fill_(mask, 0)
+
+    def _clear_episode_buffers(self, mask: torch.Tensor) -> None:
+        """Zero the episode counters, actions, residuals and reward sums of the envs of the bool `mask`
+        (shared with noref); masked_fill_ with a Python scalar, which copies nothing from the host."""
         for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions,
                     self.last_actions, self.delta_state, self.delta_feet, *self.episode_sums.values()):
-            buf.index_fill_(0, env_ids, 0)
+            buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
         """Restart every env on the given library reference [num_envs] (evaluation: env i runs

@@ -62,14 +62,16 @@ class CommandSampler:
         lo, hi = bounds
         return lo + (hi - lo) * torch.rand(n, generator=generator, device=self.device)
 
-    def sample(self, env_ids: torch.Tensor, generator: torch.Generator | None = None) -> None:
-        """New commands for these envs."""
-        n = env_ids.numel()
+    def sample(self, mask: torch.Tensor, generator: torch.Generator | None = None) -> None:
+        """New commands for the envs of the bool `mask` [B]: drawn for every env and kept where the mask is
+        set (masked writes, no host sync)."""
+        n = self.pattern.numel()
         pattern = torch.multinomial(self.weights, n, replacement=True, generator=generator)
-        self.pattern[env_ids] = pattern
-        self.velocity[env_ids] = self._uniform(n, self.velocity_range, generator) * self.moves[pattern]
-        self.jump_height[env_ids] = self._uniform(n, self.jump_range, generator)
+        torch.where(mask, pattern, self.pattern, out=self.pattern)
+        velocity = self._uniform(n, self.velocity_range, generator) * self.moves[pattern]
+        torch.where(mask, velocity, self.velocity, out=self.velocity)
+        torch.where(mask, self._uniform(n, self.jump_range, generator), self.jump_height, out=self.jump_height)
 
-    def pronk_flight_time(self, env_ids: torch.Tensor) -> torch.Tensor:
-        """[n] s of flight that reaches these envs' commanded jump height."""
-        return flight_time(self.jump_height[env_ids] - self.reach, self.gravity)
+    def pronk_flight_time(self) -> torch.Tensor:
+        """[B] s of flight that reaches each env's commanded jump height."""
+        return flight_time(self.jump_height - self.reach, self.gravity)

@@ -138,7 +138,7 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def _before_physics(self) -> None:
         """Nothing to note: the cycles are compared with the last policy step's (`seen_cycles`)."""
 
-    def _on_episodes_end(self, done_ids: torch.Tensor) -> None:
+    def _on_episodes_end(self, done: torch.Tensor) -> None:
         """No curriculum: commands are drawn afresh at each reset."""
 
     def training_state(self) -> dict[str, torch.Tensor]:
@@ -148,13 +148,12 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     def load_training_state(self, state: dict[str, torch.Tensor]) -> None:
         """No curriculum, so nothing of the env to resume."""
 
-    def reset_idx(self, env_ids: torch.Tensor, new_reference: bool = True) -> None:
-        """New commands and a fresh start for these envs (`new_reference`: False keeps their commands)."""
-        if env_ids.numel() == 0:
-            return
+    def reset_masked(self, mask: torch.Tensor, new_reference: bool = True) -> None:
+        """New commands and a fresh start for the envs of the bool `mask` [num_envs] (`new_reference`:
+        False keeps their commands); masked writes only, no host sync (`reset_idx` is the index form)."""
         if new_reference:
-            self.commands.sample(env_ids, self.generator)
-        self._restart(env_ids)
+            self.commands.sample(mask, self.generator)
+        self._restart(mask)
 
     def assign_commands(self, pattern: torch.Tensor, velocity: torch.Tensor, jump_height: torch.Tensor) -> None:
         """Restart every env on the given commands ([num_envs] each: pattern index, forward velocity m/s,
@@ -177,22 +176,22 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self._update_robot_state()
         self.obs_buf = self._build_observations()
 
-    def _restart(self, env_ids: torch.Tensor) -> None:
-        """A standing start at the commanded velocity (0 for a first stand cycle); buffers start afresh."""
-        self.gaits.reset(env_ids, self.commands.pattern[env_ids], self.commands.pronk_flight_time(env_ids))
-        start = torch.zeros(env_ids.numel(), STATE_DIM, device=self.device)
-        start[:, POS.start + 2] = self.stand_height
-        moving = self.gaits.gait[env_ids] != STAND
-        start[:, VEL.start] = self.commands.velocity[env_ids] * moving
-        self.world.reset(env_ids, generator=self.generator,
-                         base_velocity_offset=self.domain_rand.start_velocity_offset(env_ids), start_state=start)
-        self.domain_rand.on_reset(env_ids)
-        self._clear_episode_buffers(env_ids)
-        # index_fill_: a host scalar written by index would sync with the GPU
-        self.cycle_apex.index_fill_(0, env_ids, float(self.stand_height))
+    def _restart(self, mask: torch.Tensor) -> None:
+        """A standing start at the commanded velocity (0 for a first stand cycle) for the envs of the bool
+        `mask`; their buffers start afresh. Masked writes of fixed shape: no host sync."""
+        self.gaits.reset_masked(mask, self.commands.pattern, self.commands.pronk_flight_time())
+        start = torch.zeros(self.num_envs, STATE_DIM, device=self.device)
+        start[:, POS.start + 2].fill_(self.stand_height)      # fill_: `= float` makes a host tensor
+        moving = self.gaits.gait != STAND
+        start[:, VEL.start] = self.commands.velocity * moving
+        self.world.reset_masked(mask, generator=self.generator,
+                                base_velocity_offset=self.domain_rand.start_velocity_offset(), start_state=start)
+        self.domain_rand.on_reset_masked(mask)
+        self._clear_episode_buffers(mask)
+        self.cycle_apex.masked_fill_(mask, float(self.stand_height))
         for buf in (self.jump_count, self.jump_error_sum, self.seen_cycles):
-            buf.index_fill_(0, env_ids, 0)
-        self.seen_gait[env_ids] = self.gaits.gait[env_ids]
+            buf.masked_fill_(mask, 0)
+        torch.where(mask, self.gaits.gait, self.seen_gait, out=self.seen_gait)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
         """The parent's evaluation hook has nothing to act on here."""

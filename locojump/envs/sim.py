@@ -377,32 +377,50 @@ class Go2Sim:
     # ------------------------------------------------------------------ resets and model fields
     def reset_worlds(self, env_ids: torch.Tensor, qpos: torch.Tensor | None = None,
                      qvel: torch.Tensor | None = None) -> None:
-        """Set a subset of worlds to given states (default: the `stand` keyframe at rest)."""
-        env_ids = torch.as_tensor(env_ids, device=self.qpos.device, dtype=torch.long)
-        if env_ids.numel() == 0:
-            return
+        """Set a subset of worlds to given states ([n, nq], [n, nv] for the n `env_ids`; default: the `stand`
+        keyframe at rest). A wrapper of `reset_worlds_masked`, which does the work."""
+        env_ids = torch.as_tensor(env_ids, device=self.qpos.device, dtype=torch.long).reshape(-1)
+        n = env_ids.numel()
         if qpos is None:
-            qpos = self.stand_qpos.expand(len(env_ids), -1)
+            qpos = self.stand_qpos.expand(n, -1)
         if qvel is None:
-            qvel = torch.zeros(len(env_ids), self.qvel.shape[1], device=self.qvel.device)
-        if qpos.shape != (len(env_ids), self.qpos.shape[1]) or qvel.shape != (len(env_ids), self.qvel.shape[1]):
-            raise ValueError(f"reset states must be [{len(env_ids)}, {self.qpos.shape[1]}] qpos and "
-                             f"[{len(env_ids)}, {self.qvel.shape[1]}] qvel; got {tuple(qpos.shape)} and "
+            qvel = torch.zeros(n, self.qvel.shape[1], device=self.qvel.device)
+        if qpos.shape != (n, self.qpos.shape[1]) or qvel.shape != (n, self.qvel.shape[1]):
+            raise ValueError(f"reset states must be [{n}, {self.qpos.shape[1]}] qpos and "
+                             f"[{n}, {self.qvel.shape[1]}] qvel; got {tuple(qpos.shape)} and "
                              f"{tuple(qvel.shape)}")
-        self.qpos[env_ids] = qpos.to(self.qpos.device, self.qpos.dtype)
-        self.qvel[env_ids] = qvel.to(self.qvel.device, self.qvel.dtype)
-        self.ctrl.index_fill_(0, env_ids, 0.0)        # not `[env_ids] = 0.0`: a host scalar copy syncs
-        self.qacc_warmstart.index_fill_(0, env_ids, 0.0)
+        if n == 0:
+            return
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.qpos.device)
+        mask.index_fill_(0, env_ids, True)
+        full_qpos = self.qpos.index_copy(0, env_ids, qpos.to(self.qpos.device, self.qpos.dtype))
+        full_qvel = self.qvel.index_copy(0, env_ids, qvel.to(self.qvel.device, self.qvel.dtype))
+        self.reset_worlds_masked(mask, full_qpos, full_qvel)
+
+    def reset_worlds_masked(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
+        """Set the worlds of the bool `mask` [N] to the rows of `qpos` [N, nq] and `qvel` [N, nv] (the other
+        rows are not read). Fixed-shape masked writes and a forward of every world: no host sync, whatever
+        the mask holds (an empty one leaves every world as it was)."""
+        n, nq, nv = self.num_envs, self.qpos.shape[1], self.qvel.shape[1]
+        if mask.shape != (n,) or mask.dtype != torch.bool:
+            raise ValueError(f"a reset mask must be a [{n}] bool tensor, got {mask.dtype} {tuple(mask.shape)}")
+        if qpos.shape != (n, nq) or qvel.shape != (n, nv):
+            raise ValueError(f"masked reset states must be [{n}, {nq}] qpos and [{n}, {nv}] qvel; got "
+                             f"{tuple(qpos.shape)} and {tuple(qvel.shape)}")
+        mask = mask.to(self.qpos.device)
+        rows = mask[:, None]
+        torch.where(rows, qpos.to(self.qpos.device, self.qpos.dtype), self.qpos, out=self.qpos)
+        torch.where(rows, qvel.to(self.qvel.device, self.qvel.dtype), self.qvel, out=self.qvel)
+        self.ctrl.masked_fill_(rows, 0.0)
+        self.qacc_warmstart.masked_fill_(rows, 0.0)
         # MuJoCo Warp's forward has no world mask: it would move every world's sensors and kinematics on to
         # its current state, whereas after a step they belong to the state before it (as mj_step leaves
         # them), so one env's reset changed what every other env's controller read next (touch forces by
         # ~6 %). The other worlds get back what they had; their next step then does not depend on it.
-        others = torch.ones(self.num_envs, dtype=torch.bool, device=self.qpos.device)
-        others.index_fill_(0, env_ids, False)
         kept = [(view, view.clone()) for view in self._read_between_steps]
         self.forward()
         for view, before in kept:
-            torch.where(others.view(-1, *([1] * (view.dim() - 1))), before, view, out=view)
+            torch.where(mask.view(-1, *([1] * (view.dim() - 1))), view, before, out=view)
 
     def set_foot_friction(self, friction: torch.Tensor) -> None:
         """Sliding friction of the feet per world [N] (MuJoCo takes the max of the two geoms)."""
@@ -463,9 +481,13 @@ class Go2Sim:
         self.geom_rbound[:, ids] = size.norm(dim=-1).to(self.geom_rbound.dtype)
         if m < k:
             self.geom_pos[:, self._terrain_geom_index[m:]] = parked.to(self.geom_pos.dtype)
-        # a float is written as a scalar: torch.as_tensor of it on a GPU would be a synchronising host copy
-        floor = floor_height.to(self.geom_pos.dtype) if isinstance(floor_height, torch.Tensor) else float(floor_height)
-        self.geom_pos[:, self.floor_geom_id, 2] = floor
+        # a float is filled in as a scalar: `view = float` makes a host tensor of it (lift_fresh), a host copy
+        # on a GPU that a CUDA graph cannot hold, and torch.as_tensor of it would synchronise
+        floor = self.geom_pos[:, self.floor_geom_id, 2]
+        if isinstance(floor_height, torch.Tensor):
+            floor.copy_(floor_height.to(self.geom_pos.dtype))
+        else:
+            floor.fill_(float(floor_height))
         # the world body sits at the origin with identity orientation: world pose = local pose
         static = self._ground_geom_index           # the floor and the terrain boxes
         self.geom_xpos[:, static] = self.geom_pos[:, static]

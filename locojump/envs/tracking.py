@@ -202,39 +202,58 @@ class TrackedGo2:
     def reset(self, env_ids: torch.Tensor | None = None, random_start: bool = False,
               new_reference: bool = True, generator: torch.Generator | None = None,
               base_velocity_offset: torch.Tensor | None = None) -> None:
-        """New reference (or restart) for these envs; the robot is put at the reference state, standing,
-        with `base_velocity_offset` [n, 6] (world linear, body angular) added to its velocity."""
-        ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else env_ids.to(self.device)
+        """New reference (or restart) for these envs (all by default); the robot is put at the reference
+        state, standing, with `base_velocity_offset` [n, 6] (world linear, body angular) added to its
+        velocity. `reset_masked` on the mask of `env_ids`."""
+        ids = torch.arange(self.num_envs, device=self.device) if env_ids is None else torch.as_tensor(
+            env_ids, device=self.device, dtype=torch.long).reshape(-1)
         if ids.numel() == 0:
             return
-        self.tracker.reset(ids, random_start=random_start, generator=generator, new_reference=new_reference)
+        offset = None
+        if base_velocity_offset is not None:      # row i belongs to env ids[i]
+            offset = torch.zeros(self.num_envs, 6, device=self.device).index_copy_(
+                0, ids, base_velocity_offset.to(self.device, torch.float32))
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        self.reset_masked(mask, random_start, new_reference, generator, offset)
+
+    def reset_masked(self, mask: torch.Tensor, random_start: bool = False, new_reference: bool = True,
+                     generator: torch.Generator | None = None,
+                     base_velocity_offset: torch.Tensor | None = None) -> None:
+        """`reset` of the envs of the bool `mask` [N], with `base_velocity_offset` [N, 6] (rows of the
+        other envs unused): tensors of fixed shape and masked writes only, so no host sync and nothing
+        that depends on how many envs reset (an empty mask moves no state)."""
+        self.tracker.reset_masked(mask, random_start=random_start, generator=generator, new_reference=new_reference)
         self._place_terrain()
-        state = self.tracker.current()["state"][ids]
-        qpos = self.sim.stand_qpos.expand(len(ids), -1).clone()
-        offset = self.controller.com_offset
-        qpos[:, 0:3] = state[:, POS] - offset
-        qvel = torch.zeros(len(ids), self.sim.qvel.shape[1], device=self.device)
+        state = self.tracker.current()["state"]
+        qpos = self.sim.stand_qpos.to(self.device).expand(self.num_envs, -1).clone()
+        qpos[:, 0:3] = state[:, POS] - self.controller.com_offset
+        qvel = torch.zeros_like(self.sim.qvel)
         qvel[:, 0:3] = state[:, VEL]
         if base_velocity_offset is not None:
             qvel[:, 0:6] += base_velocity_offset.to(qvel)
-        self.sim.reset_worlds(ids, qpos, qvel)
-        feet = self.sim.foot_pos[ids].clone()
+        self.sim.reset_worlds_masked(mask, qpos, qvel)
+        feet = self.sim.foot_pos.clone()
         if self.warp_controller is not None:
-            self.warp_controller.reset(ids, feet)
+            self.warp_controller.reset(mask, feet)
         else:
-            self.controller.reset(ids, feet)
+            self.controller.reset_masked(mask, feet)
         if self._delay_args is not None:
-            self._delay_filled.index_fill_(0, ids, 0)   # the delay line starts empty: no torque from before
+            self._delay_filled.masked_fill_(mask, 0)   # the delay line starts empty: no torque from before
 
     def set_torque_delay(self, env_ids: torch.Tensor, steps: torch.Tensor, check: bool = True) -> None:
         """Actuator delay of these envs, in physics steps (0 .. TrackingConfig.max_torque_delay_steps).
-        `check=False` skips the range check, which reads the values on the host (a GPU sync at every
-        reset); the domain randomiser passes it for delays it has clamped to the range itself."""
+        `check=False` skips the range check, which reads the values on the host (a GPU sync); the domain
+        randomiser sets its clamped draws with `set_torque_delay_masked` instead."""
         limit = int(self.tracking.max_torque_delay_steps)
         if check and bool(((steps < 0) | (steps > limit)).any()):
             raise ValueError(f"torque delays must be 0..{limit} physics steps (TrackingConfig."
                              f"max_torque_delay_steps), got {steps.min().item()}..{steps.max().item()}")
         self.torque_delay[env_ids] = steps.to(self.torque_delay)
+
+    def set_torque_delay_masked(self, mask: torch.Tensor, steps: torch.Tensor) -> None:
+        """Actuator delay [N] (physics steps, already in 0 .. max_torque_delay_steps) of the envs of the bool
+        `mask` [N]; no range check and no host sync."""
+        torch.where(mask, steps.to(self.torque_delay), self.torque_delay, out=self.torque_delay)
 
     # ------------------------------------------------------------------ stepping
     def reference_command(self) -> ReferenceCommand:

@@ -111,31 +111,46 @@ class ReferenceTracker:
 
     def reset(self, env_ids: Tensor, random_start: bool = False, generator: torch.Generator | None = None,
               new_reference: bool = True) -> None:
-        """Give envs a new random reference (or keep theirs) and start at step 0 or a random step."""
+        """Give envs a new random reference (or keep theirs) and start at step 0 or a random step
+        (`reset_masked` on the mask of `env_ids`)."""
         ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.int64).reshape(-1)
         if ids.numel() == 0:
             return
-        if new_reference:
-            u = torch.rand(ids.numel(), generator=generator, device=self.device)
-            self.ref[ids] = (u * self.lib.num_refs).long().clamp(max=self.lib.num_refs - 1)
-        if random_start:
-            self.ptr[ids] = self._random_stance_steps(ids, generator)
-        else:
-            self.ptr.index_fill_(0, ids, 0)           # index_fill_: a host scalar written by index would sync
-        self.lag.index_fill_(0, ids, 0)
-        self.pending.index_fill_(0, ids, False)
+        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        self.reset_masked(mask.index_fill_(0, ids, True), random_start, generator, new_reference)
 
-    def _random_stance_steps(self, ids: Tensor, generator: torch.Generator | None, tries: int = 16) -> Tensor:
-        """A uniformly random step of each env's reference where at least two reference feet are down.
+    def reset_masked(self, mask: Tensor, random_start: bool = False, generator: torch.Generator | None = None,
+                     new_reference: bool = True) -> None:
+        """`reset` of the envs of the bool `mask` [B]: masked writes of fixed shape, no host sync. The
+        random draws are made for every env and kept where the mask is set, so a reset consumes the
+        generator alike whichever envs it resets."""
+        if mask.shape != (self.num_envs,) or mask.dtype != torch.bool:
+            raise ValueError(f"a tracker reset mask must be a [{self.num_envs}] bool tensor, got {mask.dtype} "
+                             f"{tuple(mask.shape)}")
+        mask = mask.to(self.device)
+        # State written in place, never rebound: the tracker kernel's struct holds these addresses.
+        if new_reference:
+            u = torch.rand(self.num_envs, generator=generator, device=self.device)
+            drawn = (u * self.lib.num_refs).long().clamp(max=self.lib.num_refs - 1)
+            torch.where(mask, drawn, self.ref, out=self.ref)
+        if random_start:
+            torch.where(mask, self._random_stance_steps(generator), self.ptr, out=self.ptr)
+        else:
+            self.ptr.masked_fill_(mask, 0)
+        self.lag.masked_fill_(mask, 0)
+        self.pending.masked_fill_(mask, False)
+
+    def _random_stance_steps(self, generator: torch.Generator | None, tries: int = 16) -> Tensor:
+        """[B] a uniformly random step of each env's reference where at least two reference feet are down.
 
         The robot starts standing at the reference state, so a start in a flight phase (or a one-foot
         swing) puts a standing robot in mid-air with a take-off velocity: physically unreachable, and
         the controller alone falls from there. `tries` candidates per env; step 0 (a stance) if none fits.
         """
-        last = (self.lengths[self.ref[ids]] - 1).float()
-        u = torch.rand(ids.numel(), tries, generator=generator, device=self.device)
-        steps = (u * last[:, None]).long()                                          # [n, tries]
-        stance = self.contact[self.ref[ids, None].expand_as(steps), steps].sum(-1) >= 2
+        last = (self.lengths[self.ref] - 1).float()
+        u = torch.rand(self.num_envs, tries, generator=generator, device=self.device)
+        steps = (u * last[:, None]).long()                                          # [B, tries]
+        stance = self.contact[self.ref[:, None].expand_as(steps), steps].sum(-1) >= 2
         first = torch.where(stance, torch.arange(tries, device=self.device), tries).amin(-1)
         picked = steps.gather(1, first.clamp(max=tries - 1)[:, None]).squeeze(1)
         return torch.where(first < tries, picked, torch.zeros_like(picked))
