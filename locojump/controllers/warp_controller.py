@@ -64,6 +64,7 @@ from locojump.controllers.stance_qp_kernel import (
     solve_stance_qp,
     vec12f,
 )
+from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
 from locojump.warp_streams import current_warp_stream
 
@@ -1006,6 +1007,7 @@ class WarpLocoJumpController:
         self.liftoff_pos = torch.zeros(B, 4, 3, **f32)
         self.liftoff_set = torch.zeros(B, dtype=torch.bool, device=dev)
         self.qp_active_set = torch.zeros(B, dtype=torch.int64, device=dev)
+        self._reset_state_args: list | None = None     # Warp views of the state above, for `_reset_masked`
         # the two-pass step's list of envs left to the cold pass (scratch, rewritten at every step)
         self.two_pass = bool(cfg.qp_warm_start and cfg.qp_deferred_cold_solves)
         self.deferred_count = torch.zeros(1, dtype=torch.int32, device=dev)
@@ -1090,6 +1092,9 @@ class WarpLocoJumpController:
         if ids.dtype == torch.bool:
             if ids.shape != (B,):
                 raise ValueError(f"a reset mask must be [{B}], got {tuple(ids.shape)}")
+            if foot_pos_world is not None and foot_pos_world.shape[0] == B:
+                self._reset_masked(ids, foot_pos_world)
+                return
             self.qp_active_set.masked_fill_(ids, 0)
             self.time_in_state.masked_fill_(ids[:, None], 0.0)
             self.started.masked_fill_(ids, False)
@@ -1112,6 +1117,18 @@ class WarpLocoJumpController:
         if foot_pos_world is not None:
             self.liftoff_pos.index_copy_(0, ids, foot_pos_world.to(self.device, torch.float32).reshape(-1, 4, 3))
             self.liftoff_set.index_fill_(0, ids, True)
+
+    def _reset_masked(self, mask: torch.Tensor, foot_pos_world: torch.Tensor) -> None:
+        """`reset` of the envs of the bool `mask` [B] with their feet `foot_pos_world` [B, 4, 3]: one kernel
+        launch in place of a masked write per state buffer (a policy step resets by mask at every step)."""
+        feet = foot_pos_world.to(self.device, torch.float32).reshape(self.num_envs, 4, 3)
+        if self._reset_state_args is None:      # the state lives in place: wrapped once
+            self._reset_state_args = [wp.from_torch(t) for t in (
+                self.qp_active_set, self.time_in_state, self.started, self.last_forces, self.landed,
+                self.liftoff_pos, self.liftoff_set)]
+        wp.launch(controller_reset_masked_kernel, dim=self.num_envs, device=self.wp_device,
+                  stream=current_warp_stream(self.device),
+                  inputs=[wp.from_torch(mask), wp.from_torch(feet)], outputs=self._reset_state_args)
 
     # ------------------------------------------------------------------ stepping
     def _input(self, t: torch.Tensor, shape: tuple[int, ...], dtype: torch.dtype, name: str):

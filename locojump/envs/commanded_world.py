@@ -32,7 +32,6 @@ from locojump.controllers.gait_sequence import GaitSequencer
 from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput
 from locojump.envs.device import resolve_device
 from locojump.envs.sim import SimConfig
-from locojump.envs.terrain import terrain_boxes
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
 from locojump.reference.library import OMEGA, POS, RPY, STATE_DIM, VEL, ReferenceLibrary
 
@@ -68,6 +67,8 @@ def command_library(num_envs: int, length: int, dt: float, device: torch.device)
 class CommandedGo2(TrackedGo2):
     """`num_envs` Go2s on flat ground, each following its policy's targets under the gait of `gaits`."""
 
+    floor_height = 0.0     # flat ground: the floor plane at 0 (TrackedGo2 lowers it for gaps)
+
     def __init__(self, gaits: GaitSequencer, sim_cfg: SimConfig, dt: float,
                  controller_cfg: ControllerConfig | None = None, tracking: TrackingConfig | None = None) -> None:
         tracking = tracking or TrackingConfig()
@@ -89,12 +90,6 @@ class CommandedGo2(TrackedGo2):
         self.gait_kernel = GaitStepKernel(gaits, self.command_contact, spacing_s)
         self._command_args = [wp.from_torch(self.command), wp.from_torch(self.tracker.ptr)]
         wp.load_module(advance_command_kernel.module, device=self.gait_kernel.wp_device)
-
-    def _place_terrain(self) -> None:
-        """Flat ground: every terrain box parked, the floor plane at 0 (TrackedGo2 lowers it for gaps)."""
-        blocks, mask = self.env_terrain()
-        centers, half = terrain_boxes(blocks, mask)
-        self.sim.set_terrain(centers, half, mask, floor_height=0.0)
 
     def set_targets(self, pos: torch.Tensor, vel: torch.Tensor, rpy: torch.Tensor, omega: torch.Tensor,
                     feet: torch.Tensor) -> None:

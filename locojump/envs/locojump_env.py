@@ -120,9 +120,8 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_steps = torch.zeros(n, dtype=torch.long, device=dev)
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
-        self.actions = torch.zeros(n, self.num_actions, device=dev)
-        self.raw_actions = torch.zeros_like(self.actions)   # before clipping: what the residual penalty sees
-        self.last_actions = torch.zeros_like(self.actions)
+        # raw_actions: before clipping, what the residual penalty sees
+        self.actions, self.raw_actions, self.last_actions = self._allocate_action_buffers(self.num_actions)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet  # held in place
         self.domain_rand = DomainRandomizer(cfg.domain_rand, self.world, self.dt, self.generator)
         sampler = cfg.reference.sampler
@@ -147,7 +146,7 @@ class Go2LocoJumpEnv(VecEnv):
         self.episode_jumps = torch.zeros(n, dtype=torch.long, device=dev)
         self._has_jumps = (self.lift_off_events[0] >= 0).any(-1)     # [refs]
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
-        self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
+        self._allocate_episode_sums()
         # worlds reset after a simulation fault since the start (device counters: no host sync per step)
         self.fault_counts = {name: torch.zeros((), dtype=torch.long, device=dev)
                              for name in ("nan_worlds", "overflow_worlds")}
@@ -182,6 +181,20 @@ class Go2LocoJumpEnv(VecEnv):
             return
         for name in COMPILED_STEP_MATH:
             setattr(self, name, torch.compile(getattr(self, name), backend=backend, fullgraph=True, dynamic=False))
+
+    def _allocate_action_buffers(self, num_actions: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The clipped, raw and last actions [N, num_actions]: rows of one [3, N, num_actions] block, so that a
+        reset zeroes all three with one masked write (shared with noref)."""
+        self._action_block = torch.zeros(3, self.num_envs, num_actions, device=self.device)
+        return self._action_block.unbind(0)
+
+    def _allocate_episode_sums(self) -> None:
+        """`episode_sums` {reward term, "total"}: [N] rows of one [K, N] block (`_episode_sum_block`), so that
+        a reset zeroes them with one masked write and the episode log divides them by the duration in one
+        op (shared with noref)."""
+        names = [*self.reward_scales, "total"]
+        self._episode_sum_block = torch.zeros(len(names), self.num_envs, device=self.device)
+        self.episode_sums = dict(zip(names, self._episode_sum_block.unbind(0), strict=True))
 
     def _prepare_rewards(self) -> None:
         """Keep the non-zero terms, scaled by the policy dt so sums do not depend on the control rate."""
@@ -320,10 +333,15 @@ class Go2LocoJumpEnv(VecEnv):
 
     def _clear_episode_buffers(self, mask: torch.Tensor) -> None:
         """Zero the episode counters, actions, residuals and reward sums of the envs of the bool `mask`
-        (shared with noref); masked_fill_ with a Python scalar, which copies nothing from the host."""
-        for buf in (self.episode_length_buf, self.episode_steps, self.actions, self.raw_actions,
-                    self.last_actions, self.delta_state, self.delta_feet, *self.episode_sums.values()):
-            buf.masked_fill_(mask.view(-1, *([1] * (buf.dim() - 1))), 0)
+        (shared with noref); masked_fill_ with a Python scalar, which copies nothing from the host. The
+        actions and the reward sums are blocks (`_allocate_action_buffers`, `_allocate_episode_sums`): one
+        write each, whatever the number of reward terms."""
+        rows = mask[:, None]
+        for buf in (self.episode_length_buf, self.episode_steps, self._episode_sum_block):   # [..., N]
+            buf.masked_fill_(mask, 0)
+        for buf in (self._action_block, self.delta_state):                                # [..., N, k]
+            buf.masked_fill_(rows, 0)
+        self.delta_feet.masked_fill_(rows[..., None], 0)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
         """Restart every env on the given library reference [num_envs] (evaluation: env i runs
@@ -650,8 +668,9 @@ class Go2LocoJumpEnv(VecEnv):
         episodes): per-term reward rates (episode sum / duration, per s), falls, simulation faults and the
         episode length."""
         duration = self.episode_steps.float().clamp(min=1) * self.dt
-        out: dict[str, EpisodeTerm] = {f"Episode_Reward/{name}": (sums / duration, None)
-                                       for name, sums in self.episode_sums.items()}
+        rates = (self._episode_sum_block / duration).unbind(0)     # one division for every reward term
+        out: dict[str, EpisodeTerm] = {f"Episode_Reward/{name}": (rate, None)
+                                       for name, rate in zip(self.episode_sums, rates, strict=True)}
         out["Episode_Termination/fall"] = (self.fall_buf.float(), None)
         out["Episode_Termination/sim_fault"] = ((self.nan_buf | self.overflow_buf).float(), None)
         out["Episode/length_s"] = (duration, None)

@@ -93,14 +93,12 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
         self.episode_steps = torch.zeros(n, dtype=torch.long, device=dev)  # not randomised by rsl-rl
         self.reset_buf = torch.zeros(n, dtype=torch.bool, device=dev)
         self.time_out_buf = torch.zeros(n, dtype=torch.bool, device=dev)
-        self.actions = torch.zeros(n, NUM_ACTIONS, device=dev)
-        self.raw_actions = torch.zeros_like(self.actions)
-        self.last_actions = torch.zeros_like(self.actions)
+        self.actions, self.raw_actions, self.last_actions = self._allocate_action_buffers(NUM_ACTIONS)
         self.delta_state, self.delta_feet = self.world.delta_state, self.world.delta_feet
         self.domain_rand = DomainRandomizer(cfg.domain_rand, self.world, self.dt, self.generator)
         self.torque_sq, self.qp_failures = self.world.torque_sq_mean, self.world.qp_failure_rate
         self.default_joint_pos = self.sim.stand_qpos[7:19].to(dev)
-        self.episode_sums = {name: torch.zeros(n, device=dev) for name in [*self.reward_scales, "total"]}
+        self._allocate_episode_sums()
         self.fault_counts = {name: torch.zeros((), dtype=torch.long, device=dev)
                              for name in ("nan_worlds", "overflow_worlds")}
         # the highest COM of the running cycle, and the cycle count and gait at the last policy step: a

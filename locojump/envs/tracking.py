@@ -35,6 +35,7 @@ from locojump.controllers.locojump_controller import (
 )
 from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.warp_controller import WarpLocoJumpController
+from locojump.envs.reset_kernels import place_terrain_masked_kernel
 from locojump.envs.sim import Go2Sim, SimConfig
 from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
 from locojump.progress import note
@@ -103,6 +104,8 @@ def step_statistics_kernel(foot_touch_force: wp.array2d(dtype=wp.float32), thres
 class TrackedGo2:
     """`num_envs` Go2 robots, each following its own reference of `library`."""
 
+    floor_height = PIT_DEPTH     # the floor plane's height, m: a pit under the gaps between blocks
+
     def __init__(self, library: ReferenceLibrary, sim_cfg: SimConfig, controller_cfg: ControllerConfig | None = None,
                  tracking: TrackingConfig | None = None):
         note("loading the simulator and controller kernels (a first run compiles them into WARP_CACHE_PATH: "
@@ -124,6 +127,8 @@ class TrackedGo2:
         if self.terrain.shape[1] > n_boxes:
             raise ValueError(f"references have up to {self.terrain.shape[1]} terrain blocks; the scene has "
                              f"{n_boxes} boxes")
+        self._terrain_args = self._terrain_tables()
+        self._all_envs = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         self.last_output: ControllerOutput | None = None
         self.last_reference: ReferenceCommand | None = None  # what the last physics_step tracked
         # The controller step as one Warp kernel (the default), or the torch composition above
@@ -193,10 +198,39 @@ class TrackedGo2:
         blocks, mask = self.env_terrain()
         return ground_height(blocks, mask, xy[..., 0])
 
-    def _place_terrain(self) -> None:
-        blocks, mask = self.env_terrain()
-        centers, half = terrain_boxes(blocks, mask)
-        self.sim.set_terrain(centers, half, mask, floor_height=PIT_DEPTH)
+    def _terrain_tables(self) -> tuple[list, list]:
+        """The Warp inputs of `place_terrain_masked_kernel` but the mask, and its outputs: per library
+        reference [R, K] the boxes' positions, sizes and radii as Go2Sim.set_terrain computes them from
+        its blocks (parked where a block is not valid, and beyond the reference's blocks), made once
+        rather than for every env at every reset."""
+        sim = self.sim
+        centers, half = terrain_boxes(self.terrain, self.terrain_mask)       # [R, m, 3]
+        valid = self.terrain_mask[..., None]
+        parked = sim._parked_terrain_pos.to(centers.device)
+        pos = torch.where(valid, centers, parked)
+        size = torch.where(valid, half, torch.full_like(half, 0.1))
+        rbound = size.norm(dim=-1)
+        refs, m = self.terrain_mask.shape
+        k = len(sim.terrain_geom_ids)
+        if m < k:            # boxes no reference uses stay parked (their size is never written)
+            pos = torch.cat([pos, parked.expand(refs, k - m, 3)], dim=1)
+            size = torch.cat([size, torch.zeros(refs, k - m, 3, device=self.device)], dim=1)
+            rbound = torch.cat([rbound, torch.zeros(refs, k - m, device=self.device)], dim=1)
+        tables = [t.to(sim.geom_pos.dtype).contiguous() for t in (pos, size, rbound)]
+        self._terrain_table_tensors = tables       # kept alive: the Warp views below do not own them
+        inputs = [wp.from_torch(self.tracker.ref), *(wp.from_torch(t) for t in tables), m,
+                  wp.from_torch(sim._terrain_geom_index), int(sim.floor_geom_id), float(self.floor_height)]
+        outputs = [wp.from_torch(t) for t in (sim.geom_pos, sim.geom_size, sim.geom_aabb, sim.geom_rbound,
+                                              sim.geom_xpos)]
+        return inputs, outputs
+
+    def _place_terrain(self, mask: torch.Tensor | None = None) -> None:
+        """The terrain of each env's reference in its world, for the envs of the bool `mask` [N] (all:
+        None). One kernel launch: what Go2Sim.set_terrain writes, read from the per-reference tables."""
+        mask = self._all_envs if mask is None else mask
+        inputs, outputs = self._terrain_args
+        wp.launch(place_terrain_masked_kernel, dim=self.num_envs, device=self._wp_device, stream=self._stream(),
+                  inputs=[wp.from_torch(mask), *inputs], outputs=outputs)
 
     # ------------------------------------------------------------------ resets
     def reset(self, env_ids: torch.Tensor | None = None, random_start: bool = False,
@@ -223,7 +257,7 @@ class TrackedGo2:
         other envs unused): tensors of fixed shape and masked writes only, so no host sync and nothing
         that depends on how many envs reset (an empty mask moves no state)."""
         self.tracker.reset_masked(mask, random_start=random_start, generator=generator, new_reference=new_reference)
-        self._place_terrain()
+        self._place_terrain(mask)
         state = self.tracker.current()["state"]
         qpos = self.sim.stand_qpos.to(self.device).expand(self.num_envs, -1).clone()
         qpos[:, 0:3] = state[:, POS] - self.controller.com_offset
@@ -232,7 +266,7 @@ class TrackedGo2:
         if base_velocity_offset is not None:
             qvel[:, 0:6] += base_velocity_offset.to(qvel)
         self.sim.reset_worlds_masked(mask, qpos, qvel)
-        feet = self.sim.foot_pos.clone()
+        feet = self.sim.foot_pos       # a gather of the sites: a tensor of its own, no clone needed
         if self.warp_controller is not None:
             self.warp_controller.reset(mask, feet)
         else:
