@@ -73,16 +73,30 @@ def test_a_run_saved_before_a_builder_field_existed_rebuilds_its_old_references(
     assert _saved_and_loaded(Go2LocoJumpCfg()).reference.builder.chain_restep_span == 0.25
     for name in added:
         del saved["reference"]["builder"][name]
-    saved["reference"]["builder"]["reach_margin"] = 0.0           # an older run's saved value
+    saved["reference"]["builder"]["reach_margin"] = 0.0           # an older run's saved values
+    saved["reference"]["builder"]["jump_restep_span"] = 0.3
     old = Go2LocoJumpCfg()
     old.update_from_dict(yaml.safe_load(yaml.safe_dump(saved)))
     assert {name: getattr(old.reference.builder, name) for name in added} == added
+    assert old.reference.builder.jump_restep_span == 0.3           # a changed default: the saved value holds
 
     seq = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8}, {"type": "jump", "distance": 0.3},
                           {"type": "jump", "distance": 0.3}, {"type": "stand", "duration": 0.3}]}
     rebuilt = build_reference(seq, 0.002, old.reference.builder)
     before = build_reference(seq, 0.002, dataclasses.replace(Go2LocoJumpCfg().reference.builder, reach_margin=0.0,
-                                                             **added))
+                                                             jump_restep_span=0.3, **added))
     now = build_reference(seq, 0.002, Go2LocoJumpCfg().reference.builder)
     assert np.array_equal(rebuilt.contact, before.contact) and np.array_equal(rebuilt.pos, before.pos)
     assert not np.array_equal(now.contact, before.contact)     # the new default plans this jump differently
+
+
+def test_the_shipped_run_keeps_the_jump_restep_span_it_was_trained_with():
+    """`jump_restep_span` went 0.3 -> 0.25 after the shipped run was saved: its env_cfg.yaml holds the old
+    value, so its references keep it (a changed default needs no FOR_CONFIGS_SAVED_WITHOUT entry)."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "resources" / "policies" / "go2_locojump" / "env_cfg.yaml"
+    cfg = Go2LocoJumpCfg()
+    cfg.update_from_dict(yaml.safe_load(path.read_text()))
+    assert cfg.reference.builder.jump_restep_span == 0.3
+    assert Go2LocoJumpCfg().reference.builder.jump_restep_span == 0.25

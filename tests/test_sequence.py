@@ -277,10 +277,10 @@ def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
     assert jf["target"]["entry_speed"] == pytest.approx(natural_free, rel=1e-3) and abs(jf["target"]["a_xy"][0]) < 1e-9
     kf = int(np.ceil(jf["t_start"] / 0.002 - 1e-9))
     assert free.contact[kf:kf + int(jf["target"]["t_lo"] / 0.002)].all()
-    # a slow jump (0.3 m from a 0.6 m/s trot: lag + travel 0.27 m < jump_restep_span) keeps its feet down
-    slow = build_reference({"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.6},
-                                           {"type": "jump", "distance": 0.3},
-                                           {"type": "trot", "duration": 1.0, "speed": 0.6}]}, 0.002, CFG)
+    # a slow jump (0.25 m from a 0.5 m/s trot: lag + travel 0.22 m < jump_restep_span) keeps its feet down
+    slow = build_reference({"primitives": [{"type": "trot", "duration": 2.0, "speed": 0.5},
+                                           {"type": "jump", "distance": 0.25},
+                                           {"type": "trot", "duration": 1.0, "speed": 0.5}]}, 0.002, CFG)
     js = next(s for s in slow.segments if s["type"] == "jump")
     assert not any(js["target"]["restep_legs"]) and js["target"]["restep_time"] == 0.0
 
@@ -307,9 +307,9 @@ def test_a_gap_lies_where_no_foot_stands():
 
 
 def test_a_short_chained_jump_resteps_inside_the_landing_transition():
-    """Two chained 0.3 m jumps: the planted feet would carry the COM ~0.29 m (transition + stance), below
-    `jump_restep_span` but above `chain_restep_span`, so one diagonal pair swings inside the landing
-    transition; with the chained span at the jump re-step's (the old rule) all four feet stay down."""
+    """Two chained 0.3 m jumps: the planted feet would carry the COM ~0.29 m (transition + stance), above
+    `chain_restep_span`, so one diagonal pair swings inside the landing transition; with the chained span at
+    the jump re-step's as it was then (the old rule: None and 0.3) all four feet stay down."""
     seq = {"primitives": [{"type": "trot", "duration": 1.0, "speed": 0.8}, {"type": "jump", "distance": 0.3},
                           {"type": "jump", "distance": 0.3}, {"type": "stand", "duration": 0.3}]}
 
@@ -322,9 +322,9 @@ def test_a_short_chained_jump_resteps_inside_the_landing_transition():
         inside = (ref.t >= tr["t_start"]) & (ref.t < tr["t_end"] - 0.001)
         return (~ref.contact[inside]).any(0)
 
-    assert CFG.chain_restep_span < CFG.jump_restep_span
+    assert CFG.chain_restep_span < 0.29
     assert chained_transition_swings(CFG).tolist() == [True, False, False, True]   # one diagonal pair re-steps
-    assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None)).any()
+    assert not chained_transition_swings(ReferenceConfig(chain_restep_span=None, jump_restep_span=0.3)).any()
 
 
 def test_a_chained_step_up_without_room_resteps_both_pairs_inside_the_landing_transition():
@@ -349,6 +349,8 @@ def test_a_chained_step_up_without_room_resteps_both_pairs_inside_the_landing_tr
     _check_continuity(ref)
     off, jump = first_chained(ref)
     assert jump["height"] > 0.0 and not any(jump["restep_legs"])
+    # its first jump (0.33 m from 0.7 m/s: 0.29 m over the trailing pair, above jump_restep_span) re-steps
+    assert any(next(s for s in ref.segments if s["type"] == "jump")["target"]["restep_legs"])
     first, then = off[:, 0], off[:, 1]                    # FL (with RR) swings first, then FR (with RL)
     assert np.array_equal(off[:, 0], off[:, 3]) and np.array_equal(off[:, 1], off[:, 2])
     assert first.any() and then.any() and not (first & then).any()

@@ -59,9 +59,18 @@ class ReferenceConfig:
     # held-out sampled sequences, trot -> jump take-offs at 0.8 m/s with 0.36-0.40 m had the trailing
     # pair at its knee extension limit 60-70 ms before lift-off (PlanningModel.reach_height: 0.26 m of COM
     # height for 0.37 m asked); the other diagonal gave the rest and the body left at 1.5-2.3 rad/s of
-    # roll and pitch (-38 deg of roll by touchdown). Re-stepped, they leave below 0.6 rad/s.
+    # roll and pitch (-38 deg of roll by touchdown). Re-stepped, they leave below 0.6 rad/s. 0.25 (was 0.3,
+    # now the chained jumps' `chain_restep_span` too): held-out 1000003 sequence 22's first jump (0.33 m
+    # from a 0.7 m/s trot, 0.29 m) kept its trailing pair down; that pair reached its knee limit, the body
+    # left rolling at 1 rad/s, landed 13 deg over and fell later. Measured (zero residual, CPU, 100 sampled
+    # each): held-out 1000003 falls 1 -> 0, position MSE 0.000542 -> 0.000494 m^2; validation 1000004 falls
+    # 2 -> 2, 0.000517 -> 0.000495; 1000005 falls 2 -> 2, 0.000556 -> 0.000513; trot <-> jump (0.3 m jumps
+    # at 0.59 m/s: 0.27 m) 0.000562 -> 0.000306, landings 6.8 / 6.7 -> 4.0 / 3.7 cm; the others are unchanged.
+    # 0.28 did less (0.000503 / 0.000501 / 0.000521, trot <-> jump unchanged). The same sequences build (a
+    # re-step below `jump_restep_required_span` is dropped where it leaves no room). Runs saved before keep
+    # their saved 0.3.
     jump_restep_time: float | None = 0.08
-    jump_restep_span: float = 0.3
+    jump_restep_span: float = 0.25
     # Above this (the old threshold) a jump after a trot must re-step: one whose re-stepped front feet leave
     # no room for its step or gap is refused. Below it, and for the chained re-step below, the re-step is
     # dropped instead, so every jump that built before still builds (and no jump refused before builds).
@@ -79,8 +88,8 @@ class ReferenceConfig:
     chain_restep_margin: float = 0.02
     chain_restep_min: float = 0.06
     # The span above which a chained jump re-steps (None: `jump_restep_span`). 0.25, 5 cm below the jump
-    # re-step's 0.3, because the estimate above counts the travel from the planned touchdown while the Go2
-    # lands 4-8 cm short of it (`touchdown_margin`), so its planted feet carry the COM that much further.
+    # re-step's 0.3 of then, because the estimate above counts the travel from the planned touchdown while
+    # the Go2 lands 4-8 cm short of it (`touchdown_margin`), so its planted feet carry the COM that much further.
     # Measured on 100 validation sampled sequences (seed 1000004, zero residual): 4 of the 115 chained jumps
     # had no re-step and 3 of those 4 fell (rear feet off the ground for the last 0.15 s of the stance, body
     # pitching at 7-8 rad/s before lift-off); one was a 0.3 m jump chained after another, at 0.295 m here.
