@@ -16,6 +16,7 @@ from __future__ import annotations
 import torch
 
 from locojump.controllers.gait import NUM_LEGS, GaitParameters, PeriodicGait
+from locojump.env_masks import mask_of_ids
 
 GAIT_NAMES = ("stand", "trot", "pronk")
 STAND, TROT, PRONK = range(len(GAIT_NAMES))
@@ -93,7 +94,7 @@ class GaitSequencer:
         """Start these envs on `pattern` [n] (indices into the patterns) at its first gait, phase 0, with
         their pronk flight times [n] s (`reset_masked` on the mask of `env_ids`)."""
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        mask = mask_of_ids(ids, self.num_envs)
         flight = torch.ones(self.num_envs, device=self.device).index_copy_(
             0, ids, pronk_flight_time.to(self.device, torch.float32))
         self.reset_masked(mask, self.pattern.index_copy(0, ids, pattern.to(self.pattern)), flight)

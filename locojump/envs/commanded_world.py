@@ -30,6 +30,7 @@ import warp as wp
 from locojump.controllers.gait_kernel import GaitStepKernel
 from locojump.controllers.gait_sequence import GaitSequencer
 from locojump.controllers.locojump_controller import ControllerConfig, ControllerOutput
+from locojump.env_masks import mask_of_ids
 from locojump.envs.device import resolve_device
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2, TrackingConfig
@@ -109,7 +110,7 @@ class CommandedGo2(TrackedGo2):
             env_ids, dtype=torch.long, device=self.device).reshape(-1)
         if ids.numel() == 0:
             return
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        mask = mask_of_ids(ids, self.num_envs)
         offset = None
         if base_velocity_offset is not None:      # row i belongs to env ids[i]
             offset = torch.zeros(self.num_envs, 6, device=self.device).index_copy_(

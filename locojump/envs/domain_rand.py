@@ -13,6 +13,7 @@ import math
 
 import torch
 
+from locojump.env_masks import mask_of_ids
 from locojump.envs.tracking import TrackedGo2
 
 
@@ -64,8 +65,8 @@ class DomainRandomizer:
 
     def on_reset(self, env_ids: torch.Tensor) -> None:
         """Friction, payload and motor strength of these envs drawn afresh (`on_reset_masked`)."""
-        mask = torch.zeros(self.sim.num_envs, dtype=torch.bool, device=self.device)
-        self.on_reset_masked(mask.index_fill_(0, torch.as_tensor(env_ids, device=self.device).reshape(-1), True))
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
+        self.on_reset_masked(mask_of_ids(ids, self.sim.num_envs))
 
     def _redraw(self, buf: torch.Tensor, mask: torch.Tensor, lo: float, hi: float) -> None:
         """`buf` [N, ...] drawn afresh, uniform in [lo, hi), in the rows of `mask`; the draw is made for

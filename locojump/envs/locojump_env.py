@@ -34,6 +34,7 @@ from tensordict import TensorDict
 from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
+from locojump.env_masks import mask_of_ids
 from locojump.envs.action_spaces import RESIDUAL_SIZE, residual_map
 from locojump.envs.curriculum import ReferenceCurriculum
 from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
@@ -314,8 +315,7 @@ class Go2LocoJumpEnv(VecEnv):
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
         if ids.numel() == 0:
             return
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        self.reset_masked(mask.index_fill_(0, ids, True), new_reference)
+        self.reset_masked(mask_of_ids(ids, self.num_envs), new_reference)
 
     def reset_masked(self, mask: torch.Tensor, new_reference: bool = True) -> None:
         """`reset_idx` of the envs of the bool mask `mask` [num_envs]: fixed-shape tensor ops and masked

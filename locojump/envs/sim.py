@@ -26,6 +26,7 @@ import torch
 from locojump import JOINT_NAMES, LEG_NAMES
 from locojump.assets.go2 import NUM_TERRAIN_BOXES, TERRAIN_PARKED_Z
 from locojump.assets.paths import go2_scene_path, require_file
+from locojump.env_masks import mask_of_ids
 from locojump.envs.device import resolve_device
 
 log = logging.getLogger(__name__)
@@ -102,6 +103,17 @@ class _StateColumns:
 
     def __set__(self, sim: Go2Sim, value: object) -> None:
         raise AttributeError("Go2Sim's state views are read-only: write into them in place (sim.qpos[...] = ...)")
+
+
+def terrain_box_geoms(centers: torch.Tensor, half_sizes: torch.Tensor, valid: torch.Tensor,
+                      parked: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The terrain boxes' geom position, half size and bounding radius [..., K, 3 / 3 / -] from their
+    centres and half sizes [..., K, 3] and valid [..., K]: a box that is not valid sits at `parked` [3]
+    (below the floor) with a 0.1 m half size. One definition for `Go2Sim.set_terrain` and the per-reference
+    tables of the masked reset (`TrackedGo2._terrain_tables`)."""
+    pos = torch.where(valid[..., None], centers, parked)
+    size = torch.where(valid[..., None], half_sizes, torch.full_like(half_sizes, 0.1))
+    return pos, size, size.norm(dim=-1)
 
 
 class Go2Sim:
@@ -391,8 +403,7 @@ class Go2Sim:
                              f"{tuple(qvel.shape)}")
         if n == 0:
             return
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.qpos.device)
-        mask.index_fill_(0, env_ids, True)
+        mask = mask_of_ids(env_ids, self.num_envs)
         full_qpos = self.qpos.index_copy(0, env_ids, qpos.to(self.qpos.device, self.qpos.dtype))
         full_qvel = self.qvel.index_copy(0, env_ids, qvel.to(self.qvel.device, self.qvel.dtype))
         self.reset_worlds_masked(mask, full_qpos, full_qvel)
@@ -472,13 +483,12 @@ class Go2Sim:
         m = centers.shape[1]
         ids = self._terrain_geom_index[:m]
         parked = self._parked_terrain_pos.to(centers.device)
-        pos = torch.where(valid[..., None], centers, parked)
-        size = torch.where(valid[..., None], half_sizes, torch.full_like(half_sizes, 0.1))
+        pos, size, rbound = terrain_box_geoms(centers, half_sizes, valid, parked)
         self.geom_pos[:, ids] = pos.to(self.geom_pos.dtype)
         self.geom_size[:, ids] = size.to(self.geom_size.dtype)
         self.geom_aabb[:, :, 0].index_fill_(1, ids, 0.0)
         self.geom_aabb[:, ids, 1] = size.to(self.geom_aabb.dtype)
-        self.geom_rbound[:, ids] = size.norm(dim=-1).to(self.geom_rbound.dtype)
+        self.geom_rbound[:, ids] = rbound.to(self.geom_rbound.dtype)
         if m < k:
             self.geom_pos[:, self._terrain_geom_index[m:]] = parked.to(self.geom_pos.dtype)
         # a float is filled in as a scalar: `view = float` makes a host tensor of it (lift_fresh), a host copy

@@ -35,8 +35,9 @@ from locojump.controllers.locojump_controller import (
 )
 from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.warp_controller import WarpLocoJumpController
+from locojump.env_masks import mask_of_ids
 from locojump.envs.reset_kernels import place_terrain_masked_kernel
-from locojump.envs.sim import Go2Sim, SimConfig
+from locojump.envs.sim import Go2Sim, SimConfig, terrain_box_geoms
 from locojump.envs.terrain import PIT_DEPTH, ground_height, terrain_boxes
 from locojump.progress import note
 from locojump.reference.library import ACC, OMEGA, POS, RPY, VEL, ReferenceLibrary
@@ -205,11 +206,8 @@ class TrackedGo2:
         rather than for every env at every reset."""
         sim = self.sim
         centers, half = terrain_boxes(self.terrain, self.terrain_mask)       # [R, m, 3]
-        valid = self.terrain_mask[..., None]
         parked = sim._parked_terrain_pos.to(centers.device)
-        pos = torch.where(valid, centers, parked)
-        size = torch.where(valid, half, torch.full_like(half, 0.1))
-        rbound = size.norm(dim=-1)
+        pos, size, rbound = terrain_box_geoms(centers, half, self.terrain_mask, parked)
         refs, m = self.terrain_mask.shape
         k = len(sim.terrain_geom_ids)
         if m < k:            # boxes no reference uses stay parked (their size is never written)
@@ -247,7 +245,7 @@ class TrackedGo2:
         if base_velocity_offset is not None:      # row i belongs to env ids[i]
             offset = torch.zeros(self.num_envs, 6, device=self.device).index_copy_(
                 0, ids, base_velocity_offset.to(self.device, torch.float32))
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device).index_fill_(0, ids, True)
+        mask = mask_of_ids(ids, self.num_envs)
         self.reset_masked(mask, random_start, new_reference, generator, offset)
 
     def reset_masked(self, mask: torch.Tensor, random_start: bool = False, new_reference: bool = True,

@@ -23,6 +23,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from locojump.env_masks import mask_of_ids
 from locojump.reference.library import ReferenceLibrary
 
 
@@ -116,8 +117,7 @@ class ReferenceTracker:
         ids = torch.as_tensor(env_ids, device=self.device, dtype=torch.int64).reshape(-1)
         if ids.numel() == 0:
             return
-        mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        self.reset_masked(mask.index_fill_(0, ids, True), random_start, generator, new_reference)
+        self.reset_masked(mask_of_ids(ids, self.num_envs), random_start, generator, new_reference)
 
     def reset_masked(self, mask: Tensor, random_start: bool = False, generator: torch.Generator | None = None,
                      new_reference: bool = True) -> None:
