@@ -12,19 +12,10 @@ from statistics import mean
 import pytest
 import torch
 from rsl_rl.utils.logger import Logger
+from small_configs import small_locojump_cfg
 
-from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv
 from locojump.training.device_logger import DeviceLogger, EpisodeWindow
-
-
-def small_cfg(num_envs: int) -> Go2LocoJumpCfg:
-    cfg = Go2LocoJumpCfg()
-    cfg.env.num_envs = num_envs
-    cfg.reference.library_size_cpu = 4
-    cfg.reference.sampler.n_primitives = (1, 2)
-    cfg.reference.sampler.trot_duration = (1.5, 1.6)
-    return cfg
 
 
 def test_the_episode_window_holds_what_rsl_rls_deque_holds():
@@ -62,7 +53,7 @@ def test_logged_episode_means_are_the_means_over_the_finished_episodes(capsys):
     """A short CPU rollout with episodes of 1 to 3 steps: the iteration's logged episode statistics are
     the closed-form means over its finished episodes (each counted once), rsl-rl's reward and length
     windows are those its own logger keeps, and the per-step metrics are their means over the steps."""
-    cfg = small_cfg(4)
+    cfg = small_locojump_cfg(4)
     cfg.env.episode_length_s = 3 * cfg.env.decimation * cfg.env.physics_dt    # time-outs after 3 steps
     env = Go2LocoJumpEnv(cfg, "cpu", seed=4)
     env.episode_length_buf.copy_(torch.tensor([0, 1, 2, 2]))                  # endings spread over the steps
@@ -117,7 +108,7 @@ def test_the_runners_logger_reads_nothing_from_the_device_in_ppo_steps():
     from locojump.host_reads import HostReadCounter
     from locojump.training.runner import LocoJumpRunner
 
-    cfg = small_cfg(3)
+    cfg = small_locojump_cfg(3)
     env = Go2LocoJumpEnv(cfg, "cpu", seed=6)
     runner = LocoJumpRunner(env, Go2LocoJumpPPOCfg().to_rsl_rl_dict(), log_dir=None, device="cpu")
     runner.logger.writer = NoWriter()

@@ -4,6 +4,7 @@ resets, time-outs. Two envs and a handful of steps: one controller step costs te
 
 import pytest
 import torch
+from small_configs import small_locojump_cfg
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library, tracking_config
@@ -11,21 +12,9 @@ from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2
 
 
-def small_cfg(**env) -> Go2LocoJumpCfg:
-    """Two envs on a four-reference library of short sequences, so set-up takes seconds."""
-    cfg = Go2LocoJumpCfg()
-    cfg.env.num_envs = 2
-    cfg.reference.library_size_cpu = 4
-    cfg.reference.sampler.n_primitives = (1, 2)
-    cfg.reference.sampler.trot_duration = (1.5, 1.6)
-    for k, v in env.items():
-        setattr(cfg.env, k, v)
-    return cfg
-
-
 @pytest.fixture(scope="module")
 def env():
-    return Go2LocoJumpEnv(small_cfg(episode_length_s=5.0), "cpu", seed=3)
+    return Go2LocoJumpEnv(small_locojump_cfg(episode_length_s=5.0), "cpu", seed=3)
 
 
 def test_config_instances_are_independent_and_round_trip():
@@ -42,7 +31,7 @@ def test_config_instances_are_independent_and_round_trip():
 
 
 def test_unknown_reward_term_fails_before_building_the_sim():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.rewards.scales.not_a_term = 1.0
     with pytest.raises(ValueError, match="_reward_not_a_term"):
         Go2LocoJumpEnv(cfg, "cpu")
@@ -108,7 +97,7 @@ def test_time_out_is_flagged_and_resets(env):
 
 def test_zero_residual_is_the_model_based_controller():
     """Same library, reference and start: the env with a zero action and TrackedGo2 alone agree exactly."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.for_evaluation()          # no randomisation: the env's robots are the nominal model
     library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
     env = Go2LocoJumpEnv(cfg, "cpu", library=library)
@@ -181,7 +170,7 @@ def test_sim_faults_reset_only_those_worlds_and_are_counted():
     them), ends its episode and restarts, counted under Health/; the other world steps on untouched."""
     import mujoco_warp as mjw
 
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.reference.random_start = False          # no reference ends within these few steps
     env = Go2LocoJumpEnv(cfg, "cpu", seed=4)
     env.step(torch.zeros(2, NUM_ACTIONS))
@@ -206,7 +195,7 @@ def test_same_seed_same_library_observations_and_rewards():
     """On the CPU one seed gives the same reference library, first observations and rewards."""
     runs = []
     for _ in range(2):
-        cfg = small_cfg()
+        cfg = small_locojump_cfg()
         env = Go2LocoJumpEnv(cfg, "cpu", seed=11)
         obs0 = env.get_observations()["policy"].clone()
         gen = torch.Generator().manual_seed(2)
@@ -221,7 +210,7 @@ def test_same_seed_same_library_observations_and_rewards():
 def test_soak_random_policy_200k_env_steps():
     """A long run under random residuals: it never crashes, every reward stays finite, and the fault
     counters report what happened (faulty worlds are reset, not fatal)."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.env.num_envs = 16
     env = Go2LocoJumpEnv(cfg, "cpu", seed=5)
     gen = torch.Generator().manual_seed(0)
@@ -241,7 +230,7 @@ def test_a_real_contact_overflow_with_a_tiny_nconmax_resets_the_worlds_it_hit():
     """nconmax 4 per world (pooled: 8 contacts, the standing feet of two robots) and one robot's trunk put
     on the ground: MuJoCo Warp drops contacts and flags the worlds; those end their episode, are counted
     and reset, and stepping goes on without a further overflow."""
-    cfg = small_cfg(nconmax=4)
+    cfg = small_locojump_cfg(nconmax=4)
     cfg.reference.random_start = False
     env = Go2LocoJumpEnv(cfg, "cpu", seed=4)
     env.step(torch.zeros(2, NUM_ACTIONS))
@@ -259,7 +248,7 @@ def test_a_real_contact_overflow_with_a_tiny_nconmax_resets_the_worlds_it_hit():
 
 
 def test_lost_reference_terminates_as_a_failure_and_evaluation_does_not():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.reference.random_start = False
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     env.com_pos = env.ref_state[:, 0:3] + torch.tensor([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
@@ -272,7 +261,7 @@ def test_lost_reference_terminates_as_a_failure_and_evaluation_does_not():
 
 
 def test_pushes_kick_the_base_at_the_interval_only():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.domain_rand.push_interval_s = 2 * cfg.env.decimation * cfg.env.physics_dt   # every 2 policy steps
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     env.episode_length_buf[:] = torch.tensor([2, 3])
@@ -284,7 +273,7 @@ def test_pushes_kick_the_base_at_the_interval_only():
 
 
 def test_randomised_payload_and_motors_reach_the_simulation():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     b = env.sim.base_body_id
     nominal = float(env.sim.mjm.body_mass[b])
@@ -304,7 +293,7 @@ def test_randomised_payload_and_motors_reach_the_simulation():
 
 def test_observation_noise_is_one_measurement_per_quantity():
     """The rpy term and the rpy reference error carry the same noise draw (they sum to the reference)."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.noise.scales.rpy = 0.1
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     terms = env._policy_terms()
@@ -318,7 +307,7 @@ def test_observation_noise_is_one_measurement_per_quantity():
 
 
 def test_curriculum_levels_and_the_references_they_allow():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.curriculum.levels, cfg.curriculum.start_level = 4, 0
     env = Go2LocoJumpEnv(cfg, "cpu", seed=0)
     lib, sampler = env.tracker.lib, cfg.reference.sampler
@@ -360,7 +349,7 @@ def test_event_rewards_pay_in_the_step_that_passes_a_planned_lift_off_or_landing
     from locojump.metrics import crossed_events
     from locojump.reference import ReferenceLibrary, build_reference, load_sequence
 
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.for_evaluation()
     sequence = Path(__file__).resolve().parents[1] / "examples/sequences/single_pronk.yaml"
     lib = ReferenceLibrary.from_references([build_reference(load_sequence(sequence), cfg=cfg.reference.builder)])
@@ -407,8 +396,8 @@ def test_compiled_step_math_steps_exactly_as_eager():
 
     torch._dynamo.reset()
     counters.clear()
-    eager = Go2LocoJumpEnv(small_cfg(episode_length_s=0.1), "cpu", seed=3)
-    compiled = Go2LocoJumpEnv(small_cfg(episode_length_s=0.1, compile_backend="aot_eager"), "cpu", seed=3)
+    eager = Go2LocoJumpEnv(small_locojump_cfg(episode_length_s=0.1), "cpu", seed=3)
+    compiled = Go2LocoJumpEnv(small_locojump_cfg(episode_length_s=0.1, compile_backend="aot_eager"), "cpu", seed=3)
     assert compiled.noise_half_widths and compiled.cfg.domain_rand.push_robots
     gen = torch.Generator().manual_seed(0)
     resets = 0
@@ -431,7 +420,7 @@ def test_compiled_step_math_steps_exactly_as_eager():
 def test_an_unknown_compile_backend_is_one_clear_error():
     with pytest.raises(ValueError, match="cfg.env.compile_backend 'fast' is not a torch.compile backend; allowed: "
                                          "None, .*inductor"):
-        Go2LocoJumpEnv(small_cfg(compile_backend="fast"), "cpu")
+        Go2LocoJumpEnv(small_locojump_cfg(compile_backend="fast"), "cpu")
 
 
 def test_curriculum_levels_load_from_a_checkpoint_of_any_env_count():
@@ -463,7 +452,7 @@ def test_curriculum_promotes_only_episodes_that_jumped():
 
     from locojump.reference import ReferenceLibrary, build_reference, load_sequence
 
-    cfg = small_cfg(num_envs=8)
+    cfg = small_locojump_cfg(num_envs=8)
     cfg.curriculum.levels, cfg.curriculum.start_level = 50, 1
     cfg.domain_rand.push_robots = False
     sequence = Path(__file__).resolve().parents[1] / "examples/sequences/single_pronk.yaml"
@@ -507,7 +496,7 @@ def test_residual_filter_is_a_first_order_low_pass(env):
 
 
 def test_residual_filter_outside_its_range_is_refused():
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.control.residual_filter = 1.0
     with pytest.raises(ValueError, match=r"residual_filter must be in \[0, 1\)"):
         Go2LocoJumpEnv(cfg, "cpu")
@@ -516,7 +505,7 @@ def test_residual_filter_outside_its_range_is_refused():
 def test_sagittal_action_space_drives_the_controller_in_the_x_z_plane_only():
     """With 10 sagittal outputs the policy observes 10 last actions, and the residual the controller holds
     has no lateral, roll or yaw part, and equal left and right feet."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.control.action_space = "sagittal"
     env = Go2LocoJumpEnv(cfg, "cpu", seed=3)
     assert env.num_actions == 10 and dict(env.observation_layout()["policy"])["last_actions"] == 10
@@ -564,7 +553,7 @@ def test_a_policy_step_with_resets_never_waits_for_the_device():
         x[x > 0] = 1.0
         x.nonzero()
     assert dict(probe.waits) == {"index_put_": 2, "nonzero": 1} and not waits_for_device("add", (x, x))
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.env.num_envs = 4
     assert cfg.curriculum.enabled and cfg.reference.random_start and cfg.domain_rand.randomize_torque_delay
     env = Go2LocoJumpEnv(cfg, "cpu", seed=5)
@@ -580,7 +569,7 @@ def test_a_policy_step_with_resets_never_waits_for_the_device():
 
 def test_a_payload_range_that_leaves_the_trunk_no_mass_is_refused_when_the_env_is_built():
     """The randomiser checks its range once (a per-reset check would read the GPU at every reset)."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg()
     cfg.domain_rand.payload_mass_range = (-8.0, 1.0)          # the trunk weighs 7.3 kg
     with pytest.raises(ValueError, match=r"payload_mass_range must stay above -\d"):
         Go2LocoJumpEnv(cfg, "cpu", seed=1)

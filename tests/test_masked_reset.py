@@ -9,22 +9,13 @@ from __future__ import annotations
 
 import pytest
 import torch
+from small_configs import small_locojump_cfg
 
 from locojump.controllers.locojump_controller import LocoJumpController
-from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library
 from locojump.reference.library import POS, VEL
 
 N = 3
-
-
-def small_cfg() -> Go2LocoJumpCfg:
-    cfg = Go2LocoJumpCfg()
-    cfg.env.num_envs = N
-    cfg.reference.library_size_cpu = 4
-    cfg.reference.sampler.n_primitives = (1, 2)
-    cfg.reference.sampler.trot_duration = (1.5, 1.6)
-    return cfg
 
 
 def index_reset_as_before(env: Go2LocoJumpEnv, ids: torch.Tensor) -> None:
@@ -79,7 +70,7 @@ def env_state(env: Go2LocoJumpEnv) -> dict[str, torch.Tensor]:
 @pytest.fixture(scope="module")
 def twin_envs() -> tuple[Go2LocoJumpEnv, Go2LocoJumpEnv]:
     """Two envs on one library with no random draw in a reset (the evaluation config)."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg(N)
     cfg.for_evaluation()
     library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
     return Go2LocoJumpEnv(cfg, "cpu", library=library, seed=1), Go2LocoJumpEnv(cfg, "cpu", library=library, seed=1)
@@ -142,7 +133,7 @@ def test_masked_draws_are_the_all_env_draws_kept_where_the_mask_is_set():
     """Each random draw of a reset is made for every env and kept where the mask is set: the new
     references (curriculum on), random starts, friction, payload, motor strength, torque delay and start
     velocity are those of a generator replayed from the same state, in the masked envs only."""
-    cfg = small_cfg()
+    cfg = small_locojump_cfg(N)
     env = Go2LocoJumpEnv(cfg, "cpu", seed=2)
     env.step(torch.zeros(N, NUM_ACTIONS))
     mask = torch.tensor([True, False, True])
@@ -220,7 +211,7 @@ def test_the_masked_reset_is_one_fixed_op_sequence_that_a_cuda_graph_could_hold(
     from graph_safety import OpRecorder, graph_unsafe
 
     if task == "go2_locojump":
-        env = Go2LocoJumpEnv(small_cfg(), "cpu", seed=8)
+        env = Go2LocoJumpEnv(small_locojump_cfg(N), "cpu", seed=8)
     else:
         from locojump.envs.go2_noref_config import Go2NoRefCfg
         from locojump.envs.noref_env import Go2NoRefEnv
