@@ -28,9 +28,12 @@ _PROJECT = str(Path(__file__).resolve().parent)
 
 def waits_for_device(name: str, args: tuple) -> bool:
     """Whether the aten op `name` called with `args` makes the host wait for a GPU: a host read, an index by
-    a boolean mask, or a write by index of a host scalar. On the CPU every tensor is a host tensor, so any
-    0-dim tensor written by index counts (on a GPU, only one that lives on the host)."""
+    a boolean mask, a write by index of a host scalar, or `normal` with a tensor std (it checks std >= 0 by
+    reading `std.min()`; rsl-rl's action sampling did so at every PPO step). On the CPU every tensor is a
+    host tensor, so any 0-dim tensor written by index counts (on a GPU, only one that lives on the host)."""
     if name in HOST_READ_OPS:
+        return True
+    if name == "normal" and len(args) > 1 and isinstance(args[1], torch.Tensor):
         return True
     if name in INDEX_OPS and len(args) > 1 and isinstance(args[1], (list, tuple)):
         if any(isinstance(t, torch.Tensor) and t.dtype in (torch.bool, torch.uint8) for t in args[1]):

@@ -29,6 +29,10 @@ from locojump.metrics import FallCriteria
 from locojump.reference.config import ReferenceConfig
 from locojump.reference.sampler import SamplerConfig
 
+SYNC_FREE_GAUSSIAN = "locojump.training.distribution:SyncFreeGaussianDistribution"
+"""The actor's action distribution: rsl-rl's Gaussian, sampled without a host read (see that module). Runs
+saved with rsl-rl's "GaussianDistribution" load and resume as they are: the two share their parameters."""
+
 
 class BaseConfig:
     """Nested config classes, instantiated recursively so that instances own their values."""
@@ -403,7 +407,7 @@ class Go2LocoJumpPPOCfg(BaseConfig):
             "actor": {
                 "class_name": "MLPModel", "hidden_dims": list(p.actor_hidden_dims),
                 "activation": p.activation, "obs_normalization": p.obs_normalization,
-                "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": p.init_std},
+                "distribution_cfg": {"class_name": SYNC_FREE_GAUSSIAN, "init_std": p.init_std},
             },
             "critic": {
                 "class_name": "MLPModel", "hidden_dims": list(p.critic_hidden_dims),
