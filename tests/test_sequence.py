@@ -222,6 +222,21 @@ def test_sampled_gaps_are_cleared_by_every_foot():
     assert any(not j["rear_feet_clear"] for j in unfiltered)
 
 
+def test_sampled_terrain_fits_the_scenes_boxes():
+    """Each step or gap starts a terrain block, and the env's scene has NUM_TERRAIN_BOXES boxes (a sampler
+    with up to 5 repeats drew sequences of 9 blocks, which the env refused): `max_terrain_blocks`, by default
+    the scene's count, redraws a sequence that needs more. Shown with a limit of 3 on draws that exceed it."""
+    from locojump.assets.go2 import NUM_TERRAIN_BOXES
+    from locojump.reference.builder import checked_plan
+
+    def blocks(seqs):
+        return [len(checked_plan(s, CFG).terrain.blocks) for s in seqs]
+
+    assert SamplerConfig().max_terrain_blocks == NUM_TERRAIN_BOXES
+    assert max(blocks(sample_sequences(6, seed=4, cfg=SamplerConfig(max_terrain_blocks=100), ref_cfg=CFG))) > 3
+    assert max(blocks(sample_sequences(6, seed=4, cfg=SamplerConfig(max_terrain_blocks=3), ref_cfg=CFG))) <= 3
+
+
 def test_a_jump_after_a_trot_is_entered_at_the_capped_speed_and_restepped():
     """A 0.6 m step-up would need 1.39 m/s with no stance acceleration; the trot runs into it at
     `jump_entry_speed_max` and the stance's constant forward acceleration (within the friction share)

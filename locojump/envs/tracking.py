@@ -126,8 +126,9 @@ class TrackedGo2:
         self.terrain_mask = library.terrain_mask.to(self.device)
         n_boxes = len(self.sim.terrain_geom_ids)
         if self.terrain.shape[1] > n_boxes:
-            raise ValueError(f"references have up to {self.terrain.shape[1]} terrain blocks; the scene has "
-                             f"{n_boxes} boxes")
+            raise ValueError(f"a reference's terrain has {self.terrain.shape[1]} blocks but the scene has "
+                             f"{n_boxes} terrain boxes; each step or gap starts a block, so a sequence may have "
+                             f"at most {n_boxes - 1} (a sampler keeps to SamplerConfig.max_terrain_blocks)")
         self._terrain_args = self._terrain_tables()
         self._all_envs = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         self.last_output: ControllerOutput | None = None

@@ -48,7 +48,7 @@ from locojump.reference.terrain import Terrain
 from locojump.reference.trot import trot_contacts
 
 __all__ = ["JumpRangeError", "Reference", "ReferenceConfig", "SegmentInfo", "build_reference", "build_references",
-           "check_sequence"]
+           "check_sequence", "checked_plan", "jump_targets"]
 
 
 class SegmentInfo(TypedDict):
@@ -287,5 +287,15 @@ def check_sequence(sequence: SequenceSpec | dict | str, cfg: ReferenceConfig | N
                    dt: float = CONTROL_DT) -> list[JumpTarget]:
     """Raise SequenceError if a primitive of the sequence cannot be built (transitions not solved);
     otherwise return the `target` dict of each jump, in order (entry speed, touchdown, terrain flags)."""
-    plan = _plan(as_spec(sequence), dt, cfg or ReferenceConfig())
+    return jump_targets(checked_plan(sequence, cfg, dt))
+
+
+def checked_plan(sequence: SequenceSpec | dict | str, cfg: ReferenceConfig | None = None,
+                 dt: float = CONTROL_DT) -> Plan:
+    """The plan `check_sequence` checks (its pieces, without solved transitions, and its terrain)."""
+    return _plan(as_spec(sequence), dt, cfg or ReferenceConfig())
+
+
+def jump_targets(plan: Plan) -> list[JumpTarget]:
+    """The `target` dict of each jump of a plan, in order."""
     return [p.segment.target for p in plan.pieces if p.segment is not None and p.segment.type == "jump"]

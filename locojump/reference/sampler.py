@@ -2,7 +2,8 @@
 
 The same seed gives the same sequences. A draw whose primitives cannot be built (out of reach, a
 trot too short for its ramps, a gap too wide for the jump), or with a gap its jump's rear feet would
-land in (`gaps_clear_every_foot`), is redrawn, at most `max_retries` times per sequence; transitions
+land in (`gaps_clear_every_foot`), or whose terrain needs more blocks than the scene has boxes
+(`max_terrain_blocks`), is redrawn, at most `max_retries` times per sequence; transitions
 are checked later, when the library solves them all in one batch.
 """
 
@@ -12,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from locojump.assets.go2 import NUM_TERRAIN_BOXES
 from locojump.reference.sequence import SequenceError, parse_sequence
 
 
@@ -32,6 +34,9 @@ class SamplerConfig:
     gaps_clear_every_foot: bool = True
     repeat: tuple[int, int] = (1, 3)
     max_retries: int = 50
+    # redraw a sequence whose terrain needs more blocks than the simulated scene has boxes (each step or gap
+    # starts a new block): with repeat up to 5 a draw can need 9 or more
+    max_terrain_blocks: int = NUM_TERRAIN_BOXES
 
     def __post_init__(self) -> None:
         for name in ("n_primitives", "start_speed", "stand_duration", "trot_duration", "trot_speed",
@@ -39,8 +44,9 @@ class SamplerConfig:
             lo, hi = getattr(self, name)
             if not lo <= hi:
                 raise ValueError(f"SamplerConfig.{name} needs lo <= hi, got {(lo, hi)}")
-        if self.n_primitives[0] < 1 or self.repeat[0] < 1 or self.max_retries < 1:
-            raise ValueError("SamplerConfig needs n_primitives >= 1, repeat >= 1 and max_retries >= 1")
+        if self.n_primitives[0] < 1 or self.repeat[0] < 1 or self.max_retries < 1 or self.max_terrain_blocks < 1:
+            raise ValueError("SamplerConfig needs n_primitives >= 1, repeat >= 1, max_retries >= 1 and "
+                             "max_terrain_blocks >= 1")
         if min(self.type_weights) < 0 or sum(self.type_weights) <= 0:
             raise ValueError(f"SamplerConfig.type_weights must be >= 0, not all 0, got {self.type_weights}")
 
@@ -75,7 +81,7 @@ def draw_sequence(rng: np.random.Generator, cfg: SamplerConfig) -> dict:
 
 def sample_sequences(n: int, seed: int, cfg: SamplerConfig | None = None, ref_cfg=None) -> list[dict]:
     """n feasible sequences (their primitives build under `ref_cfg`), deterministic in `seed`."""
-    from locojump.reference.builder import ReferenceConfig, check_sequence
+    from locojump.reference.builder import ReferenceConfig, checked_plan, jump_targets
 
     cfg = cfg or SamplerConfig()
     ref_cfg = ref_cfg or ReferenceConfig()
@@ -85,14 +91,18 @@ def sample_sequences(n: int, seed: int, cfg: SamplerConfig | None = None, ref_cf
         for _ in range(cfg.max_retries):
             seq = draw_sequence(rng, cfg)
             try:
-                jumps = check_sequence(parse_sequence(seq), ref_cfg)
+                plan = checked_plan(parse_sequence(seq), ref_cfg)
             except SequenceError:
                 continue
+            if len(plan.terrain.blocks) > cfg.max_terrain_blocks:
+                continue
+            jumps = jump_targets(plan)
             if cfg.gaps_clear_every_foot and any(j["gap"] > 0.0 and not j["rear_feet_clear"] for j in jumps):
                 continue
             out.append(seq)
             break
         else:
             raise ValueError(f"sequence {k}: no feasible draw in {cfg.max_retries} tries; widen the ranges "
-                             f"of SamplerConfig or relax the planning model")
+                             "of SamplerConfig (or raise max_terrain_blocks, up to the scene's boxes) or relax "
+                             "the planning model")
     return out
