@@ -167,14 +167,18 @@ reference:
     jump_entry_speed_max: 0.8
     jump_friction_use: 0.9
     jump_restep_time: 0.08
-    jump_restep_span: 0.3
+    jump_restep_span: 0.25
     jump_restep_required_span: 0.4
     chain_restep_swing: 0.12
     chain_restep_margin: 0.02
     chain_restep_min: 0.06
+    chain_restep_span: 0.25
+    chain_restep_both: true
     jump_crouch_max: 0.06
     jump_crouch_time: 0.4
-    reach_margin: 0.0
+    reach_margin: 0.03
+    reach_margin_fallback: 0.0
+    chain_crouch: true
     touchdown_margin: 0.07
     step_up_touchdown_at_stance: true
     trot_speed_max: 2.0
@@ -208,7 +212,7 @@ reference:
     - 0.3
     - 1.2
     jump_distance:
-    - 0.3
+    - 0.2
     - 0.6
     jump_height:
     - 0.0
@@ -235,12 +239,12 @@ rewards:
     lift_off_vel: 50.0
     qp_failure: -1.0
     residual: -0.1
-    termination: -200.0
+    termination: -1000.0
     torques: -1.0e-06
     tracking_ang_vel: 0.5
     tracking_lin_vel: 1.0
     tracking_pos: 5.0
-    tracking_pos_sq: 10.0
+    tracking_pos_sq: 0.0
     tracking_rpy: 0.5
   tracking_sigma:
     ang_vel: 1.0

@@ -26,7 +26,7 @@ policy:
   zero_init_last_layer: true
 runner:
   check_for_nan: true
-  experiment_name: s17_pos_sq10_seed2
+  experiment_name: s19_wide_term1000_seed3
   init_at_random_ep_len: true
   logger: tensorboard
   max_iterations: 1500
@@ -34,4 +34,4 @@ runner:
   num_steps_per_env: 24
   run_name: ''
   save_interval: 25
-seed: 2
+seed: 3
