@@ -69,7 +69,11 @@ def report(kernel, arch: int, work: Path) -> dict:
         "spill_load_bytes": r"(\d+) bytes spill loads",
     }
     out = {k: int(re.search(p, block).group(1)) for k, p in nums.items()}
-    depot = re.search(r"__local_depot\d+\[(\d+)\]", text)
+    # the kernel's own depot (the module's helper functions that NVRTC did not inline have theirs before it)
+    entry = re.search(rf"\.entry\s+{name}_\w+_cuda_kernel_forward", text)
+    start = entry.end() if entry else 0
+    after = re.compile(r"^\.(?:visible\s+)?(?:entry|func)\b", re.M).search(text, start)
+    depot = re.compile(r"__local_depot\d+\[(\d+)\]").search(text, start, after.start() if after else len(text))
     out["ptx_local_arrays_bytes"] = int(depot.group(1)) if depot else 0  # before register allocation
     out["ptx_lines"] = text.count("\n")
     return out
