@@ -72,6 +72,7 @@ from locojump.controllers.warp_controller import (
     damped_solve,
     desired_acceleration,
     foot_jacobian_in_base,
+    foot_position_and_jacobian_in_base,
     foot_position_in_base,
     ground_height,
     joint_torques_from_forces,
@@ -128,6 +129,20 @@ def _kinematics_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3), target
                                         p.calf_cos_lo[leg], p.calf_cos_hi[leg])
     tau[i, leg] = joint_torques_from_forces(J, force[i, leg], quat_to_matrix(quat[i]))
     dq[i, leg] = damped_solve(J, velocity[i, leg], p.jacobian_damping_sq)
+
+
+@wp.kernel
+def _fused_kinematics_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3), foot: wp.array2d(dtype=wp.vec3),
+                             jac: wp.array2d(dtype=wp.mat33), fused_foot: wp.array2d(dtype=wp.vec3),
+                             fused_jac: wp.array2d(dtype=wp.mat33)):
+    i, leg = wp.tid()
+    foot[i, leg] = foot_position_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
+                                         p.calf_length)
+    jac[i, leg] = foot_jacobian_in_base(q[i, leg], p.thigh_offsets[leg], p.thigh_length, p.calf_length)
+    kin = foot_position_and_jacobian_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
+                                             p.calf_length)
+    fused_foot[i, leg] = kin[0]
+    fused_jac[i, leg] = wp.matrix_from_rows(kin[1], kin[2], kin[3])
 
 
 @wp.kernel
@@ -243,6 +258,19 @@ def test_kinematics_match_torch():
     warp_err = (dq.double() - exact).abs().max().item()
     torch_err = (torch32.double() - exact).abs().max().item()
     assert warp_err <= 10 * torch_err + 1e-4
+
+
+def test_fused_foot_kinematics_equal_the_two_functions_bit_for_bit():
+    """The controller kernel's one-call forward kinematics and Jacobian are exactly the two functions."""
+    n = 64
+    kin = Go2LegKinematics()
+    q = kin.joint_lower + (kin.joint_upper - kin.joint_lower) * torch.rand(n, 4, 3, generator=GEN)
+    q[:8] = 20.0 * torch.randn(8, 4, 3, generator=GEN)  # far outside the limits: sin / cos's slow reduction
+    foot, fused_foot = torch.zeros(n, 4, 3), torch.zeros(n, 4, 3)
+    jac, fused_jac = torch.zeros(n, 4, 3, 3), torch.zeros(n, 4, 3, 3)
+    _launch(_fused_kinematics_kernel, (n, 4), [PARAMS, _w(q, wp.vec3), _w(foot, wp.vec3), _w(jac, wp.mat33),
+                                               _w(fused_foot, wp.vec3), _w(fused_jac, wp.mat33)])
+    assert torch.equal(fused_foot, foot) and torch.equal(fused_jac, jac)
 
 
 def _axis_angle_quat(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:

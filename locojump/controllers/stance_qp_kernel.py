@@ -25,10 +25,10 @@ Algorithm (:func:`solve_stance_qp`):
    6 joint torque), each stored once as (unit normal, bound).
 2. Mehrotra predictor-corrector primal-dual interior point on these one-sided rows. The Newton matrix is
    H + C^T W C with C^T W C block-diagonal (3 x 3 per leg, each row acts on one leg), factored by a dense
-   Cholesky of the packed lower triangle, unrolled for 3, 6, 9 or 12 variables; the gradient comes from the
-   6 x 12 wrench map (2 A^T Q (A f - b) + 2 reg f), not from H. An iteration makes three passes over the
-   rows (residuals with the Newton blocks and the predictor's right-hand side; the predictor's step with
-   mu_aff and the corrector's right-hand side; the corrector's step) and one update.
+   Cholesky of the packed lower triangle, unrolled for 6 (one or two stance legs) or 12 variables; the
+   gradient comes from the 6 x 12 wrench map (2 A^T Q (A f - b) + 2 reg f), not from H. An iteration makes
+   three passes over the rows (residuals with the Newton blocks and the predictor's right-hand side; the
+   predictor's step with mu_aff and the corrector's right-hand side; the corrector's step) and one update.
 3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``): the equality QP of
    the guessed active set is solved by an augmented Lagrangian and the guess corrected until the answer is
    feasible with multipliers >= 0 (see the comments in :func:`solve_stance_qp`); if it never succeeds the
@@ -265,50 +265,82 @@ def _tri(i: int, j: int) -> int:
     return i * (i + 1) // 2 + j
 
 
+def _cholesky_of_size(size: int):
+    """(factor, solve) of the leading `size` x `size` block of a packed 12 x 12 matrix (Warp functions, fully
+    unrolled for this size): see _cholesky_packed and _cholesky_solve, which pick a size."""
+
+    @wp.func
+    def factor(M: vec78d):
+        ok = wp.int32(1)
+        for j in range(wp.static(size)):
+            d = M[wp.static(_tri(j, j))]
+            for k in range(wp.static(j)):
+                d = d - M[wp.static(_tri(j, k))] * M[wp.static(_tri(j, k))]
+            if not (d > wp.float64(0.0)) or not wp.isfinite(d):
+                ok = wp.int32(0)
+                d = wp.float64(1.0)
+            inv = wp.float64(1.0) / wp.sqrt(d)
+            M[wp.static(_tri(j, j))] = inv
+            for i in range(wp.static(j + 1), wp.static(size)):
+                v = M[wp.static(_tri(i, j))]
+                for k in range(wp.static(j)):
+                    v = v - M[wp.static(_tri(i, k))] * M[wp.static(_tri(j, k))]
+                M[wp.static(_tri(i, j))] = v * inv
+        return M, ok
+
+    @wp.func
+    def solve(L: vec78d, b: vec12d) -> vec12d:
+        y = b
+        for i in range(wp.static(size)):
+            v = y[i]
+            for k in range(wp.static(i)):
+                v = v - L[wp.static(_tri(i, k))] * y[k]
+            y[i] = v * L[wp.static(_tri(i, i))]
+        for ii in range(wp.static(size)):
+            v = y[wp.static(size - 1 - ii)]
+            for k in range(wp.static(size - ii), wp.static(size)):
+                v = v - L[wp.static(_tri(k, size - 1 - ii))] * y[k]
+            y[wp.static(size - 1 - ii)] = v * L[wp.static(_tri(size - 1 - ii, size - 1 - ii))]
+        return y
+
+    return factor, solve
+
+
+_cholesky_6, _cholesky_solve_6 = _cholesky_of_size(6)
+_cholesky_12, _cholesky_solve_12 = _cholesky_of_size(12)
+
+
 @wp.func
-def _cholesky_packed(M: vec78d):
-    """L L^T = M for a packed symmetric 12 x 12 matrix. Returns (L, ok), L packed with the reciprocals of its
-    diagonal in place of the diagonal (the solves multiply; a float64 division costs ~10 operations on a
+def _cholesky_packed(M: vec78d, n: int):
+    """L L^T = M for a packed symmetric 12 x 12 matrix whose rows and columns from n on (n = 3 n_st) are
+    those of the identity, as _newton_matrix builds them. Returns (L, ok), L packed with the reciprocals of
+    its diagonal in place of the diagonal (the solves multiply; a float64 division costs ~10 operations on a
     GPU); ok = 0 if a pivot is not positive and finite (L is then garbage and the caller stops).
 
     Why fully unrolled (wp.static loops, constant indices): with run-time indices the factorisation costs
     ~2.5x more on the CPU (every access through memory), and on a GPU constant indices let the compiler keep
-    the factor in registers instead of local memory. Why always 12 x 12 (the variables of swing legs are
-    identity rows, see _newton_matrix): one code path for every thread of a warp, whatever its stance legs.
+    the factor in registers instead of local memory. Why two sizes, the leading 6 x 6 block for one or two
+    stance legs (a trot) and the whole 12 x 12 otherwise: the factor of the identity part is the identity,
+    entries left as M has them (1 on the diagonal, exact zeros below it and beside the stance block), so the
+    6 x 6 factor of a trot is bit for bit the 12 x 12 one at ~1/8 of its multiply-adds; each size is one
+    straight-line block (a run-time test per leg block inside one unrolled 12 x 12 left ptxas spilling 1.5 KB
+    more per thread), and a warp runs both only where its threads have both kinds of stance.
     """
-    ok = wp.int32(1)
-    for j in range(wp.static(12)):
-        d = M[wp.static(_tri(j, j))]
-        for k in range(wp.static(j)):
-            d = d - M[wp.static(_tri(j, k))] * M[wp.static(_tri(j, k))]
-        if not (d > wp.float64(0.0)) or not wp.isfinite(d):
-            ok = wp.int32(0)
-            d = wp.float64(1.0)
-        inv = wp.float64(1.0) / wp.sqrt(d)
-        M[wp.static(_tri(j, j))] = inv
-        for i in range(wp.static(j + 1), 12):
-            v = M[wp.static(_tri(i, j))]
-            for k in range(wp.static(j)):
-                v = v - M[wp.static(_tri(i, k))] * M[wp.static(_tri(j, k))]
-            M[wp.static(_tri(i, j))] = v * inv
-    return M, ok
+    if n <= 6:
+        return _cholesky_6(M)
+    return _cholesky_12(M)
 
 
 @wp.func
-def _cholesky_solve(L: vec78d, b: vec12d) -> vec12d:
-    """x with L L^T x = b (forward then backward substitution, unrolled; L from _cholesky_packed)."""
-    y = b
-    for i in range(wp.static(12)):
-        v = y[i]
-        for k in range(wp.static(i)):
-            v = v - L[wp.static(_tri(i, k))] * y[k]
-        y[i] = v * L[wp.static(_tri(i, i))]
-    for ii in range(wp.static(12)):
-        v = y[wp.static(11 - ii)]
-        for k in range(wp.static(12 - ii), 12):
-            v = v - L[wp.static(_tri(k, 11 - ii))] * y[k]
-        y[wp.static(11 - ii)] = v * L[wp.static(_tri(11 - ii, 11 - ii))]
-    return y
+def _cholesky_solve(L: vec78d, b: vec12d, n: int) -> vec12d:
+    """x with L L^T x = b (forward then backward substitution, unrolled; L from _cholesky_packed with the
+    same n). Entries n.. of b must be +0 (they are: the right-hand sides write the stance entries only);
+    those of x are then +0, as the full 12 x 12 substitution gives them (its terms from row n on are exact
+    zeros, which leave every other entry unchanged), so the 6-variable solve of _cholesky_packed's small
+    size gives the same bits."""
+    if n <= 6:
+        return _cholesky_solve_6(L, b)
+    return _cholesky_solve_12(L, b)
 
 
 @wp.func
@@ -560,6 +592,7 @@ def solve_stance_qp(
             hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
             hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
     stance_bits = _stance_bits(contact)
+    n_var = 3 * n_st  # the stance variables: the Newton systems are solved on these alone
     kappa = one
     if hdiag > zero:
         kappa = one / hdiag
@@ -614,7 +647,8 @@ def solve_stance_qp(
                         n_rows += 1
         cnt[p] = n_rows - off[p]
 
-    # ---- initial point: the stance legs share the weight, slacks >= _S0, multipliers 1 ----
+    # ---- initial point: the stance legs share the weight; its slacks and multipliers are set where the
+    # interior point starts (below), since a warm try that is accepted needs neither ----
     x = vec12d()
     s = vec48d()
     lam = vec48d()
@@ -626,10 +660,6 @@ def solve_stance_qp(
         if wp.isfinite(fmin[leg]):
             z0 = wp.max(z0, wp.float64(fmin[leg]) * invF)
         x[3 * p + 2] = z0
-        xl = _leg(x, p)
-        for k in range(off[p], off[p] + cnt[p]):
-            s[k] = wp.max(brow[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), xl), _S0)
-            lam[k] = one
     inv_rows = one / wp.float64(wp.max(n_rows, 1))
     tol = wp.float64(params.tol)
     polish_tol = wp.max(wp.float64(params.polish_tol), tol)
@@ -688,6 +718,15 @@ def solve_stance_qp(
         d_scale = one
         p_scale = one
         if warm_try == 0:
+            if it == 0:
+                # the interior point's start (first cold iteration; x is still the initial point, which a
+                # rejected warm try leaves as it was): slacks >= _S0, multipliers 1
+                for p in range(n_st):
+                    xl = _leg(x, p)
+                    for k in range(off[p], off[p] + cnt[p]):
+                        s[k] = wp.max(brow[k] - wp.dot(_normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2), xl),
+                                      _S0)
+                        lam[k] = one
             # ---- one pass over the rows: residuals r_d = grad + C^T lam and r_p = C x + s - beta,
             # complementarity, the Newton matrix's diagonal blocks and the predictor's right-hand side ----
             g_x = _gradient(x, n_st, r, wl_q, wa_q, kreg, bl, ba)
@@ -782,7 +821,7 @@ def solve_stance_qp(
                         blk = blk + corr[k] * wp.outer(a, a)
                     for c in range(3):
                         dblk[3 * p + c] = blk[c]
-                Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
+                Lp, okp = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk), n_var)
                 if okp == 0:
                     break
                 for _t in range(wp.int32(_POLISH_ITERS)):
@@ -799,7 +838,7 @@ def solve_stance_qp(
                                 v = v + (lp[k] + _RHO * (wp.dot(a, xl) - brow[k])) * a
                         for c in range(3):
                             rhs_p[3 * p + c] = -gvec[3 * p + c] - v[c]
-                    xp = xp + _cholesky_solve(Lp, rhs_p)
+                    xp = xp + _cholesky_solve(Lp, rhs_p, n_var)
                     for p in range(n_st):
                         xl = _leg(xp, p)
                         for k in range(off[p], off[p] + cnt[p]):
@@ -868,7 +907,8 @@ def solve_stance_qp(
                     sol.warm = _WARM_REJECTED
                     return sol
                 # rejected: iteration 0 again, cold. The warm try changed only corr, lp and dblk, which
-                # the row pass rebuilds, so the cold solve is exactly the one without a warm set.
+                # the row pass rebuilds (and sets the slacks and multipliers from the unchanged x), so the
+                # cold solve is exactly the one without a warm set.
                 warm_try = 0
                 warm_outcome = _WARM_REJECTED
                 continue
@@ -907,10 +947,10 @@ def solve_stance_qp(
         mu = mu_sum * inv_rows
 
         # ---- Newton step: (H + C^T W C) dx = rhs, W = lam / s; predictor (affine scaling) first ----
-        L, ok = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk))
+        L, ok = _cholesky_packed(_newton_matrix(n_st, r, wl_q, wa_q, kreg, dblk), n_var)
         if ok == 0:
             break
-        dx = _cholesky_solve(L, rhs)
+        dx = _cholesky_solve(L, rhs, n_var)
         # its step length, with the sums for mu_aff and the corrector's right-hand side, which is
         # -r_d - sum_j a_j (lam r_p - r_c) / s with r_c = s lam + ds dlam - sigma mu: the part without
         # sigma (v1) and the factor of sigma mu (v2) are summed now, sigma is known after the pass
@@ -947,7 +987,7 @@ def solve_stance_qp(
         smu = sigma * mu
 
         # ---- corrector, its step length, the update ----
-        dx = _cholesky_solve(L, rhs - smu * v2)
+        dx = _cholesky_solve(L, rhs - smu * v2, n_var)
         alpha = one
         for p in range(n_st):
             dxl = _leg(dx, p)

@@ -83,6 +83,7 @@ __all__ = [
     "damped_solve",
     "desired_acceleration",
     "foot_jacobian_in_base",
+    "foot_position_and_jacobian_in_base",
     "foot_position_in_base",
     "ground_height",
     "inertia_world",
@@ -323,6 +324,37 @@ def foot_jacobian_in_base(q: wp.vec3, thigh: wp.vec3, l_thigh: float, l_calf: fl
 
 
 @wp.func
+def foot_position_and_jacobian_in_base(q: wp.vec3, hip: wp.vec3, thigh: wp.vec3, l_thigh: float,
+                                       l_calf: float) -> mat43f:
+    """foot_position_in_base (row 0) and foot_jacobian_in_base (rows 1-3) of one leg, with the six sines and
+    cosines computed once: the same expressions on the same values, so bit for bit the two functions'
+    results. Why: the controller step needs both for every leg, and on a GPU each of the two was a call of
+    its own (NVRTC does not inline them: float32 sin / cos with their slow range-reduction path), 24
+    trigonometric evaluations per env of which 12 were repeats. Why one matrix and not a tuple: a Warp tuple
+    comes back through references, which put the caller's results in local memory (96 B more per thread)."""
+    s0 = wp.sin(q[0])
+    c0 = wp.cos(q[0])
+    s1 = wp.sin(q[1])
+    c1 = wp.cos(q[1])
+    s12 = wp.sin(q[1] + q[2])
+    c12 = wp.cos(q[1] + q[2])
+    x = thigh[0] - l_thigh * s1 - l_calf * s12
+    py = thigh[1]
+    pz = thigh[2] - l_thigh * c1 - l_calf * c12
+    foot = hip + wp.vec3(x, c0 * py - s0 * pz, s0 * py + c0 * pz)
+    dx1 = -l_thigh * c1 - l_calf * c12
+    dz1 = l_thigh * s1 + l_calf * s12
+    dx2 = -l_calf * c12
+    dz2 = l_calf * s12
+    return mat43f(
+        foot[0], foot[1], foot[2],
+        0.0, dx1, dx2,
+        -s0 * py - c0 * pz, -s0 * dz1, -s0 * dz2,
+        c0 * py - s0 * pz, c0 * dz1, c0 * dz2,
+    )
+
+
+@wp.func
 def leg_inverse_kinematics(foot_pos_base: wp.vec3, hip: wp.vec3, thigh: wp.vec3, l_thigh: float, l_calf: float,
                            l_thigh_sq: float, l_calf_sq: float, two_thigh_calf: float, cos_lo: float,
                            cos_hi: float) -> wp.vec3:
@@ -404,13 +436,19 @@ def contact_timing(ref_contact: wp.array3d(dtype=wp.bool), r: int, ptr: int, las
     switch_index = int(horizon_len)
     return_index = int(horizon_len)
     for h in range(1, horizon_len):
-        flag = ref_contact[r, wp.min(ptr + h * spacing, last), leg]
+        k = ptr + h * spacing
+        flag = ref_contact[r, wp.min(k, last), leg]
         if switch_index == horizon_len:
             if flag != now:
                 switch_index = h
         elif return_index == horizon_len:
             if flag == now:
                 return_index = h
+        # Stop as soon as nothing can change: both indices found, or the horizon clamped at the last step
+        # (every later entry reads this same flag, which this entry has already judged). Why: the loop
+        # reads the library in global memory, up to 4 x 50 times per step, mostly to no effect.
+        if return_index != horizon_len or k >= last:
+            break
     return now, switch_index, return_index
 
 
@@ -727,12 +765,13 @@ def controller_step_kernel(
 
         # forward kinematics, Jacobian and the QP's torque rows
         q = wp.vec3(joint_pos[b, 3 * leg], joint_pos[b, 3 * leg + 1], joint_pos[b, 3 * leg + 2])
-        foot_base = foot_position_in_base(q, p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
-                                          p.calf_length)
+        kin = foot_position_and_jacobian_in_base(q, p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
+                                                 p.calf_length)
+        foot_base = kin[0]
+        jac = wp.matrix_from_rows(kin[1], kin[2], kin[3])
         fw = pos + rot @ foot_base
         feet_world[leg] = fw
         foot_rel[leg] = fw - com_pos
-        jac = foot_jacobian_in_base(q, p.thigh_offsets[leg], p.thigh_length, p.calf_length)
         blk = (-wp.transpose(jac)) @ rot_t
         for c in range(3):
             jac_rows[3 * leg + c] = jac[c]
