@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import platform
@@ -56,12 +57,18 @@ def example_world(name: str, num_envs: int, device: str, controller_cfg=None, ca
     alone."""
     from locojump.envs.sim import SimConfig
     from locojump.envs.tracking import TrackedGo2, TrackingConfig
-    from locojump.reference import ReferenceConfig, ReferenceLibrary, build_reference, load_sequence
+    from locojump.reference import ReferenceConfig, ReferenceLibrary, build_reference, build_references, load_sequence
 
     path = EXAMPLES / f"{name}.yaml"
     if not path.is_file():
         raise SystemExit(f"no example {name!r} (examples/sequences/{name}.yaml)")
-    reference = build_reference(load_sequence(path), cfg=ReferenceConfig())
+    sequence = load_sequence(path)
+    if importlib.util.find_spec("casadi") is None:
+        # the GPU machines' image has no CasADi: there the transitions come from its batched torch twin,
+        # which agrees with it to the solver's tolerance (tests/test_transition.py)
+        reference = build_references([sequence], cfg=ReferenceConfig(), batched=True)[0]
+    else:
+        reference = build_reference(sequence, cfg=ReferenceConfig())
     library = ReferenceLibrary.from_references([reference], device=device)
     world = TrackedGo2(library, SimConfig(num_envs=num_envs, device=device, overflow="warn"), controller_cfg,
                        tracking=TrackingConfig(capture_graph=capture_graph))

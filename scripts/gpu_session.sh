@@ -5,7 +5,7 @@
 # newest training run's configs, events and last checkpoint), since at most 8 files come back.
 #   first:  the CUDA checks, the 4096-env throughput and profile, then training for the rest of the command
 #   measure: the profile of one policy step at 4096 envs, 4096 and 16384 envs (policy steps/s, PPO at 4096),
-#           the CUDA checks, then 4096 envs with inductor (no training)
+#           the CUDA checks, the controller kernel against its stance QP, then 4096 envs with inductor (no training)
 #   bench:  the CUDA checks, the profile of one policy step (4096, 16384 envs), then the fast-loop benchmarks
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
@@ -84,6 +84,9 @@ case $stage in
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     cuda_tests 120 "${loop_and_qp_tests[@]}"
+    # the controller kernel against the stance QP inside it, on the same closed-loop states (4096 envs): how
+    # its 2.25 ms per launch split between the QP and the rest was never measured on a GPU
+    run controller_kernel_parts 90 python benchmarks/controller_kernel_parts.py
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
