@@ -90,13 +90,20 @@ def test_a_run_saved_before_a_builder_field_existed_rebuilds_its_old_references(
     assert not np.array_equal(now.contact, before.contact)     # the new default plans this jump differently
 
 
-def test_the_shipped_run_keeps_the_jump_restep_span_it_was_trained_with():
-    """`jump_restep_span` went 0.3 -> 0.25 after the shipped run was saved: its env_cfg.yaml holds the old
-    value, so its references keep it (a changed default needs no FOR_CONFIGS_SAVED_WITHOUT entry)."""
+def test_a_saved_run_keeps_the_builder_fields_it_was_trained_with():
+    """A saved env_cfg.yaml holds every ReferenceConfig field, so a default changed later (as
+    `jump_restep_span` went 0.3 -> 0.25 after session 17's policy was shipped) leaves a saved run's references
+    as they were trained: the value in the file wins. Only a field added later needs a
+    FOR_CONFIGS_SAVED_WITHOUT entry. Checked on the shipped run's file."""
     from pathlib import Path
 
+    from locojump.reference.config import ReferenceConfig
+
     path = Path(__file__).resolve().parents[1] / "resources" / "policies" / "go2_locojump" / "env_cfg.yaml"
+    saved = yaml.safe_load(path.read_text())
+    assert set(saved["reference"]["builder"]) == {f.name for f in dataclasses.fields(ReferenceConfig)}
+    saved["reference"]["builder"]["jump_restep_span"] = 0.3          # as session 17's shipped run saved it
     cfg = Go2LocoJumpCfg()
-    cfg.update_from_dict(yaml.safe_load(path.read_text()))
+    cfg.update_from_dict(saved)
     assert cfg.reference.builder.jump_restep_span == 0.3
     assert Go2LocoJumpCfg().reference.builder.jump_restep_span == 0.25
