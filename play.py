@@ -1,11 +1,13 @@
 """Run a trained LocoJump policy for one episode per env and print its tracking metrics as JSON.
 
     python play.py --task go2_locojump --load_run RUN [--checkpoint K] [--num_envs N] [--device auto]
-                   [--log_root logs] [--export] [--video out.gif [--video_envs K]]
+                   [--log_root logs] [--export] [--video out.gif [--video_envs K]] [--zero_action]
 
 Loads the run's saved configs and checkpoint from <log_root>/<task>/RUN (RUN -1: the latest run;
 K -1: the latest checkpoint; RUN pretrained: the policy shipped in resources/policies/). --export writes
 TorchScript and ONNX policies into RUN/exported/; --video films env 0 (or the first K envs, tiled).
+--zero_action runs the same env and episodes with a zero action (the controller alone; for
+go2_locojump_noref, its nominal targets), the baseline to read the policy's metrics against.
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--experiment_name", default=None,
                         help="log folder under --log_root (default: the task name)")
     parser.add_argument("--export", action="store_true", help="also write TorchScript and ONNX policies")
+    parser.add_argument("--zero_action", action="store_true",
+                        help="act with zeros instead of the policy: the controller alone, in the run's env on the "
+                             "same episodes (the baseline of the run's metrics)")
     parser.add_argument("--video", default=None,
                         help="write a video of env 0 (.gif; .mp4 with imageio-ffmpeg: pip install -e '.[video]')")
     parser.add_argument("--video_envs", type=int, default=1, help="with --video: tile the first K envs side by side")

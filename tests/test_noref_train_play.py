@@ -74,3 +74,47 @@ def test_play_names_the_task_in_its_errors(trained_run, capsys):
     rc = play_script.main(["--task", TASK, "--load_run", "nope", "--log_root", str(root)])
     err = capsys.readouterr().err
     assert rc == 2 and err.count("\n") == 1 and "'nope' not found" in err
+
+
+def _run_with_output_layer(run: Path, log_root: Path, bias: float) -> None:
+    """A copy of `run` under `log_root` whose actor's output layer is 0 weights and `bias`: its policy acts
+    `bias` on every output, whatever it observes."""
+    import shutil
+
+    import torch
+
+    copy = log_root / TASK / run.name
+    shutil.copytree(run, copy)
+    state = torch.load(run / "model_0.pt", weights_only=True)
+    last = max(k for k in state["actor_state_dict"] if k.startswith("mlp.") and k.endswith(".weight"))
+    state["actor_state_dict"][last].zero_()
+    state["actor_state_dict"][last.replace("weight", "bias")].fill_(bias)
+    torch.save(state, copy / "model_0.pt")
+
+
+def test_play_with_a_zero_action_is_the_policy_whose_output_layer_is_zero(trained_run, tmp_path, capsys):
+    """`--zero_action` plays the run's env on the same episodes with the controller alone (the nominal
+    targets): exactly the metrics of the run with its actor's output layer zeroed, whatever the checkpoint
+    (one that acts 0.5 on every output plays differently without the flag)."""
+    root, run, _, _ = trained_run
+    _run_with_output_layer(run, tmp_path / "zeroed", 0.0)
+    _run_with_output_layer(run, tmp_path / "offset", 0.5)
+
+    def play(log_root: Path, *extra: str) -> dict:
+        rc = play_script.main(["--task", TASK, "--load_run", run.name, "--device", "cpu", "--num_envs", "2",
+                               "--log_root", str(log_root), *extra])
+        assert rc == 0
+        metrics = json.loads(capsys.readouterr().out)
+        metrics.pop("policy_steps_per_s")
+        return metrics
+
+    zero = play(tmp_path / "offset", "--zero_action")
+    zeroed = play(tmp_path / "zeroed")
+    offset = play(tmp_path / "offset")
+    assert zero.pop("policy") == "zero" and zeroed.pop("policy") == offset.pop("policy") == "checkpoint"
+    assert zero == zeroed
+    assert offset["velocity_mse"] != zero["velocity_mse"]
+    rc = play_script.main(["--task", TASK, "--load_run", run.name, "--log_root", str(root), "--zero_action",
+                           "--export"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "nothing to --export" in err

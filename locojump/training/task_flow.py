@@ -179,12 +179,23 @@ def load_inference_policy(env, train_cfg, checkpoint: Path, device: str):
     return runner, runner.get_inference_policy(device)
 
 
+def zero_policy(env):
+    """obs -> a zero action for every env: the controller alone (the untrained actor's output, exactly)."""
+    import torch
+
+    zeros = torch.zeros(env.num_envs, env.num_actions, device=env.device)
+    return lambda obs: zeros
+
+
 def play(spec: TaskSpec, args: argparse.Namespace) -> int:
     """One episode per env with the trained policy (the env config's `for_evaluation`); metrics as JSON."""
     from locojump.envs.device import resolve_device
     from locojump.training.runner import read_checkpoint
 
     check_counts(args)
+    zero_action = getattr(args, "zero_action", False)
+    if zero_action and args.export:
+        raise LocoJumpError("--zero_action plays no policy, so there is nothing to --export; give one of the two")
     experiment_dir = Path(args.log_root) / (getattr(args, "experiment_name", None) or spec.name)
     run_dir = find_run(experiment_dir, args.load_run, spec.name)
     checkpoint = find_checkpoint(run_dir, args.checkpoint)
@@ -210,6 +221,8 @@ def play(spec: TaskSpec, args: argparse.Namespace) -> int:
         seed_everything(train_cfg.seed)
         env = spec.make_env(env_cfg, device, train_cfg.seed)
         runner, policy = load_inference_policy(env, train_cfg, checkpoint, device)
+        if zero_action:
+            policy = zero_policy(env)
         recorder = None
         if video is not None:
             from locojump.render.recorder import WorldRecorder
@@ -224,7 +237,8 @@ def play(spec: TaskSpec, args: argparse.Namespace) -> int:
         raise
     if video is not None:
         metrics["video"] = str(video.close())
-    metrics.update({"run": run_dir.name, "checkpoint": checkpoint.name, "device": device})
+    metrics.update({"run": run_dir.name, "checkpoint": checkpoint.name, "device": device,
+                    "policy": "zero" if zero_action else "checkpoint"})
     if args.export:
         export_dir = run_dir / "exported"
         runner.export_policy_to_jit(str(export_dir), "policy.pt")
