@@ -73,7 +73,6 @@ from locojump.controllers.warp_controller import (
     desired_acceleration,
     foot_jacobian_in_base,
     foot_position_and_jacobian_in_base,
-    foot_position_in_base,
     ground_height,
     joint_torques_from_forces,
     leg_inverse_kinematics,
@@ -120,9 +119,10 @@ def _kinematics_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3), target
                        jac: wp.array2d(dtype=wp.mat33), ik: wp.array2d(dtype=wp.vec3),
                        tau: wp.array2d(dtype=wp.vec3), dq: wp.array2d(dtype=wp.vec3)):
     i, leg = wp.tid()
-    foot[i, leg] = foot_position_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
-                                         p.calf_length)
-    J = foot_jacobian_in_base(q[i, leg], p.thigh_offsets[leg], p.thigh_length, p.calf_length)
+    kin = foot_position_and_jacobian_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
+                                             p.calf_length)
+    foot[i, leg] = kin[0]
+    J = wp.matrix_from_rows(kin[1], kin[2], kin[3])
     jac[i, leg] = J
     ik[i, leg] = leg_inverse_kinematics(target[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
                                         p.calf_length, p.ik_thigh_sq, p.ik_calf_sq, p.ik_two_thigh_calf,
@@ -132,17 +132,13 @@ def _kinematics_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3), target
 
 
 @wp.kernel
-def _fused_kinematics_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3), foot: wp.array2d(dtype=wp.vec3),
-                             jac: wp.array2d(dtype=wp.mat33), fused_foot: wp.array2d(dtype=wp.vec3),
-                             fused_jac: wp.array2d(dtype=wp.mat33)):
+def _stance_and_swing_jacobian_kernel(p: ControllerParams, q: wp.array2d(dtype=wp.vec3),
+                                      jac: wp.array2d(dtype=wp.mat33), stance_jac: wp.array2d(dtype=wp.mat33)):
     i, leg = wp.tid()
-    foot[i, leg] = foot_position_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
-                                         p.calf_length)
     jac[i, leg] = foot_jacobian_in_base(q[i, leg], p.thigh_offsets[leg], p.thigh_length, p.calf_length)
     kin = foot_position_and_jacobian_in_base(q[i, leg], p.hip_offsets[leg], p.thigh_offsets[leg], p.thigh_length,
                                              p.calf_length)
-    fused_foot[i, leg] = kin[0]
-    fused_jac[i, leg] = wp.matrix_from_rows(kin[1], kin[2], kin[3])
+    stance_jac[i, leg] = wp.matrix_from_rows(kin[1], kin[2], kin[3])
 
 
 @wp.kernel
@@ -260,17 +256,18 @@ def test_kinematics_match_torch():
     assert warp_err <= 10 * torch_err + 1e-4
 
 
-def test_fused_foot_kinematics_equal_the_two_functions_bit_for_bit():
-    """The controller kernel's one-call forward kinematics and Jacobian are exactly the two functions."""
+def test_the_stance_legs_jacobian_is_the_swing_legs_bit_for_bit():
+    """The controller kernel's stance legs take their Jacobian from the one-call forward kinematics
+    (foot_position_and_jacobian_in_base, checked against torch above), its swing legs at the desired angles
+    from foot_jacobian_in_base: the same function of q, to the bit, wherever q lies."""
     n = 64
     kin = Go2LegKinematics()
     q = kin.joint_lower + (kin.joint_upper - kin.joint_lower) * torch.rand(n, 4, 3, generator=GEN)
     q[:8] = 20.0 * torch.randn(8, 4, 3, generator=GEN)  # far outside the limits: sin / cos's slow reduction
-    foot, fused_foot = torch.zeros(n, 4, 3), torch.zeros(n, 4, 3)
-    jac, fused_jac = torch.zeros(n, 4, 3, 3), torch.zeros(n, 4, 3, 3)
-    _launch(_fused_kinematics_kernel, (n, 4), [PARAMS, _w(q, wp.vec3), _w(foot, wp.vec3), _w(jac, wp.mat33),
-                                               _w(fused_foot, wp.vec3), _w(fused_jac, wp.mat33)])
-    assert torch.equal(fused_foot, foot) and torch.equal(fused_jac, jac)
+    jac, stance_jac = torch.zeros(n, 4, 3, 3), torch.zeros(n, 4, 3, 3)
+    _launch(_stance_and_swing_jacobian_kernel, (n, 4), [PARAMS, _w(q, wp.vec3), _w(jac, wp.mat33),
+                                                        _w(stance_jac, wp.mat33)])
+    assert torch.equal(stance_jac, jac)
 
 
 def _axis_angle_quat(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:

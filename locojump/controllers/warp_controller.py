@@ -84,7 +84,6 @@ __all__ = [
     "desired_acceleration",
     "foot_jacobian_in_base",
     "foot_position_and_jacobian_in_base",
-    "foot_position_in_base",
     "ground_height",
     "inertia_world",
     "joint_torques_from_forces",
@@ -291,17 +290,6 @@ def inertia_world(base_rot: wp.mat33, inertia_body: wp.mat33) -> wp.mat33:
 
 
 @wp.func
-def foot_position_in_base(q: wp.vec3, hip: wp.vec3, thigh: wp.vec3, l_thigh: float, l_calf: float) -> wp.vec3:
-    """kinematics.foot_position_in_base for one leg (q = hip, thigh, calf angles)."""
-    x = thigh[0] - l_thigh * wp.sin(q[1]) - l_calf * wp.sin(q[1] + q[2])
-    py = thigh[1]
-    pz = thigh[2] - l_thigh * wp.cos(q[1]) - l_calf * wp.cos(q[1] + q[2])
-    s0 = wp.sin(q[0])
-    c0 = wp.cos(q[0])
-    return hip + wp.vec3(x, c0 * py - s0 * pz, s0 * py + c0 * pz)
-
-
-@wp.func
 def foot_jacobian_in_base(q: wp.vec3, thigh: wp.vec3, l_thigh: float, l_calf: float) -> wp.mat33:
     """kinematics.foot_jacobian_in_base for one leg: J[i, j] = d foot_i / d q_j, base frame."""
     s0 = wp.sin(q[0])
@@ -326,11 +314,11 @@ def foot_jacobian_in_base(q: wp.vec3, thigh: wp.vec3, l_thigh: float, l_calf: fl
 @wp.func
 def foot_position_and_jacobian_in_base(q: wp.vec3, hip: wp.vec3, thigh: wp.vec3, l_thigh: float,
                                        l_calf: float) -> mat43f:
-    """foot_position_in_base (row 0) and foot_jacobian_in_base (rows 1-3) of one leg, with the six sines and
-    cosines computed once: the same expressions on the same values, so bit for bit the two functions'
-    results. Why: the controller step needs both for every leg, and on a GPU each of the two was a call of
-    its own (NVRTC does not inline them: float32 sin / cos with their slow range-reduction path), 24
-    trigonometric evaluations per env of which 12 were repeats. Why one matrix and not a tuple: a Warp tuple
+    """kinematics.foot_position_in_base (row 0) and foot_jacobian_in_base (rows 1-3) of one leg, with the six
+    sines and cosines computed once (the Jacobian bit for bit foot_jacobian_in_base's). Why: the controller
+    step needs both for every stance and swing leg, and on a GPU two functions were two calls (NVRTC does not
+    inline them: float32 sin / cos with their slow range-reduction path), 24 trigonometric evaluations per
+    env of which 12 were repeats. Why one matrix and not a tuple: a Warp tuple
     comes back through references, which put the caller's results in local memory (96 B more per thread)."""
     s0 = wp.sin(q[0])
     c0 = wp.cos(q[0])
