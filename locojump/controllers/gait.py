@@ -95,14 +95,9 @@ class ReferenceContactSchedule:
         self.last_contact = torch.ones(num_envs, NUM_LEGS, device=device, dtype=torch.bool)
         self.started = torch.zeros(num_envs, device=device, dtype=torch.bool)  # False until the first update
 
-    def reset(self, env_ids: torch.Tensor | None = None) -> None:
-        """Start the given envs (all by default) afresh: their next update counts from 0 in its state."""
-        ids = slice(None) if env_ids is None else env_ids
-        self.time_in_state[ids] = 0.0
-        self.started[ids] = False
-
     def reset_masked(self, mask: torch.Tensor) -> None:
-        """`reset` of the envs of the bool `mask` [B] (masked writes: no host sync)."""
+        """Start the envs of the bool `mask` [B] afresh: their next update counts from 0 in its state
+        (masked writes: no host sync)."""
         self.time_in_state.masked_fill_(mask[:, None], 0.0)
         self.started.masked_fill_(mask, False)
 
@@ -213,32 +208,17 @@ class PeriodicGait:
         self.cycles = torch.zeros(num_envs, device=self.device, dtype=torch.long)
         self.wrapped = torch.zeros(num_envs, device=self.device, dtype=torch.bool)  # a cycle ended in the last step
 
-    def reset(self, env_ids: torch.Tensor | None = None, phase: float = 0.0) -> None:
-        """Put the clock of the given envs (all by default) at `phase`; 0 is touch-down of offset-0 legs."""
-        ids = slice(None) if env_ids is None else env_ids
-        self.phase[ids] = phase
-        self.cycles[ids] = 0
-        self.wrapped[ids] = False
-
     def reset_masked(self, mask: torch.Tensor, phase: float = 0.0) -> None:
-        """`reset` of the envs of the bool `mask` [B] (masked writes: no host sync)."""
+        """Put the clock of the envs of the bool `mask` [B] at `phase`; 0 is touch-down of offset-0 legs
+        (masked writes: no host sync)."""
         self.phase.masked_fill_(mask, phase)
         self.cycles.masked_fill_(mask, 0)
         self.wrapped.masked_fill_(mask, False)
 
-    def set_gait(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
-                 env_ids: torch.Tensor | None = None) -> None:
-        """Run this gait now and next (frequency, duty [n], offsets [n,4] for the n envs of `env_ids`)."""
-        ids = slice(None) if env_ids is None else env_ids
-        for now, later, value in ((self.frequency, self.next_frequency, frequency), (self.duty, self.next_duty, duty),
-                                  (self.offsets, self.next_offsets, offsets)):
-            now[ids] = value
-            later[ids] = value
-
     def set_gait_masked(self, frequency: torch.Tensor, duty: torch.Tensor, offsets: torch.Tensor,
                         mask: torch.Tensor) -> None:
-        """`set_gait` of the envs of the bool `mask` [B], from rows of frequency, duty [B] and offsets
-        [B,4] (masked writes: no host sync)."""
+        """Run this gait now and next in the envs of the bool `mask` [B], from rows of frequency, duty [B]
+        and offsets [B,4] (masked writes: no host sync)."""
         for now, later, value in ((self.frequency, self.next_frequency, frequency), (self.duty, self.next_duty, duty),
                                   (self.offsets, self.next_offsets, offsets)):
             rows = mask.view(-1, *([1] * (now.dim() - 1)))

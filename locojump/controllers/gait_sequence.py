@@ -62,12 +62,12 @@ class GaitSequencer:
         self.clock = PeriodicGait(GaitParameters("stand", trot.frequency, 1.0, (0.0,) * NUM_LEGS), num_envs,
                                   self.device)
 
-    def set_pronk_flight(self, flight_time: torch.Tensor, env_ids: torch.Tensor | None = None) -> None:
-        """The pronk's flight time [n] s of these envs (all by default); a cycle already queued keeps its own."""
-        ids = slice(None) if env_ids is None else env_ids
+    def set_pronk_flight(self, flight_time: torch.Tensor, mask: torch.Tensor) -> None:
+        """The pronk's flight time of the envs of the bool `mask` [B], from the rows of `flight_time` [B] s
+        (masked writes); a cycle already queued keeps its own."""
         period = self.pronk_stance_time + flight_time
-        self.frequency[ids, PRONK] = 1.0 / period
-        self.duty[ids, PRONK] = self.pronk_stance_time / period
+        self.frequency[:, PRONK] = torch.where(mask, 1.0 / period, self.frequency[:, PRONK])
+        self.duty[:, PRONK] = torch.where(mask, self.pronk_stance_time / period, self.duty[:, PRONK])
 
     def gait_at(self, position: torch.Tensor) -> torch.Tensor:
         """[B] gait id at `position` [B] of each env's pattern (positions wrap)."""
@@ -104,9 +104,7 @@ class GaitSequencer:
         [B] (the other rows unused): masked writes only, no host sync."""
         torch.where(mask, pattern.to(self.pattern), self.pattern, out=self.pattern)
         self.position.masked_fill_(mask, 0)
-        period = self.pronk_stance_time + pronk_flight_time
-        self.frequency[:, PRONK] = torch.where(mask, 1.0 / period, self.frequency[:, PRONK])
-        self.duty[:, PRONK] = torch.where(mask, self.pronk_stance_time / period, self.duty[:, PRONK])
+        self.set_pronk_flight(pronk_flight_time, mask)
         self.clock.reset_masked(mask)
         self.clock.set_gait_masked(*self._parameters(self.gait, slice(None)), mask=mask)
         self.clock.set_next(*self._parameters(self.next_gait, slice(None)), mask=mask)

@@ -32,6 +32,7 @@ from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
+from locojump.env_masks import mask_of_ids
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
 
 
@@ -200,12 +201,16 @@ class LocoJumpController:
         self.landed = torch.ones(num_envs, 4, dtype=torch.bool, device=self.device)
 
     def reset(self, env_ids: torch.Tensor | None = None, foot_pos_world: torch.Tensor | None = None) -> None:
-        self.schedule.reset(env_ids)
-        ids = slice(None) if env_ids is None else env_ids
-        self.last_forces[ids] = 0.0
-        self.landed[ids] = True
-        if foot_pos_world is not None:
-            self.swing.reset(foot_pos_world, env_ids)
+        """Start these envs (all by default) afresh, their feet [n,4,3] (world) as lift-off points:
+        `reset_masked` on the mask of `env_ids`."""
+        if env_ids is None:
+            self.reset_masked(torch.ones(self.num_envs, dtype=torch.bool, device=self.device), foot_pos_world)
+            return
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
+        feet = None
+        if foot_pos_world is not None:        # row i belongs to env ids[i]; the other rows are not read
+            feet = foot_pos_world.new_zeros(self.num_envs, 4, 3).index_copy_(0, ids, foot_pos_world)
+        self.reset_masked(mask_of_ids(ids, self.num_envs), feet)
 
     def reset_masked(self, mask: torch.Tensor, foot_pos_world: torch.Tensor | None = None) -> None:
         """`reset` of the envs of the bool `mask` [B], with their feet in the rows of `foot_pos_world`

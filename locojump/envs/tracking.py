@@ -273,12 +273,12 @@ class TrackedGo2:
         if self._delay_args is not None:
             self._delay_filled.masked_fill_(mask, 0)   # the delay line starts empty: no torque from before
 
-    def set_torque_delay(self, env_ids: torch.Tensor, steps: torch.Tensor, check: bool = True) -> None:
-        """Actuator delay of these envs, in physics steps (0 .. TrackingConfig.max_torque_delay_steps).
-        `check=False` skips the range check, which reads the values on the host (a GPU sync); the domain
-        randomiser sets its clamped draws with `set_torque_delay_masked` instead."""
+    def set_torque_delay(self, env_ids: torch.Tensor, steps: torch.Tensor) -> None:
+        """Actuator delay of these envs, in physics steps (0 .. TrackingConfig.max_torque_delay_steps). The
+        range check reads the values on the host (a GPU sync); the domain randomiser sets its clamped draws
+        with `set_torque_delay_masked` instead."""
         limit = int(self.tracking.max_torque_delay_steps)
-        if check and bool(((steps < 0) | (steps > limit)).any()):
+        if bool(((steps < 0) | (steps > limit)).any()):
             raise ValueError(f"torque delays must be 0..{limit} physics steps (TrackingConfig."
                              f"max_torque_delay_steps), got {steps.min().item()}..{steps.max().item()}")
         self.torque_delay[env_ids] = steps.to(self.torque_delay)
