@@ -13,7 +13,10 @@ mean over envs unless named otherwise:
   solves not SOLVED, summed over envs and steps).
 
 `--trace` saves every physics step of every env (arrays [T, N, ...], see TRACE_FIELDS) for diagnosing a
-run: what the controller asked for, what the robot did, and the reference it tracked at that moment.
+run: what the controller asked for, what the robot did, and the reference it tracked at that moment
+(the model-based run only). `--plot` with a policy (--load_run, --policy pretrained) on --sequence draws
+its first env, and with --paired the controller alone beside it on the same axes
+(locojump.evaluate_policy).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from locojump.errors import LocoJumpError
 from locojump.metrics import FallCriteria, crossed_events, tracking_sq_errors
 from locojump.metrics import fallen as is_fall
 from locojump.progress import Ticker
-from locojump.tracking_plot import plot_result
+from locojump.tracking_plot import check_plot_path, plot_result
 
 TRACE_FIELDS = {
     "rpy": "base roll, pitch, yaw [T,N,3] rad", "rpy_ref": "reference rpy [T,N,3]",
@@ -234,13 +237,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--num_envs", type=int, default=16, help="robots tracking the same reference")
     parser.add_argument("--device", default="auto", help="auto | cpu | cuda | cuda:N (default: auto)")
     parser.add_argument("--json", type=Path, default=None, help="write the metrics to this JSON file")
-    parser.add_argument("--plot", type=Path, default=None, help="write the tracking plot (PNG, PDF, SVG)")
+    parser.add_argument("--plot", type=Path, default=None,
+                        help="write the tracking plot (PNG, PDF, SVG); with a policy: its first env, and with "
+                             "--paired the controller alone beside it on the same axes")
     parser.add_argument("--video", type=Path, default=None,
                         help="write a video of env 0 (.gif; .mp4 with imageio-ffmpeg: pip install -e '.[video]')")
     parser.add_argument("--video_envs", type=int, default=1,
                         help="with --video: tile the first K envs side by side (with --paired: the controller "
                              "alone beside the policy)")
-    parser.add_argument("--trace", type=Path, default=None, help="save every step of every env (.npz)")
+    parser.add_argument("--trace", type=Path, default=None,
+                        help="save every step of every env (.npz; the model-based run, --policy zero, only)")
     parser.add_argument("--no-optimize-transitions", action="store_true",
                         help="join primitives without the eq. (6) transition NLP")
     return parser
@@ -251,10 +257,12 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     from locojump.evaluate_policy import evaluate_run_on_sampled, evaluate_run_on_sequence, resolve_run
     from locojump.training.runs import PRETRAINED_RUN
 
-    if args.plot or args.trace:
-        raise LocoJumpError("--plot and --trace are for the model-based run (--policy zero) so far")
+    if args.trace:
+        raise LocoJumpError("--trace is for the model-based run (--policy zero) so far")
     if args.video and args.sampled is not None:
         raise LocoJumpError("--video films one sequence: use it with --sequence, not --sampled")
+    if args.plot and args.sampled is not None:
+        raise LocoJumpError("--plot draws one sequence: use it with --sequence, not --sampled")
     load_run = PRETRAINED_RUN if args.policy == "pretrained" else (args.load_run or "-1")
     run_dir, checkpoint = resolve_run(load_run, args.checkpoint, Path(args.log_root), args.experiment_name)
     if args.sampled is not None:
@@ -270,7 +278,7 @@ def _evaluate_run(args: argparse.Namespace) -> int:
         try:
             metrics = evaluate_run_on_sequence(args.sequence, run_dir, checkpoint, args.num_envs, args.device,
                                                paired=args.paired, video=video, video_every=every,
-                                               video_envs=args.video_envs)
+                                               video_envs=args.video_envs, plot=args.plot)
         except BaseException:
             if video is not None:
                 video.abort()
@@ -305,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
             raise LocoJumpError(f"sequence file not found: {args.sequence}")
         if args.trace is not None:
             check_trace_path(args.trace)   # before the run, not after minutes of it
+        if args.plot is not None:
+            check_plot_path(args.plot)
         if args.load_run is not None or args.policy != "zero":
             return _evaluate_run(args)
         if args.sampled is not None:

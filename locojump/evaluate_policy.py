@@ -1,6 +1,6 @@
 """A trained residual policy on one sequence, and the same robots with a zero residual beside it.
 
-    python -m locojump.evaluate --sequence F --load_run RUN [--checkpoint K] [--paired]
+    python -m locojump.evaluate --sequence F --load_run RUN [--checkpoint K] [--paired] [--plot out.png]
     python -m locojump.evaluate --sampled 100 --load_run RUN --paired     # held-out random references
 
 The robots run through the RL env the policy was trained in, rebuilt from the run's saved configs with
@@ -13,6 +13,10 @@ landing point p_d when the tracker reaches that jump's touchdown step. Sampled r
 `per_reference` (each one's primitives, position MSE and fall) and, paired, `paired_position_change`: the
 policy's relative change of position MSE with a 95 % bootstrap interval over the references
 (locojump.metrics.paired_change), the spread that the choice of references alone gives.
+
+With `plot` (--plot), one sequence's tracking figure (locojump.tracking_plot): the first env of each group
+(paired: env 0, the controller alone, and env `group`, the policy) against the reference its tracker read,
+recorded at the policy rate over that env's first episode.
 """
 
 from __future__ import annotations
@@ -25,8 +29,12 @@ import torch
 from locojump.errors import LocoJumpError
 from locojump.metrics import FirstEpisodeSums, paired_change
 from locojump.progress import Ticker
+from locojump.reference.library import POS, VEL
+from locojump.tracking_plot import PlotLine, check_plot_path, groups_title, plot_lines
 
 HELD_OUT_SEED = 1_000_003   # sampled evaluation references: a seed no training library uses by default
+GROUP_LABELS = {"zero": "controller alone", "policy": "with the policy"}   # video captions, plot legends
+GROUP_COLORS = {"zero": "tab:blue", "policy": "tab:orange"}
 
 
 def _group_metrics(episodes: FirstEpisodeSums, landing: torch.Tensor, ids: slice, per_jump: bool) -> dict:
@@ -40,12 +48,48 @@ def _group_metrics(episodes: FirstEpisodeSums, landing: torch.Tensor, ids: slice
     return out
 
 
+class TrackingRecorder:
+    """The tracking plot's series of envs `ids`: after every policy step the env's COM position and
+    velocity, the reference state and contacts its tracker stands at (what the env's rewards and
+    `tracking_sq_errors` compare with) and the measured foot contacts. Kept on the env's device until
+    `lines`: no host read per step, so a GPU evaluation keeps its pace."""
+
+    def __init__(self, env, ids: list[int]) -> None:
+        self.env_ids = list(ids)
+        self.ids = torch.as_tensor(ids, dtype=torch.long, device=env.device)
+        self.dt = float(env.dt)
+        self.samples: list[list[torch.Tensor]] = []
+        self.kept: list[torch.Tensor] = []
+
+    def record(self, env, kept: torch.Tensor) -> None:
+        """This step's sample (a copy: indexing gathers); `kept` [num_envs] marks the envs still in their
+        first episode after it. The step that ends an episode is not kept: env.step has reset that env by
+        then, so its state is already the next episode's start."""
+        s = env.ref_state
+        values = (env.com_pos, s[:, POS], env.com_vel, s[:, VEL], env.foot_contact, env.ref_contact)
+        self.samples.append([v[self.ids] for v in values])
+        self.kept.append(kept[self.ids])
+
+    def lines(self, labels: list[str], colors: list[str]) -> list[PlotLine]:
+        """One locojump.tracking_plot.PlotLine per recorded env, each over its first episode (a rollout
+        records at least one step)."""
+        fields = [torch.stack(column).cpu().numpy() for column in zip(*self.samples, strict=True)]   # [T, k, ...]
+        # `kept` only falls from True to False (a first episode ends once): its sum is the episode's length
+        lengths = torch.stack(self.kept).sum(0).tolist()
+        out = []
+        for j, (label, color, steps) in enumerate(zip(labels, colors, lengths, strict=True)):
+            com, com_ref, vel, vel_ref, contact, contact_ref = (f[:steps, j:j + 1] for f in fields)
+            out.append(PlotLine(label, color, np.arange(steps) * self.dt, com, com_ref, vel, vel_ref,
+                                contact, contact_ref, env=self.env_ids[j]))
+        return out
+
+
 def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=None,
-             frame_every: int = 0) -> dict:
+             frame_every: int = 0, tracking: TrackingRecorder | None = None) -> dict:
     """Each env's first episode: tracking sums, falls, completion and the COM's distance to each planned
     landing point when the tracker crosses its touchdown step. The first `zero_envs` get a zero residual.
     With a `recorder` (locojump.render.recorder.WorldRecorder), a frame every `frame_every` physics steps
-    goes to `frame_sink`."""
+    goes to `frame_sink`; with `tracking`, every step's sample goes to it."""
     targets = env.landing_events[1][env.tracker.ref]      # [n, J, 3]: only first episodes are counted
     episodes = FirstEpisodeSums(env)
     landing = torch.full(targets.shape[:2], float("nan"), dtype=torch.float64, device=env.device)
@@ -59,6 +103,8 @@ def _rollout(env, policy, zero_envs: int, label: str, recorder=None, frame_sink=
         obs, _, dones, _ = env.step(actions)
         if recorder is not None and (k * env.decimation) % frame_every < env.decimation:
             frame_sink(recorder.render())
+        if tracking is not None:
+            tracking.record(env, episodes.active & ~dones)      # before add_step moves `active` on
         crossing = env.passed_landings & (episodes.active & ~dones)[:, None]     # passed before the resets
         distance = (env.com_pos[:, None] - targets).norm(dim=-1).double()
         landing = torch.where(crossing & landing.isnan(), distance, landing)
@@ -81,12 +127,14 @@ def _run_configs(run_dir: Path, checkpoint: Path) -> list:
 
 def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Path | None, group: int,
               device: str, paired: bool, max_time_factor: float, label: str, per_jump: bool, reference=None,
-              video=None, video_every: int = 0, video_envs: int = 1) -> dict:
+              video=None, video_every: int = 0, video_envs: int = 1,
+              record: bool = False) -> tuple[dict, list[PlotLine]]:
     """The run's policy on `group` envs of `library` (env i: reference i % refs), and with `paired` the
     zero residual on `group` more envs with the same references beside them (the zero envs first).
     Without a checkpoint, the zero residual alone on `group` envs (the controller's baseline).
     With `video` (a locojump.render VideoWriter), the first `video_envs` policy envs are filmed, or
-    with `paired` the first zero-residual env beside the first policy env."""
+    with `paired` the first zero-residual env beside the first policy env. Returns the metrics and, with
+    `record`, the tracking plot's lines of each group's first env (zero first), else []."""
     from locojump.envs.locojump_env import Go2LocoJumpEnv
     from locojump.training.task_flow import load_inference_policy
 
@@ -109,20 +157,22 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     if video is not None:
         from locojump.render.recorder import WorldRecorder
 
-        ids, names = ([0, group], ["controller alone", "with the policy"]) if paired else (
+        ids, names = ([0, group], [GROUP_LABELS["zero"], GROUP_LABELS["policy"]]) if paired else (
             list(range(video_envs)), [f"policy, env {i}" for i in range(video_envs)])
         recorder = WorldRecorder(env.world, reference, every=video_every, env_ids=ids, names=names)
-    try:
-        r = _rollout(env, policy, zero, label, recorder, video.append if video is not None else None, video_every)
-    finally:
-        if recorder is not None:
-            recorder.close()
     if checkpoint is None:
         groups = {"zero": slice(0, group)}
     elif paired:
         groups = {"zero": slice(0, group), "policy": slice(group, 2 * group)}
     else:
         groups = {"policy": slice(0, group)}
+    tracking = TrackingRecorder(env, [ids.start for ids in groups.values()]) if record else None
+    try:
+        r = _rollout(env, policy, zero, label, recorder, video.append if video is not None else None, video_every,
+                     tracking)
+    finally:
+        if recorder is not None:
+            recorder.close()
     common = {"run": run_dir.name if run_dir is not None else None,
               "checkpoint": checkpoint.name if checkpoint is not None else None, "device": device,
               "reference_duration_s": length_s, "sampled_at_s": env.dt}
@@ -135,7 +185,8 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
             rows = out["per_reference"]
             out["paired_position_change"] = paired_change([row["zero"]["position_mse"] for row in rows],
                                                           [row["policy"]["position_mse"] for row in rows])
-    return out
+    lines = tracking.lines([GROUP_LABELS[k] for k in groups], [GROUP_COLORS[k] for k in groups]) if record else []
+    return out, lines
 
 
 def _describe_segments(segments: list[dict]) -> str:
@@ -169,20 +220,31 @@ def _per_reference(library, groups: dict[str, dict[str, list]]) -> list[dict]:
 
 def evaluate_run_on_sequence(sequence: str | Path, run_dir: Path, checkpoint: Path, num_envs: int = 16,
                              device: str = "auto", paired: bool = False, max_time_factor: float = 1.5,
-                             video=None, video_every: int = 0, video_envs: int = 1) -> dict:
+                             video=None, video_every: int = 0, video_envs: int = 1,
+                             plot: Path | None = None) -> dict:
     """Metrics of the run's policy on `sequence` ({"policy": {...}}), and with `paired` also of the zero
-    residual on the same reference ({"zero": {...}, "policy": {...}}); `video`: see `_evaluate`."""
+    residual on the same reference ({"zero": {...}, "policy": {...}}); `video`: see `_evaluate`. With
+    `plot`, the tracking figure (locojump.tracking_plot.plot_lines) of each group's first env is written
+    there: with `paired`, the controller alone and the policy on the same axes."""
     from locojump.envs.device import resolve_device
     from locojump.reference import ReferenceLibrary, build_reference, load_sequence
 
+    if plot is not None:
+        plot = check_plot_path(plot)       # before the run, not after minutes of it
     env_cfg, train_cfg = _run_configs(run_dir, checkpoint)
     device = resolve_device(device)
     reference = build_reference(load_sequence(sequence), cfg=env_cfg.reference.builder)
     library = ReferenceLibrary.from_references([reference], device=device)
-    result = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, num_envs, device, paired, max_time_factor,
-                       f"evaluate {Path(str(sequence)).name}", per_jump=True, reference=reference, video=video,
-                       video_every=video_every, video_envs=video_envs)
-    return {"sequence": str(sequence), **result}
+    result, lines = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, num_envs, device, paired,
+                              max_time_factor, f"evaluate {Path(str(sequence)).name}", per_jump=True,
+                              reference=reference, video=video, video_every=video_every, video_envs=video_envs,
+                              record=plot is not None)
+    result = {"sequence": str(sequence), **result}
+    if plot is not None:
+        names = {k: GROUP_LABELS[k] for k in ("zero", "policy") if k in result}
+        landing_targets = library.jump_landings()[1][0].double().cpu().numpy()
+        plot_lines(lines, reference.terrain.blocks, landing_targets, groups_title(result, names), plot)
+    return result
 
 
 SAMPLERS = ("run", "task")
@@ -216,8 +278,8 @@ def evaluate_run_on_sampled(count: int, run_dir: Path | None, checkpoint: Path |
     device = resolve_device(device)
     sampler_cfg = (env_cfg if sampler == "run" else Go2LocoJumpCfg()).sampler_config()
     library = ReferenceLibrary.sample(count, seed, sampler_cfg, cfg=env_cfg.reference.builder, device=device)
-    result = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, count, device, paired, max_time_factor,
-                       f"evaluate {count} sampled", per_jump=False)
+    result, _ = _evaluate(library, env_cfg, train_cfg, run_dir, checkpoint, count, device, paired, max_time_factor,
+                          f"evaluate {count} sampled", per_jump=False)
     return {"sampled": count, "sample_seed": seed, "sampler": sampler, **result}
 
 

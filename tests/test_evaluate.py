@@ -111,3 +111,32 @@ def test_single_pronk_example_lands_within_the_reports_error():
     assert m["falls"] == 0 and m["completed"] == 1.0
     assert m["position_mse"] <= 0.0017
     assert len(m["landing_errors"]) == 1 and m["landing_errors"][0] < 0.15
+
+
+def test_cli_plot_errors_are_one_line_before_any_run(tmp_path, capsys, monkeypatch):
+    """A policy's --plot on --sampled is refused, --trace stays refused for policies (and says only that),
+    and a plot format matplotlib cannot write is refused before the run, model-based or policy."""
+    import locojump.evaluate as evaluate
+    import locojump.evaluate_policy as evaluate_policy
+
+    def no_run(*args, **kwargs):
+        raise AssertionError("a run started before its bad arguments were refused")
+
+    for module, name in ((evaluate, "evaluate_sequence"), (evaluate_policy, "evaluate_run_on_sequence"),
+                         (evaluate_policy, "evaluate_run_on_sampled")):
+        monkeypatch.setattr(module, name, no_run)
+    seq = tmp_path / "trot.yaml"
+    seq.write_text(SHORT_TROT)
+    policy = ["--policy", "pretrained", "--device", "cpu"]
+    cases = [
+        (["--sampled", "2", "--plot", str(tmp_path / "p.png"), *policy], "--plot draws one sequence"),
+        (["--sequence", str(seq), "--trace", str(tmp_path / "t.npz"), *policy], "--trace is for the model-based"),
+        (["--sequence", str(seq), "--plot", str(tmp_path / "p.txt"), *policy], "plots are written as .png"),
+        (["--sequence", str(seq), "--plot", str(tmp_path / "p.txt"), "--device", "cpu"], "got 'p.txt'"),
+    ]
+    for args, message in cases:
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err
+        assert "--trace" not in args or "--plot" not in err       # the old message named both flags
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trot.yaml"]

@@ -50,3 +50,47 @@ def test_play_loads_the_shipped_policy(capsys):
     (shipped,) = SHIPPED.glob("model_*.pt")
     assert metrics["checkpoint"] == shipped.name and metrics["num_envs"] == 2
     assert 0.0 < metrics["position_mse"] < 0.01 and 0.0 < metrics["mean_episode_length_s"]
+
+
+def test_paired_plot_draws_the_controller_alone_and_the_policy_as_their_envs_ran(tmp_path, capsys, monkeypatch):
+    """`evaluate --policy pretrained --paired --plot`: the figure's two lines are env 0 (zero residual) and the
+    first policy env. The zero line is, sample for sample, the first env of an unpaired zero-residual
+    evaluation through the same env; each line's position errors are those the group's metrics average
+    (all but the episode's last step, which env.step has reset by the time it returns)."""
+    import numpy as np
+
+    import locojump.evaluate_policy as ep
+    from locojump.reference import ReferenceLibrary, build_reference, load_sequence
+    from locojump.training.runs import PRETRAINED_RUN
+
+    drawn = []
+    plot_lines = ep.plot_lines
+    monkeypatch.setattr(ep, "plot_lines", lambda lines, *args: drawn.append(lines) or plot_lines(lines, *args))
+    seq = tmp_path / "trot.yaml"
+    seq.write_text("primitives:\n  - {type: stand, duration: 0.2}\n  - {type: trot, duration: 0.8, speed: 0.6}\n"
+                   "  - {type: stand, duration: 0.2}\n")
+    png, out = tmp_path / "paired.png", tmp_path / "paired.json"
+    assert evaluate_main(["--sequence", str(seq), "--policy", "pretrained", "--paired", "--num_envs", "1",
+                          "--device", "cpu", "--json", str(out), "--plot", str(png)]) == 0
+    metrics = json.loads(out.read_text())
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["paired.json", "paired.png", "trot.yaml"]   # no temp files
+    ((zero, policy),) = drawn
+    assert (zero.label, zero.env, policy.label, policy.env) == ("controller alone", 0, "with the policy", 1)
+
+    run_dir, checkpoint = ep.resolve_run(PRETRAINED_RUN, -1, tmp_path, None)
+    env_cfg, train_cfg = ep._run_configs(run_dir, checkpoint)
+    reference = build_reference(load_sequence(seq), cfg=env_cfg.reference.builder)
+    library = ReferenceLibrary.from_references([reference], device="cpu")
+    alone_metrics, (alone,) = ep._evaluate(library, env_cfg, train_cfg, run_dir, None, 1, "cpu", False, 1.5,
+                                           "alone", per_jump=True, record=True)
+    assert alone_metrics["zero"] == metrics["zero"]
+    for name in ("t", "com", "com_ref", "vel", "vel_ref", "contact", "contact_ref"):
+        np.testing.assert_array_equal(getattr(zero, name), getattr(alone, name), err_msg=name)
+
+    assert not np.array_equal(policy.com, zero.com)              # the residual moved the robot
+    for line, group in ((zero, metrics["zero"]), (policy, metrics["policy"])):
+        assert group["completed"] == 1.0 and line.t[-1] > 1.1    # the whole reference, at the policy rate
+        sq = ((line.com - line.com_ref) ** 2).sum(-1)[:, 0]
+        assert sq.sum() / (len(sq) + 1) == pytest.approx(group["position_mse"], rel=0.02)
+
