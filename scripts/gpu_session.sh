@@ -10,6 +10,8 @@
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
+#   verify: for a session left with ~5 device minutes on a fresh machine: 4096 envs (policy steps/s, PPO), the
+#           CUDA checks on the kernels that compiled, the controller kernel against its stance QP (no training)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -27,9 +29,9 @@
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | bench | quick | train | sweep | eval}
-case $stage in first|measure|bench|quick|train|sweep|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, bench, quick, train, sweep, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | verify | bench | quick | train | sweep | eval}
+case $stage in first|measure|verify|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
@@ -41,9 +43,10 @@ fi
 limit=${LIMIT:-580}
 . "$(dirname "${BASH_SOURCE[0]}")/../benchmarks/gpu_common.sh"   # $OUT, the environment, note, run
 left() { echo $(( limit - ($(date +%s) - gpu_t0) )); }
-cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop and the fused QP
+cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop and the fused QP (all of them: session 19's -x
+  # stopped at the first failure, so the fused QP's case never ran)
   local seconds=$1; shift
-  timeout "$seconds" python -m pytest -q -x -p no:cacheprovider "$@" -k cuda > "$LOGS/cuda_tests.log" 2>&1
+  timeout "$seconds" python -m pytest -q -p no:cacheprovider "$@" -k cuda > "$LOGS/cuda_tests.log" 2>&1
   note "cuda_tests rc=$?"
 }
 train_rest() {  # one training chunk for what is left of this command, less 50 s to copy the run out
@@ -89,6 +92,14 @@ case $stage in
     run controller_kernel_parts 90 python benchmarks/controller_kernel_parts.py
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
+    ;;
+  verify)
+    # the throughput first: it compiles every kernel of the loop (~150 s on a fresh machine), which the
+    # CUDA checks and the kernel split then load from the cache
+    run env_throughput 230 python benchmarks/env_throughput.py --no-cpu --sizes 4096 --ppo 4096 --steps 10 \
+      --repeats 10 --ppo-iterations 2
+    cuda_tests 110 "${loop_and_qp_tests[@]}"
+    run controller_kernel_parts $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
