@@ -82,12 +82,12 @@ def groups_title(metrics: dict, labels: dict[str, str]) -> str:
     return "\n".join(lines)
 
 
-def actual_touchdowns(result) -> np.ndarray:
-    """[M, 3] COM of every env at each touchdown after a flight (from the simulated foot contacts) of an
-    EvaluationResult or a PlotLine."""
-    dt = float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.002
-    points = [result.com[idx, env] for env in range(result.com.shape[1])
-              for idx in flight_touchdowns(result.contact[:, env], dt)]
+def actual_touchdowns(line: PlotLine) -> np.ndarray:
+    """[M, 3] COM of every env of a PlotLine at each touchdown after a flight (from the simulated foot
+    contacts)."""
+    dt = float(line.t[1] - line.t[0]) if len(line.t) > 1 else 0.002
+    points = [line.com[idx, env] for env in range(line.com.shape[1])
+              for idx in flight_touchdowns(line.contact[:, env], dt)]
     return np.array(points).reshape(-1, 3)
 
 
