@@ -136,7 +136,7 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     with `paired` the first zero-residual env beside the first policy env. Returns the metrics and, with
     `record`, the tracking plot's lines of each group's first env (zero first), else []."""
     from locojump.envs.locojump_env import Go2LocoJumpEnv
-    from locojump.training.task_flow import load_inference_policy
+    from locojump.training.task_flow import load_inference_policy, zero_policy
 
     paired = paired and checkpoint is not None
     env_cfg.env.num_envs = 2 * group if paired else group
@@ -147,8 +147,7 @@ def _evaluate(library, env_cfg, train_cfg, run_dir: Path | None, checkpoint: Pat
     refs = torch.arange(group, device=env.device) % library.num_refs
     env.assign_references(torch.cat([refs, refs]) if paired else refs)
     if checkpoint is None:
-        def policy(obs):
-            return torch.zeros(env.num_envs, env.num_actions, device=env.device)
+        policy = zero_policy(env)
         zero = group
     else:
         _, policy = load_inference_policy(env, train_cfg, checkpoint, device)
