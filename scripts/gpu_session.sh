@@ -10,8 +10,9 @@
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
-#   verify: for a session left with ~5 device minutes on a fresh machine: 4096 envs (policy steps/s, PPO), the
-#           CUDA checks on the kernels that compiled, the controller kernel against its stance QP (no training)
+#   verify: for a session left with ~6 device minutes on a fresh machine: 4096 and 16384 envs (policy steps/s, PPO
+#           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
+#           4096 and 16384 envs (no training)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -96,10 +97,12 @@ case $stage in
   verify)
     # the throughput first: it compiles every kernel of the loop (~150 s on a fresh machine), which the
     # CUDA checks and the kernel split then load from the cache
-    run env_throughput 230 python benchmarks/env_throughput.py --no-cpu --sizes 4096 --ppo 4096 --steps 10 \
+    run env_throughput 230 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 --steps 10 \
       --repeats 10 --ppo-iterations 2
     cuda_tests 110 "${loop_and_qp_tests[@]}"
-    run controller_kernel_parts $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py
+    run controller_kernel_parts 80 python benchmarks/controller_kernel_parts.py
+    # the QP target is at 16 384 envs: the loop's own warm-started QP there, on the same closed-loop states
+    run controller_kernel_parts_16384 $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py --envs 16384
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
