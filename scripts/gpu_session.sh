@@ -100,9 +100,12 @@ case $stage in
     run env_throughput 230 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 --steps 10 \
       --repeats 10 --ppo-iterations 2
     cuda_tests 110 "${loop_and_qp_tests[@]}"
-    run controller_kernel_parts 80 python benchmarks/controller_kernel_parts.py
-    # the QP target is at 16 384 envs: the loop's own warm-started QP there, on the same closed-loop states
-    run controller_kernel_parts_16384 $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py --envs 16384
+    # the controller kernel against its QP on one example's whole rollout (recording it, one env stepping at a
+    # time, takes most of a minute; two examples ran out of 80 s on the H100, session 21), then at 16 384 envs,
+    # the QP target's size
+    run controller_kernel_parts 100 python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
+    run controller_kernel_parts_16384 $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py --envs 16384 \
+      --examples trot_jump_transitions
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
