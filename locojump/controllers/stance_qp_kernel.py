@@ -30,7 +30,8 @@ Algorithm (:func:`solve_stance_qp`):
    three passes over the rows (residuals with the Newton blocks and the predictor's right-hand side; the
    predictor's step with mu_aff and the corrector's right-hand side; the corrector's step) and one update.
 3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``): the equality QP of
-   the guessed active set is solved by an augmented Lagrangian and the guess corrected until the answer is
+   the guessed active set is solved by an augmented Lagrangian and the guess corrected one row at a time
+   (a drop with the Goldfarb-Idnani ratio test, else the most violated row added) until the answer is
    feasible with multipliers >= 0 (see the comments in :func:`solve_stance_qp`); if it never succeeds the
    interior point runs on to ``tol``. A leg whose rows contradict each other is caught by a Farkas
    certificate of its multipliers after a few iterations (PRIMAL_INFEASIBLE). Each thread exits as soon as
@@ -179,11 +180,21 @@ _POLISH_ITERS = wp.constant(4)
 """Augmented-Lagrangian iterations per active-set guess of the polish."""
 _NEG_FLOOR = wp.constant(wp.float64(1e-13))
 """Smallest tolerance on a negative polish multiplier (the rounding of _RHO-scaled updates)."""
-_POLISH_PASSES = wp.constant(6)
-"""Active-set guesses per polish attempt (each adds the rows the previous answer violated and drops those
-with a negative multiplier)."""
-_POLISH_ATTEMPTS = wp.constant(4)
-"""Polish attempts (one per interior point iteration once the loose test passes) before giving up."""
+_POLISH_PASSES = wp.constant(16)
+"""Active-set guesses per polish attempt (each drops one row or adds one, see the polish). Why 16: a pass
+changes one row, and a guess of the interior point can miss ~6 rows, which then come one by one, some
+followed by a drop; on 81920 random instances (tests/qp_instances, 5 seeds) the longest polish took 13
+passes (one instance; 12: 3), on the 11072 states of three closed-loop rollouts 12."""
+_POLISH_ATTEMPTS = wp.constant(2)
+"""Polish attempts (at most one per interior point iteration once the loose test passes) before giving
+up; an attempt is made only if its guess differs from the previous one's (the same guess fails the same
+way: 16 of 16 such repeats among 2000 random instances before this rule)."""
+_POLISH_LATE = wp.constant(12)
+"""Interior point iteration from which the polish is tried without waiting for the complementarity test.
+Why: the Mehrotra iterate can cycle with one row's s and lam both ~1e-2 while stationarity and primal
+feasibility converge (~1 instance in 10000 random ones); it then ran to max_iter (MAX_ITER, forces off
+by up to 20 %), while the polish, whose acceptance test does not rest on the interior point's, solves it.
+No attempt came later than iteration 14 on 32768 random instances."""
 _WARM_PASSES = wp.constant(3)
 """Active-set guesses of a warm try: its own set, then up to two corrections. Why fewer than the polish's:
 a rejected try is paid on top of the cold solve, and on a GPU a warp waits for its slowest thread. Along
@@ -668,7 +679,8 @@ def solve_stance_qp(
     infeasible = wp.int32(0)
     iters = wp.int32(0)
     attempts = wp.int32(0)
-    rp = vec48d()  # primal residual C x + s - beta, then the corrector's slack step
+    last_guess = wp.int64(0)
+    rp = vec48d()  # primal residual C x + s - beta, then the corrector's slack step (in the polish: see there)
     inv_s = vec48d()  # 1 / s (a product is cheaper than a float64 division, on a GPU by far)
     corr = vec48d()  # Mehrotra's second-order term ds_aff dlam_aff, then the corrector's multiplier step
     lp = vec48d()  # the polish's multipliers
@@ -777,22 +789,40 @@ def solve_stance_qp(
         # still large, so the usual guess (active where lam > s) can miss it. The equality QP of a guessed
         # active set has the exact answer: it is solved by an augmented Lagrangian (penalty _RHO on the
         # active rows, one factorisation per guess, steps in residual form), which copes with dependent
-        # active rows. Up to _POLISH_PASSES guesses are tried, each adding the rows the previous answer
-        # violates and dropping those with a negative multiplier. The answer is accepted only if it is
+        # active rows. Up to _POLISH_PASSES guesses are tried, each correcting the previous one by one row,
+        # as the dual active-set method of Goldfarb and Idnani does: if a multiplier is negative, the
+        # multipliers go from those of the last guess that had none negative (rp: those of the interior
+        # point at first) towards this guess's until the first reaches 0, and that row is dropped; else
+        # the most violated row is added. Why one row at a time: dropping every negative row and adding
+        # every violated one at once (as before) cycled where the guess was far off (the unconstrained
+        # answer violates rows that are inactive at the optimum, and dropping a wrongly added row together
+        # with a truly active one): the slowest solves ran 4 attempts of up to 6 guesses, mostly from the
+        # same guess, and some fell back on the interior point; one row at a time, no attempt failed on
+        # 81920 random and 11072 closed-loop instances (see _POLISH_PASSES), and most take one guess as
+        # before. The answer is accepted only if it is
         # stationary and primal feasible to tol, meets its active rows as equalities to tol and its
         # multipliers are >= 0 (to tol kreg: see tol_neg): a KKT point, so the optimum (reg > 0 makes it
         # unique). (Meeting the active rows was not tested before the warm start, whose multipliers start
         # far off; from the interior point's it failed in 2 of 8 100 random instances, whose forces the
         # next pass then brought from 5.7e-4 to 4e-5 N of proxsuite's.)
-        # corr is free here (the predictor below recomputes it) and holds the active rows' penalties.
+        # corr is free here (the predictor below recomputes it) and holds the active rows' penalties; rp
+        # too (rebuilt if the polish fails) and holds the multipliers the drops start from.
         # The warm try is the same polish on the previous step's set, its multipliers from 0 (as those of
         # the rows a pass adds; where 4 iterations leave an active row unmet, the next pass goes on).
         guess = wp.int32(0)
         if warm_try != 0:
             guess = _GUESS_WARM
         elif n_rows > 0 and attempts < _POLISH_ATTEMPTS:
-            if n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale and comp <= polish_tol:
-                guess = _GUESS_IP
+            loose = n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale
+            if loose and (comp <= polish_tol or it >= _POLISH_LATE):
+                # the guess: active where lam > s (rows as bits of their place k), tried if it is new
+                guess_rows = wp.int64(0)
+                for k in range(n_rows):
+                    if lam[k] > s[k]:
+                        guess_rows = guess_rows | (wp.int64(1) << wp.int64(k))
+                if attempts == 0 or guess_rows != last_guess:
+                    guess = _GUESS_IP
+                    last_guess = guess_rows
         if guess != 0:
             n_passes = wp.int32(_POLISH_PASSES)
             if guess == _GUESS_WARM:
@@ -801,6 +831,7 @@ def solve_stance_qp(
                     for k in range(off[p], off[p] + cnt[p]):
                         corr[k] = zero
                         lp[k] = zero
+                        rp[k] = zero
                         if (warm_set & _row_bit(legs[p], rid[k])) != wp.int64(0):
                             corr[k] = _RHO
             else:
@@ -808,9 +839,11 @@ def solve_stance_qp(
                 for k in range(n_rows):
                     corr[k] = zero
                     lp[k] = zero
+                    rp[k] = zero
                     if lam[k] > s[k]:
                         corr[k] = _RHO
                         lp[k] = lam[k]
+                        rp[k] = lam[k]
             xp = x
             accepted = wp.int32(0)
             for _pass in range(n_passes):
@@ -869,6 +902,11 @@ def solve_stance_qp(
                 # its sign on that scale, floored at the rounding of the _RHO-scaled updates
                 tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
                 changed = wp.int32(0)
+                unmet = wp.int32(0)
+                k_drop = wp.int32(-1)
+                t_drop = one
+                k_add = wp.int32(-1)
+                v_add = tol_p
                 for p in range(n_st):
                     xl = _leg(xp, p)
                     for k in range(off[p], off[p] + cnt[p]):
@@ -876,16 +914,38 @@ def solve_stance_qp(
                         viol = wp.dot(_normal(j, tn[3 * p + _tau_c(j)], c1, c2), xl) - brow[k]
                         if corr[k] > zero:
                             if lp[k] < -tol_neg:  # pulls the wrong way: not active
-                                corr[k] = zero
-                                lp[k] = zero
-                                changed = 1
+                                # where on the way from rp (>= 0) to lp this multiplier crosses 0 (ties:
+                                # the most negative, e.g. rows added or warm, whose rp is 0)
+                                t = rp[k] / (rp[k] - lp[k])
+                                if k_drop < 0 or t < t_drop or (t == t_drop and lp[k] < lp[k_drop]):
+                                    k_drop = k
+                                    t_drop = t
                             elif wp.abs(viol) > tol_p:
                                 # an active row not yet met as an equality (the augmented Lagrangian
                                 # has not converged: multipliers started far off): another pass, same set
-                                changed = 1
-                        elif viol > tol_p:
-                            corr[k] = _RHO  # violated: active
-                            changed = 1
+                                unmet = 1
+                        elif viol > v_add:
+                            k_add = k  # the most violated row
+                            v_add = viol
+                if k_drop >= 0:
+                    # drop one row: the multipliers go from rp towards lp until the first reaches 0 (its
+                    # row is dropped); the next guess starts from there (rp, and lp for its iterations)
+                    for k in range(n_rows):
+                        if corr[k] > zero:
+                            rp[k] = wp.max(rp[k] + t_drop * (lp[k] - rp[k]), zero)
+                            lp[k] = rp[k]
+                    corr[k_drop] = zero
+                    lp[k_drop] = zero
+                    rp[k_drop] = zero
+                    changed = 1
+                elif unmet != 0:
+                    changed = 1  # the same guess again, its augmented Lagrangian goes on
+                elif k_add >= 0:
+                    # multipliers >= 0: the point later drops start from; add the most violated row
+                    for k in range(n_rows):
+                        rp[k] = wp.max(lp[k], zero)
+                    corr[k_add] = _RHO  # violated: active
+                    changed = 1
                 if changed == 0:
                     accepted = 1
                     break
@@ -906,20 +966,22 @@ def solve_stance_qp(
                     sol.status = _DEFERRED
                     sol.warm = _WARM_REJECTED
                     return sol
-                # rejected: iteration 0 again, cold. The warm try changed only corr, lp and dblk, which
+                # rejected: iteration 0 again, cold. The warm try changed only corr, lp, rp and dblk, which
                 # the row pass rebuilds (and sets the slacks and multipliers from the unchanged x), so the
                 # cold solve is exactly the one without a warm set.
                 warm_try = 0
                 warm_outcome = _WARM_REJECTED
                 continue
-            # rejected: the polish used dblk for its penalty blocks; rebuild the interior point's
-            # sum_j w_j a_j a_j^T exactly as the row pass did (same order, same bits). Why not a second
-            # 12 x 3 array: it would add 288 B to every thread's local memory, while this runs at most
-            # _POLISH_ATTEMPTS times per solve.
+            # rejected: the polish used dblk for its penalty blocks and rp for multipliers; rebuild the
+            # interior point's sum_j w_j a_j a_j^T and r_p exactly as the row pass did (same order, same
+            # bits). Why not second arrays: they would add 672 B to every thread's local memory, while
+            # this runs at most _POLISH_ATTEMPTS times per solve.
             for p in range(n_st):
+                xl = _leg(x, p)
                 blk = wp.mat33d()
                 for k in range(off[p], off[p] + cnt[p]):
                     a = _normal(rid[k], tn[3 * p + _tau_c(rid[k])], c1, c2)
+                    rp[k] = wp.dot(a, xl) + s[k] - brow[k]
                     blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
                 for c in range(3):
                     dblk[3 * p + c] = blk[c]
