@@ -7,6 +7,7 @@
     python benchmarks/stance_qp.py --warm-example parkour      # the warm-start rows' closed loop (default
                                                                # trot_jump_transitions)
     python benchmarks/stance_qp.py --warm-only                 # the warm-start rows alone (--no-warm: without)
+    python benchmarks/stance_qp.py --per-instance 1000 [--device cpu]   # each instance's work alone, its spread
 
 Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
 controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
@@ -130,6 +131,40 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
     return {"B": B, "block_dim": qp.block_dim, "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
             "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp)}
+
+
+def per_instance(N: int, device: str, replicas: int = 32, repeats: int = 3) -> dict:
+    """The work of each of the first N instances alone: replicated `replicas` times in one launch (on CUDA
+    one warp), best of `repeats`; on the CPU the launch divided by `replicas` (its threads run one after
+    another), on CUDA the launch itself (one thread's time: all solve the same problem). Why: a GPU launch
+    lasts as long as its slowest thread, so the tail of this distribution sets a batch's time, not its mean."""
+    data = instances(N)
+    qp = FusedStanceQP(replicas, device, **CONSTANTS)
+    cuda = device.startswith("cuda")
+    start, end = (torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)) if cuda else (0, 0)
+    us, iterations = [], []
+    for i in range(N):
+        args = [data[k][i:i + 1].expand(replicas, *data[k].shape[1:]).contiguous().to(device) for k in ARGS]
+        qp.solve(*args)  # warm-up (first-touch)
+        best = float("inf")
+        for _ in range(repeats):
+            if cuda:
+                start.record()
+                qp.solve(*args)
+                end.record()
+                torch.cuda.synchronize()
+                best = min(best, start.elapsed_time(end) * 1e3)
+            else:
+                t0 = time.perf_counter()
+                qp.solve(*args)
+                best = min(best, (time.perf_counter() - t0) * 1e6 / replicas)
+        us.append(best)
+        iterations.append(int(qp.iterations[0]))
+    t = np.array(us)
+    slowest = [{"instance": int(i), "us": float(t[i]), "iterations": iterations[i]} for i in np.argsort(-t)[:10]]
+    return {"device": device_name(device), "instances": N, "replicas": replicas,
+            "us_median": float(np.median(t)), "us_p90": float(np.percentile(t, 90)),
+            "us_p99": float(np.percentile(t, 99)), "us_max": float(t.max()), "slowest": slowest}
 
 
 def bench_torch_cpu(B: int, repeats: int) -> dict:
@@ -333,7 +368,13 @@ def main() -> None:
     group = ap.add_mutually_exclusive_group()
     group.add_argument("--warm-only", action="store_true", help="only the warm-start rows")
     group.add_argument("--no-warm", action="store_true", help="without the warm-start rows")
+    ap.add_argument("--per-instance", type=int, default=0, metavar="N",
+                    help="only the per-instance work of N instances (see per_instance)")
+    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="for --per-instance")
     args = ap.parse_args()
+    if args.per_instance:
+        emit({"per_instance": per_instance(args.per_instance, args.device)})
+        return
     dims = [int(v) for v in args.block_dims.split(",") if v]
     emit(run(args.quick, dims, args.warm_example, warm=not args.no_warm, others=not args.warm_only))
 
