@@ -104,6 +104,8 @@ case $stage in
     # time, takes most of a minute; two examples ran out of 80 s on the H100, session 21), then at 16 384 envs,
     # the QP target's size
     run controller_kernel_parts 100 python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
+    # one GPU thread's latency per instance (a launch of one warp solving one problem): the tail sets a batch's time
+    run stance_qp_per_instance 60 python benchmarks/stance_qp.py --per-instance 500
     run controller_kernel_parts_16384 $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py --envs 16384 \
       --examples trot_jump_transitions
     ;;
