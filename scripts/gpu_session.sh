@@ -10,9 +10,9 @@
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
-#   verify: for a session left with ~6 device minutes on a fresh machine: 4096 and 16384 envs (policy steps/s, PPO
+#   verify: for a session left with ~8 device minutes on a fresh machine: 4096 and 16384 envs (policy steps/s, PPO
 #           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
-#           4096 and 16384 envs (no training)
+#           4096 and 16384 envs, one GPU thread's QP latency per instance (no training)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
