@@ -172,6 +172,22 @@ def test_solves_everything_and_matches_proxsuite(case, request):
         assert (obj[~solved] <= objective(H, g, ref.x)[~solved] + 1e-7).all()
 
 
+def test_instances_where_the_interior_point_cycles_are_solved():
+    """Three random instances (of 36 384 tried) on which the Mehrotra iterate cycles: stationarity and
+    feasibility converge while one row's s and lam go round ~1e-2, so the polish, gated on complementarity,
+    never ran and the solve ended at max_iter (MAX_ITER) with forces 20 %, 1.6 % and 0.4 % off proxsuite's.
+    The polish is now tried from iteration _POLISH_LATE whatever the complementarity: SOLVED, and proxsuite's
+    answer."""
+    for seed, n, idx in ((1, 2000, [1276]), (2, 16384, [1197, 2382])):
+        inst = float32_rounded({k: v[idx] for k, v in stance_instances(n, seed=seed).items()})
+        H, g, C, l, u = build(inst)
+        qp = kernel_solve(inst)
+        xs, solved = proxsuite_solve(H, g, C, l, u, cost_scale=COST_SCALE)
+        assert solved.all()
+        assert (qp.status == QPStatus.SOLVED).all(), (seed, idx, qp.status.tolist())
+        assert rel_err(qp.forces.reshape(-1, 12).double(), torch.from_numpy(xs)).max() <= 1e-4
+
+
 @pytest.mark.parametrize("case", ["torque_case", "no_torque_case"])
 def test_kkt_of_the_float32_output(case, request):
     """The KKT residual of build_centroidal_qp's problem (float64) at the kernel's float32 forces and
