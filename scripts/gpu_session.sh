@@ -88,9 +88,9 @@ case $stage in
     run env_throughput 130 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 \
       --steps 10 --repeats 10 --ppo-iterations 2
     cuda_tests 120 "${loop_and_qp_tests[@]}"
-    # the controller kernel against the stance QP inside it, on the same closed-loop states (4096 envs): how
-    # its 2.25 ms per launch split between the QP and the rest was never measured on a GPU
-    run controller_kernel_parts 90 python benchmarks/controller_kernel_parts.py
+    # the controller kernel against the stance QP inside it, on one example's closed-loop states (4096 envs; two
+    # examples ran out of 80 s on the H100, session 21, while their rollouts were recorded)
+    run controller_kernel_parts 100 python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;

@@ -29,7 +29,8 @@ Algorithm (:func:`solve_stance_qp`):
    gradient comes from the 6 x 12 wrench map (2 A^T Q (A f - b) + 2 reg f), not from H. An iteration makes
    three passes over the rows (residuals with the Newton blocks and the predictor's right-hand side; the
    predictor's step with mu_aff and the corrector's right-hand side; the corrector's step) and one update.
-3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``): the equality QP of
+3. Active-set polish as soon as the interior point is loosely converged (``polish_tol``; from iteration
+   ``_POLISH_LATE`` on, stationarity and feasibility alone suffice, see there): the equality QP of
    the guessed active set is solved by an augmented Lagrangian and the guess corrected one row at a time
    (a drop with the Goldfarb-Idnani ratio test, else the most violated row added) until the answer is
    feasible with multipliers >= 0 (see the comments in :func:`solve_stance_qp`); if it never succeeds the
