@@ -12,7 +12,7 @@
 #           iterations at 4096), then the QP
 #   verify: for a session left with ~8 device minutes on a fresh machine: 4096 and 16384 envs (policy steps/s, PPO
 #           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
-#           4096 and 16384 envs, one GPU thread's QP latency per instance (no training)
+#           4096 envs, one GPU thread's QP latency per instance, then 4096 envs with inductor (no training)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -106,8 +106,9 @@ case $stage in
     run controller_kernel_parts 100 python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
     # one GPU thread's latency per instance (a launch of one warp solving one problem): the tail sets a batch's time
     run stance_qp_per_instance 60 python benchmarks/stance_qp.py --per-instance 500
-    run controller_kernel_parts_16384 $(( $(left) - 5 )) python benchmarks/controller_kernel_parts.py --envs 16384 \
-      --examples trot_jump_transitions
+    # 4 096 envs with the step math compiled by inductor (the H200 reached 252k policy steps/s with it, e55410c)
+    run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
+      --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
