@@ -461,3 +461,48 @@ def test_actor_only_checkpoints_act_as_the_full_ones(trained_run, tmp_path):
             with torch.inference_mode():
                 actions.append(runner.get_inference_policy("cpu")(obs))
         torch.testing.assert_close(actions[0], actions[1], rtol=0, atol=0)
+
+
+def test_a_warm_start_checkpoint_resumes_the_picked_actor_with_a_later_critic(trained_run, tmp_path):
+    """scripts/warm_start_checkpoint.py: an actor-only iteration (what a chunk keeps of all but its newest
+    checkpoint) made resumable. The resumed runner holds exactly that iteration's actor and normaliser, the
+    full checkpoint's critic and curriculum, and continues at the actor's iteration + 1 with Adam's moments
+    at zero; an actor-only file given as the full one is a one-line error."""
+    import contextlib
+    import io
+    import subprocess
+    import sys
+
+    import torch
+
+    from locojump.envs.locojump_env import Go2LocoJumpEnv
+    from locojump.training.locojump_task import load_run_configs
+    from locojump.training.runner import LocoJumpRunner, actor_only_checkpoint, read_checkpoint
+
+    _, run = trained_run
+    picked, full = read_checkpoint(run / "model_0.pt"), read_checkpoint(run / "model_1.pt")
+    torch.save(actor_only_checkpoint(picked), tmp_path / "actor_0.pt")
+    script = [sys.executable, str(ROOT / "scripts" / "warm_start_checkpoint.py")]
+    out = tmp_path / "model_0.pt"
+    subprocess.run([*script, str(tmp_path / "actor_0.pt"), str(run / "model_1.pt"), str(out)], check=True,
+                   capture_output=True)
+    assert not any(torch.equal(picked["actor_state_dict"][k], full["actor_state_dict"][k])
+                   for k in picked["actor_state_dict"] if k.startswith("mlp.0"))   # the two actors differ
+    env_cfg, train_cfg = load_run_configs(run)
+    env = Go2LocoJumpEnv(env_cfg, "cpu")
+    with contextlib.redirect_stdout(io.StringIO()):
+        runner = LocoJumpRunner(env, train_cfg.to_rsl_rl_dict(), log_dir=None, device="cpu")
+    runner.resume(str(out))
+    now = runner.alg.save()
+    assert runner.current_learning_iteration == 1
+    for key, source in (("actor_state_dict", picked), ("critic_state_dict", full)):
+        for name, value in source[key].items():
+            assert torch.equal(value, now[key][name]), (key, name)
+    assert torch.equal(env.curriculum.level, full["env_state"]["curriculum_level"])
+    assert not now["optimizer_state_dict"]["state"]
+    assert now["optimizer_state_dict"]["param_groups"][0]["lr"] == full["optimizer_state_dict"]["param_groups"][0]["lr"]
+
+    bad = subprocess.run([*script, str(tmp_path / "actor_0.pt"), str(tmp_path / "actor_0.pt"),
+                          str(tmp_path / "never.pt")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "the full checkpoint lacks critic_state_dict" in bad.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "never.pt").exists()
