@@ -8,14 +8,34 @@
 # (runs/<run>/...: one file, as the GPU machine returns at most 8); `tar -xf run.tar -C logs/<experiment>`
 # --strip-components 1 puts the run folder back. The chunk's other checkpoints come as actor-only copies in
 # $OUT/checkpoints.tar (scripts/actor_checkpoints.py; same layout), for evaluation only.
+# --finetune_from RUN_DIR (this script's flag, not train.py's): an experiment with no checkpoint yet starts as a
+# resume of RUN_DIR's newest checkpoint, which must be a full one (optimiser included), copied in with RUN_DIR's
+# configs as $LOG_ROOT/$EXPERIMENT/<RUN_DIR's name>/; later chunks resume the experiment's own newest run.
 set -u
 budget=${CHUNK_SECONDS:-480}
 experiment=${EXPERIMENT:-go2_locojump}
 root=${LOG_ROOT:-logs}
+flags=(); finetune=""
+while [ $# -gt 0 ]; do
+  case $1 in
+    --finetune_from) finetune=${2:-}; shift 2 || { echo "error: --finetune_from needs a run folder" >&2; exit 2; } ;;
+    *) flags+=("$1"); shift ;;
+  esac
+done
+if [ -n "$finetune" ] && ! ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then
+  start=$(ls "$finetune"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt$/\1/' | sort -n | tail -1)
+  if [ -z "$start" ] || [ ! -f "$finetune/env_cfg.yaml" ]; then
+    echo "error: --finetune_from $finetune: not a run folder with env_cfg.yaml and a model_<it>.pt" >&2; exit 2
+  fi
+  dest="$root/$experiment/$(basename "$finetune")"
+  mkdir -p "$dest.tmp" && cp "$finetune"/*.yaml "$finetune"/*.json "$finetune/model_$start.pt" "$dest.tmp"/ \
+    && mv "$dest.tmp" "$dest" || { echo "error: could not copy $finetune into $dest" >&2; exit 2; }
+  echo "fine-tuning $finetune/model_$start.pt as $experiment"
+fi
 resume=()
 if ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then resume=(--resume --load_run -1); fi
 timeout --preserve-status -s INT -k 60 "$budget" python train.py --task go2_locojump --experiment_name "$experiment" \
-  --log_root "$root" --headless "${resume[@]}" "$@"
+  --log_root "$root" --headless "${resume[@]}" "${flags[@]}"
 rc=$?
 newest=$(ls -d "$root/$experiment"/*/ 2>/dev/null | tail -1)
 if [ -n "${OUT:-}" ] && [ -n "$newest" ]; then
