@@ -26,12 +26,12 @@ policy:
   zero_init_last_layer: true
 runner:
   check_for_nan: true
-  experiment_name: s19_wide_term1000_seed3
+  experiment_name: s22_ft408_cpu
   init_at_random_ep_len: true
   logger: tensorboard
-  max_iterations: 1500
+  max_iterations: 120
   max_iterations_cpu: 30
   num_steps_per_env: 24
   run_name: ''
-  save_interval: 25
+  save_interval: 10
 seed: 3
