@@ -8,6 +8,8 @@ observation normaliser and the iteration (training resumes at the next one), and
 the env's training state (the curriculum levels); the optimiser's moments start from zero (FULL's belong to
 other actor weights), with FULL's learning rate. The critic was fitted to a later policy of the same run,
 a close start that PPO's first iterations correct. Both must be of one task (the shapes are checked).
+Tried once (session 22, README "the shipped policy fine-tuned"): at 256 envs on the CPU the fine-tune from
+such a checkpoint was unstable, where resuming the full checkpoint itself was not; at 4 096 envs it is untried.
 """
 
 from __future__ import annotations
