@@ -15,6 +15,16 @@ set -u
 budget=${CHUNK_SECONDS:-480}
 experiment=${EXPERIMENT:-go2_locojump}
 root=${LOG_ROOT:-logs}
+newest_iteration() {  # run folder: the highest N of its model_<N>.pt, -1 if none
+  local f it best=-1
+  for f in "$1"/model_*.pt; do
+    [ -f "$f" ] || continue
+    it=${f##*model_}; it=${it%.pt}
+    [ "$it" -gt "$best" ] && best=$it
+  done
+  echo "$best"
+}
+has_checkpoint() { ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; }
 flags=(); finetune=""
 while [ $# -gt 0 ]; do
   case $1 in
@@ -22,18 +32,18 @@ while [ $# -gt 0 ]; do
     *) flags+=("$1"); shift ;;
   esac
 done
-if [ -n "$finetune" ] && ! ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then
-  start=$(ls "$finetune"/model_*.pt 2>/dev/null | sed 's/.*model_\([0-9]*\)\.pt$/\1/' | sort -n | tail -1)
-  if [ -z "$start" ] || [ ! -f "$finetune/env_cfg.yaml" ]; then
+if [ -n "$finetune" ] && ! has_checkpoint; then
+  start=$(newest_iteration "$finetune")
+  if [ "$start" -lt 0 ] || [ ! -f "$finetune/env_cfg.yaml" ]; then
     echo "error: --finetune_from $finetune: not a run folder with env_cfg.yaml and a model_<it>.pt" >&2; exit 2
   fi
-  dest="$root/$experiment/$(basename "$finetune")"
-  mkdir -p "$dest.tmp" && cp "$finetune"/*.yaml "$finetune"/*.json "$finetune/model_$start.pt" "$dest.tmp"/ \
-    && mv "$dest.tmp" "$dest" || { echo "error: could not copy $finetune into $dest" >&2; exit 2; }
+  copy="$root/$experiment/$(basename "$finetune")"
+  mkdir -p "$copy.tmp" && cp "$finetune"/*.yaml "$finetune"/*.json "$finetune/model_$start.pt" "$copy.tmp"/ \
+    && mv "$copy.tmp" "$copy" || { rm -rf "$copy.tmp"; echo "error: could not copy $finetune into $copy" >&2; exit 2; }
   echo "fine-tuning $finetune/model_$start.pt as $experiment"
 fi
 resume=()
-if ls "$root/$experiment"/*/model_*.pt >/dev/null 2>&1; then resume=(--resume --load_run -1); fi
+if has_checkpoint; then resume=(--resume --load_run -1); fi
 timeout --preserve-status -s INT -k 60 "$budget" python train.py --task go2_locojump --experiment_name "$experiment" \
   --log_root "$root" --headless "${resume[@]}" "${flags[@]}"
 rc=$?
@@ -41,12 +51,7 @@ newest=$(ls -d "$root/$experiment"/*/ 2>/dev/null | tail -1)
 if [ -n "${OUT:-}" ] && [ -n "$newest" ]; then
   name=$(basename "$newest"); stage=$(mktemp -d); dest="$stage/runs/$name"; mkdir -p "$dest"
   cp "$newest"/*.yaml "$newest"/*.json "$newest"/events.* "$dest"/ 2>/dev/null
-  best=-1
-  for f in "$newest"/model_*.pt; do
-    [ -f "$f" ] || continue
-    it=${f##*model_}; it=${it%.pt}
-    [ "$it" -gt "$best" ] && best=$it
-  done
+  best=$(newest_iteration "$newest")
   [ "$best" -ge 0 ] && cp "$newest/model_$best.pt" "$dest"/
   tar -cf "$OUT/run.tar.tmp" -C "$stage" runs && mv "$OUT/run.tar.tmp" "$OUT/run.tar"
   rm -rf "$stage"
