@@ -205,6 +205,28 @@ def test_sampler_deterministic():
         parse_sequence(s)
 
 
+def test_sampler_rest_stands_frame_each_sequence():
+    """`rest_duration` puts a stand before the first primitive and after the last (the examples' shape),
+    drawn after the primitives, so a sequence's primitives are those drawn without it; the default draws
+    no rests, so the held-out sets of earlier sessions are unchanged."""
+    from locojump.reference.sampler import draw_sequence
+
+    rested = SamplerConfig(rest_duration=(0.3, 1.0))
+    plain = draw_sequence(np.random.default_rng(5), SamplerConfig())
+    framed = draw_sequence(np.random.default_rng(5), rested)
+    first, *middle, last = framed["primitives"]
+    assert middle == plain["primitives"]
+    for stand in (first, last):
+        assert stand["type"] == "stand" and 0.3 <= stand["duration"] <= 1.0
+    for s in sample_sequences(4, seed=11, cfg=rested):
+        parse_sequence(s)
+        assert s["primitives"][0]["type"] == s["primitives"][-1]["type"] == "stand"
+    assert sample_sequences(3, seed=11, cfg=SamplerConfig(rest_duration=(0.0, 0.0))) == \
+        sample_sequences(3, seed=11, cfg=SamplerConfig())
+    with pytest.raises(ValueError, match="rest_duration"):
+        SamplerConfig(rest_duration=(0.0, 0.5))
+
+
 def test_sampled_gaps_are_cleared_by_every_foot():
     """With `gaps_clear_every_foot` (default) no sampled gap lies where a rear foot lands; without it the
     same ranges do produce such gaps, so the filter is what keeps them out."""

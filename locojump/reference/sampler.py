@@ -33,6 +33,11 @@ class SamplerConfig:
     # redraw a gap that the rear feet would land in (the jump too short for the body to cross it)
     gaps_clear_every_foot: bool = True
     repeat: tuple[int, int] = (1, 3)
+    # a stand of this duration before the first primitive and after the last, as every example has:
+    # an episode ends with its reference, so without it the policy never holds a final stand
+    # (session 23: the shipped policy drifted 8-12 mm in continuous jumping's first and last stands,
+    # where the controller alone settles to 0). (0, 0): none, and the draws are those of before
+    rest_duration: tuple[float, float] = (0.0, 0.0)
     max_retries: int = 50
     # redraw a sequence whose terrain needs more blocks than the simulated scene has boxes (each step or gap
     # starts a new block): with repeat up to 5 a draw can need 9 or more
@@ -47,6 +52,9 @@ class SamplerConfig:
         if self.n_primitives[0] < 1 or self.repeat[0] < 1 or self.max_retries < 1 or self.max_terrain_blocks < 1:
             raise ValueError("SamplerConfig needs n_primitives >= 1, repeat >= 1, max_retries >= 1 and "
                              "max_terrain_blocks >= 1")
+        if self.rest_duration[1] > 0.0 and self.rest_duration[0] <= 0.0:
+            raise ValueError(f"SamplerConfig.rest_duration must be (0, 0) (no rest stands) or within (0, 600] s, "
+                             f"got {self.rest_duration}")
         if min(self.type_weights) < 0 or sum(self.type_weights) <= 0:
             raise ValueError(f"SamplerConfig.type_weights must be >= 0, not all 0, got {self.type_weights}")
 
@@ -76,6 +84,9 @@ def draw_sequence(rng: np.random.Generator, cfg: SamplerConfig) -> dict:
                 j["gap"] = _u(rng, cfg.jump_gap)
             j["repeat"] = int(rng.integers(cfg.repeat[0], cfg.repeat[1] + 1))
             prims.append(j)
+    if cfg.rest_duration[1] > 0.0:   # drawn last, so that the primitives match those drawn without rests
+        prims = [{"type": "stand", "duration": _u(rng, cfg.rest_duration)}, *prims,
+                 {"type": "stand", "duration": _u(rng, cfg.rest_duration)}]
     return {"start": {"speed": _u(rng, cfg.start_speed)}, "primitives": prims}
 
 
