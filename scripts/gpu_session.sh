@@ -10,7 +10,7 @@
 #           (every env count, the PPO iterations, the QP)
 #   quick:  the CUDA checks, the profile at 4096 envs, then 4096 and 16384 envs only (policy steps/s, PPO
 #           iterations at 4096), then the QP
-#   verify: for a session left with ~8 device minutes on a fresh machine: 4096 and 16384 envs (policy steps/s, PPO
+#   verify: for a session left with ~10 device minutes on a fresh machine (LIMIT >= 590 for every step): 4096 and 16384 envs (policy steps/s, PPO
 #           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
 #           4096 envs, one GPU thread's QP latency per instance, then 4096 envs with inductor (no training)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
@@ -44,6 +44,10 @@ fi
 limit=${LIMIT:-580}
 . "$(dirname "${BASH_SOURCE[0]}")/../benchmarks/gpu_common.sh"   # $OUT, the environment, note, run
 left() { echo $(( limit - ($(date +%s) - gpu_t0) )); }
+capped() {  # seconds: at most that, and never past LIMIT (less 5 s to pack the logs), so a short LIMIT holds
+  local most=$(( $(left) - 5 )); [ "$most" -lt 1 ] && most=1
+  echo $(( $1 < most ? $1 : most ))
+}
 cuda_tests() {  # timeout, test files...: the CUDA cases of the captured loop and the fused QP (all of them: session 19's -x
   # stopped at the first failure, so the fused QP's case never ran)
   local seconds=$1; shift
@@ -95,17 +99,18 @@ case $stage in
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
   verify)
-    # the throughput first: it compiles every kernel of the loop (~150 s on a fresh machine), which the
-    # CUDA checks and the kernel split then load from the cache
-    run env_throughput 230 python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 --steps 10 \
+    # the throughput first: it compiles every kernel of the loop, which the CUDA checks and the kernel split
+    # then load from the cache: ~150 s on a fresh H100, more than 230 s on a fresh H200 (session 23, no number).
+    # Each step is capped by LIMIT: session 23's LIMIT=330 ran into the device call's own limit instead
+    run env_throughput "$(capped 320)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 --ppo 4096 --steps 10 \
       --repeats 10 --ppo-iterations 2
-    cuda_tests 110 "${loop_and_qp_tests[@]}"
+    cuda_tests "$(capped 110)" "${loop_and_qp_tests[@]}"
     # the controller kernel against its QP on one example's whole rollout (recording it, one env stepping at a
     # time, takes most of a minute; two examples ran out of 80 s on the H100, session 21), then at 16 384 envs,
     # the QP target's size
-    run controller_kernel_parts 100 python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
+    run controller_kernel_parts "$(capped 100)" python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
     # one GPU thread's latency per instance (a launch of one warp solving one problem): the tail sets a batch's time
-    run stance_qp_per_instance 60 python benchmarks/stance_qp.py --per-instance 500
+    run stance_qp_per_instance "$(capped 60)" python benchmarks/stance_qp.py --per-instance 500
     # 4 096 envs with the step math compiled by inductor (the H200 reached 252k policy steps/s with it, e55410c)
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor

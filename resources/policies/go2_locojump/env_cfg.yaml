@@ -103,7 +103,7 @@ env:
   episode_length_s: 10.0
   nconmax: null
   njmax: null
-  num_envs: 256
+  num_envs: 4096
   num_envs_cpu: 8
   num_envs_play: 64
   overflow: warn
@@ -189,7 +189,7 @@ reference:
   horizon_spacing: 25
   horizon_steps: 10
   library_size: 4096
-  library_size_cpu: 256
+  library_size_cpu: 16
   random_start: true
   sampler:
     n_primitives:
@@ -225,7 +225,10 @@ reference:
     gaps_clear_every_foot: true
     repeat:
     - 1
-    - 5
+    - 3
+    rest_duration:
+    - 0.3
+    - 1.0
     max_retries: 50
     max_terrain_blocks: 8
   seed: 0

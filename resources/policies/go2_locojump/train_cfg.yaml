@@ -26,12 +26,12 @@ policy:
   zero_init_last_layer: true
 runner:
   check_for_nan: true
-  experiment_name: s22_ft408_cpu
+  experiment_name: s23_ft408_r3_rest
   init_at_random_ep_len: true
   logger: tensorboard
-  max_iterations: 120
+  max_iterations: 1500
   max_iterations_cpu: 30
   num_steps_per_env: 24
   run_name: ''
-  save_interval: 10
+  save_interval: 20
 seed: 3
