@@ -223,8 +223,9 @@ def test_sampler_rest_stands_frame_each_sequence():
         assert s["primitives"][0]["type"] == s["primitives"][-1]["type"] == "stand"
     assert sample_sequences(3, seed=11, cfg=SamplerConfig(rest_duration=(0.0, 0.0))) == \
         sample_sequences(3, seed=11, cfg=SamplerConfig())
-    with pytest.raises(ValueError, match="rest_duration"):
-        SamplerConfig(rest_duration=(0.0, 0.5))
+    for bad in ((0.0, 0.5), (-1.0, -0.5), (0.5, 700.0)):
+        with pytest.raises(ValueError, match="rest_duration"):
+            SamplerConfig(rest_duration=bad)
 
 
 def test_sampled_gaps_are_cleared_by_every_foot():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from locojump.assets.go2 import NUM_TERRAIN_BOXES
-from locojump.reference.sequence import SequenceError, parse_sequence
+from locojump.reference.sequence import DURATION_MAX, SequenceError, parse_sequence
 
 
 @dataclass  # not frozen: task configs set its fields one by one, legged_gym style
@@ -33,10 +33,10 @@ class SamplerConfig:
     # redraw a gap that the rear feet would land in (the jump too short for the body to cross it)
     gaps_clear_every_foot: bool = True
     repeat: tuple[int, int] = (1, 3)
-    # a stand of this duration before the first primitive and after the last, as every example has:
-    # an episode ends with its reference, so without it the policy never holds a final stand
-    # (session 23: the shipped policy drifted 8-12 mm in continuous jumping's first and last stands,
-    # where the controller alone settles to 0). (0, 0): none, and the draws are those of before
+    # a stand of this duration before the first primitive and after the last, as every example has: an
+    # episode ends with its reference, so without it few training episodes end on a landing into a stand.
+    # A GPU fine-tune with (0.3, 1.0) tracked continuous jumping -11 to +5 % against the controller alone,
+    # +20 to +27 % without (README, session 23). (0, 0): none, and the draws are those of before
     rest_duration: tuple[float, float] = (0.0, 0.0)
     max_retries: int = 50
     # redraw a sequence whose terrain needs more blocks than the simulated scene has boxes (each step or gap
@@ -52,9 +52,10 @@ class SamplerConfig:
         if self.n_primitives[0] < 1 or self.repeat[0] < 1 or self.max_retries < 1 or self.max_terrain_blocks < 1:
             raise ValueError("SamplerConfig needs n_primitives >= 1, repeat >= 1, max_retries >= 1 and "
                              "max_terrain_blocks >= 1")
-        if self.rest_duration[1] > 0.0 and self.rest_duration[0] <= 0.0:
-            raise ValueError(f"SamplerConfig.rest_duration must be (0, 0) (no rest stands) or within (0, 600] s, "
-                             f"got {self.rest_duration}")
+        if tuple(self.rest_duration) != (0.0, 0.0) and not 0.0 < self.rest_duration[0] <= self.rest_duration[1] \
+                <= DURATION_MAX:
+            raise ValueError(f"SamplerConfig.rest_duration must be (0, 0) (no rest stands) or a range within "
+                             f"(0, {DURATION_MAX:g}] s, got {self.rest_duration}")
         if min(self.type_weights) < 0 or sum(self.type_weights) <= 0:
             raise ValueError(f"SamplerConfig.type_weights must be >= 0, not all 0, got {self.type_weights}")
 
