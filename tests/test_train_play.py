@@ -2,6 +2,8 @@
 checkpoints, resuming, playing and exporting it, and the one-line errors for a bad run or checkpoint."""
 
 import json
+import os
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -201,7 +203,6 @@ sys.exit(get_task("go2_locojump").train(args, env_cfg=env_cfg, train_cfg=train_c
 @pytest.mark.slow
 def test_ctrl_c_saves_a_final_checkpoint_and_exits_130(tmp_path):
     import signal
-    import subprocess
     import sys
     import time
 
@@ -423,7 +424,6 @@ def test_actor_only_checkpoints_act_as_the_full_ones(trained_run, tmp_path):
     sixth of the size); loaded for inference, each gives the full checkpoint's actions."""
     import contextlib
     import io
-    import subprocess
     import sys
     import tarfile
 
@@ -470,7 +470,6 @@ def test_a_warm_start_checkpoint_resumes_the_picked_actor_with_a_later_critic(tr
     at zero; an actor-only file given as the full one is a one-line error."""
     import contextlib
     import io
-    import subprocess
     import sys
 
     import torch
@@ -506,3 +505,47 @@ def test_a_warm_start_checkpoint_resumes_the_picked_actor_with_a_later_critic(tr
                           str(tmp_path / "never.pt")], capture_output=True, text=True)
     assert bad.returncode == 2 and "the full checkpoint lacks critic_state_dict" in bad.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "never.pt").exists()
+
+
+def _train_chunk(root: Path, experiment: str, *flags: str) -> subprocess.CompletedProcess:
+    """scripts/train_chunk.sh as a GPU command runs it, on the CPU with the tiny run's settings."""
+
+    small = ["--device", "cpu", "--num_envs", "2", "--max_iterations", "1",
+             "--set", "reference.library_size_cpu=4", "--set", "reference.sampler.n_primitives=[1,2]",
+             "--set", "reference.sampler.trot_duration=[1.5,1.6]", "--set", "env.episode_length_s=0.08",
+             "--set", "runner.num_steps_per_env=4"]
+    env = {**os.environ, "EXPERIMENT": experiment, "LOG_ROOT": str(root), "CHUNK_SECONDS": "300"}
+    env.pop("OUT", None)
+    return subprocess.run(["bash", str(ROOT / "scripts" / "train_chunk.sh"), *flags, *small], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow
+def test_a_chunk_fine_tunes_another_runs_checkpoint_then_resumes_its_own(trained_run, tmp_path):
+    """`train_chunk.sh --finetune_from RUN`: the first chunk of a new experiment copies RUN's configs and newest
+    checkpoint in and resumes it (iteration 2 after RUN's model_1); the next chunk resumes the experiment's own
+    newest run, not RUN again; a folder with no checkpoint is a one-line error that leaves nothing behind."""
+    from locojump.training.runner import read_checkpoint
+
+    _, source = trained_run
+    first = _train_chunk(tmp_path, "ft", "--finetune_from", str(source))
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert f"fine-tuning {source}/model_1.pt as ft" in first.stdout
+    copy = tmp_path / "ft" / source.name
+    assert sorted(p.name for p in copy.glob("model_*.pt")) == ["model_1.pt"]
+    assert (copy / "env_cfg.yaml").read_text() == (source / "env_cfg.yaml").read_text()
+    (chunk1,) = [p for p in (tmp_path / "ft").iterdir() if p != copy]
+    assert read_checkpoint(chunk1 / "model_2.pt")["iter"] == 2
+
+    second = _train_chunk(tmp_path, "ft", "--finetune_from", str(source))
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "fine-tuning" not in second.stdout and f"resuming from {chunk1 / 'model_2.pt'}" in second.stdout
+    (chunk2,) = [p for p in (tmp_path / "ft").iterdir() if p not in (copy, chunk1)]
+    assert read_checkpoint(chunk2 / "model_3.pt")["iter"] == 3
+
+    empty = tmp_path / "empty_run"
+    empty.mkdir()
+    bad = _train_chunk(tmp_path, "ft_bad", "--finetune_from", str(empty))
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0
+    assert f"--finetune_from {empty}: not a run folder" in bad.stderr
+    assert not (tmp_path / "ft_bad").exists()
