@@ -19,14 +19,18 @@ ROOT = Path(__file__).resolve().parents[1]
 train_script, play_script = load_script("train"), load_script("play")
 
 
+# the tiny run's settings, as `--set` assignments: applied to the configs here, passed as flags to train_chunk.sh
+SMALL_SETTINGS = ("reference.library_size_cpu=4", "reference.sampler.n_primitives=[1,2]",
+                  "reference.sampler.trot_duration=[1.5,1.6]",
+                  "env.episode_length_s=0.08",             # 8 policy steps: play's episode stays short
+                  "runner.num_steps_per_env=4")
+
+
 def _small_cfgs() -> tuple[Go2LocoJumpCfg, Go2LocoJumpPPOCfg]:
-    env_cfg = Go2LocoJumpCfg()
-    env_cfg.reference.library_size_cpu = 4
-    env_cfg.reference.sampler.n_primitives = (1, 2)
-    env_cfg.reference.sampler.trot_duration = (1.5, 1.6)
-    env_cfg.env.episode_length_s = 0.08             # 8 policy steps: play's episode stays short
-    train_cfg = Go2LocoJumpPPOCfg()
-    train_cfg.runner.num_steps_per_env = 4
+    from locojump.training.overrides import apply_overrides
+
+    env_cfg, train_cfg = Go2LocoJumpCfg(), Go2LocoJumpPPOCfg()
+    apply_overrides(env_cfg, train_cfg, SMALL_SETTINGS)
     return env_cfg, train_cfg
 
 
@@ -509,11 +513,9 @@ def test_a_warm_start_checkpoint_resumes_the_picked_actor_with_a_later_critic(tr
 
 def _train_chunk(root: Path, experiment: str, *flags: str) -> subprocess.CompletedProcess:
     """scripts/train_chunk.sh as a GPU command runs it, on the CPU with the tiny run's settings."""
-
-    small = ["--device", "cpu", "--num_envs", "2", "--max_iterations", "1",
-             "--set", "reference.library_size_cpu=4", "--set", "reference.sampler.n_primitives=[1,2]",
-             "--set", "reference.sampler.trot_duration=[1.5,1.6]", "--set", "env.episode_length_s=0.08",
-             "--set", "runner.num_steps_per_env=4"]
+    small = ["--device", "cpu", "--num_envs", "2", "--max_iterations", "1"]
+    for assignment in SMALL_SETTINGS:
+        small += ["--set", assignment]
     env = {**os.environ, "EXPERIMENT": experiment, "LOG_ROOT": str(root), "CHUNK_SECONDS": "300"}
     env.pop("OUT", None)
     return subprocess.run(["bash", str(ROOT / "scripts" / "train_chunk.sh"), *flags, *small], cwd=ROOT, env=env,
