@@ -16,7 +16,9 @@ from locojump.controllers.gait import (
     contact_from_phase,
     contact_timing_from_horizon,
     gait_phase_step,
+    liftoff_shifted_flags,
     progress_from_times,
+    shift_liftoff,
 )
 
 FL, FR, RL, RR = range(4)
@@ -193,3 +195,39 @@ def test_contact_horizon_is_what_stepping_the_clock_gives_through_a_switch():
         stepped.append(clock.step(dt).contact)
     assert torch.equal(horizon, torch.stack(stepped, dim=1))
     assert horizon[:, -1].all()              # 0.59 s on, every env is standing (its trot cycle ended)
+
+
+def _edges(flags: torch.Tensor) -> tuple[list[int], list[int]]:
+    """(lift-off, touchdown) entries of a [T] flag sequence: where True -> False and False -> True."""
+    f = flags.int()
+    change = f[1:] - f[:-1]
+    return ((change == -1).nonzero().flatten() + 1).tolist(), ((change == 1).nonzero().flatten() + 1).tolist()
+
+
+def test_shifted_lift_off_comes_exactly_k_entries_earlier_or_later_and_touchdowns_stay():
+    # per leg: stance and swing runs of 55-130 entries (references' are >= 50), starting in either state
+    T, B = 900, 7
+    gen = torch.Generator().manual_seed(4)
+    contact = torch.zeros(T, 4, dtype=torch.bool)
+    for leg in range(4):
+        edges = torch.cumsum(torch.randint(55, 130, (16,), generator=gen), 0)
+        contact[:, leg] = (torch.searchsorted(edges, torch.arange(T), right=True) % 2) == leg % 2
+    shifts = torch.tensor([0, 1, 7, 20, -1, -9, -20])
+    shifted = shift_liftoff(contact.expand(B, T, 4), shifts)
+    for b, k in enumerate(shifts.tolist()):
+        for leg in range(4):
+            lift, touch = _edges(contact[:, leg])
+            lift_k, touch_k = _edges(shifted[b, :, leg])
+            assert touch_k == touch, (k, leg)
+            # a lift-off moved before entry 1 or past the end leaves the sequence (the end is clamped)
+            assert lift_k == [t - k for t in lift if 0 < t - k < T], (k, leg)
+    assert len(_edges(contact[:, 0])[0]) >= 3
+
+
+def test_shifted_flags_and_or_by_the_sign_of_the_shift():
+    now = torch.tensor([[True, True, False, False]] * 2)
+    ahead = torch.tensor([[True, False, True, False]] * 2)
+    out = liftoff_shifted_flags(now, ahead, torch.tensor([3, -3], dtype=torch.int32))
+    assert out.tolist() == [[True, False, False, False], [True, True, True, False]]
+    assert torch.equal(shift_liftoff(now[:, None].expand(2, 5, 4), torch.zeros(2, dtype=torch.int64)),
+                       now[:, None].expand(2, 5, 4))

@@ -48,7 +48,7 @@ from locojump.assets.go2_description import go2_description
 from locojump.controllers import swing as swing_module
 from locojump.controllers.centroidal_qp import PDGains
 from locojump.controllers.centroidal_qp import desired_acceleration as torch_desired_acceleration
-from locojump.controllers.gait import contact_timing_from_horizon
+from locojump.controllers.gait import contact_timing_from_horizon, shift_liftoff
 from locojump.controllers.gait import progress_from_times as torch_progress_from_times
 from locojump.controllers.kinematics import (
     Go2LegKinematics,
@@ -197,12 +197,13 @@ def _swing_kernel(start: wp.array(dtype=wp.vec3), target: wp.array(dtype=wp.vec3
 
 
 @wp.kernel
-def _timing_kernel(contact: wp.array3d(dtype=wp.bool), ptr: wp.array(dtype=wp.int32), spacing: int,
-                   horizon_len: int, dt: float, elapsed: wp.array2d(dtype=wp.float32),
+def _timing_kernel(contact: wp.array3d(dtype=wp.bool), ptr: wp.array(dtype=wp.int32),
+                   shift: wp.array(dtype=wp.int32), spacing: int, horizon_len: int, dt: float,
+                   elapsed: wp.array2d(dtype=wp.float32),
                    now: wp.array2d(dtype=wp.bool), switch_time: wp.array2d(dtype=wp.float32),
                    next_duration: wp.array2d(dtype=wp.float32), progress: wp.array2d(dtype=wp.float32)):
     i, leg = wp.tid()
-    flag, s, r = contact_timing(contact, 0, ptr[i], contact.shape[1] - 1, spacing, horizon_len, leg)
+    flag, s, r = contact_timing(contact, 0, ptr[i], contact.shape[1] - 1, spacing, horizon_len, shift[i], leg)
     now[i, leg] = flag
     switch_time[i, leg] = float(s) * dt
     next_duration[i, leg] = float(r - s) * dt
@@ -373,19 +374,30 @@ def test_contact_timing_and_progress_match_torch():
         edges = torch.cumsum(runs[leg], 0)
         flags[0, :, leg] = (torch.searchsorted(edges, torch.arange(T), right=True) % 2) == 0
     ptr = torch.randint(0, T + 20, (n,), generator=GEN, dtype=torch.int32)   # past the end too: clamped
+    ptr[:3] = torch.tensor([0, 2, T - 3])            # shifts that reach before the start and past the end
+    # lift-offs moved by -20..20 entries (the first 10 envs unshifted, today's schedule)
+    shift = torch.randint(-20, 21, (n,), generator=GEN, dtype=torch.int32)
+    shift[3:10] = 0
+    shift[:3] = torch.tensor([-20, -7, 20], dtype=torch.int32)
     dt = spacing * 0.002
     elapsed = _rand(n, 4, lo=0.0, hi=0.3)
     elapsed[:4] = 0.0
     now, switch = torch.zeros(n, 4, dtype=torch.bool), torch.zeros(n, 4)
     nxt, progress = torch.zeros(n, 4), torch.zeros(n, 4)
-    _launch(_timing_kernel, (n, 4), [_w(flags), _w(ptr), spacing, steps + 1, dt, _w(elapsed), _w(now), _w(switch),
-                                     _w(nxt), _w(progress)])
+    _launch(_timing_kernel, (n, 4), [_w(flags), _w(ptr), _w(shift), spacing, steps + 1, dt, _w(elapsed), _w(now),
+                                     _w(switch), _w(nxt), _w(progress)])
     index = torch.minimum(ptr.long()[:, None] + spacing * torch.arange(steps + 1), torch.tensor(T - 1))
-    timing = contact_timing_from_horizon(flags[0, index], dt, dtype=torch.float32)
+    # the torch twin: the whole reference's flags shifted, then the horizon gathered
+    horizon = shift_liftoff(flags.expand(n, T, 4), shift).gather(1, index[..., None].expand(n, steps + 1, 4))
+    timing = contact_timing_from_horizon(horizon, dt, dtype=torch.float32)
     assert torch.equal(now, timing.contact)
     assert torch.equal(switch, timing.time_to_switch) and torch.equal(nxt, timing.next_state_duration)
     assert torch.equal(progress, torch_progress_from_times(elapsed, timing.time_to_switch))
     assert timing.switches_in_horizon.any() and (~timing.switches_in_horizon).any()
+    # the shift does move the schedule: against the unshifted one, some switch times differ
+    plain = contact_timing_from_horizon(flags[0, index], dt, dtype=torch.float32)
+    moved = (timing.time_to_switch != plain.time_to_switch).any(-1)
+    assert moved[shift != 0].any() and not moved[shift == 0].any()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -486,7 +498,11 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
 
     for step in range(PHYSICS_STEPS):
         if step % 5 == 0:   # a policy step: a new residual, held for 5 physics steps
-            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+            # and a lift-off shift of -10..10 reference entries per env (env 0 keeps the reference's schedule)
+            shift = torch.randint(-10, 11, (n,), generator=gen, dtype=torch.int32)
+            shift[0] = 0
+            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen),
+                               shift)
         jac_norm = torch.linalg.matrix_norm(torch_ctrl.kinematics.jacobian(world.sim.joint_pos), ord=2)  # [B,4]
         w = warp_ctrl.step_tracked(world, world.delta_state, world.delta_feet)   # before the sim moves
         t = world.physics_step(world.delta_state, world.delta_feet)

@@ -76,6 +76,27 @@ def contact_timing_from_horizon(contact_horizon: torch.Tensor, dt: float,
     )
 
 
+def liftoff_shifted_flags(flags: torch.Tensor, flags_ahead: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """The schedule's flags c'(t) with lift-offs moved by `shift` entries, from c(t) and c(t + shift).
+
+    `flags` and `flags_ahead` are bool [B, ..., 4], `shift` int [B]: c'(t) = c(t) & c(t + k) for k >= 0 (a
+    leg lifts off k entries earlier, its touchdowns stay), c(t) | c(t + k) for k < 0 (it lifts off |k|
+    later). Exact while every stance and swing phase is longer than |k| entries; otherwise a phase shorter
+    than |k| disappears (k > 0: a short stance; k < 0: a short swing).
+    """
+    k = shift.reshape(-1, *([1] * (flags.dim() - 1)))
+    return torch.where(k >= 0, flags & flags_ahead, flags | flags_ahead)
+
+
+def shift_liftoff(contact: torch.Tensor, shift: torch.Tensor) -> torch.Tensor:
+    """`liftoff_shifted_flags` of whole schedules [B, T, 4] (bool) by `shift` [B] entries, t + k clamped to
+    [0, T - 1] as the tracker clamps its pointer at a reference's last entry."""
+    steps = torch.arange(contact.shape[-2], device=contact.device)
+    ahead = (steps + shift.reshape(-1, 1).to(steps)).clamp(0, contact.shape[-2] - 1)     # [B, T]
+    flags_ahead = contact.gather(-2, ahead.unsqueeze(-1).expand_as(contact))
+    return liftoff_shifted_flags(contact, flags_ahead, shift)
+
+
 def progress_from_times(elapsed: torch.Tensor, remaining: torch.Tensor) -> torch.Tensor:
     """Fraction of a state done, elapsed / (elapsed + remaining), in [0,1]; 0 when both are 0."""
     total = elapsed + remaining

@@ -96,6 +96,7 @@ __all__ = [
     "raibert_foothold",
     "rotation_error",
     "rpy_to_matrix",
+    "shifted_flag",
     "smoothstep",
     "swing_joint_pd",
     "swing_trajectory",
@@ -414,18 +415,33 @@ def progress_from_times(elapsed: float, remaining: float) -> float:
 
 
 @wp.func
+def shifted_flag(ref_contact: wp.array3d(dtype=wp.bool), r: int, k: int, last: int, shift: int, leg: int) -> bool:
+    """gait.liftoff_shifted_flags at entry k of reference r (clamped at its last step): the flag AND the one
+    `shift` entries ahead for shift >= 0 (lift-off that much earlier), OR for shift < 0 (later), the entry
+    ahead clamped to [0, last] (tracker.horizon / gait.shift_liftoff)."""
+    t = wp.min(k, last)
+    flag = ref_contact[r, t, leg]
+    ahead = ref_contact[r, wp.clamp(t + shift, 0, last), leg]
+    out = flag and ahead
+    if shift < 0:
+        out = flag or ahead
+    return out
+
+
+@wp.func
 def contact_timing(ref_contact: wp.array3d(dtype=wp.bool), r: int, ptr: int, last: int, spacing: int,
-                   horizon_len: int, leg: int):
+                   horizon_len: int, shift: int, leg: int):
     """gait.contact_timing_from_horizon for one leg, reading the horizon straight from the library:
     entry 0 at the pointer, entry h at ptr + h spacing, clamped at the reference's last step (the tracker's
-    ``current`` and ``horizon``). Returns (contact now, switch index, return index), indices in entries
-    (horizon_len where there is none)."""
-    now = ref_contact[r, wp.min(ptr, last), leg]
+    ``current`` and ``horizon``), every flag with its lift-off moved by `shift` entries (`shifted_flag`).
+    Returns (contact now, switch index, return index), indices in entries (horizon_len where there is
+    none)."""
+    now = shifted_flag(ref_contact, r, ptr, last, shift, leg)
     switch_index = int(horizon_len)
     return_index = int(horizon_len)
     for h in range(1, horizon_len):
         k = ptr + h * spacing
-        flag = ref_contact[r, wp.min(k, last), leg]
+        flag = shifted_flag(ref_contact, r, k, last, shift, leg)
         if switch_index == horizon_len:
             if flag != now:
                 switch_index = h
@@ -433,8 +449,9 @@ def contact_timing(ref_contact: wp.array3d(dtype=wp.bool), r: int, ptr: int, las
             if flag == now:
                 return_index = h
         # Stop as soon as nothing can change: both indices found, or the horizon clamped at the last step
-        # (every later entry reads this same flag, which this entry has already judged). Why: the loop
-        # reads the library in global memory, up to 4 x 50 times per step, mostly to no effect.
+        # (every later entry reads this same flag, which this entry has already judged; shifted or not, a
+        # clamped entry is the last step's). Why: the loop reads the library in global memory, up to
+        # 2 x 4 x 50 times per step, mostly to no effect.
         if return_index != horizon_len or k >= last:
             break
     return now, switch_index, return_index
@@ -620,6 +637,7 @@ def controller_step_kernel(
     # residual
     delta_state: wp.array2d(dtype=wp.float32),      # [B,12] d pos, d rpy, d vel, d omega
     delta_feet: wp.array3d(dtype=wp.float32),       # [B,4,3]
+    liftoff_shift: wp.array(dtype=wp.int32),        # [B] reference entries the schedule's lift-offs move earlier
     # controller state, updated in place
     time_in_state: wp.array2d(dtype=wp.float32),    # [B,4]
     last_contact: wp.array2d(dtype=wp.bool),        # [B,4]
@@ -709,9 +727,10 @@ def controller_step_kernel(
     upper = vec12f()
     feet_world = mat43f()
     rot_t = wp.transpose(rot)
+    shift = wp.int32(liftoff_shift[b])    # only the schedule moves: the reference states stay at ptr
     for leg in range(4):
         now, switch_index, return_index = contact_timing(ref_contact, r, ptr, last, p.horizon_spacing,
-                                                         p.horizon_len, leg)
+                                                         p.horizon_len, shift, leg)
         tis = 0.0
         if now == last_contact[b, leg] and was_started:
             tis = time_in_state[b, leg] + p.control_dt
@@ -1061,6 +1080,7 @@ class WarpLocoJumpController:
         # stand-ins for absent inputs (never written)
         self._zeros12 = torch.zeros(B, 12, **f32)
         self._zeros43 = torch.zeros(B, 4, 3, **f32)
+        self._no_shift = torch.zeros(B, dtype=torch.int32, device=dev)
 
         # ctypes skip a per-launch conversion on CUDA; Warp's CPU graphs (APIC) record array objects only
         self._ctype_args = self.wp_device.is_cuda
@@ -1176,7 +1196,8 @@ class WarpLocoJumpController:
              base_ang_vel: torch.Tensor, joint_pos: torch.Tensor, joint_vel: torch.Tensor,
              bias_torque: torch.Tensor | None, foot_contact_force: torch.Tensor, ref_index: torch.Tensor,
              ref_ptr: torch.Tensor, delta_state: torch.Tensor | None = None,
-             delta_feet: torch.Tensor | None = None, ctrl: torch.Tensor | None = None) -> ControllerOutput:
+             delta_feet: torch.Tensor | None = None, ctrl: torch.Tensor | None = None,
+             liftoff_shift: torch.Tensor | None = None) -> ControllerOutput:
         """One controller step (LocoJumpController.compute as TrackedGo2.physics_step calls it, reference lookup
         included) for all envs, one kernel launch; returns ``self.output``.
 
@@ -1185,7 +1206,9 @@ class WarpLocoJumpController:
         bias_torque [B,12] (None: zeros), foot_contact_force [B,4] N (a foot touches above the threshold).
         ref_index, ref_ptr [B] int64: the tracker's reference and pointer. delta_state [B,12], delta_feet
         [B,4,3]: the residual (None: zeros). `ctrl` [B,12] (e.g. MuJoCo's ``sim.ctrl``): the kernel writes the
-        torque there as well, which saves the copy. No allocation, no host sync: capturable in a CUDA graph.
+        torque there as well, which saves the copy. `liftoff_shift` [B] int32: reference entries by which the
+        schedule's lift-offs come earlier (< 0: later; gait.liftoff_shifted_flags), None: zeros, the reference's
+        own schedule. No allocation, no host sync: capturable in a CUDA graph.
         """
         B = self.num_envs
         f = torch.float32
@@ -1203,6 +1226,8 @@ class WarpLocoJumpController:
             self._input(foot_contact_force, (B, 4), f, "foot_contact_force"),
             self._input(self._zeros12 if delta_state is None else delta_state, (B, 12), f, "delta_state"),
             self._input(self._zeros43 if delta_feet is None else delta_feet, (B, 4, 3), f, "delta_feet"),
+            self._input(self._no_shift if liftoff_shift is None else liftoff_shift, (B,), torch.int32,
+                        "liftoff_shift"),
             *self._state_args, self._output_args[0],
             self._output_args[0] if ctrl is None else self._input(ctrl, (B, 12), f, "ctrl"),
             *self._output_args[1:],
@@ -1223,8 +1248,9 @@ class WarpLocoJumpController:
     def step_tracked(self, world, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,
                      write_ctrl: bool = True) -> ControllerOutput:
         """:meth:`step` on a TrackedGo2's simulator state and tracker pointers; with `write_ctrl` the torque also
-        goes straight into ``sim.ctrl``. The foot touch sensors are TrackedGo2's view of ``sim.sensordata``."""
+        goes straight into ``sim.ctrl``. The foot touch sensors are TrackedGo2's view of ``sim.sensordata``; the
+        lift-off shift is the world's held ``liftoff_shift``."""
         sim, tracker = world.sim, world.tracker
         return self.step(sim.base_pos, sim.base_quat, sim.base_lin_vel, sim.base_ang_vel, sim.joint_pos,
                          sim.joint_vel, sim.joint_bias_torque, world.foot_touch_force, tracker.ref, tracker.ptr,
-                         delta_state, delta_feet, sim.ctrl if write_ctrl else None)
+                         delta_state, delta_feet, sim.ctrl if write_ctrl else None, world.liftoff_shift)

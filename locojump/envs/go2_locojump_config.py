@@ -201,6 +201,12 @@ class Go2LocoJumpCfg(BaseConfig):
         # controller alone) and position MSE rose 0.00070 -> 0.00093; at 1 cm it skipped 0.04 s, 0.00078.
         delta_feet_z = 0.01
         action_clip = 1.0            # raw policy outputs are clipped to +-action_clip before scaling
+        # s per output unit of a lift-off timing offset (issue 13), 0: off. > 0 gives the policy one more
+        # output, the last: every leg's lift-offs in the controller's schedule come round(delta_liftoff * a /
+        # physics_dt) reference entries earlier (a < 0: later), touchdowns unchanged (action_spaces.py). At
+        # most 20 entries at the clip (0.04 s at action_clip 1). To fine-tune a run into it:
+        # scripts/extend_liftoff_checkpoint.py, then scripts/train_chunk.sh --finetune_from.
+        delta_liftoff = 0.0
         # First-order low-pass on the applied residual, once per policy step: a = f a_prev + (1 - f) a_clip.
         # An exploring policy's residual is white noise at 100 Hz, which the 500 Hz controller passes on
         # to the feet as jerk; f = 0.5 is a time constant of 14 ms (cut-off ~11 Hz). 0 turns it off. The

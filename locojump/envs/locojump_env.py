@@ -35,7 +35,7 @@ from locojump.assets.go2_description import GRAVITY
 from locojump.controllers.locojump_controller import com_from_base
 from locojump.controllers.rotations import matrix_to_rpy, quat_to_matrix, rpy_to_matrix
 from locojump.env_masks import mask_of_ids
-from locojump.envs.action_spaces import RESIDUAL_SIZE, residual_map
+from locojump.envs.action_spaces import RESIDUAL_SIZE, liftoff_scale, liftoff_shift, residual_map
 from locojump.envs.curriculum import ReferenceCurriculum
 from locojump.envs.domain_rand import DomainRandomizer, max_torque_delay_steps
 from locojump.envs.episode_log import EpisodeLog, EpisodeTerm
@@ -222,8 +222,11 @@ class Go2LocoJumpEnv(VecEnv):
                                       if scale * noise.noise_level > 0}
 
     def _prepare_action_space(self) -> None:
-        """The policy's outputs and their map to the residual (`cfg.control.action_space`)."""
-        self.residual_map_t = residual_map(self.cfg.control).T.contiguous()   # [num_actions, 24], moved later
+        """The policy's outputs and their map to the residual (`cfg.control.action_space`), and the entries
+        per unit of the lift-off output, the last one (`cfg.control.delta_liftoff`; 0: none)."""
+        control = self.cfg.control
+        self.liftoff_scale = liftoff_scale(control, float(self.cfg.env.physics_dt))
+        self.residual_map_t = residual_map(control).T.contiguous()   # [num_actions, 24], moved later
         self.num_actions = self.residual_map_t.shape[0]
 
     def _prepare_residual_filter(self) -> None:
@@ -342,6 +345,7 @@ class Go2LocoJumpEnv(VecEnv):
         for buf in (self._action_block, self.delta_state):                                # [..., N, k]
             buf.masked_fill_(rows, 0)
         self.delta_feet.masked_fill_(rows[..., None], 0)
+        self.world.liftoff_shift.masked_fill_(mask, 0)
 
     def assign_references(self, reference_ids: torch.Tensor) -> None:
         """Restart every env on the given library reference [num_envs] (evaluation: env i runs
@@ -368,9 +372,12 @@ class Go2LocoJumpEnv(VecEnv):
 
     # ------------------------------------------------------------------ residual
     def _set_residual(self, actions: torch.Tensor) -> None:
-        """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets."""
+        """Policy units -> (d pos, d rpy, d vel, d omega) on the reference, d feet on the landing targets,
+        and with `delta_liftoff` the lift-off shift in reference entries from the last output (its
+        residual column is zero, so the matmul is the same either way)."""
         torch.matmul(actions, self.residual_map_t, out=self.residual)
-        self.world.set_residual(self.residual[:, :12], self.residual[:, 12:])
+        shift = liftoff_shift(actions[:, -1], self.liftoff_scale) if self.liftoff_scale > 0 else None
+        self.world.set_residual(self.residual[:, :12], self.residual[:, 12:], shift)
 
     # ------------------------------------------------------------------ state
     def _update_base_state(self) -> None:

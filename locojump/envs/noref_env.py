@@ -59,6 +59,12 @@ class Go2NoRefEnv(Go2LocoJumpEnv):
     """`num_envs` Go2s following per-episode commands; the policy sets the controller's targets."""
 
     def __init__(self, cfg: Go2NoRefCfg, device: str = "cpu", seed: int = 0) -> None:
+        # go2_locojump's lift-off offset shifts a reference's contact flags; here the schedule is the gait
+        # clock's and the policy sets no residual on a reference, so there is nothing for it to move
+        delta_liftoff = getattr(cfg.control, "delta_liftoff", 0.0)
+        if delta_liftoff != 0.0:
+            raise ValueError(f"cfg.control.delta_liftoff {delta_liftoff} does not apply to go2_locojump_noref (its "
+                             "schedule is the gait clock's, with no reference to shift); allowed: 0")
         self.cfg = cfg
         self.num_envs = n = int(cfg.env.num_envs)
         self.num_actions = NUM_ACTIONS

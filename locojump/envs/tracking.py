@@ -146,6 +146,9 @@ class TrackedGo2:
         # The residual held between policy steps; the policy writes it in place (`set_residual`).
         self.delta_state = torch.zeros(n, 12, device=dev)
         self.delta_feet = torch.zeros(n, 4, 3, device=dev)
+        # reference entries by which the controller's schedule lifts each env's legs off earlier (< 0: later),
+        # held like the residual; zeros: the reference's own schedule
+        self.liftoff_shift = torch.zeros(n, dtype=torch.int32, device=dev)
         # Per-env means over the physics steps of the last `step(k)`, for rewards and logs.
         self.torque_sq_mean = torch.zeros(n, device=dev)   # sum of tau^2 over the joints, N^2 m^2
         self.qp_failure_rate = torch.zeros(n, device=dev)  # fraction of QP solves not SOLVED
@@ -290,10 +293,10 @@ class TrackedGo2:
 
     # ------------------------------------------------------------------ stepping
     def reference_command(self) -> ReferenceCommand:
-        current = self.tracker.current()
-        _, horizon_contact = self.tracker.horizon()
-        s = current["state"]
-        contact = torch.cat([current["contact"].unsqueeze(1), horizon_contact], dim=1)
+        """The reference state at the pointer and the contact schedule ahead, its lift-offs moved by the
+        held `liftoff_shift` (the Warp controller's kernel reads the same from the library)."""
+        s = self.tracker.current()["state"]
+        contact = self.tracker.schedule_contact(self.liftoff_shift)
         return ReferenceCommand(s[:, POS], s[:, VEL], s[:, ACC], s[:, RPY], s[:, OMEGA], contact,
                                 self.tracking.horizon_spacing * self.sim.dt)
 
@@ -333,10 +336,14 @@ class TrackedGo2:
             return self._recording_stream
         return current_warp_stream(self.device)
 
-    def set_residual(self, delta_state: torch.Tensor, delta_feet: torch.Tensor) -> None:
-        """Hold this residual ([N,12] reference state, [N,4,3] landing targets) for the coming steps."""
+    def set_residual(self, delta_state: torch.Tensor, delta_feet: torch.Tensor,
+                     liftoff_shift: torch.Tensor | None = None) -> None:
+        """Hold this residual ([N,12] reference state, [N,4,3] landing targets and, if given, [N] int
+        reference entries by which the schedule's lift-offs come earlier) for the coming steps."""
         self.delta_state.copy_(delta_state)
         self.delta_feet.copy_(delta_feet.reshape(self.delta_feet.shape))
+        if liftoff_shift is not None:
+            self.liftoff_shift.copy_(liftoff_shift)
 
     def step(self, substeps: int, check_overflow: bool = True) -> ControllerOutput:
         """`substeps` physics steps holding the residual; fills `torque_sq_mean` and `qp_failure_rate`.

@@ -23,6 +23,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from locojump.controllers.gait import liftoff_shifted_flags
 from locojump.env_masks import mask_of_ids
 from locojump.reference.library import ReferenceLibrary
 
@@ -80,6 +81,17 @@ class ReferenceTracker:
         k = self._clamped(self.ptr[:, None] + offsets[None, :])
         r = self.ref[:, None].expand_as(k)
         return self.states[r, k], self.contact[r, k]
+
+    def schedule_contact(self, shift: Tensor) -> Tensor:
+        """[B, 1 + n, 4] the controller's contact schedule: the flags at ptr and ptr + spacing * (1..n) (as
+        `current` and `horizon`), each with its lift-off moved `shift` [B] entries earlier (negative: later;
+        gait.liftoff_shifted_flags), the entry ahead clamped to [0, last step]. Only the controller's
+        schedule moves: the progress rule of `advance` reads the reference's own flags."""
+        offsets = torch.cat([torch.zeros_like(self._offsets[:1]), self._offsets])
+        k = self._clamped(self.ptr[:, None] + offsets[None, :])
+        r = self.ref[:, None].expand_as(k)
+        ahead = self._clamped((k + shift.to(k)[:, None]).clamp(min=0))
+        return liftoff_shifted_flags(self.contact[r, k], self.contact[r, ahead], shift)
 
     def advance(self, steps: int, foot_contact: Tensor) -> None:
         """Move every pointer `steps` forward under the hold/skip rule of the module docstring."""
