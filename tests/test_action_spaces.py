@@ -4,7 +4,13 @@ import pytest
 import torch
 
 from locojump import LEG_NAMES
-from locojump.envs.action_spaces import RESIDUAL_SIZE, residual_map
+from locojump.envs.action_spaces import (
+    RESIDUAL_SIZE,
+    liftoff_scale,
+    liftoff_shift,
+    num_liftoff_outputs,
+    residual_map,
+)
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
 
 
@@ -46,3 +52,27 @@ def test_sagittal_space_moves_only_the_x_z_plane_and_mirrors_the_feet():
 def test_unknown_action_space_is_refused_with_the_allowed_ones():
     with pytest.raises(ValueError, match="action_space 'planar' is unknown; allowed: full, sagittal"):
         residual_map(_control("planar"))
+
+
+def test_the_lift_off_output_is_a_last_zero_column_and_rounds_to_reference_entries():
+    for space, outputs in (("full", 24), ("sagittal", 10)):
+        control = _control(space)
+        plain = residual_map(control)
+        control.delta_liftoff = 0.02
+        m = residual_map(control)
+        assert m.shape == (RESIDUAL_SIZE, outputs + 1) and num_liftoff_outputs(control) == 1
+        assert torch.equal(m[:, :-1], plain) and not m[:, -1].any()
+    assert liftoff_scale(control, 0.002) == pytest.approx(10.0)
+    shift = liftoff_shift(torch.tensor([0.0, 0.26, -0.26, 1.0, -1.0, 0.04]), 10.0)
+    assert shift.dtype == torch.int32 and shift.tolist() == [0, 3, -3, 10, -10, 0]
+    assert liftoff_scale(_control("full"), 0.002) == 0.0          # off by default: no extra output
+    assert num_liftoff_outputs(_control("full")) == 0
+
+
+@pytest.mark.parametrize("delta, clip", [(-0.01, 1.0), (0.041, 1.0), (0.03, 2.0), (float("nan"), 1.0)])
+def test_a_lift_off_scale_beyond_20_entries_or_negative_is_one_clear_error(delta, clip):
+    control = _control("full")
+    control.delta_liftoff, control.action_clip = delta, clip
+    with pytest.raises(ValueError, match=r"cfg.control.delta_liftoff .* out of range; allowed: 0 \(off\) to "
+                                         rf"{0.04 / clip:.4g} s \(at most 20 reference entries"):
+        liftoff_scale(control, 0.002)

@@ -7,7 +7,13 @@ import torch
 from small_configs import small_locojump_cfg
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg
-from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library, tracking_config
+from locojump.envs.locojump_env import (
+    NUM_ACTIONS,
+    Go2LocoJumpEnv,
+    build_library,
+    observation_layout_of,
+    tracking_config,
+)
 from locojump.envs.sim import SimConfig
 from locojump.envs.tracking import TrackedGo2
 
@@ -46,6 +52,7 @@ def test_observation_layout_and_values(env):
     assert sizes["last_actions"] == NUM_ACTIONS == env.num_actions
     assert obs["policy"].shape == (2, sum(sizes.values())) == (2, 50 + 19 + 19 * n_h + NUM_ACTIONS)
     assert obs["critic"].shape == (2, sum(s for _, s in layout["critic"]))
+    assert layout == observation_layout_of(env.cfg)        # the checkpoint extender's layout, without an env
     assert torch.isfinite(obs["policy"]).all() and torch.isfinite(obs["critic"]).all()
     # standing at its reference's start state, the robot's base is at standing height
     assert 0.2 < float(obs["policy"][0, 0]) < 0.45                  # base height above the ground
@@ -573,3 +580,38 @@ def test_a_payload_range_that_leaves_the_trunk_no_mass_is_refused_when_the_env_i
     cfg.domain_rand.payload_mass_range = (-8.0, 1.0)          # the trunk weighs 7.3 kg
     with pytest.raises(ValueError, match=r"payload_mass_range must stay above -\d"):
         Go2LocoJumpEnv(cfg, "cpu", seed=1)
+
+
+def test_a_lift_off_output_of_zero_steps_exactly_as_the_env_without_it():
+    """delta_liftoff > 0: one more output (and observed action); 0 on it is today's env bit for bit, with
+    the same residual on the other 24; a value on it is the schedule's shift in reference entries."""
+    cfg = small_locojump_cfg()
+    library = build_library(cfg, cfg.reference.library_size_cpu, "cpu")
+    plain = Go2LocoJumpEnv(cfg, "cpu", library=library, seed=2)
+    cfg = small_locojump_cfg()
+    cfg.control.delta_liftoff = 0.02                 # 10 entries of 2 ms per unit
+    shifted = Go2LocoJumpEnv(cfg, "cpu", library=library, seed=2)
+    assert shifted.num_actions == NUM_ACTIONS + 1 and plain.num_actions == NUM_ACTIONS
+    assert dict(shifted.observation_layout()["policy"])["last_actions"] == NUM_ACTIONS + 1
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        action = 0.5 * torch.randn(2, NUM_ACTIONS, generator=gen)
+        obs, reward, _, _ = plain.step(action)
+        obs_s, reward_s, _, _ = shifted.step(torch.cat([action, torch.zeros(2, 1)], dim=-1))
+        assert (shifted.world.liftoff_shift == 0).all()
+        for a, b in ((plain.sim.qpos, shifted.sim.qpos), (plain.sim.qvel, shifted.sim.qvel),
+                     (plain.tracker.ptr, shifted.tracker.ptr), (reward, reward_s),
+                     (obs["policy"], obs_s["policy"][:, :-1]), (obs["critic"][:, -10:], obs_s["critic"][:, -10:])):
+            assert torch.equal(a, b)
+        assert (obs_s["policy"][:, -1] == 0).all()
+    shifted.step(torch.cat([torch.zeros(2, NUM_ACTIONS), torch.tensor([[0.36], [-2.0]])], dim=-1))
+    assert shifted.world.liftoff_shift.tolist() == [4, -10]          # round(10 a), a clipped at 1
+    shifted.reset_idx(torch.tensor([1]))
+    assert shifted.world.liftoff_shift.tolist() == [4, 0]
+
+
+def test_a_lift_off_scale_out_of_range_fails_before_building_the_sim():
+    cfg = small_locojump_cfg()
+    cfg.control.delta_liftoff = 0.05
+    with pytest.raises(ValueError, match=r"delta_liftoff 0.05 s is out of range; allowed: 0 \(off\) to 0.04 s"):
+        Go2LocoJumpEnv(cfg, "cpu")

@@ -215,3 +215,10 @@ def test_a_step_with_a_reset_restarts_only_the_masked_env_and_never_waits_for_th
     # a time-out of the counter rsl-rl randomises, after 4 steps: not an episode run to its end
     assert episodes["Episode_Termination/completed"] == 0.0 and episodes["Episode/jumps"] == 0.0
     assert episodes["Episode/length_s"] == pytest.approx(4 * env.dt)
+
+
+def test_the_lift_off_offset_is_refused_without_a_reference():
+    cfg = Go2NoRefCfg()
+    cfg.control.delta_liftoff = 0.02
+    with pytest.raises(ValueError, match="delta_liftoff 0.02 does not apply to go2_locojump_noref.*allowed: 0"):
+        Go2NoRefEnv(cfg, "cpu")

@@ -77,6 +77,20 @@ def tracking_config(cfg: Go2LocoJumpCfg) -> TrackingConfig:
                           max_torque_delay_steps=max_torque_delay_steps(cfg.domain_rand, cfg.env.physics_dt))
 
 
+def observation_layout_of(cfg: Go2LocoJumpCfg) -> dict[str, list[tuple[str, int]]]:
+    """What `Go2LocoJumpEnv.observation_layout` gives for `cfg`, without building the env: the input layout
+    of a run's checkpoint (scripts/extend_liftoff_checkpoint.py). The env's terms are the source; a test
+    holds the two equal."""
+    n_h = int(cfg.reference.horizon_steps)
+    num_actions = residual_map(cfg.control).shape[1]
+    policy = [("base_height", 1), ("rpy", 3), ("lin_vel_body", 3), ("ang_vel_body", 3), ("joint_pos", 12),
+              ("joint_vel", 12), ("feet_rel_com", 12), ("foot_contact", 4), ("ref_pos_error", 3),
+              ("ref_rpy_error", 3), ("ref_vel_error", 3), ("ref_omega_error", 3), ("ref_acc", 3), ("ref_contact", 4),
+              ("horizon_states", 15 * n_h), ("horizon_contact", 4 * n_h), ("last_actions", num_actions)]
+    critic = [("foot_friction", 1), ("foot_contact_force", 4), ("foot_clearance", 4), ("tracker_lag", 1)]
+    return {"policy": policy, "critic": critic}
+
+
 # The per-step methods `cfg.env.compile_backend` compiles: all of a policy step's tensor math after the
 # physics except the masked resets and the episode log, which draw from the env's generator or run Warp's
 # forward, and the draws of the measurement noise.
