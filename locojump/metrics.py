@@ -80,6 +80,12 @@ class FirstEpisodeSums:
         self.sq_error_sums = {k: torch.zeros_like(self.steps) for k in env.tracking_sq_errors}
         # s of reference the tracker skipped ahead / held back over the episode (reference_time_shift)
         self.time_shift_sums = {k: torch.zeros_like(self.steps) for k in env.reference_time_shift_s}
+        # the env's own episode terms over these first episodes, in place of its training log, which a
+        # rollout never reads (episode_log.FirstEpisodeLog: the env adds to it before its resets)
+        from locojump.envs.episode_log import FirstEpisodeLog
+
+        self.episode_terms = FirstEpisodeLog(env.episode_log.names, self.active)
+        env.episode_log = self.episode_terms
 
     def add_step(self, env, dones: torch.Tensor) -> None:
         """Count the env's last step for the envs still in their first episode; `dones` ends it."""
@@ -101,6 +107,11 @@ class FirstEpisodeSums:
                     "num_envs": int(self.steps[ids].numel())})
         out.update({f"reference_{k}_s": float(v[ids].mean()) for k, v in self.time_shift_sums.items()})
         return out
+
+    def episode_means(self, ids: slice = slice(None)) -> dict[str, float]:
+        """The env's episode terms (`_episode_terms`: reward rates, termination causes, a task's own) as
+        means over the ended first episodes of `ids`."""
+        return self.episode_terms.means(ids)
 
     def per_env(self, ids: slice = slice(None)) -> dict[str, list]:
         """Two of the episode figures env by env (lists over `ids`): position MSE and fell."""

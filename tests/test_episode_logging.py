@@ -118,3 +118,25 @@ def test_the_runners_logger_reads_nothing_from_the_device_in_ppo_steps():
         ppo_collection_steps(env, runner, 2)
     assert dict(counter.waits) == {}, dict(counter.sites)   # the env's masked resets read nothing either
     assert len(runner.logger.windows["length"].read()) >= 2
+
+
+def test_a_first_episode_log_keeps_each_envs_first_episode_only():
+    """`FirstEpisodeLog` (play's episode terms): env 0 ends an episode at the first step (value 2, one jump
+    with error 0.3) and again later (value 5, three jumps of 0.9 in all), env 1 once (value 4, no jump);
+    only the first episodes count, and the ratio term is a ratio of sums over them."""
+    from locojump.envs.episode_log import FirstEpisodeLog
+
+    active = torch.ones(2, dtype=torch.bool)
+    log = FirstEpisodeLog(["value", "jump_error"], active)
+    steps = [  # done, value, jump error sum, jumps
+        (torch.tensor([True, False]), torch.tensor([2.0, 9.0]), torch.tensor([0.3, 7.0]), torch.tensor([1.0, 7.0])),
+        (torch.tensor([False, True]), torch.tensor([7.0, 4.0]), torch.tensor([7.0, 0.0]), torch.tensor([7.0, 0.0])),
+        (torch.tensor([True, False]), torch.tensor([5.0, 7.0]), torch.tensor([0.9, 7.0]), torch.tensor([3.0, 7.0])),
+    ]
+    for done, value, error, jumps in steps:
+        log.add(done, {"value": (value, None), "jump_error": (error, jumps)})
+        active &= ~done                       # as FirstEpisodeSums.add_step moves it on, after the env's step
+    assert log.means() == pytest.approx({"value": 3.0, "jump_error": 0.3})
+    assert log.means(slice(1, 2)) == {"value": 4.0}          # env 1 had no jump: that term is left out
+    with pytest.raises(ValueError, match="differ from the log's"):
+        log.add(torch.tensor([True, True]), {"value": (torch.ones(2), None)})

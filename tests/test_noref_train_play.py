@@ -67,6 +67,10 @@ def test_play_runs_the_policy_and_prints_command_tracking_metrics(trained_run, c
     assert {"velocity_mse", "yaw_rate_mse", "height_mse"} <= metrics.keys()
     assert metrics["mean_episode_length_s"] == pytest.approx(0.1) and metrics["falls"] == 0
     assert metrics["completed"] == 1.0                 # both ran their command episode to its end
+    # the env's own episode terms over the same episodes: its length agrees with play's count of steps
+    episode = metrics["episode"]
+    assert episode["Episode/length_s"] == pytest.approx(metrics["mean_episode_length_s"])
+    assert episode["Episode_Termination/fall"] == 0.0 and episode["Episode/jumps"] >= 0.0
 
 
 def test_play_names_the_task_in_its_errors(trained_run, capsys):

@@ -22,6 +22,18 @@ import torch
 EpisodeTerm = tuple[torch.Tensor, torch.Tensor | None]
 
 
+def masked_terms(names: tuple[str, ...], done: torch.Tensor, terms: dict[str, EpisodeTerm],
+                 dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """The values and weights [K, N] of the K episode `terms` (in the order of `names`) where the bool
+    mask `done` [N] is set, 0 elsewhere."""
+    if tuple(terms) != names:
+        raise ValueError(f"episode terms {tuple(terms)} differ from the log's {names}")
+    ended = done.to(dtype)
+    values = torch.stack([value.to(ended) for value, _ in terms.values()])               # [K, N]
+    weights = torch.stack([ended if w is None else w.to(ended) * ended for _, w in terms.values()])
+    return torch.where(done, values, 0.0), weights    # where, not a product: 0 * inf of a running env
+
+
 class EpisodeLog:
     """Masked sums [K] over ended episodes of the K metrics `names`, kept on `device`."""
 
@@ -34,12 +46,8 @@ class EpisodeLog:
 
     def add(self, done: torch.Tensor, terms: dict[str, EpisodeTerm]) -> None:
         """Add the episodes of the bool mask `done` [N]: fixed-shape tensor math, no host sync."""
-        if tuple(terms) != self.names:
-            raise ValueError(f"episode terms {tuple(terms)} differ from the log's {self.names}")
-        ended = done.to(self.sums.dtype)
-        values = torch.stack([value.to(ended) for value, _ in terms.values()])               # [K, N]
-        weights = torch.stack([ended if w is None else w.to(ended) * ended for _, w in terms.values()])
-        self.sums += torch.where(done, values, 0.0).sum(-1)   # where, not a product: 0 * inf of a running env
+        values, weights = masked_terms(self.names, done, terms, self.sums.dtype)
+        self.sums += values.sum(-1)
         self.weights += weights.sum(-1)
 
     def pop_means(self) -> dict[str, float]:
@@ -53,3 +61,31 @@ class EpisodeLog:
         """Forget the episodes summed so far (in place)."""
         self.sums.zero_()
         self.weights.zero_()
+
+
+class FirstEpisodeLog:
+    """The episode terms of each env's first episode, per env: what `play` reports of a task's episodes
+    (reward rates, termination causes, a task's own such as go2_locojump_noref's jumps and their apex error).
+
+    A rollout installs it as the env's `episode_log` (`FirstEpisodeSums`): the env adds the episodes that
+    end inside its step, before their resets clear the buffers the terms are read from, where `active`
+    ([N] bool, updated in place by the rollout after each step) still marks the envs in their first
+    episode. `means(ids)` is a term's mean over the first episodes of `ids` that ended, as `EpisodeLog`'s
+    (a ratio of sums where a term has a weight)."""
+
+    def __init__(self, names: Iterable[str], active: torch.Tensor) -> None:
+        self.names = tuple(names)
+        self.active = active
+        self.sums = torch.zeros(len(self.names), active.shape[0], device=active.device)    # [K, N]
+        self.weights = torch.zeros_like(self.sums)
+
+    def add(self, done: torch.Tensor, terms: dict[str, EpisodeTerm]) -> None:
+        """Add the first episodes that end now (`done` [N] and still `active`)."""
+        values, weights = masked_terms(self.names, done & self.active, terms, self.sums.dtype)
+        self.sums += values
+        self.weights += weights
+
+    def means(self, ids: slice = slice(None)) -> dict[str, float]:
+        """{name: mean over the ended first episodes of `ids`}; terms with no weight there are left out."""
+        sums, weights = torch.stack([self.sums[:, ids].sum(-1), self.weights[:, ids].sum(-1)]).cpu()
+        return {name: float(s / w) for name, s, w in zip(self.names, sums, weights, strict=True) if w > 0}

@@ -280,5 +280,8 @@ def run_episode(env, policy, recorder=None, frame_sink=None, frame_every: int = 
     out.update({
         "mean_episode_length_s": float(episodes.steps.mean()) * env.dt, "mean_return": float(ret.mean()),
         "policy_steps_per_s": steps_taken * n / elapsed,
+        # the task's episode terms over the same first episodes (e.g. go2_locojump_noref's Episode/jumps and
+        # Episode/jump_apex_error, which the command tracking errors above do not show)
+        "episode": episodes.episode_means(),
     })
     return out
