@@ -167,6 +167,59 @@ def per_instance(N: int, device: str, replicas: int = 32, repeats: int = 3) -> d
             "us_p99": float(np.percentile(t, 99)), "us_max": float(t.max()), "slowest": slowest}
 
 
+def grouped_order(contact: torch.Tensor, iterations: torch.Tensor | None = None) -> torch.Tensor:
+    """A permutation [B] that puts alike problems side by side: by contact pattern, then (if given) by the
+    interior point iterations a solve of each took. Why: a warp's 32 threads run the union of their
+    branches one after another (stance legs, warm or cold, polish attempts), so a launch of mixed problems
+    can take several times its slowest problem alone (`per_instance`); grouping them is what an env loop
+    could do with an index, and this measures how much it would buy."""
+    pattern = (contact.long().cpu() * torch.tensor([1, 2, 4, 8])).sum(-1)
+    work = torch.zeros_like(pattern) if iterations is None else iterations.long().cpu()
+    return torch.argsort(pattern * 4096 + work, stable=True)
+
+
+def _solve_seconds(qp: FusedStanceQP, args: list[torch.Tensor], repeats: int) -> float:
+    """Median seconds of one solve of `args`: CUDA graph replays on a GPU, plain calls on the CPU."""
+    if qp.device.type != "cuda":
+        qp.solve(*args)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            qp.solve(*args)
+            times.append(time.perf_counter() - t0)
+        return float(np.median(times))
+    side = torch.cuda.Stream()
+    side.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(side):  # warm-up off the capture stream
+        for _ in range(3):
+            qp.solve(*args)
+    torch.cuda.current_stream().wait_stream(side)
+    torch.cuda.synchronize()
+    graph = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(graph):
+        qp.solve(*args)
+    return float(np.median(time_cuda_graph(graph, repeats)))
+
+
+def bench_grouped(B: int, repeats: int, device: str) -> dict:
+    """One batch of B random instances, cold (no warm start), solved as drawn and reordered by
+    `grouped_order`: the same problems, so any difference in time is the threads' divergence."""
+    data = instances(B)
+    qp = FusedStanceQP(B, device, **CONSTANTS)
+    args = [data[k].to(qp.device) for k in ARGS]
+    qp.solve(*args)
+    iterations = qp.iterations.clone()
+    orders = {"as_drawn": torch.arange(B), "by_contact": grouped_order(data["contact"]),
+              "by_contact_and_iterations": grouped_order(data["contact"], iterations)}
+    seconds = {}
+    for name, order in orders.items():
+        index = order.to(qp.device)
+        seconds[name] = _solve_seconds(qp, [a[index].contiguous() for a in args], repeats)
+    return {"B": B, "device": device_name(str(qp.device)), "seconds_median": seconds,
+            "speedup_by_contact_and_iterations": seconds["as_drawn"] / seconds["by_contact_and_iterations"],
+            "iterations_median": float(iterations.double().median()), "iterations_max": int(iterations.max())}
+
+
 def bench_torch_cpu(B: int, repeats: int) -> dict:
     """The torch solver on the same problems (float32 inputs, the controller's max_iter)."""
     problem = stance_problem(instances(B))
@@ -370,8 +423,15 @@ def main() -> None:
     group.add_argument("--no-warm", action="store_true", help="without the warm-start rows")
     ap.add_argument("--per-instance", type=int, default=0, metavar="N",
                     help="only the per-instance work of N instances (see per_instance)")
-    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu", help="for --per-instance")
+    ap.add_argument("--grouped", type=str, default="", metavar="B,B,...",
+                    help="only the divergence rows: batches of B random instances as drawn and grouped alike "
+                         "(see bench_grouped)")
+    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
+                    help="for --per-instance and --grouped")
     args = ap.parse_args()
+    if args.grouped:
+        emit({"grouped": [bench_grouped(int(b), 20, args.device) for b in args.grouped.split(",") if b]})
+        return
     if args.per_instance:
         emit({"per_instance": per_instance(args.per_instance, args.device)})
         return

@@ -111,6 +111,9 @@ case $stage in
     run controller_kernel_parts "$(capped 100)" python benchmarks/controller_kernel_parts.py --examples trot_jump_transitions
     # one GPU thread's latency per instance (a launch of one warp solving one problem): the tail sets a batch's time
     run stance_qp_per_instance "$(capped 60)" python benchmarks/stance_qp.py --per-instance 500
+    # the same random batch as drawn and with alike problems side by side: how much of a launch is divergence
+    # (4d48894, H100: 6.3 ms at 16 384 envs against 1.2 ms for the slowest instance alone)
+    run stance_qp_grouped "$(capped 45)" python benchmarks/stance_qp.py --grouped 4096,16384
     # 4 096 envs with the step math compiled by inductor (the H200 reached 252k policy steps/s with it, e55410c)
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
