@@ -114,7 +114,10 @@ case $stage in
     # the same random batch as drawn and with alike problems side by side: how much of a launch is divergence
     # (4d48894, H100: 6.3 ms at 16 384 envs against 1.2 ms for the slowest instance alone)
     run stance_qp_grouped "$(capped 45)" python benchmarks/stance_qp.py --grouped 4096,16384
-    # 4 096 envs with the step math compiled by inductor (the H200 reached 252k policy steps/s with it, e55410c)
+    # the loop with alike envs side by side in the controller kernel's warps (cfg.controller.qp_group_threads)
+    run env_throughput_grouped "$(capped 100)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
+      --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --group-threads
+    # 4 096 envs with the step math compiled by inductor (the H100 reached 308k policy steps/s with it, 4d48894)
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;

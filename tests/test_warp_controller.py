@@ -608,6 +608,48 @@ def test_two_pass_step_equals_one_pass_bit_for_bit(library):
     assert deferred_steps >= 10, deferred_steps
 
 
+@pytest.mark.slow
+def test_grouped_threads_step_every_env_as_the_identity_order_does(library):
+    """`group_alike` (ControllerConfig.qp_group_threads) reorders which thread steps which env, by contact
+    pattern and last QP iterations; along a closed loop with stance changes, jumps and flights every output
+    and state tensor is bit for bit what the identity order writes, while the order really is another
+    permutation of the envs."""
+    import dataclasses
+
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2, TrackingConfig
+
+    n = 12
+    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True),
+                       ControllerConfig(qp_group_threads=True), tracking=TrackingConfig(capture_graph=False))
+    world.reset(random_start=True)
+    grouped = world.warp_controller
+    plain = WarpLocoJumpController.from_tracked(world, dataclasses.replace(world.controller.cfg,
+                                                                           qp_group_threads=False))
+    assert grouped.group_threads and not plain.group_threads
+    plain.reset(None, world.sim.foot_pos.clone())
+    state = ("time_in_state", "last_contact", "started", "landed", "last_forces", "liftoff_pos", "liftoff_set",
+             "qp_active_set")
+    names = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "desired_acc", "foot_target", "com_pos",
+             "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration", *state)
+    gen = torch.Generator().manual_seed(7)
+    reordered = 0
+    for step in range(200):
+        if step % 5 == 0:      # a policy step: a new residual, and the threads regrouped as TrackedGo2.step does
+            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+            grouped.group_alike()
+            order = grouped.thread_env
+            assert sorted(order.tolist()) == list(range(n))
+            reordered += not torch.equal(order, torch.arange(n))
+        for name in state:
+            getattr(plain, name).copy_(getattr(grouped, name))
+        plain.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+        world.physics_step(world.delta_state, world.delta_feet)   # the grouped controller drives the robots
+        for name in names:
+            assert torch.equal(getattr(grouped, name), getattr(plain, name)), f"{name} differs at step {step}"
+    assert reordered >= 20, reordered
+
+
 # ---------------------------------------------------------------------------------------------------
 # graph safety
 # ---------------------------------------------------------------------------------------------------

@@ -126,6 +126,13 @@ class ControllerConfig:
     # step: the warm path, not the cold solves, is what a thread spends its time on) and the cold pass added
     # 1.1 ms (one serial cold solve per thread).
     qp_deferred_cold_solves: bool = False
+    # Warp backend: at the start of each policy step, order the kernel's threads so that the 32 envs of a GPU
+    # warp are alike (by the schedule's contact pattern, then by the last step's QP iterations), since a warp
+    # runs the union of its threads' branches one after another: on an H100 at 4d48894 a launch of 16384
+    # random stance QPs took 6.3 ms, 5x its slowest problem alone. Each env computes the same either way (bit
+    # for bit, tests/test_warp_controller.py); the gain is unmeasured, so off (`benchmarks/stance_qp.py
+    # --grouped` measures it on the QP alone, `env_throughput.py --group-threads` in the loop).
+    qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
     # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one

@@ -617,6 +617,8 @@ def controller_step_kernel(
     qp_pass: wp.int32,
     deferred_count: wp.array(dtype=wp.int32),       # [1]
     deferred_envs: wp.array(dtype=wp.int32),        # [B]
+    # the env each thread steps in a single or warm pass (a permutation of 0..B-1; see group_alike)
+    thread_env: wp.array(dtype=wp.int64),           # [B]
     # reference library: states [N,T,15] (pos, vel, acc, rpy, omega), contact [N,T,4], lengths [N]
     ref_states: wp.array3d(dtype=wp.float32),
     ref_contact: wp.array3d(dtype=wp.bool),
@@ -678,6 +680,8 @@ def controller_step_kernel(
         if b >= deferred_count[0]:
             return
         b = deferred_envs[b]
+    else:
+        b = int(thread_env[b])
 
     # ---- reference at the pointer (tracker.current) + residual ----
     r = wp.int32(ref_index[b])
@@ -1058,6 +1062,12 @@ class WarpLocoJumpController:
         self.two_pass = bool(cfg.qp_warm_start and cfg.qp_deferred_cold_solves)
         self.deferred_count = torch.zeros(1, dtype=torch.int32, device=dev)
         self.deferred_envs = torch.zeros(B, dtype=torch.int32, device=dev)
+        # the env of each thread (identity unless `group_alike` reorders it), and the sort's scratch
+        self.group_threads = bool(cfg.qp_group_threads)
+        self.thread_env = torch.arange(B, dtype=torch.int64, device=dev)
+        self._group_keys = torch.zeros(B, dtype=torch.int64, device=dev)
+        self._group_sorted_keys = torch.zeros(B, dtype=torch.int64, device=dev)
+        self._leg_bits = torch.tensor([1, 2, 4, 8], dtype=torch.int64, device=dev)
         # outputs
         self.torque = torch.zeros(B, 12, **f32)
         self.forces = torch.zeros(B, 4, 3, **f32)
@@ -1095,7 +1105,7 @@ class WarpLocoJumpController:
                                                 self.foot_target, self.com_pos, self.com_vel, self.contact,
                                                 self.swing_progress, self.stance_duration, self.swing_duration,
                                                 *self.reference)]
-        self._deferred_args = [wrap(self.deferred_count), wrap(self.deferred_envs)]
+        self._deferred_args = [wrap(self.deferred_count), wrap(self.deferred_envs), wrap(self.thread_env)]
         self._input_cache: dict[tuple, object] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
@@ -1244,6 +1254,15 @@ class WarpLocoJumpController:
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], qp_pass, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
         return self.output
+
+    def group_alike(self) -> None:
+        """Reorder the kernel's threads (`thread_env`) so that neighbouring threads, a GPU warp's 32, step alike
+        envs: sorted by the schedule's contact pattern, then by the interior point iterations of their last
+        QP (0: its warm start was accepted). In place, no host sync; each env's step is the same whatever
+        thread runs it. `ControllerConfig.qp_group_threads` calls it once per policy step."""
+        pattern = (self.contact.long() * self._leg_bits).sum(-1)
+        torch.add(self.qp_iterations.long(), pattern, alpha=4096, out=self._group_keys)
+        torch.sort(self._group_keys, stable=True, out=(self._group_sorted_keys, self.thread_env))
 
     def step_tracked(self, world, delta_state: torch.Tensor | None = None, delta_feet: torch.Tensor | None = None,
                      write_ctrl: bool = True) -> ControllerOutput:

@@ -351,6 +351,8 @@ class TrackedGo2:
         call); the RL env reads them per world instead and resets the worlds that overflowed."""
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if self.warp_controller is not None and self.warp_controller.group_threads:
+            self.warp_controller.group_alike()   # outside the graph: torch's sort, once per policy step
         if not self.use_graph:
             out = self._steps(substeps)
         elif substeps not in self._eager_steps_done:
