@@ -148,6 +148,36 @@ def test_desired_acceleration_gains_and_clips():
     torch.testing.assert_close(a[2, 3:], torch.tensor([0.0, 100.0, 0.0], dtype=D64))
 
 
+def test_a_feed_forward_acceleration_residual_is_what_the_position_and_rate_residuals_already_give():
+    """Why go2_locojump has no separate Δa residual (README, issue 13): in the PD law a reference moved by Δp
+    (linear) or Δω (angular) changes the desired acceleration by exactly kp_pos Δp and kd_rot Δω, the same
+    as a feed-forward Δa of that size, at any state, with the Go2 controller's gains. The clips are opened
+    here: they act on the sum, the same in both, so what is compared is the law they act on."""
+    from locojump.controllers.locojump_controller import ControllerConfig
+
+    cfg = ControllerConfig()
+    wide = (1e6, 1e6, 1e6)
+    gains = PDGains(kp_pos=torch.tensor(cfg.kp_pos, dtype=D64), kd_vel=torch.tensor(cfg.kd_vel, dtype=D64),
+                    kp_rot=torch.tensor(cfg.kp_rot, dtype=D64), kd_rot=torch.tensor(cfg.kd_rot, dtype=D64),
+                    lin_acc_min=tuple(-v for v in wide), lin_acc_max=wide, ang_acc_max=wide)
+    gen = torch.Generator().manual_seed(4)
+
+    def draw(scale):
+        return scale * (2 * torch.rand(256, 3, generator=gen, dtype=D64) - 1)
+
+    com_pos, com_vel, rpy, omega = draw(0.02), draw(0.1), draw(0.1), draw(0.3)
+    ref_pos, ref_vel, ref_acc, ref_rpy, ref_omega = draw(0.02), draw(0.1), draw(1.0), draw(0.1), draw(0.3)
+    d_pos, d_omega = draw(0.05), draw(0.5)       # the residual's clip: delta_pos 5 cm, delta_omega 0.5 rad/s
+    state = (com_pos, com_vel, rpy_to_matrix(rpy), omega)
+    moved = desired_acceleration(*state, ref_pos + d_pos, ref_vel, ref_acc, ref_rpy, ref_omega + d_omega,
+                                 gains=gains)
+    feed_forward = desired_acceleration(*state, ref_pos, ref_vel, ref_acc + gains.kp_pos * d_pos, ref_rpy,
+                                        ref_omega, ref_ang_acc=gains.kd_rot * d_omega, gains=gains)
+    torch.testing.assert_close(moved, feed_forward, atol=1e-12, rtol=0)
+    unmoved = desired_acceleration(*state, ref_pos, ref_vel, ref_acc, ref_rpy, ref_omega, gains=gains)
+    assert (moved - unmoved).abs().max() > 1.0    # the residuals did move it
+
+
 def test_rotation_error_is_world_frame_log():
     gen = torch.Generator().manual_seed(2)
     e = torch.randn(500, 3, generator=gen, dtype=D64)
