@@ -87,16 +87,36 @@ def quality(data: dict[str, torch.Tensor], qp: FusedStanceQP) -> dict:
             "iterations_mean": float(it.mean()), "iterations_max": int(it.max())}
 
 
-def bench_cpu(B: int, repeats: int) -> dict:
-    data = instances(B)
-    qp = FusedStanceQP(B, "cpu", **CONSTANTS)
-    args = [data[k] for k in ARGS]
+def cpu_solve_times(qp: FusedStanceQP, args: list[torch.Tensor], repeats: int) -> list[float]:
+    """Seconds of each of `repeats` solves of `args`, after one untimed solve (first touch)."""
     qp.solve(*args)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         qp.solve(*args)
         times.append(time.perf_counter() - t0)
+    return times
+
+
+def captured_solve(qp: FusedStanceQP, args: list[torch.Tensor], warmups: int = 3) -> torch.cuda.CUDAGraph:
+    """One solve of `args` captured as a CUDA graph, after `warmups` solves off the capture stream."""
+    side = torch.cuda.Stream()
+    side.wait_stream(torch.cuda.current_stream())
+    with torch.cuda.stream(side):  # warm-up off the capture stream
+        for _ in range(warmups):
+            qp.solve(*args)
+    torch.cuda.current_stream().wait_stream(side)
+    torch.cuda.synchronize()
+    graph = torch.cuda.CUDAGraph()
+    with torch.cuda.graph(graph):
+        qp.solve(*args)
+    return graph
+
+
+def bench_cpu(B: int, repeats: int) -> dict:
+    data = instances(B)
+    qp = FusedStanceQP(B, "cpu", **CONSTANTS)
+    times = cpu_solve_times(qp, [data[k] for k in ARGS], repeats)
     return {"B": B, "seconds": min(times), "seconds_median": float(np.median(times)), **quality(data, qp)}
 
 
@@ -104,13 +124,7 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
     data = instances(B)
     dev = [v.cuda() for v in (data[k] for k in ARGS)]
     qp = FusedStanceQP(B, "cuda", block_dim=block_dim, **CONSTANTS)
-    side = torch.cuda.Stream()
-    side.wait_stream(torch.cuda.current_stream())
-    with torch.cuda.stream(side):  # warm-up off the capture stream
-        for _ in range(3):
-            qp.solve(*dev)
-    torch.cuda.current_stream().wait_stream(side)
-    torch.cuda.synchronize()
+    graph = captured_solve(qp, dev)   # one solve, replays timed with CUDA events below
     # plain launches (host overhead included): a loop of solves, then one that waits for each
     t0 = time.perf_counter()
     for _ in range(repeats):
@@ -123,10 +137,6 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
         qp.solve(*dev)
         torch.cuda.synchronize()
         synced.append(time.perf_counter() - t0)
-    # one solve captured in a CUDA graph, replays timed with events
-    graph = torch.cuda.CUDAGraph()
-    with torch.cuda.graph(graph):
-        qp.solve(*dev)
     times = time_cuda_graph(graph, repeats)
     return {"B": B, "block_dim": qp.block_dim, "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
@@ -181,24 +191,8 @@ def grouped_order(contact: torch.Tensor, iterations: torch.Tensor | None = None)
 def _solve_seconds(qp: FusedStanceQP, args: list[torch.Tensor], repeats: int) -> float:
     """Median seconds of one solve of `args`: CUDA graph replays on a GPU, plain calls on the CPU."""
     if qp.device.type != "cuda":
-        qp.solve(*args)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            qp.solve(*args)
-            times.append(time.perf_counter() - t0)
-        return float(np.median(times))
-    side = torch.cuda.Stream()
-    side.wait_stream(torch.cuda.current_stream())
-    with torch.cuda.stream(side):  # warm-up off the capture stream
-        for _ in range(3):
-            qp.solve(*args)
-    torch.cuda.current_stream().wait_stream(side)
-    torch.cuda.synchronize()
-    graph = torch.cuda.CUDAGraph()
-    with torch.cuda.graph(graph):
-        qp.solve(*args)
-    return float(np.median(time_cuda_graph(graph, repeats)))
+        return float(np.median(cpu_solve_times(qp, args, repeats)))
+    return float(np.median(time_cuda_graph(captured_solve(qp, args), repeats)))
 
 
 def bench_grouped(B: int, repeats: int, device: str) -> dict:
@@ -340,14 +334,7 @@ def bench_warm_cuda(source: str, batches: Iterator[list[torch.Tensor]], constant
     solvers, replays = {}, {}
     for warm_start in (True, False):
         qp = FusedStanceQP(B, "cuda", warm_start=warm_start, **constants)
-        side = torch.cuda.Stream()
-        side.wait_stream(torch.cuda.current_stream())
-        with torch.cuda.stream(side):  # warm-up off the capture stream
-            qp.solve(*static)
-        torch.cuda.current_stream().wait_stream(side)
-        graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph):
-            qp.solve(*static)
+        graph = captured_solve(qp, static, warmups=1)
         torch.cuda.synchronize()
         qp.reset_warm_start()  # the warm-up and capture solved the first batch: start the sequence afresh
         solvers[warm_start], replays[warm_start] = qp, graph

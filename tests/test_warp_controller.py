@@ -558,47 +558,59 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
     assert hit_rate >= 0.8
 
 
+_STATE_NAMES = ("time_in_state", "last_contact", "started", "landed", "last_forces", "liftoff_pos", "liftoff_set",
+                "qp_active_set")
+_STEP_NAMES = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "desired_acc", "foot_target", "com_pos",
+               "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration", *_STATE_NAMES)
+
+
+def _world_and_twin(library, n: int, **option: bool):
+    """An `n`-env closed loop driven by a Warp controller with the ControllerConfig `option` set, and a second
+    controller of the same world with it unset: (world, driving controller, twin)."""
+    import dataclasses
+
+    from locojump.envs.sim import SimConfig
+    from locojump.envs.tracking import TrackedGo2, TrackingConfig
+
+    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True), ControllerConfig(**option),
+                       tracking=TrackingConfig(capture_graph=False))
+    world.reset(random_start=True)
+    twin = WarpLocoJumpController.from_tracked(
+        world, dataclasses.replace(world.controller.cfg, **{k: False for k in option}))
+    twin.reset(None, world.sim.foot_pos.clone())
+    return world, world.warp_controller, twin
+
+
+def _step_both_and_compare(world, driving, twin, step: int):
+    """One physics step: the twin computes from the driving controller's state (copied in), then the driving
+    controller steps the robots; every output and state tensor must be equal bit for bit. Returns the twin's
+    output."""
+    for name in _STATE_NAMES:
+        getattr(twin, name).copy_(getattr(driving, name))
+    expected = twin.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+    world.physics_step(world.delta_state, world.delta_feet)
+    for name in _STEP_NAMES:
+        assert torch.equal(getattr(driving, name), getattr(twin, name)), f"{name} differs at step {step}"
+    for a, b in zip(driving.reference, twin.reference, strict=True):
+        assert torch.equal(a, b)
+    return expected
+
+
 @pytest.mark.slow
 def test_two_pass_step_equals_one_pass_bit_for_bit(library):
     """The two-launch step (a warm pass deferring every env whose QP needs the interior point, then a cold
     pass over those alone) writes exactly what one launch writes, every output and every state tensor, along
     a closed loop with stance changes, jumps and flights; the deferred list holds exactly the envs solved
     cold."""
-    import dataclasses
-
-    from locojump.envs.sim import SimConfig
-    from locojump.envs.tracking import TrackedGo2, TrackingConfig
-
     n = 12
-    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True),
-                       ControllerConfig(qp_deferred_cold_solves=True), tracking=TrackingConfig(capture_graph=False))
-    world.reset(random_start=True)
-    two = world.warp_controller
-    one = WarpLocoJumpController.from_tracked(world, dataclasses.replace(world.controller.cfg,
-                                                                         qp_deferred_cold_solves=False))
+    world, two, one = _world_and_twin(library, n, qp_deferred_cold_solves=True)
     assert two.two_pass and not one.two_pass
-    one.reset(None, world.sim.foot_pos.clone())
     gen = torch.Generator().manual_seed(5)
     deferred_steps = 0
     for step in range(300):
         if step % 5 == 0:
             world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
-        state_before = [t.clone() for t in (two.time_in_state, two.last_contact, two.started, two.landed,
-                                            two.last_forces, two.liftoff_pos, two.liftoff_set, two.qp_active_set)]
-        for src, dst in zip(state_before, (one.time_in_state, one.last_contact, one.started, one.landed,
-                                           one.last_forces, one.liftoff_pos, one.liftoff_set, one.qp_active_set),
-                            strict=True):
-            dst.copy_(src)
-        expected = one.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
-        world.physics_step(world.delta_state, world.delta_feet)   # the two-pass controller drives the robots
-        names = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "desired_acc", "foot_target",
-                 "com_pos", "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration",
-                 "time_in_state", "last_contact", "started", "landed", "last_forces", "liftoff_pos",
-                 "liftoff_set", "qp_active_set")
-        for name in names:
-            assert torch.equal(getattr(two, name), getattr(one, name)), f"{name} differs at step {step}"
-        for a, b in zip(two.reference, one.reference, strict=True):
-            assert torch.equal(a, b)
+        expected = _step_both_and_compare(world, two, one, step)   # the two-pass controller drives the robots
         has_qp = expected.forces[..., 2].abs().sum(-1) > 0
         cold = has_qp & (one.qp_warm != int(WarmStart.ACCEPTED))
         count = int(two.deferred_count[0])
@@ -614,24 +626,9 @@ def test_grouped_threads_step_every_env_as_the_identity_order_does(library):
     pattern and last QP iterations; along a closed loop with stance changes, jumps and flights every output
     and state tensor is bit for bit what the identity order writes, while the order really is another
     permutation of the envs."""
-    import dataclasses
-
-    from locojump.envs.sim import SimConfig
-    from locojump.envs.tracking import TrackedGo2, TrackingConfig
-
     n = 12
-    world = TrackedGo2(library, SimConfig(num_envs=n, device="cpu", use_graph=True),
-                       ControllerConfig(qp_group_threads=True), tracking=TrackingConfig(capture_graph=False))
-    world.reset(random_start=True)
-    grouped = world.warp_controller
-    plain = WarpLocoJumpController.from_tracked(world, dataclasses.replace(world.controller.cfg,
-                                                                           qp_group_threads=False))
+    world, grouped, plain = _world_and_twin(library, n, qp_group_threads=True)
     assert grouped.group_threads and not plain.group_threads
-    plain.reset(None, world.sim.foot_pos.clone())
-    state = ("time_in_state", "last_contact", "started", "landed", "last_forces", "liftoff_pos", "liftoff_set",
-             "qp_active_set")
-    names = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "desired_acc", "foot_target", "com_pos",
-             "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration", *state)
     gen = torch.Generator().manual_seed(7)
     reordered = 0
     for step in range(200):
@@ -641,12 +638,7 @@ def test_grouped_threads_step_every_env_as_the_identity_order_does(library):
             order = grouped.thread_env
             assert sorted(order.tolist()) == list(range(n))
             reordered += not torch.equal(order, torch.arange(n))
-        for name in state:
-            getattr(plain, name).copy_(getattr(grouped, name))
-        plain.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
-        world.physics_step(world.delta_state, world.delta_feet)   # the grouped controller drives the robots
-        for name in names:
-            assert torch.equal(getattr(grouped, name), getattr(plain, name)), f"{name} differs at step {step}"
+        _step_both_and_compare(world, grouped, plain, step)       # the grouped controller drives the robots
     assert reordered >= 20, reordered
 
 
