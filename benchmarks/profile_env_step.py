@@ -3,7 +3,7 @@
     python benchmarks/profile_env_step.py --device cuda --num_envs 4096      # the GPU table
     python benchmarks/profile_env_step.py --device cpu --num_envs 16 --steps 5
 
-Per policy step (zero actions, after the warm-up steps that capture the physics loop):
+Per policy step (zero actions unless `--random-actions`, after the warm-up steps that capture the physics loop):
   * `policy_step_ms`: wall time, without the profiler, synchronised;
   * `host_return_ms`: how long `env.step` takes to return without a final synchronisation, i.e. the
     host's own time when nothing in the step waits for the GPU;
@@ -30,6 +30,7 @@ import sys
 import time
 import warnings
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -53,7 +54,7 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, int]:
+def _torch_sync_sites(step: Callable[[], None]) -> dict[str, int]:
     """file:line of the innermost LocoJump frame -> torch calls that synchronised there, over one step."""
     sites: dict[str, int] = defaultdict(int)
 
@@ -65,7 +66,7 @@ def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, i
         warnings.showwarning = record
         torch.cuda.set_sync_debug_mode("warn")
         try:
-            env.step(actions)
+            step()
             torch.cuda.synchronize()
         finally:
             torch.cuda.set_sync_debug_mode("default")
@@ -75,12 +76,12 @@ def _torch_sync_sites(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, i
 STREAM_SYNC_CALLS = ("cudaStreamSynchronize", "cuStreamSynchronize")
 
 
-def _stream_sync_callers(env: Go2LocoJumpEnv, actions: torch.Tensor) -> dict[str, int]:
+def _stream_sync_callers(step: Callable[[], None]) -> dict[str, int]:
     """Who issued each stream synchronisation of one step: the innermost LocoJump function, the innermost
     aten op ("no aten op": Warp or MuJoCo Warp, say) and the direct caller around the call (profiler with
     Python stacks). `torch_sync_sites` sees only torch's calls; this sees every one."""
     with profile(activities=[ProfilerActivity.CPU, ProfilerActivity.CUDA], with_stack=True) as prof:
-        env.step(actions)
+        step()
         torch.cuda.synchronize()
     callers: dict[str, int] = defaultdict(int)
     for event in prof.events():
@@ -105,43 +106,69 @@ def _top(rows: dict[str, list[float]], steps: int, top: int, unit_key: str) -> l
             for name, (count, total) in ranked]
 
 
+def _launch_times(prof, name: str) -> dict | None:
+    """Device time of each launch of the kernels whose name contains `name`: median, 90th percentile and
+    largest (ms). In the loop a launch lasts as long as its slowest thread, so the spread over the launches
+    of a rollout says how often a hard solve lands in the batch."""
+    times = [event.time_range.elapsed_us() / 1e3 for event in prof.events()
+             if event.device_type == DeviceType.CUDA and name in event.name]
+    if not times:
+        return None
+    ordered = torch.tensor(sorted(times), dtype=torch.float64)
+    return {"launches": len(times), "median_ms": float(ordered.median()),
+            "p90_ms": float(ordered[int(0.9 * (len(times) - 1))]), "max_ms": float(ordered[-1])}
+
+
 def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_size: int, top: int,
-                 compile_backend: str | None = None, two_pass_qp: bool = False) -> dict:
+                 compile_backend: str | None = None, two_pass_qp: bool = False, random_actions: bool = False,
+                 group_threads: bool = False) -> dict:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
     cfg.controller.qp_deferred_cold_solves = two_pass_qp
+    cfg.controller.qp_group_threads = group_threads
     env = Go2LocoJumpEnv(cfg, device, library=build_library(cfg, library_size, device))
     actions = torch.zeros(num_envs, NUM_ACTIONS, device=device)
-    for _ in range(warmup):        # the first steps load the kernels and capture the physics loop
+    if random_actions:
+        # a new N(0, 1) draw per env before each step, PPO's initial exploration (std 1), as env_throughput's
+        # random rows: the residuals move every env's reference and feet, so the stance QPs are a training
+        # batch's, not the zero policy's (one more kernel per step in the tables)
+        generator = torch.Generator(device=device).manual_seed(0)
+
+    def step() -> None:
+        if random_actions:
+            actions.normal_(generator=generator)
         env.step(actions)
+
+    for _ in range(warmup):        # the first steps load the kernels and capture the physics loop
+        step()
     _sync(device)
 
     start = time.perf_counter()
     for _ in range(steps):
-        env.step(actions)
+        step()
     _sync(device)
     policy_step_ms = (time.perf_counter() - start) / steps * 1e3
     host_return = []
     for _ in range(steps):
         _sync(device)
         start = time.perf_counter()
-        env.step(actions)
+        step()
         host_return.append(time.perf_counter() - start)
     _sync(device)
 
     counter = HostReadCounter()
     with counter:
-        env.step(actions)
+        step()
     _sync(device)
 
     cuda = device.startswith("cuda")
-    sync_sites = _torch_sync_sites(env, actions) if cuda else None
-    sync_callers = _stream_sync_callers(env, actions) if cuda else None
+    sync_sites = _torch_sync_sites(step) if cuda else None
+    sync_callers = _stream_sync_callers(step) if cuda else None
     activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
     with profile(activities=activities) as prof:
         for _ in range(steps):
-            env.step(actions)
+            step()
         _sync(device)
 
     host_ops: dict[str, list[float]] = defaultdict(lambda: [0, 0.0])
@@ -165,6 +192,8 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "device": device_name(device),
         "compile_backend": compile_backend,
         "qp_deferred_cold_solves": two_pass_qp,
+        "qp_group_threads": group_threads,
+        "actions": "random N(0, 1), fixed" if random_actions else "zero",
         "torch": torch.__version__,
         "steps_profiled": steps,
         "policy_step_ms": policy_step_ms,
@@ -184,6 +213,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
             "gpu_busy_ms_per_step": busy_us / steps / 1e3,
             "gpu_busy_fraction": busy_us / steps / 1e3 / policy_step_ms,
             "top_kernels_by_device_time": _top(kernels, steps, top, "device_ms_per_step"),
+            "controller_kernel_per_launch": _launch_times(prof, "controller_step_kernel"),
             "stream_syncs_per_step": sum(host_ops[name][0] for name in STREAM_SYNC_CALLS) / steps,
             "torch_sync_sites": sync_sites,
             "stream_sync_callers": sync_callers,
@@ -203,6 +233,11 @@ def main() -> None:
     parser.add_argument("--compile-backend", default=None, help="cfg.env.compile_backend (default: eager)")
     parser.add_argument("--two-pass-qp", action="store_true",
                         help="the controller step as a warm and a cold pass (cfg.controller.qp_deferred_cold_solves)")
+    parser.add_argument("--random-actions", action="store_true",
+                        help="a new N(0, 1) action per env at each step instead of zeros (a training batch's QPs)")
+    parser.add_argument("--group-threads", action="store_true",
+                        help="alike envs side by side in the controller kernel's warps "
+                             "(cfg.controller.qp_group_threads)")
     args = parser.parse_args()
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device here; allowed on this machine: --device cpu")
@@ -212,7 +247,8 @@ def main() -> None:
     for n in sizes:
         emit({"benchmark": "profile_env_step", **profile_step(n, args.device, args.steps, args.warmup,
                                                               args.library, args.top, args.compile_backend,
-                                                              args.two_pass_qp)})
+                                                              args.two_pass_qp, args.random_actions,
+                                                              args.group_threads)})
 
 
 if __name__ == "__main__":

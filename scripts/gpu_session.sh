@@ -13,6 +13,10 @@
 #   verify: for a session left with ~10 device minutes on a fresh machine (LIMIT >= 590 for every step): 4096 and 16384 envs (policy steps/s, PPO
 #           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
 #           4096 envs, one GPU thread's QP latency per instance, then 4096 envs with inductor (no training)
+#   profile: the profile of one policy step at 4096 and 16384 envs, zero and random actions, each with and without
+#           alike envs side by side in the controller kernel's warps (cfg.controller.qp_group_threads): the
+#           controller kernel's time per launch in the loop is the stance QP's as training runs it (after verify,
+#           warm: the kernels are compiled)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -30,9 +34,9 @@
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | verify | bench | quick | train | sweep | eval}
-case $stage in first|measure|verify|bench|quick|train|sweep|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, bench, quick, train, sweep, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | verify | profile | bench | quick | train | sweep | eval}
+case $stage in first|measure|verify|profile|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
@@ -120,6 +124,16 @@ case $stage in
     # 4 096 envs with the step math compiled by inductor (the H100 reached 308k policy steps/s with it, 4d48894)
     run env_throughput_inductor $(( $(left) - 5 )) python benchmarks/env_throughput.py --no-cpu --sizes 4096 \
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
+    ;;
+  profile)
+    # random actions first: a training batch's QPs (the residuals move every env's reference and feet) are what
+    # the <= 1 ms target is about; zero actions compare with the earlier profiles
+    for actions in random zero; do
+      flag=$([ $actions = random ] && echo --random-actions)
+      run "profile_$actions" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda --num_envs 4096 16384 $flag
+      run "profile_${actions}_grouped" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda \
+        --num_envs 4096 16384 $flag --group-threads
+    done
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py
