@@ -121,12 +121,13 @@ def _launch_times(prof, name: str) -> dict | None:
 
 def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_size: int, top: int,
                  compile_backend: str | None = None, two_pass_qp: bool = False, random_actions: bool = False,
-                 group_threads: bool = False) -> dict:
+                 group_threads: bool = False, warm_across_switches: bool = False) -> dict:
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
     cfg.controller.qp_deferred_cold_solves = two_pass_qp
     cfg.controller.qp_group_threads = group_threads
+    cfg.controller.qp_warm_across_leg_switches = warm_across_switches
     env = Go2LocoJumpEnv(cfg, device, library=build_library(cfg, library_size, device))
     actions = torch.zeros(num_envs, NUM_ACTIONS, device=device)
     if random_actions:
@@ -193,6 +194,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "compile_backend": compile_backend,
         "qp_deferred_cold_solves": two_pass_qp,
         "qp_group_threads": group_threads,
+        "qp_warm_across_leg_switches": warm_across_switches,
         "actions": "random N(0, 1), fixed" if random_actions else "zero",
         "torch": torch.__version__,
         "steps_profiled": steps,
@@ -238,6 +240,9 @@ def main() -> None:
     parser.add_argument("--group-threads", action="store_true",
                         help="alike envs side by side in the controller kernel's warps "
                              "(cfg.controller.qp_group_threads)")
+    parser.add_argument("--warm-across-switches", action="store_true",
+                        help="warm-start the QP across touchdowns and lift-offs too "
+                             "(cfg.controller.qp_warm_across_leg_switches)")
     args = parser.parse_args()
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device here; allowed on this machine: --device cpu")
@@ -248,7 +253,7 @@ def main() -> None:
         emit({"benchmark": "profile_env_step", **profile_step(n, args.device, args.steps, args.warmup,
                                                               args.library, args.top, args.compile_backend,
                                                               args.two_pass_qp, args.random_actions,
-                                                              args.group_threads)})
+                                                              args.group_threads, args.warm_across_switches)})
 
 
 if __name__ == "__main__":

@@ -13,10 +13,10 @@
 #   verify: for a session left with ~10 device minutes on a fresh machine (LIMIT >= 590 for every step): 4096 and 16384 envs (policy steps/s, PPO
 #           at 4096), the CUDA checks on the kernels that compiled, the controller kernel against its stance QP at
 #           4096 envs, one GPU thread's QP latency per instance, then 4096 envs with inductor (no training)
-#   profile: the profile of one policy step at 4096 and 16384 envs, zero and random actions, each with and without
-#           alike envs side by side in the controller kernel's warps (cfg.controller.qp_group_threads): the
-#           controller kernel's time per launch in the loop is the stance QP's as training runs it (after verify,
-#           warm: the kernels are compiled)
+#   profile: the profile of one policy step at 4096 and 16384 envs with random actions, as is and with the controller's
+#           options that cut a warp's cold QP solves (cfg.controller.qp_deferred_cold_solves,
+#           qp_warm_across_leg_switches, both): the controller kernel's time per launch in the loop is the stance
+#           QP's as training runs it
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -126,13 +126,17 @@ case $stage in
       --ppo 4096 --steps 10 --repeats 10 --ppo-iterations 2 --compile-backend inductor
     ;;
   profile)
-    # random actions first: a training batch's QPs (the residuals move every env's reference and feet) are what
-    # the <= 1 ms target is about; zero actions compare with the earlier profiles
-    for actions in random zero; do
-      flag=$([ $actions = random ] && echo --random-actions)
-      run "profile_$actions" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda --num_envs 4096 16384 $flag
-      run "profile_${actions}_grouped" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda \
-        --num_envs 4096 16384 $flag --group-threads
+    # A training batch's QPs (random actions: the residuals move every env's reference and feet) are what the
+    # <= 1 ms target is about. At f34d92b (H100) the controller kernel took 4.4 ms per launch at 16384 envs
+    # there, and alike envs side by side (qp_group_threads) did not change it; these variants cut the cold
+    # solves a warp waits for: the deferred cold pass, the warm start across leg switches, and both
+    for variant in plain two_pass across two_pass_across; do
+      case $variant in
+        plain) flags= ;; two_pass) flags=--two-pass-qp ;; across) flags=--warm-across-switches ;;
+        two_pass_across) flags="--two-pass-qp --warm-across-switches" ;;
+      esac
+      run "profile_random_$variant" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda \
+        --num_envs 4096 16384 --random-actions $flags
     done
     ;;
   bench)

@@ -58,6 +58,7 @@ from locojump.controllers.kinematics import (
 )
 from locojump.controllers.limits import available_torque as torch_available_torque
 from locojump.controllers.locojump_controller import ControllerConfig
+from locojump.controllers.qp_solver import QPStatus
 from locojump.controllers.rotations import quat_to_matrix as torch_quat_to_matrix
 from locojump.controllers.rotations import rotation_error as torch_rotation_error
 from locojump.controllers.stance_qp_kernel import WarmStart
@@ -640,6 +641,42 @@ def test_grouped_threads_step_every_env_as_the_identity_order_does(library):
             reordered += not torch.equal(order, torch.arange(n))
         _step_both_and_compare(world, grouped, plain, step)       # the grouped controller drives the robots
     assert reordered >= 20, reordered
+
+
+@pytest.mark.slow
+def test_warm_tries_across_leg_switches_find_the_cold_optimum(library):
+    """ControllerConfig.qp_warm_across_leg_switches: where a touchdown or lift-off changed the stance legs,
+    the previous active set moved to the new legs (warm_set_on_legs) is tried instead of a cold solve. Along a
+    closed loop with stance changes, jumps and flights, fed the same states, the forces are those of the
+    controller without the option: bit for bit where the legs did not change (the same word), to the
+    solver's tolerance at the switches (both answers are verified KKT points); and the switches take the
+    warm set, half of them in this loop."""
+    n = 12
+    world, across, plain = _world_and_twin(library, n, qp_warm_across_leg_switches=True)
+    gen = torch.Generator().manual_seed(9)
+    switches = accepted = 0
+    for step in range(300):
+        if step % 5 == 0:
+            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+        for name in _STATE_NAMES:
+            getattr(plain, name).copy_(getattr(across, name))
+        had_set = across.qp_active_set != 0
+        plain.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
+        world.physics_step(world.delta_state, world.delta_feet)   # the controller with the option drives
+        solved = plain.qp_status == int(QPStatus.SOLVED)
+        assert torch.equal(across.qp_status[solved], plain.qp_status[solved]), f"step {step}"
+        same_legs = plain.qp_warm != int(WarmStart.NONE)
+        assert torch.equal(across.forces[same_legs], plain.forces[same_legs]), f"step {step}"
+        assert torch.equal(across.qp_warm[same_legs], plain.qp_warm[same_legs]), f"step {step}"
+        torch.testing.assert_close(across.forces, plain.forces, atol=1e-3, rtol=1e-4, msg=f"step {step}")
+        has_qp = plain.forces[..., 2].abs().sum(-1) > 0
+        switch = has_qp & had_set & ~same_legs
+        switches += int(switch.sum())
+        accepted += int((switch & (across.qp_warm == int(WarmStart.ACCEPTED))).sum())
+    # the option really tries there: 53 of 109 switches took the warm set in this loop (the rest were rejected
+    # and solved cold, with the same forces)
+    assert switches >= 20, switches
+    assert accepted >= 0.3 * switches, (accepted, switches)
 
 
 # ---------------------------------------------------------------------------------------------------

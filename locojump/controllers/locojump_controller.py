@@ -126,6 +126,11 @@ class ControllerConfig:
     # step: the warm path, not the cold solves, is what a thread spends its time on) and the cold pass added
     # 1.1 ms (one serial cold solve per thread).
     qp_deferred_cold_solves: bool = False
+    # Warp backend with qp_warm_start: where a touchdown or lift-off changed the stance legs, try the previous
+    # active set on the legs still down (stance_qp_kernel.warm_set_on_legs) instead of solving cold. The answer
+    # is still a verified KKT point (the polish's acceptance test), so the optimum to rounding; what it changes
+    # is how many solves of a step run the interior point. Off until measured on a GPU (benchmarks/RESULTS.md).
+    qp_warm_across_leg_switches: bool = False
     # Warp backend: at the start of each policy step, order the kernel's threads so that the 32 envs of a GPU
     # warp are alike (by the schedule's contact pattern, then by the last step's QP iterations), since a warp
     # runs the union of its threads' branches one after another: on an H100 at 4d48894 a launch of 16384

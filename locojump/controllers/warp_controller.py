@@ -63,6 +63,7 @@ from locojump.controllers.stance_qp_kernel import (
     mat123f,
     solve_stance_qp,
     vec12f,
+    warm_set_on_legs,
 )
 from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
@@ -157,6 +158,7 @@ class ControllerParams:
     early_lift_off_window: wp.float32
     qp_torque_limits: wp.int32
     qp_warm_start: wp.int32        # the stance QP starts from the env's previous active set (qp_active_set)
+    qp_warm_across_leg_switches: wp.int32  # ... also where the stance legs changed (warm_set_on_legs)
     torque_speed_limit: wp.int32
     # ---- swing legs ----
     flight_clearance: wp.float32
@@ -799,10 +801,12 @@ def controller_step_kernel(
         desired_acc[b, c] = acc_lin[c]
         desired_acc[b, 3 + c] = acc_ang[c]
     # the warm start: the previous step's active set (it fits only the same QP legs: a touchdown or
-    # lift-off solves cold; a reset zeroes it)
+    # lift-off solves cold unless qp_warm_across_leg_switches moves the set to the new legs; a reset zeroes it)
     warm_set = wp.int64(NO_WARM_SET)
     if p.qp_warm_start != 0:
         warm_set = qp_active_set[b]
+        if p.qp_warm_across_leg_switches != 0:
+            warm_set = warm_set_on_legs(warm_set, qp_contact)
     # the cold pass skips a warm try the warm pass rejected (it leaves no trace: the same cold solve)
     rejected = qp_pass == _QP_COLD_PASS and qp_warm[b] == WP_WARM_REJECTED
     if rejected:
@@ -974,6 +978,7 @@ def make_controller_params(cfg: ControllerConfig, horizon_steps: int, horizon_sp
     p.early_lift_off_window = float(cfg.early_lift_off_window or 0.0)
     p.qp_torque_limits = int(cfg.qp_torque_limits)
     p.qp_warm_start = int(cfg.qp_warm_start)
+    p.qp_warm_across_leg_switches = int(cfg.qp_warm_across_leg_switches)
     p.torque_speed_limit = int(cfg.torque_speed_limit)
     p.flight_clearance = float(cfg.flight_clearance)
     p.swing_clearance = float(sw.clearance)
