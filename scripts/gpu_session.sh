@@ -16,7 +16,7 @@
 #   profile: the profile of one policy step at 4096 and 16384 envs with random actions, as is and with the controller's
 #           options that cut a warp's cold QP solves (cfg.controller.qp_deferred_cold_solves,
 #           qp_warm_across_leg_switches, both): the controller kernel's time per launch in the loop is the stance
-#           QP's as training runs it
+#           QP's as training runs it (PROFILE_ENVS: the env counts, default "4096 16384")
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -135,8 +135,8 @@ case $stage in
         plain) flags= ;; two_pass) flags=--two-pass-qp ;; across) flags=--warm-across-switches ;;
         two_pass_across) flags="--two-pass-qp --warm-across-switches" ;;
       esac
-      run "profile_random_$variant" "$(capped 150)" python benchmarks/profile_env_step.py --device cuda \
-        --num_envs 4096 16384 --random-actions $flags
+      run "profile_random_$variant" "$(capped 300)" python benchmarks/profile_env_step.py --device cuda \
+        --num_envs ${PROFILE_ENVS:-4096 16384} --random-actions $flags
     done
     ;;
   bench)
