@@ -121,22 +121,26 @@ class ControllerConfig:
     # Warp backend with qp_warm_start: True makes a controller step two launches, a warm pass over all envs
     # that defers each env whose QP needs the interior point (no warm set that fits, or a rejected try), then
     # a cold pass over the deferred envs alone, so that a GPU warp of warm envs does not wait for one cold
-    # solve. The same answers bit for bit (tests/test_warp_controller.py). Off: measured on an H200 at 4096
-    # envs (benchmarks/RESULTS.md), the warm pass alone cost as much as the one launch (2.2 ms per physics
-    # step: the warm path, not the cold solves, is what a thread spends its time on) and the cold pass added
-    # 1.1 ms (one serial cold solve per thread).
+    # solve. The same answers bit for bit (tests/test_warp_controller.py). Off: it costs more than it saves
+    # (benchmarks/RESULTS.md). On an H200 at 4096 envs (e55410c, zero actions) the warm pass alone cost as
+    # much as the one launch and the cold pass added 1.1 ms; at 16384 envs with random actions (a169aec) the
+    # controller took 30.3 against 24.6 ms per policy step: the cold pass over ~5 % of the envs alone lasts
+    # longer than the single launch's median (4.2 ms).
     qp_deferred_cold_solves: bool = False
     # Warp backend with qp_warm_start: where a touchdown or lift-off changed the stance legs, try the previous
     # active set on the legs still down (stance_qp_kernel.warm_set_on_legs) instead of solving cold. The answer
     # is still a verified KKT point (the polish's acceptance test), so the optimum to rounding; what it changes
-    # is how many solves of a step run the interior point. Off until measured on a GPU (benchmarks/RESULTS.md).
+    # is how many solves of a step run the interior point. Off: on an H200 at 16384 envs with random actions
+    # (a169aec) the controller took 24.0 against 24.6 ms per policy step, within the run-to-run spread
+    # (benchmarks/RESULTS.md): on the CPU it turns 4.6 % cold solves into 0.2 % but rejects 2.9 % more tries.
     qp_warm_across_leg_switches: bool = False
     # Warp backend: at the start of each policy step, order the kernel's threads so that the 32 envs of a GPU
     # warp are alike (by the schedule's contact pattern, then by the last step's QP iterations), since a warp
-    # runs the union of its threads' branches one after another: on an H100 at 4d48894 a launch of 16384
-    # random stance QPs took 6.3 ms, 5x its slowest problem alone. Each env computes the same either way (bit
-    # for bit, tests/test_warp_controller.py); the gain is unmeasured, so off (`benchmarks/stance_qp.py
-    # --grouped` measures it on the QP alone, `env_throughput.py --group-threads` in the loop).
+    # runs the union of its threads' branches one after another. Each env computes the same either way (bit
+    # for bit, tests/test_warp_controller.py). Off: on an H100 at f34d92b, 16384 random QPs grouped by their
+    # own contact pattern and iterations ran 2.1x faster (`benchmarks/stance_qp.py --grouped`), but in the
+    # loop the last step's iterations do not predict this step's cold solves, and the controller kernel took
+    # as long at 16384 envs and 15 % longer at 4096 (`profile_env_step.py --group-threads`, RESULTS.md).
     qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and

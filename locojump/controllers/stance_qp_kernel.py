@@ -439,7 +439,8 @@ def warm_set_on_legs(warm_set: wp.int64, contact: wp.vec4i) -> wp.int64:
 
     Why: :func:`solve_stance_qp` tries a warm set only for the stance legs it was made for, so every touchdown
     and lift-off solves cold; given this word instead it tries the old set there too (accepted at 71 % of the
-    leg switches of a trot <-> jump rollout, rejected at 28 %, see the fit test in solve_stance_qp)."""
+    leg switches of a trot <-> jump rollout, at 49 % in tests/test_warp_controller.py's loop with random
+    residuals). ControllerConfig.qp_warm_across_leg_switches uses it; off, since it did not pay on a GPU."""
     if warm_set == NO_WARM_SET:
         return NO_WARM_SET
     rows = wp.int64(0)
