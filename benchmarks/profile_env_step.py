@@ -195,7 +195,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "qp_deferred_cold_solves": two_pass_qp,
         "qp_group_threads": group_threads,
         "qp_warm_across_leg_switches": warm_across_switches,
-        "actions": "random N(0, 1), fixed" if random_actions else "zero",
+        "actions": "random N(0, 1), a new draw per step" if random_actions else "zero",
         "torch": torch.__version__,
         "steps_profiled": steps,
         "policy_step_ms": policy_step_ms,
