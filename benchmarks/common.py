@@ -1,7 +1,8 @@
-"""Shared helpers for the benchmark scripts: device names and JSON output."""
+"""Shared helpers for the benchmark scripts: device names, JSON output and the controller's options."""
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import json
 import os
@@ -23,6 +24,29 @@ def device_name(device: str) -> str:
     except OSError:
         pass
     return f"CPU: {platform.processor() or platform.machine()} ({os.cpu_count()} cores)"
+
+
+# The controller's alternatives to its default step, as benchmark flags: flag -> (cfg.controller field, what it
+# does). Each is off by default in the config and here.
+CONTROLLER_OPTIONS = {
+    "--two-pass-qp": ("qp_deferred_cold_solves",
+                      "the controller step as a warm pass, then a cold pass over the envs that need one"),
+    "--group-threads": ("qp_group_threads",
+                        "alike envs side by side in the controller kernel's warps, regrouped every policy step"),
+    "--warm-across-switches": ("qp_warm_across_leg_switches",
+                               "warm-start the stance QP across touchdowns and lift-offs too"),
+}
+
+
+def add_controller_options(parser: argparse.ArgumentParser) -> None:
+    """The flags of CONTROLLER_OPTIONS."""
+    for flag, (field, what) in CONTROLLER_OPTIONS.items():
+        parser.add_argument(flag, dest=field, action="store_true", help=f"{what} (cfg.controller.{field})")
+
+
+def controller_options(args: argparse.Namespace) -> dict[str, bool]:
+    """cfg.controller field -> value, as the flags of add_controller_options set them."""
+    return {field: getattr(args, field) for field, _ in CONTROLLER_OPTIONS.values()}
 
 
 def emit(result: dict) -> None:

@@ -32,7 +32,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import device_name, emit  # noqa: E402
+from common import add_controller_options, controller_options, device_name, emit  # noqa: E402
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg, Go2LocoJumpPPOCfg  # noqa: E402
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library  # noqa: E402
@@ -76,14 +76,15 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
 
 def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
              qp_warm_start: bool = True, compile_backend: str | None = None,
-             two_pass_qp: bool = False, group_threads: bool = False) -> Go2LocoJumpEnv:
+             controller: dict[str, bool] | None = None) -> Go2LocoJumpEnv:
+    """`controller`: more cfg.controller fields to set (common.controller_options)."""
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
     cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
     cfg.controller.qp_warm_start = qp_warm_start
-    cfg.controller.qp_deferred_cold_solves = two_pass_qp
-    cfg.controller.qp_group_threads = group_threads
+    for field, value in (controller or {}).items():
+        setattr(cfg.controller, field, value)
     return Go2LocoJumpEnv(cfg, device, library=library)
 
 
@@ -174,10 +175,10 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     device = "cuda:0"
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
-    env = make_env(num_envs, device, library, compile_backend=args.compile_backend,
-                   two_pass_qp=args.two_pass_qp, group_threads=args.group_threads)
+    controller = controller_options(args)
+    env = make_env(num_envs, device, library, compile_backend=args.compile_backend, controller=controller)
     row: dict = {"num_envs": num_envs, "device": device_name(device), "compile_backend": args.compile_backend,
-                 "qp_deferred_cold_solves": args.two_pass_qp, "qp_group_threads": args.group_threads}
+                 **controller}
     row["policy_steps_per_s_zero"] = policy_steps_per_s(env, args.steps, random_actions=False)
     row["policy_steps_per_s_random"] = policy_steps_per_s(env, args.steps, random_actions=True)
     free_after, _ = torch.cuda.mem_get_info()
@@ -232,12 +233,7 @@ def main() -> None:
     parser.add_argument("--cpu-only", action="store_true")
     parser.add_argument("--compile-backend", default=None,
                         help="cfg.env.compile_backend of the GPU rows (e.g. inductor; default: eager)")
-    parser.add_argument("--two-pass-qp", action="store_true",
-                        help="GPU rows: the controller step as a warm pass, then a cold pass over the envs that "
-                             "need one (cfg.controller.qp_deferred_cold_solves; default: one launch)")
-    parser.add_argument("--group-threads", action="store_true",
-                        help="GPU rows: alike envs side by side in the controller kernel's warps, regrouped every "
-                             "policy step (cfg.controller.qp_group_threads)")
+    add_controller_options(parser)   # for the GPU rows
     parser.add_argument("--no-cpu", action="store_true")
     args = parser.parse_args()
     cfg = Go2LocoJumpCfg()

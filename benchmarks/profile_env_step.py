@@ -38,7 +38,7 @@ from torch.autograd import DeviceType
 from torch.profiler import ProfilerActivity, profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import device_name, emit  # noqa: E402
+from common import add_controller_options, controller_options, device_name, emit  # noqa: E402
 
 from locojump.envs.go2_locojump_config import Go2LocoJumpCfg  # noqa: E402
 from locojump.envs.locojump_env import NUM_ACTIONS, Go2LocoJumpEnv, build_library  # noqa: E402
@@ -120,14 +120,15 @@ def _launch_times(prof, name: str) -> dict | None:
 
 
 def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_size: int, top: int,
-                 compile_backend: str | None = None, two_pass_qp: bool = False, random_actions: bool = False,
-                 group_threads: bool = False, warm_across_switches: bool = False) -> dict:
+                 compile_backend: str | None = None, random_actions: bool = False,
+                 controller: dict[str, bool] | None = None) -> dict:
+    """`controller`: cfg.controller fields to set (common.controller_options)."""
+    controller = controller or {}
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
-    cfg.controller.qp_deferred_cold_solves = two_pass_qp
-    cfg.controller.qp_group_threads = group_threads
-    cfg.controller.qp_warm_across_leg_switches = warm_across_switches
+    for field, value in controller.items():
+        setattr(cfg.controller, field, value)
     env = Go2LocoJumpEnv(cfg, device, library=build_library(cfg, library_size, device))
     actions = torch.zeros(num_envs, NUM_ACTIONS, device=device)
     if random_actions:
@@ -192,9 +193,7 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
         "num_envs": num_envs,
         "device": device_name(device),
         "compile_backend": compile_backend,
-        "qp_deferred_cold_solves": two_pass_qp,
-        "qp_group_threads": group_threads,
-        "qp_warm_across_leg_switches": warm_across_switches,
+        **controller,
         "actions": "random N(0, 1), a new draw per step" if random_actions else "zero",
         "torch": torch.__version__,
         "steps_profiled": steps,
@@ -233,16 +232,9 @@ def main() -> None:
     parser.add_argument("--library", type=int, default=64, help="random references in the library")
     parser.add_argument("--top", type=int, default=15, help="rows of each top table")
     parser.add_argument("--compile-backend", default=None, help="cfg.env.compile_backend (default: eager)")
-    parser.add_argument("--two-pass-qp", action="store_true",
-                        help="the controller step as a warm and a cold pass (cfg.controller.qp_deferred_cold_solves)")
     parser.add_argument("--random-actions", action="store_true",
                         help="a new N(0, 1) action per env at each step instead of zeros (a training batch's QPs)")
-    parser.add_argument("--group-threads", action="store_true",
-                        help="alike envs side by side in the controller kernel's warps "
-                             "(cfg.controller.qp_group_threads)")
-    parser.add_argument("--warm-across-switches", action="store_true",
-                        help="warm-start the QP across touchdowns and lift-offs too "
-                             "(cfg.controller.qp_warm_across_leg_switches)")
+    add_controller_options(parser)
     args = parser.parse_args()
     if args.device.startswith("cuda") and not torch.cuda.is_available():
         parser.error("--device cuda: no CUDA device here; allowed on this machine: --device cpu")
@@ -252,8 +244,7 @@ def main() -> None:
     for n in sizes:
         emit({"benchmark": "profile_env_step", **profile_step(n, args.device, args.steps, args.warmup,
                                                               args.library, args.top, args.compile_backend,
-                                                              args.two_pass_qp, args.random_actions,
-                                                              args.group_threads, args.warm_across_switches)})
+                                                              args.random_actions, controller_options(args))})
 
 
 if __name__ == "__main__":
