@@ -502,8 +502,7 @@ def test_warp_controller_matches_the_torch_controller_step_by_step(library, monk
             # and a lift-off shift of -10..10 reference entries per env (env 0 keeps the reference's schedule)
             shift = torch.randint(-10, 11, (n,), generator=gen, dtype=torch.int32)
             shift[0] = 0
-            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen),
-                               shift)
+            _random_residual(world, gen, shift)
         jac_norm = torch.linalg.matrix_norm(torch_ctrl.kinematics.jacobian(world.sim.joint_pos), ord=2)  # [B,4]
         w = warp_ctrl.step_tracked(world, world.delta_state, world.delta_feet)   # before the sim moves
         t = world.physics_step(world.delta_state, world.delta_feet)
@@ -582,14 +581,27 @@ def _world_and_twin(library, n: int, **option: bool):
     return world, world.warp_controller, twin
 
 
-def _step_both_and_compare(world, driving, twin, step: int):
+def _random_residual(world, gen: torch.Generator, liftoff_shift: torch.Tensor | None = None) -> None:
+    """A policy step's residual, as the closed-loop tests draw it: small random reference and foot offsets."""
+    n = world.num_envs
+    world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen),
+                       liftoff_shift)
+
+
+def _step_twin_beside(world, driving, twin):
     """One physics step: the twin computes from the driving controller's state (copied in), then the driving
-    controller steps the robots; every output and state tensor must be equal bit for bit. Returns the twin's
-    output."""
+    controller steps the robots. Returns the twin's output."""
     for name in _STATE_NAMES:
         getattr(twin, name).copy_(getattr(driving, name))
     expected = twin.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
     world.physics_step(world.delta_state, world.delta_feet)
+    return expected
+
+
+def _step_both_and_compare(world, driving, twin, step: int):
+    """_step_twin_beside, then every output and state tensor must be equal bit for bit. Returns the twin's
+    output."""
+    expected = _step_twin_beside(world, driving, twin)
     for name in _STEP_NAMES:
         assert torch.equal(getattr(driving, name), getattr(twin, name)), f"{name} differs at step {step}"
     for a, b in zip(driving.reference, twin.reference, strict=True):
@@ -610,7 +622,7 @@ def test_two_pass_step_equals_one_pass_bit_for_bit(library):
     deferred_steps = 0
     for step in range(300):
         if step % 5 == 0:
-            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+            _random_residual(world, gen)
         expected = _step_both_and_compare(world, two, one, step)   # the two-pass controller drives the robots
         has_qp = expected.forces[..., 2].abs().sum(-1) > 0
         cold = has_qp & (one.qp_warm != int(WarmStart.ACCEPTED))
@@ -634,7 +646,7 @@ def test_grouped_threads_step_every_env_as_the_identity_order_does(library):
     reordered = 0
     for step in range(200):
         if step % 5 == 0:      # a policy step: a new residual, and the threads regrouped as TrackedGo2.step does
-            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
+            _random_residual(world, gen)
             grouped.group_alike()
             order = grouped.thread_env
             assert sorted(order.tolist()) == list(range(n))
@@ -657,12 +669,9 @@ def test_warm_tries_across_leg_switches_find_the_cold_optimum(library):
     switches = accepted = 0
     for step in range(300):
         if step % 5 == 0:
-            world.set_residual(0.02 * torch.randn(n, 12, generator=gen), 0.01 * torch.randn(n, 4, 3, generator=gen))
-        for name in _STATE_NAMES:
-            getattr(plain, name).copy_(getattr(across, name))
+            _random_residual(world, gen)
         had_set = across.qp_active_set != 0
-        plain.step_tracked(world, world.delta_state, world.delta_feet, write_ctrl=False)
-        world.physics_step(world.delta_state, world.delta_feet)   # the controller with the option drives
+        _step_twin_beside(world, across, plain)   # the controller with the option drives
         solved = plain.qp_status == int(QPStatus.SOLVED)
         assert torch.equal(across.qp_status[solved], plain.qp_status[solved]), f"step {step}"
         same_legs = plain.qp_warm != int(WarmStart.NONE)
