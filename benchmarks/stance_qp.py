@@ -8,6 +8,7 @@
                                                                # trot_jump_transitions)
     python benchmarks/stance_qp.py --warm-only                 # the warm-start rows alone (--no-warm: without)
     python benchmarks/stance_qp.py --per-instance 1000 [--device cpu]   # each instance's work alone, its spread
+    python benchmarks/stance_qp.py --tiled 4096,16384 --tiled-block-dims 32,64   # TiledStanceQP beside it
 
 Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
 controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
@@ -62,6 +63,7 @@ from locojump.controllers.centroidal_qp import (  # noqa: E402
 )
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
 from locojump.controllers.stance_qp_kernel import FusedStanceQP, WarmStart  # noqa: E402
+from locojump.controllers.stance_qp_tiled import TiledStanceQP  # noqa: E402
 
 
 def instances(B: int, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -120,10 +122,10 @@ def bench_cpu(B: int, repeats: int) -> dict:
     return {"B": B, "seconds": min(times), "seconds_median": float(np.median(times)), **quality(data, qp)}
 
 
-def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
+def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type = FusedStanceQP) -> dict:
     data = instances(B)
     dev = [v.cuda() for v in (data[k] for k in ARGS)]
-    qp = FusedStanceQP(B, "cuda", block_dim=block_dim, **CONSTANTS)
+    qp = solver(B, "cuda", block_dim=block_dim, **CONSTANTS)
     graph = captured_solve(qp, dev)   # one solve, replays timed with CUDA events below
     # plain launches (host overhead included): a loop of solves, then one that waits for each
     t0 = time.perf_counter()
@@ -138,9 +140,29 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None) -> dict:
         torch.cuda.synchronize()
         synced.append(time.perf_counter() - t0)
     times = time_cuda_graph(graph, repeats)
-    return {"B": B, "block_dim": qp.block_dim, "graph_seconds": min(times),
+    return {"B": B, "solver": solver.__name__, "block_dim": qp.block_dim, "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
-            "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp)}
+            "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp),
+            "forces": qp.forces.detach().cpu().clone()}
+
+
+def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30) -> list[dict]:
+    """The one-block-per-env kernel (TiledStanceQP) beside the one-thread-per-env kernel on the same random
+    cold instances: CUDA-graph replay times, quality, and the largest relative difference of the forces."""
+    rows = []
+    for B in sizes:
+        base = bench_cuda(B, repeats)
+        ref = base.pop("forces")
+        rows.append(base)
+        print(json.dumps(base), file=sys.stderr, flush=True)
+        for bd in block_dims:
+            row = bench_cuda(B, repeats, bd, TiledStanceQP)
+            f = row.pop("forces")
+            err = (f - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
+            row["max_relative_difference_to_fused"] = float(err.max())
+            rows.append(row)
+            print(json.dumps(row), file=sys.stderr, flush=True)
+    return rows
 
 
 def per_instance(N: int, device: str, replicas: int = 32, repeats: int = 3) -> dict:
@@ -376,6 +398,11 @@ def warm_start_rows(example: str, quick: bool, cuda: bool) -> dict:
     return rows
 
 
+def _without_forces(row: dict) -> dict:
+    row.pop("forces", None)
+    return row
+
+
 def run(quick: bool = False, block_dims: list[int] | None = None, warm_example: str = "trot_jump_transitions",
         warm: bool = True, others: bool = True) -> dict:
     cuda = torch.cuda.is_available() and not quick
@@ -391,9 +418,10 @@ def run(quick: bool = False, block_dims: list[int] | None = None, warm_example: 
         report["cpu_results"] = [bench_cpu(B, 200 if B <= 16 else 10) for B in ([16] if quick else [16, 1024])]
         report["torch_solve_qp_cpu"] = bench_torch_cpu(16, 3 if quick else 10)
     if cuda and others:
-        report["cuda_results"] = [bench_cuda(B, 50) for B in (16, 1024, 4096, 16384)]
+        report["cuda_results"] = [_without_forces(bench_cuda(B, 50)) for B in (16, 1024, 4096, 16384)]
         if block_dims:
-            report["cuda_block_dim_sweep"] = [bench_cuda(B, 30, bd) for B in (4096, 16384) for bd in block_dims]
+            report["cuda_block_dim_sweep"] = [_without_forces(bench_cuda(B, 30, bd)) for B in (4096, 16384)
+                                              for bd in block_dims]
     if warm:
         report.update(warm_start_rows(warm_example, quick, cuda))
     return report
@@ -413,9 +441,16 @@ def main() -> None:
     ap.add_argument("--grouped", type=str, default="", metavar="B,B,...",
                     help="only the divergence rows: batches of B random instances as drawn and grouped alike "
                          "(see bench_grouped)")
+    ap.add_argument("--tiled", type=str, default="", metavar="B,B,...",
+                    help="only the one-block-per-env kernel (TiledStanceQP) beside the fused one, CUDA")
+    ap.add_argument("--tiled-block-dims", type=str, default="32,64", help="threads per env for --tiled")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance and --grouped")
     args = ap.parse_args()
+    if args.tiled:
+        emit({"tiled": bench_tiled([int(b) for b in args.tiled.split(",") if b],
+                                   [int(d) for d in args.tiled_block_dims.split(",") if d])})
+        return
     if args.grouped:
         emit({"grouped": [bench_grouped(int(b), 20, args.device) for b in args.grouped.split(",") if b]})
         return

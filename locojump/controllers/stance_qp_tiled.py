@@ -1,0 +1,944 @@
+"""The stance-force QP of :mod:`~locojump.controllers.stance_qp_kernel` solved by one block of threads per
+environment (Warp tiles), instead of one thread.
+
+Why: one thread per environment is latency-bound. A cold solve is a long serial chain (~340 µs alone on an
+H100), and at 16384 envs only ~4 warps share an SM, each thread with ~6 KB of local memory, so the batch
+takes ~6 ms (benchmarks/RESULTS.md). Here the rows of one environment are spread over the lanes of a
+block, the sums over rows are block reductions, and the 12 x 12 Newton system is factored by the block
+together (``wp.tile_cholesky``). Each lane keeps a few scalars: the per-row state lives in global scratch
+arrays owned by one lane each, so nothing spills, and many blocks fit on an SM at once.
+
+The problem is exactly that of :func:`~locojump.controllers.stance_qp_kernel.solve_stance_qp` (same
+scaling, rows, unit normals and multiplier convention), so the two give the same optimum: forces in units
+of m g, the objective divided by its largest curvature, one-sided rows with unit normals
+
+    stance leg:  4 friction rows, f_z <= f_max, -f_z <= -f_min, and optionally the joint-torque rows
+                 min(lower, 0) <= M_i f_i <= max(upper, 0), each with a finite bound;
+    swing leg:   f_i = 0 (its variables keep an identity row in the Newton matrix, their step is 0).
+
+Algorithm: Mehrotra predictor-corrector interior point, every iteration the same work for every
+environment (no active-set polish, no warm start: there is no branch for a warp to wait on). It stops when
+stationarity, primal feasibility and complementarity are all below ``params.tol`` (relative, as in
+solve_stance_qp), at ``params.max_iter`` (MAX_ITER), or on a Farkas certificate of one leg's rows
+(PRIMAL_INFEASIBLE: the multipliers grow along lam >= 0 with sum lam_j a_j ~ 0 and sum lam_j beta_j < 0).
+Without the polish the answer is the interior point's: with ``tol`` 1e-9, complementarity <= 1e-9 puts x
+within ~1e-6 of the optimum even where rows are weakly active (tests/test_stance_qp_tiled.py checks it
+against proxsuite to 1e-4 relative, the tolerance the fused kernel is held to).
+
+Layout of one block: lane ``lane`` of ``block_dim`` owns the row kinds ``lane, lane + block_dim, ...`` of
+every leg (on CUDA one kind of each leg, lanes 12.. hold no row; on the CPU Warp runs a tiled block as
+one lane, which then owns all 48 rows, so the CPU runs this very kernel). Every reduction is a
+``wp.tile`` of per-lane partial sums reduced over the block; the reduced values are read by every lane,
+which then computes the same scalars (x, the step, the tests) redundantly, so that every lane takes the
+same branches and all reach each cooperative tile call.
+
+Status values are those of :class:`~locojump.controllers.qp_solver.QPStatus`, as in stance_qp_kernel
+(SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, INVALID_INPUT); forces are always finite, swing legs exactly 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+import warp as wp
+
+from locojump.controllers.stance_qp_kernel import (
+    NUM_DUALS,
+    StanceQPParams,
+    WarmStart,
+    make_stance_qp_params,
+    mat43d,
+    mat43f,
+)
+from locojump.warp_streams import current_warp_stream
+
+__all__ = ["TILED_BLOCK_DIM", "TiledStanceQP", "tiled_stance_qp_kernel"]
+
+_KINDS = wp.constant(12)
+"""Row kinds of one stance leg, as in stance_qp_kernel: 0-3 friction (x up, x low, y up, y low), 4 f_z <= f_max,
+5 -f_z <= -f_min, 6-8 torque upper, 9-11 torque lower (joint 0, 1, 2)."""
+_ROWS = 48
+"""Row slots of one environment: 4 legs x 12 kinds (slot 12 leg + kind), a slot unused where its row is absent."""
+_PER_LEG = 14
+"""Sums per leg of the first reduction: Newton block (6, packed lower), predictor rhs part (3), C^T lam (3),
+sum lam beta and sum lam (the Farkas test)."""
+
+_TAU_STEP = wp.constant(wp.float64(0.995))
+"""Fraction to the boundary of the interior point step (as stance_qp_kernel)."""
+_S0 = wp.constant(wp.float64(1.0))
+"""Smallest initial slack (units of m g); multipliers start at 1 (as stance_qp_kernel)."""
+_TORQUE_ROW_MIN = wp.constant(wp.float64(1e-9))
+"""A torque-map row shorter than this is no constraint (as stance_qp_kernel)."""
+_CERT_TOL = wp.constant(wp.float64(1e-6))
+"""Relative size of |sum_j lam_j a_j| and -sum_j lam_j beta_j in a leg's Farkas certificate."""
+_FARKAS_FROM = wp.constant(6)
+"""Iteration from which a primal infeasible iterate is tested for a Farkas certificate."""
+_FARKAS_PRIM = wp.constant(wp.float64(1e-4))
+"""The certificate is tested only while the primal residual exceeds this (relative): a feasible problem's
+iterate is primal feasible to far better by then."""
+
+_RHO = wp.constant(wp.float64(1e3))
+"""Penalty of the augmented-Lagrangian polish (as solve_stance_qp's)."""
+_POLISH_ITERS = wp.constant(4)
+"""Augmented-Lagrangian iterations of a polish attempt (one factorisation)."""
+_POLISH_ATTEMPTS = wp.constant(2)
+"""Polish attempts, each on a guess that differs from the previous one's."""
+_POLISH_LATE = wp.constant(12)
+"""Iteration from which the polish is tried without the complementarity test (see solve_stance_qp's)."""
+_NEG_FLOOR = wp.constant(wp.float64(1e-13))
+"""Smallest tolerance on a negative polish multiplier."""
+
+_SOLVED = wp.constant(1)
+_MAX_ITER = wp.constant(2)
+_PRIMAL_INFEASIBLE = wp.constant(3)
+_INVALID_INPUT = wp.constant(6)
+
+vec2d = wp.types.vector(length=2, dtype=wp.float64)
+vec12d = wp.types.vector(length=12, dtype=wp.float64)
+vec25d = wp.types.vector(length=25, dtype=wp.float64)
+vec56d = wp.types.vector(length=4 * _PER_LEG, dtype=wp.float64)
+vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
+
+TILED_BLOCK_DIM = 32
+"""CUDA threads per environment: one warp. Why: the block's Cholesky (cuSolverDx, through wp.tile_cholesky)
+needs at least 32 threads. (benchmarks/stance_qp.py --tiled --tiled-block-dims 32,64 measures both.)"""
+
+
+@wp.func
+def _normal_and_bound(kind: int, c1: wp.float64, c2: wp.float64, fmin: float, fmax: float, invF: wp.float64,
+                      trow: wp.vec3d, lo: float, up: float, use_torque: int):
+    """Unit normal, bound and presence (1/0) of row `kind` of a stance leg (as solve_stance_qp's rows), and
+    the length of its torque-map row (1 for the other kinds). trow: the leg's torque-map row of this kind's
+    joint, lo / up: that joint's torque bounds (widened to contain 0)."""
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    n = wp.vec3d()
+    b = zero
+    present = 0
+    nrm = one
+    if kind == 0:
+        n = wp.vec3d(c1, zero, -c2)
+        present = 1
+    elif kind == 1:
+        n = wp.vec3d(-c1, zero, -c2)
+        present = 1
+    elif kind == 2:
+        n = wp.vec3d(zero, c1, -c2)
+        present = 1
+    elif kind == 3:
+        n = wp.vec3d(zero, -c1, -c2)
+        present = 1
+    elif kind == 4:
+        if wp.isfinite(fmax):
+            n = wp.vec3d(zero, zero, one)
+            b = wp.float64(fmax) * invF
+            present = 1
+    elif kind == 5:
+        if wp.isfinite(fmin):
+            n = wp.vec3d(zero, zero, -one)
+            b = -wp.float64(fmin) * invF
+            present = 1
+    elif use_torque != 0:
+        nrm = wp.length(trow)
+        if nrm > _TORQUE_ROW_MIN:
+            if kind < 9:
+                bound = wp.max(up, 0.0)
+                if wp.isfinite(bound):
+                    n = trow / nrm
+                    b = wp.float64(bound) * invF / nrm
+                    present = 1
+            else:
+                bound = wp.min(lo, 0.0)
+                if wp.isfinite(bound):
+                    n = -trow / nrm
+                    b = -wp.float64(bound) * invF / nrm
+                    present = 1
+        else:
+            nrm = one
+    return n, b, present, nrm
+
+
+@wp.func
+def _step_limit(v: wp.float64, dv: wp.float64, alpha: wp.float64) -> wp.float64:
+    """min(alpha, largest a with v + a dv >= 0)."""
+    if v + alpha * dv < wp.float64(0.0):
+        return -v / dv
+    return alpha
+
+
+@wp.func
+def _corrector_step(a: wp.vec3d, s: wp.float64, lam: wp.float64, rp: wp.float64, dx: wp.vec3d, dx_aff: wp.vec3d,
+                    smu: wp.float64):
+    """The corrector's slack and multiplier steps of one row: ds = -r_p - a^T dx and, from
+    s dlam + lam ds = -s lam + sigma mu - ds_aff dlam_aff, dlam (the predictor's steps from dx_aff)."""
+    ds_aff = -rp - wp.dot(a, dx_aff)
+    dl_aff = -lam - (lam / s) * ds_aff
+    ds = -rp - wp.dot(a, dx)
+    return ds, (smu - ds_aff * dl_aff - lam * ds) / s - lam
+
+
+@wp.func
+def _fill_vector_tile(t: wp.tile(dtype=wp.float64, shape=(12,), storage="shared"), v: vec12d, lane: int,
+                      lanes: int):
+    """Write v, which every lane holds, into the shared tile t (in place), the lanes sharing the entries."""
+    for it in range((12 + lanes - 1) // lanes):
+        e = it * lanes + lane
+        ok = e < 12
+        wp.tile_scatter_masked(t, wp.where(ok, e, 0), v[wp.where(ok, e, 0)], ok)
+
+
+@wp.func
+def _leg3(v: vec12d, leg: int) -> wp.vec3d:
+    return wp.vec3d(v[3 * leg], v[3 * leg + 1], v[3 * leg + 2])
+
+
+@wp.func
+def _wrench_error(x: vec12d, stance: wp.vec4i, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
+                  ba: wp.vec3d):
+    """2 kappa Q (A x - b), force and moment parts (swing legs' x are 0 and add nothing)."""
+    fsum = wp.vec3d()
+    tsum = wp.vec3d()
+    for leg in range(4):
+        if stance[leg] != 0:
+            xl = _leg3(x, leg)
+            fsum = fsum + xl
+            tsum = tsum + wp.cross(r[leg], xl)
+    return wp.cw_mul(wl_q, fsum - bl), wp.cw_mul(wa_q, tsum - ba)
+
+
+@wp.func
+def _hessian_entry(i: int, j: int, stance: wp.vec4i, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d,
+                   kreg: wp.float64) -> wp.float64:
+    """Entry (i, j) of the scaled Hessian 2 kappa (A^T Q A + reg I): block (p, q) = 2 kappa (Q_lin +
+    S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p); identity rows and columns for swing legs."""
+    p = i // 3
+    q = j // 3
+    ca = i - 3 * p
+    cb = j - 3 * q
+    if stance[p] == 0 or stance[q] == 0:
+        if i == j:
+            return wp.float64(1.0)
+        return wp.float64(0.0)
+    sp = wp.skew(r[p])
+    sq = wp.skew(r[q])
+    h = wp.float64(0.0)
+    for k in range(3):
+        h = h + sp[k, ca] * wa_q[k] * sq[k, cb]
+    if ca == cb:
+        h = h + wl_q[ca]
+        if p == q:
+            h = h + kreg
+    return h
+
+
+@wp.func
+def _newton_block_index(e: int) -> int:
+    """Flat index in the 12 x 12 tile of entry e (0 .. 35) of the block diagonal: leg e // 9, (ca, cb)."""
+    p = e // 9
+    ca = (e - 9 * p) // 3
+    cb = e - 9 * p - 3 * ca
+    return (3 * p + ca) * 12 + 3 * p + cb
+
+
+@wp.func
+def _packed(ca: int, cb: int) -> int:
+    """Index of (ca, cb) in a packed symmetric 3 x 3 (xx, yx, yy, zx, zy, zz)."""
+    i = wp.max(ca, cb)
+    j = wp.min(ca, cb)
+    return i * (i + 1) // 2 + j
+
+
+@wp.kernel(enable_backward=False)
+def tiled_stance_qp_kernel(
+    params: StanceQPParams,
+    foot_pos_rel: wp.array2d(dtype=wp.vec3),
+    contact: wp.array2d(dtype=wp.bool),
+    desired_acc: wp.array2d(dtype=wp.float32),
+    inertia_world: wp.array(dtype=wp.mat33),
+    use_torque_rows: wp.int32,
+    torque_blocks: wp.array2d(dtype=wp.mat33),
+    torque_lower: wp.array2d(dtype=wp.float32),
+    torque_upper: wp.array2d(dtype=wp.float32),
+    # per-row scratch [B, 48], slot 12 leg + kind (each written and read by the lane that owns it)
+    row_normal: wp.array2d(dtype=wp.vec3d),
+    row_bound: wp.array2d(dtype=wp.float64),
+    row_present: wp.array2d(dtype=wp.int32),
+    row_s: wp.array2d(dtype=wp.float64),
+    row_lam: wp.array2d(dtype=wp.float64),
+    row_y: wp.array2d(dtype=wp.float64),
+    # outputs
+    forces: wp.array2d(dtype=wp.vec3),
+    status: wp.array(dtype=wp.int64),
+    iterations: wp.array(dtype=wp.int32),
+    duals: wp.array2d(dtype=wp.float32),
+):
+    """Block b solves environment b (launch with ``wp.launch_tiled(dim=[B], block_dim=...)``). Inputs and
+    outputs as stance_qp_kernel's (forces [B,4] vec3, status [B], iterations [B], duals [B,32])."""
+    b, lane = wp.tid()
+    lanes = wp.block_dim()
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    two = wp.float64(2.0)
+
+    # ---- validation (every lane reads the same data, so all take the same branch) ----
+    w = params.weights
+    valid = wp.isfinite(params.mass) and params.mass > 0.0
+    valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
+    valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
+    valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
+    valid = valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+    acc = wp.vec3(desired_acc[b, 0], desired_acc[b, 1], desired_acc[b, 2])
+    acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
+    inertia = inertia_world[b]
+    valid = valid and wp.isfinite(acc) and wp.isfinite(acc_ang) and wp.isfinite(inertia)
+    r = mat43d()
+    stance = wp.vec4i()
+    n_st = 0
+    for leg in range(4):
+        foot = foot_pos_rel[b, leg]
+        valid = valid and wp.isfinite(foot)
+        r[leg] = wp.vec3d(foot)
+        if contact[b, leg]:
+            stance[leg] = 1
+            n_st += 1
+        if use_torque_rows != 0:
+            valid = valid and wp.isfinite(torque_blocks[b, leg])
+            for c in range(3):
+                valid = valid and not wp.isnan(torque_lower[b, 3 * leg + c])
+                valid = valid and not wp.isnan(torque_upper[b, 3 * leg + c])
+    fmin = params.f_min
+    fmax = params.f_max
+    if not valid:
+        if lane == 0:
+            for leg in range(4):
+                forces[b, leg] = wp.vec3()
+            for i in range(NUM_DUALS):
+                duals[b, i] = 0.0
+            status[b] = wp.int64(_INVALID_INPUT)
+            iterations[b] = 0
+        return
+    for leg in range(4):
+        if stance[leg] != 0 and fmin[leg] > fmax[leg]:
+            valid = False
+    if not valid:
+        if lane == 0:
+            for leg in range(4):
+                forces[b, leg] = wp.vec3()
+            for i in range(NUM_DUALS):
+                duals[b, i] = 0.0
+            status[b] = wp.int64(_PRIMAL_INFEASIBLE)
+            iterations[b] = 0
+        return
+
+    # ---- scaling, as solve_stance_qp: forces in units of F = m g, objective with unit largest curvature ----
+    m = wp.float64(params.mass)
+    g = wp.float64(params.gravity)
+    F = m * wp.max(g, one)
+    invF = one / F
+    bl = (m * invF) * (wp.vec3d(acc) + wp.vec3d(zero, zero, g))
+    ba = invF * (wp.mat33d(inertia) @ wp.vec3d(acc_ang))
+    ql = wp.vec3d(wp.float64(w[0]), wp.float64(w[1]), wp.float64(w[2]))
+    qa = wp.vec3d(wp.float64(w[3]), wp.float64(w[4]), wp.float64(w[5]))
+    reg = wp.float64(params.reg)
+    hdiag = zero
+    for leg in range(4):
+        if stance[leg] != 0:
+            pr = r[leg]
+            hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
+            hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
+            hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
+            hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+    kappa = one
+    if hdiag > zero:
+        kappa = one / hdiag
+    k2 = two * kappa
+    wl_q = k2 * ql
+    wa_q = k2 * qa
+    kreg = k2 * reg
+    inv_kF = one / (kappa * F)
+    muv = wp.float64(params.mu)
+    c1 = one / wp.sqrt(one + muv * muv)
+    c2 = muv * c1
+
+    # ---- flight: nothing to solve; the swing legs' rows f = 0 carry minus the gradient at 0 ----
+    if n_st == 0:
+        if lane == 0:
+            el, ea = _wrench_error(vec12d(), stance, r, wl_q, wa_q, bl, ba)
+            for leg in range(4):
+                forces[b, leg] = wp.vec3()
+                grad = inv_kF * (el + wp.cross(ea, r[leg]))
+                for k in range(5):
+                    duals[b, 5 * leg + k] = 0.0
+                duals[b, 5 * leg + 0] = wp.float32(-grad[0])
+                duals[b, 5 * leg + 2] = wp.float32(-grad[1])
+                duals[b, 5 * leg + 4] = wp.float32(-grad[2])
+            for i in range(20, NUM_DUALS):
+                duals[b, i] = 0.0
+            status[b] = wp.int64(_SOLVED)
+            iterations[b] = 0
+        return
+
+    # ---- initial point: the stance legs share the weight (every lane computes the same x) ----
+    x = vec12d()
+    for leg in range(4):
+        if stance[leg] != 0:
+            z0 = wp.max(bl[2], zero) / wp.float64(n_st)
+            if wp.isfinite(fmax[leg]):
+                z0 = wp.min(z0, wp.float64(fmax[leg]) * invF)
+            if wp.isfinite(fmin[leg]):
+                z0 = wp.max(z0, wp.float64(fmin[leg]) * invF)
+            x[3 * leg + 2] = z0
+
+    # ---- the rows this lane owns: normal, bound, start slack (>= _S0) and multiplier (1) ----
+    rows_here = zero
+    for leg in range(4):
+        xl = _leg3(x, leg)
+        for kind in range(lane, _KINDS, lanes):
+            slot = _KINDS * leg + kind
+            present = 0
+            if stance[leg] != 0:
+                c = 0
+                if kind >= 9:
+                    c = kind - 9
+                elif kind >= 6:
+                    c = kind - 6
+                trow = wp.vec3d()
+                lo = 0.0
+                up = 0.0
+                if use_torque_rows != 0:
+                    trow = wp.vec3d(torque_blocks[b, leg][c])
+                    lo = torque_lower[b, 3 * leg + c]
+                    up = torque_upper[b, 3 * leg + c]
+                n, bound, present, nrm = _normal_and_bound(kind, c1, c2, fmin[leg], fmax[leg], invF, trow, lo,
+                                                           up, use_torque_rows)
+                row_normal[b, slot] = n
+                row_bound[b, slot] = bound
+                if present != 0:
+                    row_s[b, slot] = wp.max(bound - wp.dot(n, xl), _S0)
+                    row_lam[b, slot] = one
+                    rows_here = rows_here + one
+            row_present[b, slot] = present
+    n_rows = wp.tile_extract(wp.tile_sum(wp.tile(rows_here)), 0)
+    inv_rows = one / wp.max(n_rows, one)
+
+    # ---- the Hessian (fixed for this solve) and the block-diagonal part of the Newton matrix, 12 x 12 ----
+    hess = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
+    for it in range((144 + lanes - 1) // lanes):
+        e = it * lanes + lane
+        ok = e < 144
+        ec = wp.where(ok, e, 0)
+        wp.tile_scatter_masked(hess, ec, _hessian_entry(ec // 12, ec - 12 * (ec // 12), stance, r, wl_q, wa_q,
+                                                         kreg), ok)
+    dblk = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
+    rhs_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
+
+    tol = wp.float64(params.tol)
+    polish_tol = wp.max(wp.float64(params.polish_tol), tol)
+    tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
+    converged = 0
+    infeasible = 0
+    iters = 0
+    attempts = 0
+    last_guess = wp.int64(0)
+    for it in range(params.max_iter + 1):
+        iters = it
+        # ---- reduction 1: residuals, the Newton blocks sum_j w_j a_j a_j^T, the predictor's rhs part
+        # sum_j a_j lam_j (r_p - s) / s, C^T lam and the Farkas sums, per leg; max |r_p| and max min(s, lam) ----
+        part = vec56d()
+        mu_part = zero
+        worst = vec2d()
+        for leg in range(wp.static(4)):
+            xl = _leg3(x, leg)
+            blk = wp.vec3d()  # diagonal of the block
+            off = wp.vec3d()  # (yx, zx, zy)
+            vp = wp.vec3d()
+            ctl = wp.vec3d()
+            lb = zero
+            lsum = zero
+            for kind in range(lane, _KINDS, lanes):
+                slot = _KINDS * leg + kind
+                if row_present[b, slot] != 0:
+                    a = row_normal[b, slot]
+                    sk = row_s[b, slot]
+                    lk = row_lam[b, slot]
+                    rpk = wp.dot(a, xl) + sk - row_bound[b, slot]
+                    worst[0] = wp.max(worst[0], wp.abs(rpk))
+                    worst[1] = wp.max(worst[1], wp.min(sk, lk))
+                    mu_part = mu_part + sk * lk
+                    wk = lk / sk
+                    blk = blk + wk * wp.cw_mul(a, a)
+                    off = off + wk * wp.vec3d(a[1] * a[0], a[2] * a[0], a[2] * a[1])
+                    vp = vp + (wk * (rpk - sk)) * a
+                    ctl = ctl + lk * a
+                    lb = lb + lk * row_bound[b, slot]
+                    lsum = lsum + lk
+            base = wp.static(_PER_LEG * leg)
+            part[base + 0] = blk[0]
+            part[base + 1] = off[0]
+            part[base + 2] = blk[1]
+            part[base + 3] = off[1]
+            part[base + 4] = off[2]
+            part[base + 5] = blk[2]
+            for c in range(3):
+                part[base + 6 + c] = vp[c]
+                part[base + 9 + c] = ctl[c]
+            part[base + 12] = lb
+            part[base + 13] = lsum
+        sums = wp.tile_sum(wp.tile(part), axis=1)
+        mu_sum = wp.tile_extract(wp.tile_sum(wp.tile(mu_part)), 0)
+        worsts = wp.tile_reduce(wp.max, wp.tile(worst), axis=1)
+        prim = wp.tile_extract(worsts, 0)
+        comp = wp.tile_extract(worsts, 1)
+
+        # stationarity r_d = grad + C^T lam (redundant in every lane), the right-hand side, the scales
+        el, ea = _wrench_error(x, stance, r, wl_q, wa_q, bl, ba)
+        rhs = vec12d()
+        n_rd = zero
+        n_grad = zero
+        n_ctl = zero
+        n_x = zero
+        cert = 0
+        for leg in range(wp.static(4)):
+            base = wp.static(_PER_LEG * leg)
+            if stance[leg] != 0:
+                xl = _leg3(x, leg)
+                gl = el + wp.cross(ea, r[leg]) + kreg * xl
+                ctl = wp.vec3d(wp.tile_extract(sums, base + 9), wp.tile_extract(sums, base + 10),
+                               wp.tile_extract(sums, base + 11))
+                vp = wp.vec3d(wp.tile_extract(sums, base + 6), wp.tile_extract(sums, base + 7),
+                              wp.tile_extract(sums, base + 8))
+                rdl = gl + ctl
+                for c in range(3):
+                    rhs[3 * leg + c] = -rdl[c] - vp[c]
+                n_rd = wp.max(n_rd, wp.max(wp.abs(rdl[0]), wp.max(wp.abs(rdl[1]), wp.abs(rdl[2]))))
+                n_grad = wp.max(n_grad, wp.max(wp.abs(gl[0]), wp.max(wp.abs(gl[1]), wp.abs(gl[2]))))
+                n_ctl = wp.max(n_ctl, wp.max(wp.abs(ctl[0]), wp.max(wp.abs(ctl[1]), wp.abs(ctl[2]))))
+                n_x = wp.max(n_x, wp.max(wp.abs(xl[0]), wp.max(wp.abs(xl[1]), wp.abs(xl[2]))))
+                lsum = wp.tile_extract(sums, base + 13)
+                lb = wp.tile_extract(sums, base + 12)
+                nct = wp.max(wp.abs(ctl[0]), wp.max(wp.abs(ctl[1]), wp.abs(ctl[2])))
+                if lsum > zero and nct <= _CERT_TOL * lsum and lb < -_CERT_TOL * lsum:
+                    cert = 1
+        d_scale = one + wp.max(n_grad, n_ctl)
+        p_scale = one + n_x
+        if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
+            converged = 1
+            break
+        if it >= _FARKAS_FROM and prim > _FARKAS_PRIM * p_scale and cert != 0:
+            infeasible = 1
+            break
+        if it == params.max_iter:
+            break
+        mu = mu_sum * inv_rows
+
+        # ---- polish, once the interior point is loosely converged (as solve_stance_qp's, one guess per
+        # attempt): the equality QP of the guessed active set (lam > s) by an augmented Lagrangian ----
+        # Why: the reg-only curvature (~1e-5 scaled) of A's null space turns a stationarity residual of tol
+        # into a force error of ~1e-4 relative, and the interior point's Newton matrix degrades before it gets
+        # much further; the equality QP of the right active set has the exact answer.
+        loose = n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale
+        if attempts < _POLISH_ATTEMPTS and loose and (comp <= polish_tol or it >= _POLISH_LATE):
+            bits = wp.int64(0)
+            for leg in range(wp.static(4)):
+                for kind in range(lane, _KINDS, lanes):
+                    slot = _KINDS * leg + kind
+                    if row_present[b, slot] != 0:
+                        if row_lam[b, slot] > row_s[b, slot]:
+                            bits = bits | (wp.int64(1) << wp.int64(slot))
+            guess = wp.tile_extract(wp.tile_sum(wp.tile(bits)), 0)  # disjoint bits: the sum is the union
+            if attempts == 0 or guess != last_guess:
+                attempts += 1
+                last_guess = guess
+                # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
+                pblk = vec56d()
+                for leg in range(wp.static(4)):
+                    blk = wp.vec3d()
+                    off = wp.vec3d()
+                    for kind in range(lane, _KINDS, lanes):
+                        slot = _KINDS * leg + kind
+                        y = zero
+                        if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                            a = row_normal[b, slot]
+                            blk = blk + _RHO * wp.cw_mul(a, a)
+                            off = off + _RHO * wp.vec3d(a[1] * a[0], a[2] * a[0], a[2] * a[1])
+                            y = row_lam[b, slot]
+                        if row_present[b, slot] != 0:
+                            row_y[b, slot] = y
+                    base = wp.static(_PER_LEG * leg)
+                    pblk[base + 0] = blk[0]
+                    pblk[base + 1] = off[0]
+                    pblk[base + 2] = blk[1]
+                    pblk[base + 3] = off[1]
+                    pblk[base + 4] = off[2]
+                    pblk[base + 5] = blk[2]
+                psums = wp.tile_sum(wp.tile(pblk), axis=1)
+                for k in range((36 + lanes - 1) // lanes):
+                    e = k * lanes + lane
+                    ok = e < 36
+                    ec = wp.where(ok, e, 0)
+                    p = ec // 9
+                    ca = (ec - 9 * p) // 3
+                    cb = ec - 9 * p - 3 * ca
+                    wp.tile_scatter_masked(dblk, _newton_block_index(ec),
+                                           wp.tile_extract(psums, _PER_LEG * p + _packed(ca, cb)), ok)
+                pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
+                xp = x
+                for _t in range(_POLISH_ITERS):
+                    # one exact Newton step on the augmented Lagrangian, then the multiplier update
+                    v = vec12d()
+                    for leg in range(wp.static(4)):
+                        xl = _leg3(xp, leg)
+                        vl = wp.vec3d()
+                        for kind in range(lane, _KINDS, lanes):
+                            slot = _KINDS * leg + kind
+                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                a = row_normal[b, slot]
+                                vl = vl + (row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])) * a
+                        for c in range(3):
+                            v[3 * leg + c] = vl[c]
+                    vs = wp.tile_sum(wp.tile(v), axis=1)
+                    pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
+                    prhs = vec12d()
+                    for leg in range(wp.static(4)):
+                        if stance[leg] != 0:
+                            gl = pel + wp.cross(pea, r[leg]) + kreg * _leg3(xp, leg)
+                            for c in range(3):
+                                prhs[3 * leg + c] = -gl[c] - wp.tile_extract(vs, 3 * leg + c)
+                    _fill_vector_tile(rhs_t, prhs, lane, lanes)
+                    pdx = wp.tile_cholesky_solve(pchol, rhs_t)
+                    for c in range(12):
+                        xp[c] = xp[c] + wp.tile_extract(pdx, c)
+                    for leg in range(wp.static(4)):
+                        xl = _leg3(xp, leg)
+                        for kind in range(lane, _KINDS, lanes):
+                            slot = _KINDS * leg + kind
+                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                a = row_normal[b, slot]
+                                row_y[b, slot] = row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])
+                # acceptance: stationary, primal feasible, active rows met, multipliers >= 0 (a KKT point)
+                v = vec12d()
+                worst3 = wp.vec3d()  # max violation, max |residual| of an active row, max -y
+                for leg in range(wp.static(4)):
+                    xl = _leg3(xp, leg)
+                    vl = wp.vec3d()
+                    for kind in range(lane, _KINDS, lanes):
+                        slot = _KINDS * leg + kind
+                        if row_present[b, slot] != 0:
+                            a = row_normal[b, slot]
+                            c_k = wp.dot(a, xl) - row_bound[b, slot]
+                            worst3[0] = wp.max(worst3[0], c_k)
+                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                y = row_y[b, slot]
+                                vl = vl + y * a
+                                worst3[1] = wp.max(worst3[1], wp.abs(c_k))
+                                worst3[2] = wp.max(worst3[2], -y)
+                    for c in range(3):
+                        v[3 * leg + c] = vl[c]
+                vs = wp.tile_sum(wp.tile(v), axis=1)
+                pw = wp.tile_reduce(wp.max, wp.tile(worst3), axis=1)
+                pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
+                p_rd = zero
+                p_x = zero
+                for leg in range(wp.static(4)):
+                    if stance[leg] != 0:
+                        xl = _leg3(xp, leg)
+                        gl = pel + wp.cross(pea, r[leg]) + kreg * xl
+                        for c in range(3):
+                            p_rd = wp.max(p_rd, wp.abs(gl[c] + wp.tile_extract(vs, 3 * leg + c)))
+                            p_x = wp.max(p_x, wp.abs(xl[c]))
+                ps = one + p_x
+                ok_p = p_rd <= tol * d_scale and wp.tile_extract(pw, 0) <= tol * ps
+                ok_p = ok_p and wp.tile_extract(pw, 1) <= tol * ps and wp.tile_extract(pw, 2) <= tol_neg
+                if ok_p and wp.isfinite(xp):
+                    x = xp
+                    for leg in range(wp.static(4)):
+                        for kind in range(lane, _KINDS, lanes):
+                            slot = _KINDS * leg + kind
+                            if row_present[b, slot] != 0:
+                                y = zero
+                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                    y = wp.max(row_y[b, slot], zero)
+                                row_lam[b, slot] = y
+                    converged = 1
+                    break
+
+        # ---- Newton matrix H + blockdiag(sum_j w_j a_j a_j^T), factored by the block ----
+        for k in range((36 + lanes - 1) // lanes):
+            e = k * lanes + lane
+            ok = e < 36
+            ec = wp.where(ok, e, 0)
+            p = ec // 9
+            ca = (ec - 9 * p) // 3
+            cb = ec - 9 * p - 3 * ca
+            wp.tile_scatter_masked(dblk, _newton_block_index(ec),
+                                   wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
+        newton = wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12))
+        chol = wp.tile_cholesky(newton)
+        _fill_vector_tile(rhs_t, rhs, lane, lanes)
+        dx_t = wp.tile_cholesky_solve(chol, rhs_t)
+        dx = vec12d()
+        for c in range(12):
+            dx[c] = wp.tile_extract(dx_t, c)
+
+        # ---- predictor's step length; sums for mu_aff and for the corrector's right-hand side, which is
+        # rhs - sum_j a_j (ds dlam)_j / s_j + sigma mu sum_j a_j / s_j (v1, v2: per leg) ----
+        alpha_part = one
+        part2 = vec25d()
+        for leg in range(wp.static(4)):
+            dxl = _leg3(dx, leg)
+            xl = _leg3(x, leg)
+            v1 = wp.vec3d()
+            v2 = wp.vec3d()
+            for kind in range(lane, _KINDS, lanes):
+                slot = _KINDS * leg + kind
+                if row_present[b, slot] != 0:
+                    a = row_normal[b, slot]
+                    sk = row_s[b, slot]
+                    lk = row_lam[b, slot]
+                    rpk = wp.dot(a, xl) + sk - row_bound[b, slot]
+                    ds = -rpk - wp.dot(a, dxl)
+                    dl = -lk - (lk / sk) * ds
+                    alpha_part = _step_limit(sk, ds, alpha_part)
+                    alpha_part = _step_limit(lk, dl, alpha_part)
+                    dsdl = ds * dl
+                    part2[24] = part2[24] + dsdl
+                    v1 = v1 + (dsdl / sk) * a
+                    v2 = v2 + (one / sk) * a
+            for c in range(3):
+                part2[wp.static(6 * leg) + c] = v1[c]
+                part2[wp.static(6 * leg) + 3 + c] = v2[c]
+        sums2 = wp.tile_sum(wp.tile(part2), axis=1)
+        alpha = wp.tile_extract(wp.tile_min(wp.tile(alpha_part)), 0)
+        s2 = wp.tile_extract(sums2, 24)
+        # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
+        mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
+        sigma = zero
+        if mu > zero:
+            sigma = wp.min(wp.max(mu_aff / mu, zero), one)
+            sigma = sigma * sigma * sigma
+        smu = sigma * mu
+
+        # ---- corrector: the same factor, its step length, the update ----
+        rhs2 = vec12d()
+        for leg in range(wp.static(4)):
+            for c in range(3):
+                rhs2[3 * leg + c] = rhs[3 * leg + c] + wp.tile_extract(sums2, wp.static(6 * leg) + c) - smu * (
+                    wp.tile_extract(sums2, wp.static(6 * leg) + 3 + c))
+        dx_aff = dx
+        _fill_vector_tile(rhs_t, rhs2, lane, lanes)
+        dx_t2 = wp.tile_cholesky_solve(chol, rhs_t)
+        dx = vec12d()
+        for c in range(12):
+            dx[c] = wp.tile_extract(dx_t2, c)
+        alpha_part = one
+        for leg in range(wp.static(4)):
+            dxl = _leg3(dx, leg)
+            dxa = _leg3(dx_aff, leg)
+            xl = _leg3(x, leg)
+            for kind in range(lane, _KINDS, lanes):
+                slot = _KINDS * leg + kind
+                if row_present[b, slot] != 0:
+                    a = row_normal[b, slot]
+                    sk = row_s[b, slot]
+                    lk = row_lam[b, slot]
+                    ds, dl = _corrector_step(a, sk, lk, wp.dot(a, xl) + sk - row_bound[b, slot], dxl, dxa, smu)
+                    alpha_part = _step_limit(sk, ds, alpha_part)
+                    alpha_part = _step_limit(lk, dl, alpha_part)
+        alpha = wp.min(one, _TAU_STEP * wp.tile_extract(wp.tile_min(wp.tile(alpha_part)), 0))
+        if not wp.isfinite(alpha) or not wp.isfinite(dx):
+            break
+        for leg in range(wp.static(4)):
+            dxl = _leg3(dx, leg)
+            dxa = _leg3(dx_aff, leg)
+            xl = _leg3(x, leg)
+            for kind in range(lane, _KINDS, lanes):
+                slot = _KINDS * leg + kind
+                if row_present[b, slot] != 0:
+                    a = row_normal[b, slot]
+                    sk = row_s[b, slot]
+                    lk = row_lam[b, slot]
+                    ds, dl = _corrector_step(a, sk, lk, wp.dot(a, xl) + sk - row_bound[b, slot], dxl, dxa, smu)
+                    row_s[b, slot] = sk + alpha * ds
+                    row_lam[b, slot] = lk + alpha * dl
+        x = x + alpha * dx
+
+    # ---- unscale: the multipliers of build_centroidal_qp's rows (each lane adds its own rows) ----
+    yf = inv_kF * c1  # friction rows were divided by sqrt(1 + mu^2)
+    dual_part = vec32f()
+    for leg in range(wp.static(4)):
+        for kind in range(lane, _KINDS, lanes):
+            slot = _KINDS * leg + kind
+            if row_present[b, slot] != 0:
+                lk = row_lam[b, slot]
+                if kind == 0 or kind == 2:
+                    dual_part[5 * leg + kind] = wp.float32(yf * lk)
+                elif kind == 1 or kind == 3:
+                    dual_part[5 * leg + kind] = wp.float32(-yf * lk)
+                elif kind == 4:
+                    dual_part[5 * leg + 4] = dual_part[5 * leg + 4] + wp.float32(inv_kF * lk)
+                elif kind == 5:
+                    dual_part[5 * leg + 4] = dual_part[5 * leg + 4] - wp.float32(inv_kF * lk)
+                else:
+                    c = kind - 6
+                    sign = one
+                    if kind >= 9:
+                        c = kind - 9
+                        sign = -one
+                    nrm = wp.length(wp.vec3d(torque_blocks[b, leg][c]))
+                    j = 20 + 3 * leg + c
+                    dual_part[j] = dual_part[j] + wp.float32(sign * inv_kF * lk / nrm)
+    dual_sum = wp.tile_sum(wp.tile(dual_part), axis=1)
+    if lane == 0:
+        state = int(_MAX_ITER)
+        if converged != 0:
+            state = int(_SOLVED)
+        elif infeasible != 0:
+            state = int(_PRIMAL_INFEASIBLE)
+        el, ea = _wrench_error(x, stance, r, wl_q, wa_q, bl, ba)
+        out_f = mat43f()
+        out_d = vec32f()
+        for i in range(NUM_DUALS):
+            out_d[i] = wp.tile_extract(dual_sum, i)
+        for leg in range(4):
+            if stance[leg] != 0:
+                out_f[leg] = wp.vec3(F * _leg3(x, leg))
+            else:
+                # swing leg: build_centroidal_qp's rows f_x = 0, f_y = 0, f_z = 0 carry minus the gradient
+                grad = inv_kF * (el + wp.cross(ea, r[leg]))
+                out_d[5 * leg + 0] = wp.float32(-grad[0])
+                out_d[5 * leg + 2] = wp.float32(-grad[1])
+                out_d[5 * leg + 4] = wp.float32(-grad[2])
+        if not wp.isfinite(out_f) or not wp.isfinite(out_d):
+            out_f = mat43f()
+            out_d = vec32f()
+            if state == _SOLVED:
+                state = int(_MAX_ITER)
+        for leg in range(4):
+            forces[b, leg] = out_f[leg]
+        for i in range(NUM_DUALS):
+            duals[b, i] = out_d[i]
+        status[b] = wp.int64(state)
+        iterations[b] = iters
+
+
+def default_tiled_block_dim(device: torch.device) -> int:
+    """Threads per environment: TILED_BLOCK_DIM on CUDA; on the CPU Warp runs a tiled block as one lane."""
+    return TILED_BLOCK_DIM if device.type == "cuda" else 1
+
+
+class TiledStanceQP:
+    """Solves the stance QP of ``num_envs`` environments with one launch of :data:`tiled_stance_qp_kernel`,
+    one block of ``block_dim`` threads per environment.
+
+    The interface of :class:`~locojump.controllers.stance_qp_kernel.FusedStanceQP` (its constants, its
+    :meth:`solve`, its output tensors ``forces`` [B,4,3], ``status`` [B], ``iterations`` [B], ``duals`` [B,32]
+    written in place; no allocation, no host sync, capturable), without the warm start: every solve is the
+    interior point from its start (``warm`` stays WarmStart.NONE and ``active_set`` 0).
+    """
+
+    def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
+                 **constants: float | Sequence[float] | torch.Tensor) -> None:
+        """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and self.device.index is None:
+            self.device = torch.device("cuda", torch.cuda.current_device())
+        self.params = make_stance_qp_params(**constants)
+        wp.init()
+        self.wp_device = wp.device_from_torch(self.device)
+        self.block_dim = default_tiled_block_dim(self.device) if block_dim is None else int(block_dim)
+        if self.block_dim < 1:
+            raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
+        B, dev = num_envs, self.device
+        self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
+        self.status = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
+        self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
+        self.warm = torch.full((B,), int(WarmStart.NONE), dtype=torch.int32, device=dev)
+        self.active_set = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.scratch = TiledQPScratch(B, self.wp_device)
+        self._wp_out = [
+            wp.from_torch(self.forces, dtype=wp.vec3),
+            wp.from_torch(self.status),
+            wp.from_torch(self.iterations),
+            wp.from_torch(self.duals),
+        ]
+        self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
+        self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """Compile (or load from the kernel cache) and load the module for this device and block size."""
+        wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+
+    def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
+        if tuple(t.shape) != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
+        if t.dtype != dtype or t.device != self.device or not t.is_contiguous():
+            t = t.to(device=self.device, dtype=dtype).contiguous()
+        return t
+
+    def solve(
+        self,
+        foot_pos_rel: torch.Tensor,
+        contact: torch.Tensor,
+        desired_acc: torch.Tensor,
+        inertia_world: torch.Tensor,
+        torque_map_blocks: torch.Tensor | None = None,
+        torque_lower: torch.Tensor | None = None,
+        torque_upper: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Solve all environments; the arguments and results of FusedStanceQP.solve."""
+        B = self.num_envs
+        feet = self._input(foot_pos_rel, (B, 4, 3), "foot_pos_rel")
+        cont = self._input(contact, (B, 4), "contact", torch.bool)
+        acc = self._input(desired_acc, (B, 6), "desired_acc")
+        inertia = self._input(inertia_world, (B, 3, 3), "inertia_world")
+        if torque_map_blocks is not None:
+            if torque_lower is None or torque_upper is None:
+                raise ValueError("torque_map_blocks needs torque_lower and torque_upper")
+            blocks = wp.from_torch(self._input(torque_map_blocks, (B, 4, 3, 3), "torque_map_blocks"),
+                                   dtype=wp.mat33)
+            lower = wp.from_torch(self._input(torque_lower, (B, 12), "torque_lower"))
+            upper = wp.from_torch(self._input(torque_upper, (B, 12), "torque_upper"))
+            use_torque = 1
+        else:
+            blocks, lower, upper, use_torque = self._no_blocks, self._no_bounds, self._no_bounds, 0
+        inputs = [
+            self.params,
+            wp.from_torch(feet, dtype=wp.vec3),
+            wp.from_torch(cont),
+            wp.from_torch(acc),
+            wp.from_torch(inertia, dtype=wp.mat33),
+            use_torque,
+            blocks,
+            lower,
+            upper,
+            *self.scratch.arrays(),
+            *self._wp_out,
+        ]
+        wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=inputs, device=self.wp_device,
+                        stream=current_warp_stream(self.device), block_dim=self.block_dim)
+        return self.forces, self.status
+
+
+class TiledQPScratch:
+    """The per-row scratch arrays of :data:`tiled_stance_qp_kernel` for ``num_envs`` environments (row
+    normal, bound, presence, slack, multiplier, polish multiplier; [B, 48] each, ~2.7 KB per environment),
+    allocated once."""
+
+    def __init__(self, num_envs: int, wp_device) -> None:
+        shape = (num_envs, _ROWS)
+        self.normal = wp.zeros(shape, dtype=wp.vec3d, device=wp_device)
+        self.bound = wp.zeros(shape, dtype=wp.float64, device=wp_device)
+        self.present = wp.zeros(shape, dtype=wp.int32, device=wp_device)
+        self.s = wp.zeros(shape, dtype=wp.float64, device=wp_device)
+        self.lam = wp.zeros(shape, dtype=wp.float64, device=wp_device)
+        self.y = wp.zeros(shape, dtype=wp.float64, device=wp_device)
+
+    def arrays(self) -> list:
+        """The kernel's scratch arguments, in order."""
+        return [self.normal, self.bound, self.present, self.s, self.lam, self.y]
