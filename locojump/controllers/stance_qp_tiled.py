@@ -115,7 +115,7 @@ def _normal_and_bound(kind: int, c1: wp.float64, c2: wp.float64, fmin: float, fm
     one = wp.float64(1.0)
     n = wp.vec3d()
     b = zero
-    present = 0
+    present = wp.int32(0)
     nrm = one
     if kind == 0:
         n = wp.vec3d(c1, zero, -c2)
@@ -294,7 +294,7 @@ def tiled_stance_qp_kernel(
     valid = valid and wp.isfinite(acc) and wp.isfinite(acc_ang) and wp.isfinite(inertia)
     r = mat43d()
     stance = wp.vec4i()
-    n_st = 0
+    n_st = wp.int32(0)
     for leg in range(4):
         foot = foot_pos_rel[b, leg]
         valid = valid and wp.isfinite(foot)
@@ -396,16 +396,16 @@ def tiled_stance_qp_kernel(
         xl = _leg3(x, leg)
         for kind in range(lane, _KINDS, lanes):
             slot = _KINDS * leg + kind
-            present = 0
+            present = wp.int32(0)
             if stance[leg] != 0:
-                c = 0
+                c = wp.int32(0)
                 if kind >= 9:
                     c = kind - 9
                 elif kind >= 6:
                     c = kind - 6
                 trow = wp.vec3d()
-                lo = 0.0
-                up = 0.0
+                lo = wp.float32(0.0)
+                up = wp.float32(0.0)
                 if use_torque_rows != 0:
                     trow = wp.vec3d(torque_blocks[b, leg][c])
                     lo = torque_lower[b, 3 * leg + c]
@@ -436,10 +436,10 @@ def tiled_stance_qp_kernel(
     tol = wp.float64(params.tol)
     polish_tol = wp.max(wp.float64(params.polish_tol), tol)
     tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
-    converged = 0
-    infeasible = 0
-    iters = 0
-    attempts = 0
+    converged = wp.int32(0)
+    infeasible = wp.int32(0)
+    iters = wp.int32(0)
+    attempts = wp.int32(0)
     last_guess = wp.int64(0)
     for it in range(params.max_iter + 1):
         iters = it
@@ -498,7 +498,7 @@ def tiled_stance_qp_kernel(
         n_grad = zero
         n_ctl = zero
         n_x = zero
-        cert = 0
+        cert = wp.int32(0)
         for leg in range(wp.static(4)):
             base = wp.static(_PER_LEG * leg)
             if stance[leg] != 0:
@@ -790,11 +790,11 @@ def tiled_stance_qp_kernel(
                     dual_part[j] = dual_part[j] + wp.float32(sign * inv_kF * lk / nrm)
     dual_sum = wp.tile_sum(wp.tile(dual_part), axis=1)
     if lane == 0:
-        state = int(_MAX_ITER)
+        state = wp.int32(_MAX_ITER)
         if converged != 0:
-            state = int(_SOLVED)
+            state = wp.int32(_SOLVED)
         elif infeasible != 0:
-            state = int(_PRIMAL_INFEASIBLE)
+            state = wp.int32(_PRIMAL_INFEASIBLE)
         el, ea = _wrench_error(x, stance, r, wl_q, wa_q, bl, ba)
         out_f = mat43f()
         out_d = vec32f()
@@ -813,7 +813,7 @@ def tiled_stance_qp_kernel(
             out_f = mat43f()
             out_d = vec32f()
             if state == _SOLVED:
-                state = int(_MAX_ITER)
+                state = wp.int32(_MAX_ITER)
         for leg in range(4):
             forces[b, leg] = out_f[leg]
         for i in range(NUM_DUALS):
