@@ -82,8 +82,11 @@ _RHO = wp.constant(wp.float64(1e3))
 """Penalty of the augmented-Lagrangian polish (as solve_stance_qp's)."""
 _POLISH_ITERS = wp.constant(4)
 """Augmented-Lagrangian iterations of a polish attempt (one factorisation)."""
-_POLISH_ATTEMPTS = wp.constant(2)
+_POLISH_ATTEMPTS = wp.constant(4)
 """Polish attempts, each on a guess that differs from the previous one's."""
+_POLISH_PASSES = wp.constant(4)
+"""Guesses of one attempt: the interior point's, then each with the most violated row added (as in
+solve_stance_qp's polish, without its drops)."""
 _POLISH_LATE = wp.constant(12)
 """Iteration from which the polish is tried without the complementarity test (see solve_stance_qp's)."""
 _NEG_FLOOR = wp.constant(wp.float64(1e-13))
@@ -550,117 +553,133 @@ def tiled_stance_qp_kernel(
             if attempts == 0 or guess != last_guess:
                 attempts += 1
                 last_guess = guess
-                # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
-                pblk = vec56d()
-                for leg in range(wp.static(4)):
-                    blk = wp.vec3d()
-                    off = wp.vec3d()
-                    for kind in range(lane, _KINDS, lanes):
-                        slot = _KINDS * leg + kind
-                        y = zero
-                        if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
-                            a = row_normal[b, slot]
-                            blk = blk + _RHO * wp.cw_mul(a, a)
-                            off = off + _RHO * wp.vec3d(a[1] * a[0], a[2] * a[0], a[2] * a[1])
-                            y = row_lam[b, slot]
-                        if row_present[b, slot] != 0:
-                            row_y[b, slot] = y
-                    base = wp.static(_PER_LEG * leg)
-                    pblk[base + 0] = blk[0]
-                    pblk[base + 1] = off[0]
-                    pblk[base + 2] = blk[1]
-                    pblk[base + 3] = off[1]
-                    pblk[base + 4] = off[2]
-                    pblk[base + 5] = blk[2]
-                psums = wp.tile_sum(wp.tile(pblk), axis=1)
-                for k in range((36 + lanes - 1) // lanes):
-                    e = k * lanes + lane
-                    ok = e < 36
-                    ec = wp.where(ok, e, 0)
-                    p = ec // 9
-                    ca = (ec - 9 * p) // 3
-                    cb = ec - 9 * p - 3 * ca
-                    wp.tile_scatter_masked(dblk, _newton_block_index(ec),
-                                           wp.tile_extract(psums, _PER_LEG * p + _packed(ca, cb)), ok)
-                pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
                 xp = x
-                for _t in range(_POLISH_ITERS):
-                    # one exact Newton step on the augmented Lagrangian, then the multiplier update
+                for _pass in range(_POLISH_PASSES):
+                    # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
+                    pblk = vec56d()
+                    for leg in range(wp.static(4)):
+                        blk = wp.vec3d()
+                        off = wp.vec3d()
+                        for kind in range(lane, _KINDS, lanes):
+                            slot = _KINDS * leg + kind
+                            y = zero
+                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                a = row_normal[b, slot]
+                                blk = blk + _RHO * wp.cw_mul(a, a)
+                                off = off + _RHO * wp.vec3d(a[1] * a[0], a[2] * a[0], a[2] * a[1])
+                                y = row_lam[b, slot]
+                            if row_present[b, slot] != 0:
+                                row_y[b, slot] = y
+                        base = wp.static(_PER_LEG * leg)
+                        pblk[base + 0] = blk[0]
+                        pblk[base + 1] = off[0]
+                        pblk[base + 2] = blk[1]
+                        pblk[base + 3] = off[1]
+                        pblk[base + 4] = off[2]
+                        pblk[base + 5] = blk[2]
+                    psums = wp.tile_sum(wp.tile(pblk), axis=1)
+                    for k in range((36 + lanes - 1) // lanes):
+                        e = k * lanes + lane
+                        ok = e < 36
+                        ec = wp.where(ok, e, 0)
+                        p = ec // 9
+                        ca = (ec - 9 * p) // 3
+                        cb = ec - 9 * p - 3 * ca
+                        wp.tile_scatter_masked(dblk, _newton_block_index(ec),
+                                               wp.tile_extract(psums, _PER_LEG * p + _packed(ca, cb)), ok)
+                    pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
+                    for _t in range(_POLISH_ITERS):
+                        # one exact Newton step on the augmented Lagrangian, then the multiplier update
+                        v = vec12d()
+                        for leg in range(wp.static(4)):
+                            xl = _leg3(xp, leg)
+                            vl = wp.vec3d()
+                            for kind in range(lane, _KINDS, lanes):
+                                slot = _KINDS * leg + kind
+                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                    a = row_normal[b, slot]
+                                    vl = vl + (row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])) * a
+                            for c in range(3):
+                                v[3 * leg + c] = vl[c]
+                        vs = wp.tile_sum(wp.tile(v), axis=1)
+                        pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
+                        prhs = vec12d()
+                        for leg in range(wp.static(4)):
+                            if stance[leg] != 0:
+                                gl = pel + wp.cross(pea, r[leg]) + kreg * _leg3(xp, leg)
+                                for c in range(3):
+                                    prhs[3 * leg + c] = -gl[c] - wp.tile_extract(vs, 3 * leg + c)
+                        _fill_vector_tile(rhs_t, prhs, lane, lanes)
+                        pdx = wp.tile_cholesky_solve(pchol, rhs_t)
+                        for c in range(12):
+                            xp[c] = xp[c] + wp.tile_extract(pdx, c)
+                        for leg in range(wp.static(4)):
+                            xl = _leg3(xp, leg)
+                            for kind in range(lane, _KINDS, lanes):
+                                slot = _KINDS * leg + kind
+                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                    a = row_normal[b, slot]
+                                    row_y[b, slot] = row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])
+                    # acceptance: stationary, primal feasible, active rows met, multipliers >= 0 (a KKT point)
                     v = vec12d()
+                    worst3 = wp.vec3d()  # max violation, max |residual| of an active row, max -y
                     for leg in range(wp.static(4)):
                         xl = _leg3(xp, leg)
                         vl = wp.vec3d()
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
-                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                            if row_present[b, slot] != 0:
                                 a = row_normal[b, slot]
-                                vl = vl + (row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])) * a
+                                c_k = wp.dot(a, xl) - row_bound[b, slot]
+                                worst3[0] = wp.max(worst3[0], c_k)
+                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                    y = row_y[b, slot]
+                                    vl = vl + y * a
+                                    worst3[1] = wp.max(worst3[1], wp.abs(c_k))
+                                    worst3[2] = wp.max(worst3[2], -y)
                         for c in range(3):
                             v[3 * leg + c] = vl[c]
                     vs = wp.tile_sum(wp.tile(v), axis=1)
+                    pw = wp.tile_reduce(wp.max, wp.tile(worst3), axis=1)
                     pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
-                    prhs = vec12d()
+                    p_rd = zero
+                    p_x = zero
                     for leg in range(wp.static(4)):
                         if stance[leg] != 0:
-                            gl = pel + wp.cross(pea, r[leg]) + kreg * _leg3(xp, leg)
+                            xl = _leg3(xp, leg)
+                            gl = pel + wp.cross(pea, r[leg]) + kreg * xl
                             for c in range(3):
-                                prhs[3 * leg + c] = -gl[c] - wp.tile_extract(vs, 3 * leg + c)
-                    _fill_vector_tile(rhs_t, prhs, lane, lanes)
-                    pdx = wp.tile_cholesky_solve(pchol, rhs_t)
-                    for c in range(12):
-                        xp[c] = xp[c] + wp.tile_extract(pdx, c)
+                                p_rd = wp.max(p_rd, wp.abs(gl[c] + wp.tile_extract(vs, 3 * leg + c)))
+                                p_x = wp.max(p_x, wp.abs(xl[c]))
+                    ps = one + p_x
+                    ok_p = p_rd <= tol * d_scale and wp.tile_extract(pw, 0) <= tol * ps
+                    ok_p = ok_p and wp.tile_extract(pw, 1) <= tol * ps and wp.tile_extract(pw, 2) <= tol_neg
+                    if ok_p and wp.isfinite(xp):
+                        x = xp
+                        for leg in range(wp.static(4)):
+                            for kind in range(lane, _KINDS, lanes):
+                                slot = _KINDS * leg + kind
+                                if row_present[b, slot] != 0:
+                                    y = zero
+                                    if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                        y = wp.max(row_y[b, slot], zero)
+                                    row_lam[b, slot] = y
+                        converged = 1
+                        break
+                    if wp.tile_extract(pw, 2) > tol_neg or p_rd > tol * d_scale or wp.tile_extract(pw, 1) > tol * ps:
+                        break  # a negative multiplier, or the AL did not meet its rows: give the attempt up
+                    # only rows violated: add the most violated one to the guess (as the fused kernel's polish)
+                    worst_c = wp.tile_extract(pw, 0)
+                    add = wp.int64(0)
                     for leg in range(wp.static(4)):
                         xl = _leg3(xp, leg)
-                        for kind in range(lane, _KINDS, lanes):
-                            slot = _KINDS * leg + kind
-                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
-                                a = row_normal[b, slot]
-                                row_y[b, slot] = row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])
-                # acceptance: stationary, primal feasible, active rows met, multipliers >= 0 (a KKT point)
-                v = vec12d()
-                worst3 = wp.vec3d()  # max violation, max |residual| of an active row, max -y
-                for leg in range(wp.static(4)):
-                    xl = _leg3(xp, leg)
-                    vl = wp.vec3d()
-                    for kind in range(lane, _KINDS, lanes):
-                        slot = _KINDS * leg + kind
-                        if row_present[b, slot] != 0:
-                            a = row_normal[b, slot]
-                            c_k = wp.dot(a, xl) - row_bound[b, slot]
-                            worst3[0] = wp.max(worst3[0], c_k)
-                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
-                                y = row_y[b, slot]
-                                vl = vl + y * a
-                                worst3[1] = wp.max(worst3[1], wp.abs(c_k))
-                                worst3[2] = wp.max(worst3[2], -y)
-                    for c in range(3):
-                        v[3 * leg + c] = vl[c]
-                vs = wp.tile_sum(wp.tile(v), axis=1)
-                pw = wp.tile_reduce(wp.max, wp.tile(worst3), axis=1)
-                pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
-                p_rd = zero
-                p_x = zero
-                for leg in range(wp.static(4)):
-                    if stance[leg] != 0:
-                        xl = _leg3(xp, leg)
-                        gl = pel + wp.cross(pea, r[leg]) + kreg * xl
-                        for c in range(3):
-                            p_rd = wp.max(p_rd, wp.abs(gl[c] + wp.tile_extract(vs, 3 * leg + c)))
-                            p_x = wp.max(p_x, wp.abs(xl[c]))
-                ps = one + p_x
-                ok_p = p_rd <= tol * d_scale and wp.tile_extract(pw, 0) <= tol * ps
-                ok_p = ok_p and wp.tile_extract(pw, 1) <= tol * ps and wp.tile_extract(pw, 2) <= tol_neg
-                if ok_p and wp.isfinite(xp):
-                    x = xp
-                    for leg in range(wp.static(4)):
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
                             if row_present[b, slot] != 0:
-                                y = zero
-                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
-                                    y = wp.max(row_y[b, slot], zero)
-                                row_lam[b, slot] = y
-                    converged = 1
+                                if wp.dot(row_normal[b, slot], xl) - row_bound[b, slot] >= worst_c:
+                                    add = add | (wp.int64(1) << wp.int64(slot))
+                    guess = guess | wp.tile_extract(wp.tile_sum(wp.tile(add)), 0)
+                if converged != 0:
                     break
 
         # ---- Newton matrix H + blockdiag(sum_j w_j a_j a_j^T), factored by the block ----
