@@ -84,9 +84,8 @@ _POLISH_ITERS = wp.constant(4)
 """Augmented-Lagrangian iterations of a polish attempt (one factorisation)."""
 _POLISH_ATTEMPTS = wp.constant(4)
 """Polish attempts, each on a guess that differs from the previous one's."""
-_POLISH_PASSES = wp.constant(4)
-"""Guesses of one attempt: the interior point's, then each with the most violated row added (as in
-solve_stance_qp's polish, without its drops)."""
+_POLISH_PASSES = wp.constant(8)
+"""Guesses of one attempt: the interior point's, then each with one row changed (see the polish)."""
 _POLISH_LATE = wp.constant(12)
 """Iteration from which the polish is tried without the complementarity test (see solve_stance_qp's)."""
 _NEG_FLOOR = wp.constant(wp.float64(1e-13))
@@ -554,7 +553,9 @@ def tiled_stance_qp_kernel(
                 attempts += 1
                 last_guess = guess
                 xp = x
-                for _pass in range(_POLISH_PASSES):
+                # (a run-time bound: Warp unrolls a loop over a constant range, and a break in it would leave
+                # the enclosing interior point loop)
+                for _pass in range(wp.int32(_POLISH_PASSES)):
                     # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
                     pblk = vec56d()
                     for leg in range(wp.static(4)):
@@ -570,13 +571,12 @@ def tiled_stance_qp_kernel(
                                 y = row_lam[b, slot]
                             if row_present[b, slot] != 0:
                                 row_y[b, slot] = y
-                        base = wp.static(_PER_LEG * leg)
-                        pblk[base + 0] = blk[0]
-                        pblk[base + 1] = off[0]
-                        pblk[base + 2] = blk[1]
-                        pblk[base + 3] = off[1]
-                        pblk[base + 4] = off[2]
-                        pblk[base + 5] = blk[2]
+                        pblk[wp.static(_PER_LEG * leg) + 0] = blk[0]
+                        pblk[wp.static(_PER_LEG * leg) + 1] = off[0]
+                        pblk[wp.static(_PER_LEG * leg) + 2] = blk[1]
+                        pblk[wp.static(_PER_LEG * leg) + 3] = off[1]
+                        pblk[wp.static(_PER_LEG * leg) + 4] = off[2]
+                        pblk[wp.static(_PER_LEG * leg) + 5] = blk[2]
                     psums = wp.tile_sum(wp.tile(pblk), axis=1)
                     for k in range((36 + lanes - 1) // lanes):
                         e = k * lanes + lane
@@ -666,19 +666,25 @@ def tiled_stance_qp_kernel(
                                     row_lam[b, slot] = y
                         converged = 1
                         break
-                    if wp.tile_extract(pw, 2) > tol_neg or p_rd > tol * d_scale or wp.tile_extract(pw, 1) > tol * ps:
-                        break  # a negative multiplier, or the AL did not meet its rows: give the attempt up
-                    # only rows violated: add the most violated one to the guess (as the fused kernel's polish)
+                    if p_rd > tol * d_scale or wp.tile_extract(pw, 1) > tol * ps:
+                        break  # the augmented Lagrangian did not meet its rows: give the attempt up
+                    # the next guess, one row changed: the most negative multiplier's row dropped, else the most
+                    # violated row added (the fused kernel's polish drops by a ratio test instead)
+                    worst_y = wp.tile_extract(pw, 2)
                     worst_c = wp.tile_extract(pw, 0)
-                    add = wp.int64(0)
+                    flip = wp.int64(0)
                     for leg in range(wp.static(4)):
                         xl = _leg3(xp, leg)
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
+                            bit = wp.int64(1) << wp.int64(slot)
                             if row_present[b, slot] != 0:
-                                if wp.dot(row_normal[b, slot], xl) - row_bound[b, slot] >= worst_c:
-                                    add = add | (wp.int64(1) << wp.int64(slot))
-                    guess = guess | wp.tile_extract(wp.tile_sum(wp.tile(add)), 0)
+                                if worst_y > tol_neg:
+                                    if (guess & bit) != wp.int64(0) and -row_y[b, slot] >= worst_y:
+                                        flip = flip | bit
+                                elif wp.dot(row_normal[b, slot], xl) - row_bound[b, slot] >= worst_c:
+                                    flip = flip | bit
+                    guess = guess ^ wp.tile_extract(wp.tile_sum(wp.tile(flip)), 0)
                 if converged != 0:
                     break
 
