@@ -1,5 +1,6 @@
-"""The fused Warp stance-QP kernel against proxsuite and the torch solver, on random Go2 instances with
-active friction, force-bound and joint-torque rows; status reporting; the torch wrapper."""
+"""The fused Warp stance-QP kernels (one thread per env, FusedStanceQP; one block per env, TiledStanceQP)
+against proxsuite and the torch solver, on random Go2 instances with active friction, force-bound and
+joint-torque rows; status reporting; the torch wrappers. The tests taking `solver` run for both."""
 
 from __future__ import annotations
 
@@ -38,6 +39,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     vec32f,
 )
+from locojump.controllers.stance_qp_tiled import TiledStanceQP
 
 COST_SCALE = 1.0 / (MASS * 9.81) ** 2
 
@@ -66,9 +68,18 @@ def solver_args(inst: dict, torque: bool = True, device: str = "cpu") -> list:
     return args if torque else args[:4]
 
 
-def kernel_solve(inst: dict, torque: bool = True, **overrides) -> FusedStanceQP:
-    """A FusedStanceQP with this file's constants (overridable), after one solve of the instances."""
-    qp = FusedStanceQP(inst["contact"].shape[0], "cpu", **{**STANCE_CONSTANTS, **overrides})
+SOLVERS = {"fused": FusedStanceQP, "tiled": TiledStanceQP}
+
+
+@pytest.fixture(scope="module", params=sorted(SOLVERS))
+def solver(request) -> str:
+    """Which kernel: "fused" (one thread per env) or "tiled" (one block per env)."""
+    return request.param
+
+
+def kernel_solve(inst: dict, torque: bool = True, solver: str = "fused", **overrides):
+    """A FusedStanceQP (or TiledStanceQP) with this file's constants (overridable), after one solve."""
+    qp = SOLVERS[solver](inst["contact"].shape[0], "cpu", **{**STANCE_CONSTANTS, **overrides})
     qp.solve(*solver_args(inst, torque))
     return qp
 
@@ -86,21 +97,21 @@ N_INSTANCES = 1500
 
 
 @pytest.fixture(scope="module")
-def torque_case():
+def torque_case(solver):
     """1500 instances with torque rows: (float64 data, QP of build_centroidal_qp, kernel, solve_qp float64)."""
     inst = float32_rounded(stance_instances(N_INSTANCES, seed=0))
     qp_data = build(inst)
-    return inst, qp_data, kernel_solve(inst), solve_qp(*qp_data)
+    return inst, qp_data, kernel_solve(inst, solver=solver), solve_qp(*qp_data)
 
 
 @pytest.fixture(scope="module")
-def no_torque_case():
+def no_torque_case(solver):
     """The same without torque rows, with CAJun's weights and other bounds (constants other than the
     controller's), on other instances."""
     inst = float32_rounded(stance_instances(600, seed=1))
     kw = dict(mu=0.8, f_min=5.0, f_max=(120.0, 120.0, 100.0, 100.0), weights=(1.0, 1.0, 10.0, 10.0, 10.0, 1.0))
     qp_data = build(inst, torque=False, **{**kw, "f_max": torch.tensor(kw["f_max"], dtype=D64)})
-    return inst, qp_data, kernel_solve(inst, torque=False, **kw), solve_qp(*qp_data)
+    return inst, qp_data, kernel_solve(inst, torque=False, solver=solver, **kw), solve_qp(*qp_data)
 
 
 def active_counts(inst: dict, qp_data: tuple, x: torch.Tensor, tol: float = 1e-6) -> dict[str, int]:
@@ -148,7 +159,7 @@ def test_instances_exercise_every_kind_of_row(torque_case, no_torque_case):
 
 
 @pytest.mark.parametrize("case", ["torque_case", "no_torque_case"])
-def test_solves_everything_and_matches_proxsuite(case, request):
+def test_solves_everything_and_matches_proxsuite(case, solver, request):
     """x within 1e-4 relative of proxsuite wherever proxsuite reports SOLVED (eps_abs 1e-9 in Newton units),
     and an objective no worse than proxsuite's; where proxsuite does not report SOLVED, x is feasible and
     its objective no worse than the float64 torch solver's."""
@@ -172,7 +183,7 @@ def test_solves_everything_and_matches_proxsuite(case, request):
         assert (obj[~solved] <= objective(H, g, ref.x)[~solved] + 1e-7).all()
 
 
-def test_instances_where_the_interior_point_cycles_are_solved():
+def test_instances_where_the_interior_point_cycles_are_solved(solver):
     """Three random instances (of 36 384 tried) on which the Mehrotra iterate cycles: stationarity and
     feasibility converge while one row's s and lam go round ~1e-2, so the polish, gated on complementarity,
     never ran and the solve ended at max_iter (MAX_ITER) with forces 20 %, 1.6 % and 0.4 % off proxsuite's.
@@ -181,7 +192,7 @@ def test_instances_where_the_interior_point_cycles_are_solved():
     for seed, n, idx in ((1, 2000, [1276]), (2, 16384, [1197, 2382])):
         inst = float32_rounded({k: v[idx] for k, v in stance_instances(n, seed=seed).items()})
         H, g, C, l, u = build(inst)
-        qp = kernel_solve(inst)
+        qp = kernel_solve(inst, solver=solver)
         xs, solved = proxsuite_solve(H, g, C, l, u, cost_scale=COST_SCALE)
         assert solved.all()
         assert (qp.status == QPStatus.SOLVED).all(), (seed, idx, qp.status.tolist())
@@ -189,7 +200,7 @@ def test_instances_where_the_interior_point_cycles_are_solved():
 
 
 @pytest.mark.parametrize("case", ["torque_case", "no_torque_case"])
-def test_kkt_of_the_float32_output(case, request):
+def test_kkt_of_the_float32_output(case, solver, request):
     """The KKT residual of build_centroidal_qp's problem (float64) at the kernel's float32 forces and
     multipliers: stationarity ||H x + g + C^T y||, primal feasibility and complementarity, each <= 1e-4
     (absolute, in the QP's cost-scaled units where g is O(1))."""
@@ -204,7 +215,7 @@ def test_kkt_of_the_float32_output(case, request):
 
 
 @pytest.mark.parametrize("case", ["torque_case", "no_torque_case"])
-def test_agrees_with_the_torch_solver(case, request):
+def test_agrees_with_the_torch_solver(case, solver, request):
     inst, _, qp, ref = request.getfixturevalue(case)
     assert (ref.status == QPStatus.SOLVED).all()
     err = rel_err(qp.forces.reshape(-1, 12).double(), ref.x)
@@ -235,16 +246,16 @@ def test_swing_legs_are_exactly_zero_and_bounds_hold(torque_case):
     assert (tau[on] >= lo[on] - 1e-4).all() and (tau[on] <= hi[on] + 1e-4).all()
 
 
-def test_flight_phase_is_solved_with_zero_forces():
+def test_flight_phase_is_solved_with_zero_forces(solver):
     inst = float32_rounded(stance_instances(4, seed=2))
     inst["contact"][:] = False
-    qp = kernel_solve(inst)
+    qp = kernel_solve(inst, solver=solver)
     assert (qp.status == QPStatus.SOLVED).all()
     assert (qp.iterations == 0).all()
     assert (qp.forces == 0.0).all()
 
 
-def test_non_finite_input_is_invalid_with_zero_forces():
+def test_non_finite_input_is_invalid_with_zero_forces(solver):
     inst = float32_rounded(stance_instances(8, seed=3))
     inst["contact"][:] = True
     nan, inf = float("nan"), float("inf")
@@ -255,15 +266,15 @@ def test_non_finite_input_is_invalid_with_zero_forces():
     inst["torque_map_blocks"][4, 2, 1, 0] = inf
     inst["foot_pos_rel"][5, 3, 0] = -inf
     inst["torque_upper"][6, 2] = inf  # an infinite bound is no bound: valid
-    qp = kernel_solve(inst)
+    qp = kernel_solve(inst, solver=solver)
     assert qp.status.tolist() == [QPStatus.INVALID_INPUT] * 6 + [QPStatus.SOLVED] * 2
     assert torch.isfinite(qp.forces).all() and torch.isfinite(qp.duals).all()
     assert (qp.forces[:6] == 0.0).all()
-    alone = kernel_solve({k: v[7:] for k, v in inst.items()})  # the valid ones do not see the others
+    alone = kernel_solve({k: v[7:] for k, v in inst.items()}, solver=solver)  # the valid ones do not see the others
     assert torch.equal(alone.forces[0], qp.forces[7])
 
 
-def test_infeasible_legs_are_reported():
+def test_infeasible_legs_are_reported(solver):
     """A stance leg whose joints may give no torque at all cannot push f_min; f_min > f_max on a leg."""
     inst = float32_rounded(stance_instances(6, seed=4))
     inst["contact"][:] = True
@@ -271,13 +282,13 @@ def test_infeasible_legs_are_reported():
     inst["torque_upper"][0, 0:3] = 0.0
     inst["torque_lower"][1, 6:9] = -0.05  # RL: 0.05 N m per joint holds far less than f_min
     inst["torque_upper"][1, 6:9] = 0.05
-    qp = kernel_solve(inst)
+    qp = kernel_solve(inst, solver=solver)
     assert qp.status[:2].tolist() == [QPStatus.PRIMAL_INFEASIBLE] * 2
     assert (qp.status[2:] == QPStatus.SOLVED).all()
     assert (qp.iterations[:2] < 20).all()  # found early, not at the end of the budget
     assert torch.isfinite(qp.forces).all()
     inst["contact"][3:, 3] = False
-    qp = kernel_solve(inst, f_min=(10.0, 10.0, 10.0, 200.0))  # above f_max of leg RR
+    qp = kernel_solve(inst, solver=solver, f_min=(10.0, 10.0, 10.0, 200.0))  # above f_max of leg RR
     assert (qp.status[:3] == QPStatus.PRIMAL_INFEASIBLE).all()
     assert (qp.status[3:] == QPStatus.SOLVED).all()
     assert (qp.forces[:3] == 0.0).all()
