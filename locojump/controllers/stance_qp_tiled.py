@@ -98,8 +98,8 @@ _INVALID_INPUT = wp.constant(6)
 
 vec2d = wp.types.vector(length=2, dtype=wp.float64)
 vec12d = wp.types.vector(length=12, dtype=wp.float64)
-vec25d = wp.types.vector(length=25, dtype=wp.float64)
-vec56d = wp.types.vector(length=4 * _PER_LEG, dtype=wp.float64)
+vec6d = wp.types.vector(length=6, dtype=wp.float64)
+vec14d = wp.types.vector(length=_PER_LEG, dtype=wp.float64)
 vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
 
 TILED_BLOCK_DIM = 32
@@ -434,6 +434,8 @@ def tiled_stance_qp_kernel(
                                                          kreg), ok)
     dblk = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
     rhs_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
+    sums = wp.tile_zeros(shape=56, dtype=wp.float64, storage="shared")  # per-leg sums (4 x _PER_LEG)
+    sums2 = wp.tile_zeros(shape=24, dtype=wp.float64, storage="shared")
 
     tol = wp.float64(params.tol)
     polish_tol = wp.max(wp.float64(params.polish_tol), tol)
@@ -447,7 +449,6 @@ def tiled_stance_qp_kernel(
         iters = it
         # ---- reduction 1: residuals, the Newton blocks sum_j w_j a_j a_j^T, the predictor's rhs part
         # sum_j a_j lam_j (r_p - s) / s, C^T lam and the Farkas sums, per leg; max |r_p| and max min(s, lam) ----
-        part = vec56d()
         mu_part = zero
         worst = vec2d()
         for leg in range(wp.static(4)):
@@ -475,19 +476,10 @@ def tiled_stance_qp_kernel(
                     ctl = ctl + lk * a
                     lb = lb + lk * row_bound[b, slot]
                     lsum = lsum + lk
-            base = wp.static(_PER_LEG * leg)
-            part[base + 0] = blk[0]
-            part[base + 1] = off[0]
-            part[base + 2] = blk[1]
-            part[base + 3] = off[1]
-            part[base + 4] = off[2]
-            part[base + 5] = blk[2]
-            for c in range(3):
-                part[base + 6 + c] = vp[c]
-                part[base + 9 + c] = ctl[c]
-            part[base + 12] = lb
-            part[base + 13] = lsum
-        sums = wp.tile_sum(wp.tile(part), axis=1)
+            # reduced leg by leg: a per-lane vector of all four legs' sums would hold 56 float64 registers
+            leg_part = vec14d(blk[0], off[0], blk[1], off[1], off[2], blk[2], vp[0], vp[1], vp[2], ctl[0], ctl[1],
+                              ctl[2], lb, lsum)
+            wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_part), axis=1), offset=(wp.static(_PER_LEG * leg),))
         mu_sum = wp.tile_extract(wp.tile_sum(wp.tile(mu_part)), 0)
         worsts = wp.tile_reduce(wp.max, wp.tile(worst), axis=1)
         prim = wp.tile_extract(worsts, 0)
@@ -557,7 +549,6 @@ def tiled_stance_qp_kernel(
                 # the enclosing interior point loop)
                 for _pass in range(wp.int32(_POLISH_PASSES)):
                     # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
-                    pblk = vec56d()
                     for leg in range(wp.static(4)):
                         blk = wp.vec3d()
                         off = wp.vec3d()
@@ -571,13 +562,8 @@ def tiled_stance_qp_kernel(
                                 y = row_lam[b, slot]
                             if row_present[b, slot] != 0:
                                 row_y[b, slot] = y
-                        pblk[wp.static(_PER_LEG * leg) + 0] = blk[0]
-                        pblk[wp.static(_PER_LEG * leg) + 1] = off[0]
-                        pblk[wp.static(_PER_LEG * leg) + 2] = blk[1]
-                        pblk[wp.static(_PER_LEG * leg) + 3] = off[1]
-                        pblk[wp.static(_PER_LEG * leg) + 4] = off[2]
-                        pblk[wp.static(_PER_LEG * leg) + 5] = blk[2]
-                    psums = wp.tile_sum(wp.tile(pblk), axis=1)
+                        leg_blk = vec6d(blk[0], off[0], blk[1], off[1], off[2], blk[2])
+                        wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(wp.static(_PER_LEG * leg),))
                     for k in range((36 + lanes - 1) // lanes):
                         e = k * lanes + lane
                         ok = e < 36
@@ -586,7 +572,7 @@ def tiled_stance_qp_kernel(
                         ca = (ec - 9 * p) // 3
                         cb = ec - 9 * p - 3 * ca
                         wp.tile_scatter_masked(dblk, _newton_block_index(ec),
-                                               wp.tile_extract(psums, _PER_LEG * p + _packed(ca, cb)), ok)
+                                               wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
                     pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
                     for _t in range(_POLISH_ITERS):
                         # one exact Newton step on the augmented Lagrangian, then the multiplier update
@@ -709,7 +695,7 @@ def tiled_stance_qp_kernel(
         # ---- predictor's step length; sums for mu_aff and for the corrector's right-hand side, which is
         # rhs - sum_j a_j (ds dlam)_j / s_j + sigma mu sum_j a_j / s_j (v1, v2: per leg) ----
         alpha_part = one
-        part2 = vec25d()
+        s2_part = zero
         for leg in range(wp.static(4)):
             dxl = _leg3(dx, leg)
             xl = _leg3(x, leg)
@@ -727,15 +713,13 @@ def tiled_stance_qp_kernel(
                     alpha_part = _step_limit(sk, ds, alpha_part)
                     alpha_part = _step_limit(lk, dl, alpha_part)
                     dsdl = ds * dl
-                    part2[24] = part2[24] + dsdl
+                    s2_part = s2_part + dsdl
                     v1 = v1 + (dsdl / sk) * a
                     v2 = v2 + (one / sk) * a
-            for c in range(3):
-                part2[wp.static(6 * leg) + c] = v1[c]
-                part2[wp.static(6 * leg) + 3 + c] = v2[c]
-        sums2 = wp.tile_sum(wp.tile(part2), axis=1)
+            leg_v = vec6d(v1[0], v1[1], v1[2], v2[0], v2[1], v2[2])
+            wp.tile_assign(sums2, wp.tile_sum(wp.tile(leg_v), axis=1), offset=(wp.static(6 * leg),))
         alpha = wp.tile_extract(wp.tile_min(wp.tile(alpha_part)), 0)
-        s2 = wp.tile_extract(sums2, 24)
+        s2 = wp.tile_extract(wp.tile_sum(wp.tile(s2_part)), 0)
         # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
         mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
         sigma = zero
