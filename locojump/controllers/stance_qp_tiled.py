@@ -39,6 +39,7 @@ Status values are those of :class:`~locojump.controllers.qp_solver.QPStatus`, as
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 import warp as wp
@@ -48,7 +49,6 @@ from locojump.controllers.stance_qp_kernel import (
     StanceQPParams,
     WarmStart,
     make_stance_qp_params,
-    mat43d,
     mat43f,
 )
 from locojump.warp_streams import current_warp_stream
@@ -97,7 +97,6 @@ _PRIMAL_INFEASIBLE = wp.constant(3)
 _INVALID_INPUT = wp.constant(6)
 
 vec2d = wp.types.vector(length=2, dtype=wp.float64)
-vec12d = wp.types.vector(length=12, dtype=wp.float64)
 vec6d = wp.types.vector(length=6, dtype=wp.float64)
 vec14d = wp.types.vector(length=_PER_LEG, dtype=wp.float64)
 vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
@@ -180,38 +179,51 @@ def _corrector_step(a: wp.vec3d, s: wp.float64, lam: wp.float64, rp: wp.float64,
     return ds, (smu - ds_aff * dl_aff - lam * ds) / s - lam
 
 
-@wp.func
-def _fill_vector_tile(t: wp.tile(dtype=wp.float64, shape=(12,), storage="shared"), v: vec12d, lane: int,
-                      lanes: int):
-    """Write v, which every lane holds, into the shared tile t (in place), the lanes sharing the entries."""
-    for it in range((12 + lanes - 1) // lanes):
-        e = it * lanes + lane
-        ok = e < 12
-        wp.tile_scatter_masked(t, wp.where(ok, e, 0), v[wp.where(ok, e, 0)], ok)
+@wp.func_native(snippet="WP_TILE_SYNC();")
+def _sync():
+    """Barrier of the block (CUDA __syncthreads; nothing on the CPU, where a block is one lane)."""
+    ...
 
 
 @wp.func
-def _leg3(v: vec12d, leg: int) -> wp.vec3d:
-    return wp.vec3d(v[3 * leg], v[3 * leg + 1], v[3 * leg + 2])
+def _t3(t: Any, i0: int) -> wp.vec3d:
+    """Entries i0 .. i0 + 2 of a tile of float64 as a vector."""
+    return wp.vec3d(wp.tile_extract(t, i0), wp.tile_extract(t, i0 + 1), wp.tile_extract(t, i0 + 2))
 
 
 @wp.func
-def _wrench_error(x: vec12d, stance: wp.vec4i, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
-                  ba: wp.vec3d):
+def _foot(foot_pos_rel: wp.array2d(dtype=wp.vec3), b: int, leg: int) -> wp.vec3d:
+    """r_leg, foot minus COM, read again where needed rather than held in registers by every lane."""
+    return wp.vec3d(foot_pos_rel[b, leg])
+
+
+@wp.func
+def _wrench_error(x_t: Any, stance: wp.vec4i, foot_pos_rel: wp.array2d(dtype=wp.vec3), b: int, wl_q: wp.vec3d,
+                  wa_q: wp.vec3d, bl: wp.vec3d, ba: wp.vec3d):
     """2 kappa Q (A x - b), force and moment parts (swing legs' x are 0 and add nothing)."""
     fsum = wp.vec3d()
     tsum = wp.vec3d()
     for leg in range(4):
         if stance[leg] != 0:
-            xl = _leg3(x, leg)
+            xl = _t3(x_t, 3 * leg)
             fsum = fsum + xl
-            tsum = tsum + wp.cross(r[leg], xl)
+            tsum = tsum + wp.cross(_foot(foot_pos_rel, b, leg), xl)
     return wp.cw_mul(wl_q, fsum - bl), wp.cw_mul(wa_q, tsum - ba)
 
 
 @wp.func
-def _hessian_entry(i: int, j: int, stance: wp.vec4i, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d,
-                   kreg: wp.float64) -> wp.float64:
+def _gradient_entry(e: int, x_t: Any, el: wp.vec3d, ea: wp.vec3d, foot_pos_rel: wp.array2d(dtype=wp.vec3),
+                    b: int, kreg: wp.float64) -> wp.float64:
+    """Entry e of the scaled gradient 2 kappa (A^T Q (A x - b) + reg x) of a stance leg's variable."""
+    leg = e // 3
+    c = e - 3 * leg
+    g = el + wp.cross(ea, _foot(foot_pos_rel, b, leg))  # S_leg^T ea = ea x r_leg
+    return g[c] + kreg * wp.tile_extract(x_t, e)
+
+
+@wp.func
+def _hessian_entry(i: int, j: int, stance: wp.vec4i, foot_pos_rel: wp.array2d(dtype=wp.vec3), b: int,
+                   wl_q: wp.vec3d, wa_q: wp.vec3d, kreg: wp.float64) -> wp.float64:
     """Entry (i, j) of the scaled Hessian 2 kappa (A^T Q A + reg I): block (p, q) = 2 kappa (Q_lin +
     S_p^T Q_ang S_q + reg I [p = q]), S_p = skew(r_p); identity rows and columns for swing legs."""
     p = i // 3
@@ -222,8 +234,8 @@ def _hessian_entry(i: int, j: int, stance: wp.vec4i, r: mat43d, wl_q: wp.vec3d, 
         if i == j:
             return wp.float64(1.0)
         return wp.float64(0.0)
-    sp = wp.skew(r[p])
-    sq = wp.skew(r[q])
+    sp = wp.skew(_foot(foot_pos_rel, b, p))
+    sq = wp.skew(_foot(foot_pos_rel, b, q))
     h = wp.float64(0.0)
     for k in range(3):
         h = h + sp[k, ca] * wa_q[k] * sq[k, cb]
@@ -251,6 +263,11 @@ def _packed(ca: int, cb: int) -> int:
     return i * (i + 1) // 2 + j
 
 
+@wp.func
+def _is_in(bits: wp.int64, slot: int) -> bool:
+    return (bits & (wp.int64(1) << wp.int64(slot))) != wp.int64(0)
+
+
 @wp.kernel(enable_backward=False)
 def tiled_stance_qp_kernel(
     params: StanceQPParams,
@@ -276,12 +293,20 @@ def tiled_stance_qp_kernel(
     duals: wp.array2d(dtype=wp.float32),
 ):
     """Block b solves environment b (launch with ``wp.launch_tiled(dim=[B], block_dim=...)``). Inputs and
-    outputs as stance_qp_kernel's (forces [B,4] vec3, status [B], iterations [B], duals [B,32])."""
+    outputs as stance_qp_kernel's (forces [B,4] vec3, status [B], iterations [B], duals [B,32]).
+
+    Why the 12-vectors (x, the steps, the right-hand sides) live in shared tiles and the feet are read again
+    from foot_pos_rel where needed: held in every lane's registers, with the scaling constants, they took all
+    255 registers and spilled ~2-4 KB per thread (ptxas, sm_90); a lane reads the entries it uses, and the
+    entry-wise work (gradient, right-hand side, update) is shared out over the lanes. A lane writes a shared
+    entry only after a barrier that every read of it precedes (the block's reductions, or _sync)."""
     b, lane = wp.tid()
     lanes = wp.block_dim()
     zero = wp.float64(0.0)
     one = wp.float64(1.0)
     two = wp.float64(2.0)
+    n_legs = wp.int32(4)  # a run-time bound: the leg loops stay loops (smaller code, fewer live registers)
+    n_vec = (12 + lanes - 1) // lanes  # entries of a 12-vector per lane (lane-strided, the same count for all)
 
     # ---- validation (every lane reads the same data, so all take the same branch) ----
     w = params.weights
@@ -294,13 +319,10 @@ def tiled_stance_qp_kernel(
     acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
     inertia = inertia_world[b]
     valid = valid and wp.isfinite(acc) and wp.isfinite(acc_ang) and wp.isfinite(inertia)
-    r = mat43d()
     stance = wp.vec4i()
     n_st = wp.int32(0)
     for leg in range(4):
-        foot = foot_pos_rel[b, leg]
-        valid = valid and wp.isfinite(foot)
-        r[leg] = wp.vec3d(foot)
+        valid = valid and wp.isfinite(foot_pos_rel[b, leg])
         if contact[b, leg]:
             stance[leg] = 1
             n_st += 1
@@ -346,7 +368,7 @@ def tiled_stance_qp_kernel(
     hdiag = zero
     for leg in range(4):
         if stance[leg] != 0:
-            pr = r[leg]
+            pr = _foot(foot_pos_rel, b, leg)
             hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
             hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
             hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
@@ -363,13 +385,15 @@ def tiled_stance_qp_kernel(
     c1 = one / wp.sqrt(one + muv * muv)
     c2 = muv * c1
 
+    x_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")  # the iterate, scaled forces
+
     # ---- flight: nothing to solve; the swing legs' rows f = 0 carry minus the gradient at 0 ----
     if n_st == 0:
         if lane == 0:
-            el, ea = _wrench_error(vec12d(), stance, r, wl_q, wa_q, bl, ba)
+            el, ea = _wrench_error(x_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
             for leg in range(4):
                 forces[b, leg] = wp.vec3()
-                grad = inv_kF * (el + wp.cross(ea, r[leg]))
+                grad = inv_kF * (el + wp.cross(ea, _foot(foot_pos_rel, b, leg)))
                 for k in range(5):
                     duals[b, 5 * leg + k] = 0.0
                 duals[b, 5 * leg + 0] = wp.float32(-grad[0])
@@ -381,21 +405,25 @@ def tiled_stance_qp_kernel(
             iterations[b] = 0
         return
 
-    # ---- initial point: the stance legs share the weight (every lane computes the same x) ----
-    x = vec12d()
-    for leg in range(4):
-        if stance[leg] != 0:
+    # ---- initial point: the stance legs share the weight ----
+    for k in range(n_vec):
+        e = k * lanes + lane
+        ok = e < 12
+        ec = wp.where(ok, e, 2)
+        leg = ec // 3
+        z0 = zero
+        if stance[leg] != 0 and ec - 3 * leg == 2:
             z0 = wp.max(bl[2], zero) / wp.float64(n_st)
             if wp.isfinite(fmax[leg]):
                 z0 = wp.min(z0, wp.float64(fmax[leg]) * invF)
             if wp.isfinite(fmin[leg]):
                 z0 = wp.max(z0, wp.float64(fmin[leg]) * invF)
-            x[3 * leg + 2] = z0
+        wp.tile_scatter_masked(x_t, ec, z0, ok)
 
     # ---- the rows this lane owns: normal, bound, start slack (>= _S0) and multiplier (1) ----
     rows_here = zero
-    for leg in range(4):
-        xl = _leg3(x, leg)
+    for leg in range(n_legs):
+        xl = _t3(x_t, 3 * leg)
         for kind in range(lane, _KINDS, lanes):
             slot = _KINDS * leg + kind
             present = wp.int32(0)
@@ -426,14 +454,15 @@ def tiled_stance_qp_kernel(
 
     # ---- the Hessian (fixed for this solve) and the block-diagonal part of the Newton matrix, 12 x 12 ----
     hess = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
-    for it in range((144 + lanes - 1) // lanes):
-        e = it * lanes + lane
+    for k in range((144 + lanes - 1) // lanes):
+        e = k * lanes + lane
         ok = e < 144
         ec = wp.where(ok, e, 0)
-        wp.tile_scatter_masked(hess, ec, _hessian_entry(ec // 12, ec - 12 * (ec // 12), stance, r, wl_q, wa_q,
-                                                         kreg), ok)
+        wp.tile_scatter_masked(hess, ec, _hessian_entry(ec // 12, ec - 12 * (ec // 12), stance, foot_pos_rel, b,
+                                                         wl_q, wa_q, kreg), ok)
     dblk = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
     rhs_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
+    xp_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")  # the polish's iterate
     sums = wp.tile_zeros(shape=56, dtype=wp.float64, storage="shared")  # per-leg sums (4 x _PER_LEG)
     sums2 = wp.tile_zeros(shape=24, dtype=wp.float64, storage="shared")
 
@@ -451,8 +480,8 @@ def tiled_stance_qp_kernel(
         # sum_j a_j lam_j (r_p - s) / s, C^T lam and the Farkas sums, per leg; max |r_p| and max min(s, lam) ----
         mu_part = zero
         worst = vec2d()
-        for leg in range(wp.static(4)):
-            xl = _leg3(x, leg)
+        for leg in range(n_legs):
+            xl = _t3(x_t, 3 * leg)
             blk = wp.vec3d()  # diagonal of the block
             off = wp.vec3d()  # (yx, zx, zy)
             vp = wp.vec3d()
@@ -476,46 +505,49 @@ def tiled_stance_qp_kernel(
                     ctl = ctl + lk * a
                     lb = lb + lk * row_bound[b, slot]
                     lsum = lsum + lk
-            # reduced leg by leg: a per-lane vector of all four legs' sums would hold 56 float64 registers
             leg_part = vec14d(blk[0], off[0], blk[1], off[1], off[2], blk[2], vp[0], vp[1], vp[2], ctl[0], ctl[1],
                               ctl[2], lb, lsum)
-            wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_part), axis=1), offset=(wp.static(_PER_LEG * leg),))
+            wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_part), axis=1), offset=(_PER_LEG * leg,))
         mu_sum = wp.tile_extract(wp.tile_sum(wp.tile(mu_part)), 0)
         worsts = wp.tile_reduce(wp.max, wp.tile(worst), axis=1)
         prim = wp.tile_extract(worsts, 0)
         comp = wp.tile_extract(worsts, 1)
 
-        # stationarity r_d = grad + C^T lam (redundant in every lane), the right-hand side, the scales
-        el, ea = _wrench_error(x, stance, r, wl_q, wa_q, bl, ba)
-        rhs = vec12d()
-        n_rd = zero
-        n_grad = zero
-        n_ctl = zero
-        n_x = zero
+        # ---- stationarity r_d = grad + C^T lam and the predictor's right-hand side, entry by entry over the
+        # lanes (rhs_t); the norms of r_d, grad, C^T lam and x (max over the block) ----
+        el, ea = _wrench_error(x_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
+        norms = wp.vec4d()
+        for k in range(n_vec):
+            e = k * lanes + lane
+            ok = e < 12
+            ec = wp.where(ok, e, 0)
+            leg = ec // 3
+            c = ec - 3 * leg
+            val = zero
+            if ok and stance[leg] != 0:
+                gl = _gradient_entry(ec, x_t, el, ea, foot_pos_rel, b, kreg)
+                ctl_e = wp.tile_extract(sums, _PER_LEG * leg + 9 + c)
+                rdl = gl + ctl_e
+                val = -rdl - wp.tile_extract(sums, _PER_LEG * leg + 6 + c)
+                norms[0] = wp.max(norms[0], wp.abs(rdl))
+                norms[1] = wp.max(norms[1], wp.abs(gl))
+                norms[2] = wp.max(norms[2], wp.abs(ctl_e))
+                norms[3] = wp.max(norms[3], wp.abs(wp.tile_extract(x_t, ec)))
+            wp.tile_scatter_masked(rhs_t, ec, val, ok)
+        norms_t = wp.tile_reduce(wp.max, wp.tile(norms), axis=1)
+        n_rd = wp.tile_extract(norms_t, 0)
+        d_scale = one + wp.max(wp.tile_extract(norms_t, 1), wp.tile_extract(norms_t, 2))
+        p_scale = one + wp.tile_extract(norms_t, 3)
         cert = wp.int32(0)
-        for leg in range(wp.static(4)):
-            base = wp.static(_PER_LEG * leg)
+        for leg in range(n_legs):
             if stance[leg] != 0:
-                xl = _leg3(x, leg)
-                gl = el + wp.cross(ea, r[leg]) + kreg * xl
-                ctl = wp.vec3d(wp.tile_extract(sums, base + 9), wp.tile_extract(sums, base + 10),
-                               wp.tile_extract(sums, base + 11))
-                vp = wp.vec3d(wp.tile_extract(sums, base + 6), wp.tile_extract(sums, base + 7),
-                              wp.tile_extract(sums, base + 8))
-                rdl = gl + ctl
-                for c in range(3):
-                    rhs[3 * leg + c] = -rdl[c] - vp[c]
-                n_rd = wp.max(n_rd, wp.max(wp.abs(rdl[0]), wp.max(wp.abs(rdl[1]), wp.abs(rdl[2]))))
-                n_grad = wp.max(n_grad, wp.max(wp.abs(gl[0]), wp.max(wp.abs(gl[1]), wp.abs(gl[2]))))
-                n_ctl = wp.max(n_ctl, wp.max(wp.abs(ctl[0]), wp.max(wp.abs(ctl[1]), wp.abs(ctl[2]))))
-                n_x = wp.max(n_x, wp.max(wp.abs(xl[0]), wp.max(wp.abs(xl[1]), wp.abs(xl[2]))))
+                base = _PER_LEG * leg
                 lsum = wp.tile_extract(sums, base + 13)
                 lb = wp.tile_extract(sums, base + 12)
+                ctl = _t3(sums, base + 9)
                 nct = wp.max(wp.abs(ctl[0]), wp.max(wp.abs(ctl[1]), wp.abs(ctl[2])))
                 if lsum > zero and nct <= _CERT_TOL * lsum and lb < -_CERT_TOL * lsum:
                     cert = 1
-        d_scale = one + wp.max(n_grad, n_ctl)
-        p_scale = one + n_x
         if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
             converged = 1
             break
@@ -526,15 +558,16 @@ def tiled_stance_qp_kernel(
             break
         mu = mu_sum * inv_rows
 
-        # ---- polish, once the interior point is loosely converged (as solve_stance_qp's, one guess per
-        # attempt): the equality QP of the guessed active set (lam > s) by an augmented Lagrangian ----
+        # ---- polish, once the interior point is loosely converged (as solve_stance_qp's): the equality QP of
+        # a guessed active set by an augmented Lagrangian ----
         # Why: the reg-only curvature (~1e-5 scaled) of A's null space turns a stationarity residual of tol
         # into a force error of ~1e-4 relative, and the interior point's Newton matrix degrades before it gets
-        # much further; the equality QP of the right active set has the exact answer.
+        # much further; the equality QP of the right active set has the exact answer. An attempt starts from
+        # the interior point's guess (lam > s) and, while the answer is rejected, changes it one row at a time.
         loose = n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale
         if attempts < _POLISH_ATTEMPTS and loose and (comp <= polish_tol or it >= _POLISH_LATE):
             bits = wp.int64(0)
-            for leg in range(wp.static(4)):
+            for leg in range(n_legs):
                 for kind in range(lane, _KINDS, lanes):
                     slot = _KINDS * leg + kind
                     if row_present[b, slot] != 0:
@@ -544,18 +577,18 @@ def tiled_stance_qp_kernel(
             if attempts == 0 or guess != last_guess:
                 attempts += 1
                 last_guess = guess
-                xp = x
+                wp.tile_assign(xp_t, x_t, offset=(0,))
                 # (a run-time bound: Warp unrolls a loop over a constant range, and a break in it would leave
                 # the enclosing interior point loop)
                 for _pass in range(wp.int32(_POLISH_PASSES)):
-                    # the penalty blocks sum_{j in guess} rho a_j a_j^T; the multipliers start at the interior point's
-                    for leg in range(wp.static(4)):
+                    # the penalty blocks sum_{j in guess} rho a_j a_j^T; multipliers from the interior point's
+                    for leg in range(n_legs):
                         blk = wp.vec3d()
                         off = wp.vec3d()
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
                             y = zero
-                            if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                            if _is_in(guess, slot):
                                 a = row_normal[b, slot]
                                 blk = blk + _RHO * wp.cw_mul(a, a)
                                 off = off + _RHO * wp.vec3d(a[1] * a[0], a[2] * a[0], a[2] * a[1])
@@ -563,7 +596,7 @@ def tiled_stance_qp_kernel(
                             if row_present[b, slot] != 0:
                                 row_y[b, slot] = y
                         leg_blk = vec6d(blk[0], off[0], blk[1], off[1], off[2], blk[2])
-                        wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(wp.static(_PER_LEG * leg),))
+                        wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(_PER_LEG * leg,))
                     for k in range((36 + lanes - 1) // lanes):
                         e = k * lanes + lane
                         ok = e < 36
@@ -574,43 +607,44 @@ def tiled_stance_qp_kernel(
                         wp.tile_scatter_masked(dblk, _newton_block_index(ec),
                                                wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
                     pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
-                    for _t in range(_POLISH_ITERS):
+                    for _t in range(wp.int32(_POLISH_ITERS)):
                         # one exact Newton step on the augmented Lagrangian, then the multiplier update
-                        v = vec12d()
-                        for leg in range(wp.static(4)):
-                            xl = _leg3(xp, leg)
+                        for leg in range(n_legs):
+                            xl = _t3(xp_t, 3 * leg)
                             vl = wp.vec3d()
                             for kind in range(lane, _KINDS, lanes):
                                 slot = _KINDS * leg + kind
-                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                if _is_in(guess, slot):
                                     a = row_normal[b, slot]
                                     vl = vl + (row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])) * a
-                            for c in range(3):
-                                v[3 * leg + c] = vl[c]
-                        vs = wp.tile_sum(wp.tile(v), axis=1)
-                        pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
-                        prhs = vec12d()
-                        for leg in range(wp.static(4)):
-                            if stance[leg] != 0:
-                                gl = pel + wp.cross(pea, r[leg]) + kreg * _leg3(xp, leg)
-                                for c in range(3):
-                                    prhs[3 * leg + c] = -gl[c] - wp.tile_extract(vs, 3 * leg + c)
-                        _fill_vector_tile(rhs_t, prhs, lane, lanes)
+                            wp.tile_assign(sums2, wp.tile_sum(wp.tile(vl), axis=1), offset=(3 * leg,))
+                        pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
+                        for k in range(n_vec):
+                            e = k * lanes + lane
+                            ok = e < 12
+                            ec = wp.where(ok, e, 0)
+                            val = zero
+                            if ok and stance[ec // 3] != 0:
+                                val = -_gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg)
+                                val = val - wp.tile_extract(sums2, ec)
+                            wp.tile_scatter_masked(rhs_t, ec, val, ok)
                         pdx = wp.tile_cholesky_solve(pchol, rhs_t)
-                        for c in range(12):
-                            xp[c] = xp[c] + wp.tile_extract(pdx, c)
-                        for leg in range(wp.static(4)):
-                            xl = _leg3(xp, leg)
+                        for k in range(n_vec):
+                            e = k * lanes + lane
+                            ok = e < 12
+                            ec = wp.where(ok, e, 0)
+                            wp.tile_scatter_masked(xp_t, ec, wp.tile_extract(xp_t, ec) + wp.tile_extract(pdx, ec), ok)
+                        for leg in range(n_legs):
+                            xl = _t3(xp_t, 3 * leg)
                             for kind in range(lane, _KINDS, lanes):
                                 slot = _KINDS * leg + kind
-                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                if _is_in(guess, slot):
                                     a = row_normal[b, slot]
                                     row_y[b, slot] = row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])
                     # acceptance: stationary, primal feasible, active rows met, multipliers >= 0 (a KKT point)
-                    v = vec12d()
                     worst3 = wp.vec3d()  # max violation, max |residual| of an active row, max -y
-                    for leg in range(wp.static(4)):
-                        xl = _leg3(xp, leg)
+                    for leg in range(n_legs):
+                        xl = _t3(xp_t, 3 * leg)
                         vl = wp.vec3d()
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
@@ -618,36 +652,36 @@ def tiled_stance_qp_kernel(
                                 a = row_normal[b, slot]
                                 c_k = wp.dot(a, xl) - row_bound[b, slot]
                                 worst3[0] = wp.max(worst3[0], c_k)
-                                if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                if _is_in(guess, slot):
                                     y = row_y[b, slot]
                                     vl = vl + y * a
                                     worst3[1] = wp.max(worst3[1], wp.abs(c_k))
                                     worst3[2] = wp.max(worst3[2], -y)
-                        for c in range(3):
-                            v[3 * leg + c] = vl[c]
-                    vs = wp.tile_sum(wp.tile(v), axis=1)
+                        wp.tile_assign(sums2, wp.tile_sum(wp.tile(vl), axis=1), offset=(3 * leg,))
                     pw = wp.tile_reduce(wp.max, wp.tile(worst3), axis=1)
-                    pel, pea = _wrench_error(xp, stance, r, wl_q, wa_q, bl, ba)
-                    p_rd = zero
-                    p_x = zero
-                    for leg in range(wp.static(4)):
-                        if stance[leg] != 0:
-                            xl = _leg3(xp, leg)
-                            gl = pel + wp.cross(pea, r[leg]) + kreg * xl
-                            for c in range(3):
-                                p_rd = wp.max(p_rd, wp.abs(gl[c] + wp.tile_extract(vs, 3 * leg + c)))
-                                p_x = wp.max(p_x, wp.abs(xl[c]))
-                    ps = one + p_x
+                    pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
+                    pnorm = wp.vec2d()  # max |r_d|, max |x|
+                    for k in range(n_vec):
+                        e = k * lanes + lane
+                        ok = e < 12
+                        ec = wp.where(ok, e, 0)
+                        if ok and stance[ec // 3] != 0:
+                            rd = _gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg) + wp.tile_extract(sums2, ec)
+                            pnorm[0] = wp.max(pnorm[0], wp.abs(rd))
+                            pnorm[1] = wp.max(pnorm[1], wp.abs(wp.tile_extract(xp_t, ec)))
+                    pn = wp.tile_reduce(wp.max, wp.tile(pnorm), axis=1)
+                    p_rd = wp.tile_extract(pn, 0)
+                    ps = one + wp.tile_extract(pn, 1)
                     ok_p = p_rd <= tol * d_scale and wp.tile_extract(pw, 0) <= tol * ps
                     ok_p = ok_p and wp.tile_extract(pw, 1) <= tol * ps and wp.tile_extract(pw, 2) <= tol_neg
-                    if ok_p and wp.isfinite(xp):
-                        x = xp
-                        for leg in range(wp.static(4)):
+                    if ok_p and wp.isfinite(p_rd) and wp.isfinite(ps):
+                        wp.tile_assign(x_t, xp_t, offset=(0,))
+                        for leg in range(n_legs):
                             for kind in range(lane, _KINDS, lanes):
                                 slot = _KINDS * leg + kind
                                 if row_present[b, slot] != 0:
                                     y = zero
-                                    if (guess & (wp.int64(1) << wp.int64(slot))) != wp.int64(0):
+                                    if _is_in(guess, slot):
                                         y = wp.max(row_y[b, slot], zero)
                                     row_lam[b, slot] = y
                         converged = 1
@@ -659,22 +693,21 @@ def tiled_stance_qp_kernel(
                     worst_y = wp.tile_extract(pw, 2)
                     worst_c = wp.tile_extract(pw, 0)
                     flip = wp.int64(0)
-                    for leg in range(wp.static(4)):
-                        xl = _leg3(xp, leg)
+                    for leg in range(n_legs):
+                        xl = _t3(xp_t, 3 * leg)
                         for kind in range(lane, _KINDS, lanes):
                             slot = _KINDS * leg + kind
-                            bit = wp.int64(1) << wp.int64(slot)
                             if row_present[b, slot] != 0:
                                 if worst_y > tol_neg:
-                                    if (guess & bit) != wp.int64(0) and -row_y[b, slot] >= worst_y:
-                                        flip = flip | bit
+                                    if _is_in(guess, slot) and -row_y[b, slot] >= worst_y:
+                                        flip = flip | (wp.int64(1) << wp.int64(slot))
                                 elif wp.dot(row_normal[b, slot], xl) - row_bound[b, slot] >= worst_c:
-                                    flip = flip | bit
+                                    flip = flip | (wp.int64(1) << wp.int64(slot))
                     guess = guess ^ wp.tile_extract(wp.tile_sum(wp.tile(flip)), 0)
                 if converged != 0:
                     break
 
-        # ---- Newton matrix H + blockdiag(sum_j w_j a_j a_j^T), factored by the block ----
+        # ---- Newton matrix H + blockdiag(sum_j w_j a_j a_j^T), factored by the block; predictor step ----
         for k in range((36 + lanes - 1) // lanes):
             e = k * lanes + lane
             ok = e < 36
@@ -684,21 +717,16 @@ def tiled_stance_qp_kernel(
             cb = ec - 9 * p - 3 * ca
             wp.tile_scatter_masked(dblk, _newton_block_index(ec),
                                    wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
-        newton = wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12))
-        chol = wp.tile_cholesky(newton)
-        _fill_vector_tile(rhs_t, rhs, lane, lanes)
-        dx_t = wp.tile_cholesky_solve(chol, rhs_t)
-        dx = vec12d()
-        for c in range(12):
-            dx[c] = wp.tile_extract(dx_t, c)
+        chol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
+        dx_aff = wp.tile_cholesky_solve(chol, rhs_t)
 
         # ---- predictor's step length; sums for mu_aff and for the corrector's right-hand side, which is
-        # rhs - sum_j a_j (ds dlam)_j / s_j + sigma mu sum_j a_j / s_j (v1, v2: per leg) ----
+        # rhs + sum_j a_j (ds dlam)_j / s_j - sigma mu sum_j a_j / s_j (v1, v2: per leg) ----
         alpha_part = one
         s2_part = zero
-        for leg in range(wp.static(4)):
-            dxl = _leg3(dx, leg)
-            xl = _leg3(x, leg)
+        for leg in range(n_legs):
+            dxl = _t3(dx_aff, 3 * leg)
+            xl = _t3(x_t, 3 * leg)
             v1 = wp.vec3d()
             v2 = wp.vec3d()
             for kind in range(lane, _KINDS, lanes):
@@ -717,7 +745,7 @@ def tiled_stance_qp_kernel(
                     v1 = v1 + (dsdl / sk) * a
                     v2 = v2 + (one / sk) * a
             leg_v = vec6d(v1[0], v1[1], v1[2], v2[0], v2[1], v2[2])
-            wp.tile_assign(sums2, wp.tile_sum(wp.tile(leg_v), axis=1), offset=(wp.static(6 * leg),))
+            wp.tile_assign(sums2, wp.tile_sum(wp.tile(leg_v), axis=1), offset=(6 * leg,))
         alpha = wp.tile_extract(wp.tile_min(wp.tile(alpha_part)), 0)
         s2 = wp.tile_extract(wp.tile_sum(wp.tile(s2_part)), 0)
         # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
@@ -728,23 +756,25 @@ def tiled_stance_qp_kernel(
             sigma = sigma * sigma * sigma
         smu = sigma * mu
 
-        # ---- corrector: the same factor, its step length, the update ----
-        rhs2 = vec12d()
-        for leg in range(wp.static(4)):
-            for c in range(3):
-                rhs2[3 * leg + c] = rhs[3 * leg + c] + wp.tile_extract(sums2, wp.static(6 * leg) + c) - smu * (
-                    wp.tile_extract(sums2, wp.static(6 * leg) + 3 + c))
-        dx_aff = dx
-        _fill_vector_tile(rhs_t, rhs2, lane, lanes)
-        dx_t2 = wp.tile_cholesky_solve(chol, rhs_t)
-        dx = vec12d()
-        for c in range(12):
-            dx[c] = wp.tile_extract(dx_t2, c)
+        # ---- corrector: the same factor (rhs_t updated entry by entry), its step length, the update ----
+        for k in range(n_vec):
+            e = k * lanes + lane
+            ok = e < 12
+            ec = wp.where(ok, e, 0)
+            leg = ec // 3
+            c = ec - 3 * leg
+            val = wp.tile_extract(rhs_t, ec) + wp.tile_extract(sums2, 6 * leg + c)
+            val = val - smu * wp.tile_extract(sums2, 6 * leg + 3 + c)
+            wp.tile_scatter_masked(rhs_t, ec, val, ok)
+        dx = wp.tile_cholesky_solve(chol, rhs_t)
         alpha_part = one
-        for leg in range(wp.static(4)):
-            dxl = _leg3(dx, leg)
-            dxa = _leg3(dx_aff, leg)
-            xl = _leg3(x, leg)
+        finite = wp.int32(1)
+        for leg in range(n_legs):
+            dxl = _t3(dx, 3 * leg)
+            dxa = _t3(dx_aff, 3 * leg)
+            xl = _t3(x_t, 3 * leg)
+            if not wp.isfinite(dxl):
+                finite = 0
             for kind in range(lane, _KINDS, lanes):
                 slot = _KINDS * leg + kind
                 if row_present[b, slot] != 0:
@@ -755,12 +785,12 @@ def tiled_stance_qp_kernel(
                     alpha_part = _step_limit(sk, ds, alpha_part)
                     alpha_part = _step_limit(lk, dl, alpha_part)
         alpha = wp.min(one, _TAU_STEP * wp.tile_extract(wp.tile_min(wp.tile(alpha_part)), 0))
-        if not wp.isfinite(alpha) or not wp.isfinite(dx):
+        if not wp.isfinite(alpha) or finite == 0:
             break
-        for leg in range(wp.static(4)):
-            dxl = _leg3(dx, leg)
-            dxa = _leg3(dx_aff, leg)
-            xl = _leg3(x, leg)
+        for leg in range(n_legs):
+            dxl = _t3(dx, 3 * leg)
+            dxa = _t3(dx_aff, 3 * leg)
+            xl = _t3(x_t, 3 * leg)
             for kind in range(lane, _KINDS, lanes):
                 slot = _KINDS * leg + kind
                 if row_present[b, slot] != 0:
@@ -770,12 +800,17 @@ def tiled_stance_qp_kernel(
                     ds, dl = _corrector_step(a, sk, lk, wp.dot(a, xl) + sk - row_bound[b, slot], dxl, dxa, smu)
                     row_s[b, slot] = sk + alpha * ds
                     row_lam[b, slot] = lk + alpha * dl
-        x = x + alpha * dx
+        _sync()  # every lane has read x_t for its rows before any entry changes
+        for k in range(n_vec):
+            e = k * lanes + lane
+            ok = e < 12
+            ec = wp.where(ok, e, 0)
+            wp.tile_scatter_masked(x_t, ec, wp.tile_extract(x_t, ec) + alpha * wp.tile_extract(dx, ec), ok)
 
     # ---- unscale: the multipliers of build_centroidal_qp's rows (each lane adds its own rows) ----
     yf = inv_kF * c1  # friction rows were divided by sqrt(1 + mu^2)
     dual_part = vec32f()
-    for leg in range(wp.static(4)):
+    for leg in range(n_legs):
         for kind in range(lane, _KINDS, lanes):
             slot = _KINDS * leg + kind
             if row_present[b, slot] != 0:
@@ -804,17 +839,17 @@ def tiled_stance_qp_kernel(
             state = wp.int32(_SOLVED)
         elif infeasible != 0:
             state = wp.int32(_PRIMAL_INFEASIBLE)
-        el, ea = _wrench_error(x, stance, r, wl_q, wa_q, bl, ba)
+        el, ea = _wrench_error(x_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
         out_f = mat43f()
         out_d = vec32f()
         for i in range(NUM_DUALS):
             out_d[i] = wp.tile_extract(dual_sum, i)
         for leg in range(4):
             if stance[leg] != 0:
-                out_f[leg] = wp.vec3(F * _leg3(x, leg))
+                out_f[leg] = wp.vec3(F * _t3(x_t, 3 * leg))
             else:
                 # swing leg: build_centroidal_qp's rows f_x = 0, f_y = 0, f_z = 0 carry minus the gradient
-                grad = inv_kF * (el + wp.cross(ea, r[leg]))
+                grad = inv_kF * (el + wp.cross(ea, _foot(foot_pos_rel, b, leg)))
                 out_d[5 * leg + 0] = wp.float32(-grad[0])
                 out_d[5 * leg + 2] = wp.float32(-grad[1])
                 out_d[5 * leg + 4] = wp.float32(-grad[2])
