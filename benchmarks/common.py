@@ -36,17 +36,23 @@ CONTROLLER_OPTIONS = {
     "--warm-across-switches": ("qp_warm_across_leg_switches",
                                "warm-start the stance QP across touchdowns and lift-offs too"),
 }
+TILED_QP_FLAG = "--tiled-qp"
+"""The stance QP by one block of threads per env (cfg.controller.qp_solver "tiled", else "fused")."""
 
 
 def add_controller_options(parser: argparse.ArgumentParser) -> None:
-    """The flags of CONTROLLER_OPTIONS."""
+    """The flags of CONTROLLER_OPTIONS, and TILED_QP_FLAG."""
     for flag, (field, what) in CONTROLLER_OPTIONS.items():
         parser.add_argument(flag, dest=field, action="store_true", help=f"{what} (cfg.controller.{field})")
+    parser.add_argument(TILED_QP_FLAG, dest="tiled_qp", action="store_true",
+                        help="the stance QP by one block of threads per env (cfg.controller.qp_solver 'tiled')")
 
 
-def controller_options(args: argparse.Namespace) -> dict[str, bool]:
+def controller_options(args: argparse.Namespace) -> dict[str, bool | str]:
     """cfg.controller field -> value, as the flags of add_controller_options set them."""
-    return {field: getattr(args, field) for field, _ in CONTROLLER_OPTIONS.values()}
+    options: dict[str, bool | str] = {field: getattr(args, field) for field, _ in CONTROLLER_OPTIONS.values()}
+    options["qp_solver"] = "tiled" if args.tiled_qp else "fused"
+    return options
 
 
 def emit(result: dict) -> None:

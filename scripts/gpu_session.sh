@@ -17,6 +17,10 @@
 #           options that cut a warp's cold QP solves (cfg.controller.qp_deferred_cold_solves,
 #           qp_warm_across_leg_switches, both): the controller kernel's time per launch in the loop is the stance
 #           QP's as training runs it (PROFILE_ENVS: the env counts, default "4096 16384")
+#   tiled:  the tiled stance QP (TiledStanceQP, one block of threads per env) beside the fused one: the CUDA checks of
+#           the QP kernels, the QP alone (4096 and 16384 random cold instances, 32 and 64 threads per env), then the
+#           profile of one policy step with random actions with it and without (PROFILE_ENVS, default "16384")
+#   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -34,9 +38,9 @@
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | verify | profile | bench | quick | train | sweep | eval}
-case $stage in first|measure|verify|profile|bench|quick|train|sweep|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, bench, quick, train, sweep, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | verify | profile | tiled | tiled_loop | bench | quick | train | sweep | eval}
+case $stage in first|measure|verify|profile|tiled|tiled_loop|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, tiled, tiled_loop, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
@@ -138,6 +142,19 @@ case $stage in
       run "profile_random_$variant" "$(capped 300)" python benchmarks/profile_env_step.py --device cuda \
         --num_envs ${PROFILE_ENVS:-4096 16384} --random-actions $flags
     done
+    ;;
+  tiled)
+    cuda_tests 150 tests/test_stance_qp_kernel.py
+    run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 --tiled-block-dims 32,64
+    for variant in tiled plain; do
+      flags=; [ $variant = tiled ] && flags=--tiled-qp
+      run "profile_random_$variant" "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
+        --num_envs ${PROFILE_ENVS:-16384} --random-actions $flags
+    done
+    ;;
+  tiled_loop)
+    run env_throughput_tiled "$(capped 400)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
+      --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --tiled-qp
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py

@@ -384,12 +384,14 @@ def test_solve_dispatches_no_torch_op():
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_cuda_matches_cpu_and_replays_in_a_cuda_graph():
+def test_cuda_matches_cpu_and_replays_in_a_cuda_graph(solver):
+    """The kernel on CUDA gives the CPU's answers (the tiled one with 32 lanes a block against one lane: the
+    same iterations, the sums in another order), and replays in a CUDA graph as it runs eagerly."""
     B = 2048
     inst = float32_rounded(stance_instances(B, seed=8))
-    cpu = kernel_solve(inst)
+    cpu = kernel_solve(inst, solver=solver)
     static = solver_args(inst, device="cuda")
-    qp = FusedStanceQP(B, "cuda", **STANCE_CONSTANTS)
+    qp = SOLVERS[solver](B, "cuda", **STANCE_CONSTANTS)
     qp.solve(*static)
     torch.cuda.synchronize()
     assert torch.equal(qp.status.cpu(), cpu.status)
@@ -403,7 +405,7 @@ def test_cuda_matches_cpu_and_replays_in_a_cuda_graph():
     graph.replay()
     torch.cuda.synchronize()
     replayed = qp.forces.clone()
-    eager = FusedStanceQP(B, "cuda", **STANCE_CONSTANTS)
+    eager = SOLVERS[solver](B, "cuda", **STANCE_CONSTANTS)
     eager.solve(*solver_args(inst2, device="cuda"))
     assert torch.equal(replayed, eager.forces)
     assert (eager.status == QPStatus.SOLVED).all()

@@ -564,9 +564,10 @@ _STEP_NAMES = ("torque", "forces", "qp_status", "qp_iterations", "qp_warm", "des
                "com_vel", "contact", "swing_progress", "stance_duration", "swing_duration", *_STATE_NAMES)
 
 
-def _world_and_twin(library, n: int, **option: bool):
+def _world_and_twin(library, n: int, twin_option: dict | None = None, **option):
     """An `n`-env closed loop driven by a Warp controller with the ControllerConfig `option` set, and a second
-    controller of the same world with it unset: (world, driving controller, twin)."""
+    controller of the same world with it unset (boolean options) or set to `twin_option`: (world, driving
+    controller, twin)."""
     import dataclasses
 
     from locojump.envs.sim import SimConfig
@@ -576,7 +577,7 @@ def _world_and_twin(library, n: int, **option: bool):
                        tracking=TrackingConfig(capture_graph=False))
     world.reset(random_start=True)
     twin = WarpLocoJumpController.from_tracked(
-        world, dataclasses.replace(world.controller.cfg, **{k: False for k in option}))
+        world, dataclasses.replace(world.controller.cfg, **(twin_option or {k: False for k in option})))
     twin.reset(None, world.sim.foot_pos.clone())
     return world, world.warp_controller, twin
 
@@ -686,6 +687,38 @@ def test_warm_tries_across_leg_switches_find_the_cold_optimum(library):
     # and solved cold, with the same forces)
     assert switches >= 20, switches
     assert accepted >= 0.3 * switches, (accepted, switches)
+
+
+@pytest.mark.slow
+def test_tiled_qp_step_equals_the_fused_one_to_solver_tolerance(library):
+    """ControllerConfig.qp_solver "tiled": the step is three launches (the QP's data, tiled_stance_qp_kernel,
+    the step with its forces). Along a closed loop with stance changes, jumps and flights that it drives, fed
+    the same states, the fused controller (one thread per env, warm-started) computes the same step: every
+    output that does not depend on the QP bit for bit, the forces and torques to the solvers' tolerance (both
+    are the QP's optimum), the same statuses; the tiled QP has no warm start (no set, no warm try)."""
+    n = 12
+    world, tiled, fused = _world_and_twin(library, n, twin_option={"qp_solver": "fused"}, qp_solver="tiled")
+    assert tiled.tiled_qp and not fused.tiled_qp
+    gen = torch.Generator().manual_seed(11)
+    loaded = unsolved = 0
+    for step in range(300):
+        if step % 5 == 0:
+            _random_residual(world, gen)
+        _step_twin_beside(world, tiled, fused)   # the tiled controller drives the robots
+        for name in ("desired_acc", "foot_target", "com_pos", "com_vel", "contact", "swing_progress",
+                     "stance_duration", "swing_duration", "time_in_state", "last_contact", "landed"):
+            assert torch.equal(getattr(tiled, name), getattr(fused, name)), f"{name} differs at step {step}"
+        assert torch.equal(tiled.qp_status, fused.qp_status), f"step {step}"
+        solved = tiled.qp_status == int(QPStatus.SOLVED)
+        torch.testing.assert_close(tiled.forces[solved], fused.forces[solved], atol=1e-3, rtol=1e-4,
+                                   msg=f"step {step}")
+        torch.testing.assert_close(tiled.torque[solved], fused.torque[solved], atol=1e-3, rtol=1e-4,
+                                   msg=f"step {step}")
+        assert (tiled.qp_active_set == 0).all() and (tiled.qp_warm == int(WarmStart.NONE)).all()
+        loaded += int(((tiled.forces[..., 2] > 0).any(-1) & solved).sum())
+        unsolved += int((~solved).sum())
+    assert loaded > 0.5 * 300 * n, loaded  # most steps have legs in stance (the QP is exercised)
+    assert unsolved < 0.01 * 300 * n, unsolved  # (infeasible QPs, both solvers alike: the same status)
 
 
 # ---------------------------------------------------------------------------------------------------

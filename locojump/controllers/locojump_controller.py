@@ -31,6 +31,7 @@ from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
+from locojump.controllers.stance_qp_tiled import TiledStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
 from locojump.env_masks import mask_of_ids
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
@@ -144,8 +145,10 @@ class ControllerConfig:
     qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
-    # CUDA alike. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one
-    # is tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
+    # CUDA alike. "tiled": one Warp kernel with one block of threads per env (stance_qp_tiled.py: the rows
+    # over the lanes, the Newton system factored by the block; no warm start), for GPUs, where one thread per
+    # env is latency-bound. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the
+    # fused one is tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
     qp_solver: str = "fused"
     # "warp": the whole step (reference lookup, schedule, PD law, fused QP, swing legs, limits) is one Warp
     # kernel, one thread per env (warp_controller.py), on the CPU and CUDA alike. "torch": this module's
@@ -166,8 +169,8 @@ def check_controller_config(cfg: ControllerConfig) -> None:
     """ValueError for a backend or QP solver name that no controller has (both controllers check it)."""
     if cfg.backend not in ("warp", "torch"):
         raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
-    if cfg.qp_solver not in ("fused", "torch"):
-        raise ValueError(f"ControllerConfig.qp_solver must be 'fused' or 'torch', got {cfg.qp_solver!r}")
+    if cfg.qp_solver not in ("fused", "tiled", "torch"):
+        raise ValueError(f"ControllerConfig.qp_solver must be 'fused', 'tiled' or 'torch', got {cfg.qp_solver!r}")
 
 
 def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:
@@ -209,7 +212,7 @@ class LocoJumpController:
             solver_options={"max_iter": cfg.qp_max_iter})
         # Built at the first compute(): with the Warp backend (the default) this composition is only the
         # oracle, and loading the QP module here would add a kernel compile to every start-up.
-        self._stance_qp: FusedStanceQP | None = None
+        self._stance_qp: FusedStanceQP | TiledStanceQP | None = None
         self._last_qp_call: Callable[[], object] | None = None
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
@@ -272,13 +275,13 @@ class LocoJumpController:
         return forces, status, acc
 
     @property
-    def stance_qp(self) -> FusedStanceQP:
-        """The fused stance QP of this controller's constants (built on first use)."""
+    def stance_qp(self) -> FusedStanceQP | TiledStanceQP:
+        """The fused (or tiled, by ``qp_solver``) stance QP of this controller's constants (built on first use)."""
         if self._stance_qp is None:
             p = self.qp.params
-            self._stance_qp = FusedStanceQP(self.num_envs, device=self.device, mass=p.mass, mu=p.mu,
-                                            f_min=p.f_min, f_max=p.f_max, weights=p.weights, reg=p.reg,
-                                            gravity=p.gravity)
+            solver = TiledStanceQP if self.cfg.qp_solver == "tiled" else FusedStanceQP
+            self._stance_qp = solver(self.num_envs, device=self.device, mass=p.mass, mu=p.mu, f_min=p.f_min,
+                                     f_max=p.f_max, weights=p.weights, reg=p.reg, gravity=p.gravity)
         return self._stance_qp
 
     def last_qp_call(self) -> Callable[[], object] | None:

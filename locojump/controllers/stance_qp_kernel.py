@@ -153,6 +153,7 @@ _DEFERRED = wp.constant(DEFERRED)
 # The two a caller's kernel compares a solution with (the controller kernel's passes), as Warp constants
 WP_DEFERRED = _DEFERRED
 WP_WARM_REJECTED = _WARM_REJECTED
+WP_WARM_NONE = _WARM_NONE
 
 # Kinds of one-sided row (``rid``), per stance leg.
 _FX_UP = wp.constant(0)  # f_x - mu f_z <= 0

@@ -462,7 +462,11 @@ def tiled_stance_qp_kernel(
                                                          wl_q, wa_q, kreg), ok)
     dblk = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
     rhs_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
-    xp_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")  # the polish's iterate
+    # the polish's own: iterate, right-hand side, sums (penalty blocks 6 per leg, then A^T-sums 3 per leg), so
+    # that a rejected attempt leaves the interior point's iteration as it was
+    xp_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
+    prhs_t = wp.tile_zeros(shape=12, dtype=wp.float64, storage="shared")
+    psums = wp.tile_zeros(shape=36, dtype=wp.float64, storage="shared")
     sums = wp.tile_zeros(shape=56, dtype=wp.float64, storage="shared")  # per-leg sums (4 x _PER_LEG)
     sums2 = wp.tile_zeros(shape=24, dtype=wp.float64, storage="shared")
 
@@ -596,7 +600,7 @@ def tiled_stance_qp_kernel(
                             if row_present[b, slot] != 0:
                                 row_y[b, slot] = y
                         leg_blk = vec6d(blk[0], off[0], blk[1], off[1], off[2], blk[2])
-                        wp.tile_assign(sums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(_PER_LEG * leg,))
+                        wp.tile_assign(psums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(6 * leg,))
                     for k in range((36 + lanes - 1) // lanes):
                         e = k * lanes + lane
                         ok = e < 36
@@ -605,7 +609,7 @@ def tiled_stance_qp_kernel(
                         ca = (ec - 9 * p) // 3
                         cb = ec - 9 * p - 3 * ca
                         wp.tile_scatter_masked(dblk, _newton_block_index(ec),
-                                               wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
+                                               wp.tile_extract(psums, 6 * p + _packed(ca, cb)), ok)
                     pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
                     for _t in range(wp.int32(_POLISH_ITERS)):
                         # one exact Newton step on the augmented Lagrangian, then the multiplier update
@@ -617,7 +621,7 @@ def tiled_stance_qp_kernel(
                                 if _is_in(guess, slot):
                                     a = row_normal[b, slot]
                                     vl = vl + (row_y[b, slot] + _RHO * (wp.dot(a, xl) - row_bound[b, slot])) * a
-                            wp.tile_assign(sums2, wp.tile_sum(wp.tile(vl), axis=1), offset=(3 * leg,))
+                            wp.tile_assign(psums, wp.tile_sum(wp.tile(vl), axis=1), offset=(24 + 3 * leg,))
                         pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
                         for k in range(n_vec):
                             e = k * lanes + lane
@@ -626,9 +630,9 @@ def tiled_stance_qp_kernel(
                             val = zero
                             if ok and stance[ec // 3] != 0:
                                 val = -_gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg)
-                                val = val - wp.tile_extract(sums2, ec)
-                            wp.tile_scatter_masked(rhs_t, ec, val, ok)
-                        pdx = wp.tile_cholesky_solve(pchol, rhs_t)
+                                val = val - wp.tile_extract(psums, 24 + ec)
+                            wp.tile_scatter_masked(prhs_t, ec, val, ok)
+                        pdx = wp.tile_cholesky_solve(pchol, prhs_t)
                         for k in range(n_vec):
                             e = k * lanes + lane
                             ok = e < 12
@@ -657,7 +661,7 @@ def tiled_stance_qp_kernel(
                                     vl = vl + y * a
                                     worst3[1] = wp.max(worst3[1], wp.abs(c_k))
                                     worst3[2] = wp.max(worst3[2], -y)
-                        wp.tile_assign(sums2, wp.tile_sum(wp.tile(vl), axis=1), offset=(3 * leg,))
+                        wp.tile_assign(psums, wp.tile_sum(wp.tile(vl), axis=1), offset=(24 + 3 * leg,))
                     pw = wp.tile_reduce(wp.max, wp.tile(worst3), axis=1)
                     pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
                     pnorm = wp.vec2d()  # max |r_d|, max |x|
@@ -666,7 +670,8 @@ def tiled_stance_qp_kernel(
                         ok = e < 12
                         ec = wp.where(ok, e, 0)
                         if ok and stance[ec // 3] != 0:
-                            rd = _gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg) + wp.tile_extract(sums2, ec)
+                            rd = _gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg)
+                            rd = rd + wp.tile_extract(psums, 24 + ec)
                             pnorm[0] = wp.max(pnorm[0], wp.abs(rd))
                             pnorm[1] = wp.max(pnorm[1], wp.abs(wp.tile_extract(xp_t, ec)))
                     pn = wp.tile_reduce(wp.max, wp.tile(pnorm), axis=1)

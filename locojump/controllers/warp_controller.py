@@ -54,9 +54,12 @@ from locojump.controllers.locojump_controller import (
 )
 from locojump.controllers.stance_qp_kernel import (
     NO_WARM_SET,
+    NUM_DUALS,
     WP_DEFERRED,
+    WP_WARM_NONE,
     WP_WARM_REJECTED,
     StanceQPParams,
+    StanceQPSolution,
     default_block_dim,
     make_stance_qp_params,
     mat43f,
@@ -65,6 +68,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     warm_set_on_legs,
 )
+from locojump.controllers.stance_qp_tiled import TiledQPScratch, default_tiled_block_dim, tiled_stance_qp_kernel
 from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
 from locojump.warp_streams import current_warp_stream
@@ -599,8 +603,14 @@ QP_WARM_PASS = 1
 """First of two launches: envs whose QP needs the interior point are deferred (see WarpLocoJumpController)."""
 QP_COLD_PASS = 2
 """Second of two launches, over the deferred envs only."""
+QP_BUILD_PASS = 3
+"""With the tiled QP (qp_solver "tiled"): the first launch writes each env's QP data and stops there."""
+QP_APPLY_PASS = 4
+"""With the tiled QP: the launch after tiled_stance_qp_kernel, which takes the forces it wrote."""
 _QP_WARM_PASS = wp.constant(QP_WARM_PASS)
 _QP_COLD_PASS = wp.constant(QP_COLD_PASS)
+_QP_BUILD_PASS = wp.constant(QP_BUILD_PASS)
+_QP_APPLY_PASS = wp.constant(QP_APPLY_PASS)
 
 
 @wp.kernel(enable_backward=False)
@@ -651,6 +661,13 @@ def controller_step_kernel(
     liftoff_pos: wp.array3d(dtype=wp.float32),      # [B,4,3]
     liftoff_set: wp.array(dtype=wp.bool),           # [B]
     qp_active_set: wp.array(dtype=wp.int64),        # [B] the stance QP's last verified active set (0: none)
+    # the stance QP's data, written by a QP_BUILD_PASS for tiled_stance_qp_kernel (see WarpLocoJumpController)
+    qp_feet: wp.array2d(dtype=wp.vec3),             # [B,4] foot minus COM
+    qp_legs: wp.array2d(dtype=wp.bool),             # [B,4] legs the QP may load
+    qp_inertia: wp.array(dtype=wp.mat33),           # [B] inertia about the COM, world frame
+    qp_blocks: wp.array2d(dtype=wp.mat33),          # [B,4] -J_leg^T R^T
+    qp_lower: wp.array2d(dtype=wp.float32),         # [B,12] joint-torque bounds
+    qp_upper: wp.array2d(dtype=wp.float32),
     # outputs
     torque: wp.array2d(dtype=wp.float32),           # [B,12]
     ctrl: wp.array2d(dtype=wp.float32),             # [B,12] a second copy of the torque (MuJoCo's ctrl), or torque
@@ -676,7 +693,10 @@ def controller_step_kernel(
 
     In the cold pass thread i does env deferred_envs[i] (i < deferred_count[0]). An env the warm pass defers
     writes nothing but ``qp_warm`` (how its warm try went) and its slot in the list, so the cold pass starts
-    from the same state and computes exactly what a single pass would."""
+    from the same state and computes exactly what a single pass would. The build and apply passes of the
+    tiled QP work the same way: the build pass writes the QP's data (and ``desired_acc``) and stops before any
+    state changes; the apply pass computes everything again and takes ``forces``, ``qp_status`` and
+    ``qp_iterations`` from tiled_stance_qp_kernel instead of solving."""
     b = wp.tid()
     if qp_pass == _QP_COLD_PASS:
         if b >= deferred_count[0]:
@@ -814,8 +834,29 @@ def controller_step_kernel(
     defer_cold = wp.int32(0)
     if qp_pass == _QP_WARM_PASS:
         defer_cold = 1
-    sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia_world(rot, p.inertia_body),
-                          p.qp_torque_limits, blocks, lower, upper, warm_set, defer_cold)
+    inertia = inertia_world(rot, p.inertia_body)
+    if qp_pass == _QP_BUILD_PASS:
+        for leg in range(4):
+            qp_feet[b, leg] = foot_rel[leg]
+            qp_legs[b, leg] = qp_contact[leg] != 0
+            qp_blocks[b, leg] = wp.matrix_from_rows(blocks[3 * leg], blocks[3 * leg + 1], blocks[3 * leg + 2])
+        qp_inertia[b] = inertia
+        for j in range(12):
+            qp_lower[b, j] = lower[j]
+            qp_upper[b, j] = upper[j]
+        return
+    sol = StanceQPSolution()
+    if qp_pass == _QP_APPLY_PASS:
+        sol.forces = mat43f()
+        for leg in range(4):
+            sol.forces[leg] = wp.vec3(forces[b, leg, 0], forces[b, leg, 1], forces[b, leg, 2])
+        sol.status = wp.int32(qp_status[b])
+        sol.iterations = qp_iterations[b]
+        sol.active_set = wp.int64(NO_WARM_SET)
+        sol.warm = WP_WARM_NONE
+    else:
+        sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia, p.qp_torque_limits, blocks,
+                              lower, upper, warm_set, defer_cold)
     if sol.status == WP_DEFERRED:
         qp_warm[b] = sol.warm
         deferred_envs[wp.atomic_add(deferred_count, 0, 1)] = b
@@ -1073,6 +1114,15 @@ class WarpLocoJumpController:
         self._group_keys = torch.zeros(B, dtype=torch.int64, device=dev)
         self._group_sorted_keys = torch.zeros(B, dtype=torch.int64, device=dev)
         self._leg_bits = torch.tensor([1, 2, 4, 8], dtype=torch.int64, device=dev)
+        # the tiled QP (qp_solver "tiled"): each env's QP data between the build pass and tiled_stance_qp_kernel
+        self.tiled_qp = cfg.qp_solver == "tiled"
+        self.qp_feet = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
+        self.qp_legs = torch.zeros(B, 4, dtype=torch.bool, device=dev)
+        self.qp_inertia = torch.zeros(B, 3, 3, dtype=torch.float32, device=dev)
+        self.qp_blocks = torch.zeros(B, 4, 3, 3, dtype=torch.float32, device=dev)
+        self.qp_lower = torch.zeros(B, 12, dtype=torch.float32, device=dev)
+        self.qp_upper = torch.zeros(B, 12, dtype=torch.float32, device=dev)
+        self.qp_duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
         # outputs
         self.torque = torch.zeros(B, 12, **f32)
         self.forces = torch.zeros(B, 4, 3, **f32)
@@ -1111,9 +1161,23 @@ class WarpLocoJumpController:
                                                 self.swing_progress, self.stance_duration, self.swing_duration,
                                                 *self.reference)]
         self._deferred_args = [wrap(self.deferred_count), wrap(self.deferred_envs), wrap(self.thread_env)]
+        vec3_view = lambda t: wp.from_torch(t, dtype=wp.vec3, return_ctype=self._ctype_args)  # noqa: E731
+        mat33_view = lambda t: wp.from_torch(t, dtype=wp.mat33, return_ctype=self._ctype_args)  # noqa: E731
+        self._qp_data_args = [vec3_view(self.qp_feet), wrap(self.qp_legs), mat33_view(self.qp_inertia),
+                              mat33_view(self.qp_blocks), wrap(self.qp_lower), wrap(self.qp_upper)]
+        if self.tiled_qp:
+            self.tiled_block_dim = default_tiled_block_dim(dev)
+            self._tiled_scratch = TiledQPScratch(B, self.wp_device)
+            self._tiled_args = [
+                self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
+                self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
+                self._qp_data_args[4], self._qp_data_args[5], *self._tiled_scratch.arrays(),
+                vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals)]
         self._input_cache: dict[tuple, object] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+        if self.tiled_qp:
+            wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.tiled_block_dim)
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -1243,11 +1307,20 @@ class WarpLocoJumpController:
             self._input(self._zeros43 if delta_feet is None else delta_feet, (B, 4, 3), f, "delta_feet"),
             self._input(self._no_shift if liftoff_shift is None else liftoff_shift, (B,), torch.int32,
                         "liftoff_shift"),
-            *self._state_args, self._output_args[0],
+            *self._state_args, *self._qp_data_args, self._output_args[0],
             self._output_args[0] if ctrl is None else self._input(ctrl, (B, 12), f, "ctrl"),
             *self._output_args[1:],
         ]
         stream = current_warp_stream(self.device)
+        if self.tiled_qp:
+            # the QP's data, the QP by one block of threads per env, then the step with its forces
+            wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_BUILD_PASS, *inputs[3:]],
+                      device=self.wp_device, stream=stream, block_dim=self.block_dim)
+            wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=self._tiled_args, device=self.wp_device,
+                            stream=stream, block_dim=self.tiled_block_dim)
+            wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_APPLY_PASS, *inputs[3:]],
+                      device=self.wp_device, stream=stream, block_dim=self.block_dim)
+            return self.output
         if not self.two_pass:
             wp.launch(controller_step_kernel, dim=B, inputs=inputs, device=self.wp_device, stream=stream,
                       block_dim=self.block_dim)
