@@ -5,8 +5,8 @@ Why: one thread per environment is latency-bound. A cold solve is a long serial 
 H100), and at 16384 envs only ~4 warps share an SM, each thread with ~6 KB of local memory, so the batch
 takes ~6 ms (benchmarks/RESULTS.md). Here the rows of one environment are spread over the lanes of a
 block, the sums over rows are block reductions, and the 12 x 12 Newton system is factored by the block
-together (``wp.tile_cholesky``). Each lane keeps a few scalars: the per-row state lives in global scratch
-arrays owned by one lane each, so nothing spills, and many blocks fit on an SM at once.
+together (``wp.tile_cholesky``, cuSolverDx on CUDA, which needs >= 32 threads). The per-row state lives in
+global scratch arrays, each row owned by one lane; the 12-vectors in shared tiles.
 
 The problem is exactly that of :func:`~locojump.controllers.stance_qp_kernel.solve_stance_qp` (same
 scaling, rows, unit normals and multiplier convention), so the two give the same optimum: forces in units
@@ -16,21 +16,23 @@ of m g, the objective divided by its largest curvature, one-sided rows with unit
                  min(lower, 0) <= M_i f_i <= max(upper, 0), each with a finite bound;
     swing leg:   f_i = 0 (its variables keep an identity row in the Newton matrix, their step is 0).
 
-Algorithm: Mehrotra predictor-corrector interior point, every iteration the same work for every
-environment (no active-set polish, no warm start: there is no branch for a warp to wait on). It stops when
-stationarity, primal feasibility and complementarity are all below ``params.tol`` (relative, as in
-solve_stance_qp), at ``params.max_iter`` (MAX_ITER), or on a Farkas certificate of one leg's rows
-(PRIMAL_INFEASIBLE: the multipliers grow along lam >= 0 with sum lam_j a_j ~ 0 and sum lam_j beta_j < 0).
-Without the polish the answer is the interior point's: with ``tol`` 1e-9, complementarity <= 1e-9 puts x
-within ~1e-6 of the optimum even where rows are weakly active (tests/test_stance_qp_tiled.py checks it
-against proxsuite to 1e-4 relative, the tolerance the fused kernel is held to).
+Algorithm: Mehrotra predictor-corrector interior point from solve_stance_qp's start, with its
+augmented-Lagrangian polish once loosely converged (the equality QP of a guessed active set, accepted only
+as a KKT point: stationary, feasible, its rows met, multipliers >= 0; a rejected guess changes one row, the
+most negative multiplier's dropped, else the most violated added, up to _POLISH_PASSES guesses an attempt,
+_POLISH_ATTEMPTS attempts). It stops there, when stationarity, primal feasibility and complementarity are
+all below ``params.tol``, at ``params.max_iter`` (MAX_ITER), or on a Farkas certificate of one leg's rows
+(PRIMAL_INFEASIBLE: lam >= 0 with sum lam_j a_j ~ 0 and sum lam_j beta_j < 0). No warm start: every solve
+is cold, and a block has no other environment's branches to wait for. tests/test_stance_qp_kernel.py holds
+it to the fused kernel's tests (proxsuite to 1e-4 relative, KKT of the float32 output <= 1e-4, the torch
+solver, infeasible legs, the instances where the interior point cycles).
 
 Layout of one block: lane ``lane`` of ``block_dim`` owns the row kinds ``lane, lane + block_dim, ...`` of
 every leg (on CUDA one kind of each leg, lanes 12.. hold no row; on the CPU Warp runs a tiled block as
 one lane, which then owns all 48 rows, so the CPU runs this very kernel). Every reduction is a
 ``wp.tile`` of per-lane partial sums reduced over the block; the reduced values are read by every lane,
-which then computes the same scalars (x, the step, the tests) redundantly, so that every lane takes the
-same branches and all reach each cooperative tile call.
+which then takes the same decisions, so that all reach each cooperative tile call. Entry-wise work on the
+12-vectors is shared out over the lanes (lane-strided, the same trip count for every lane).
 
 Status values are those of :class:`~locojump.controllers.qp_solver.QPStatus`, as in stance_qp_kernel
 (SOLVED, MAX_ITER, PRIMAL_INFEASIBLE, INVALID_INPUT); forces are always finite, swing legs exactly 0.
