@@ -17,9 +17,10 @@
 #           options that cut a warp's cold QP solves (cfg.controller.qp_deferred_cold_solves,
 #           qp_warm_across_leg_switches, both): the controller kernel's time per launch in the loop is the stance
 #           QP's as training runs it (PROFILE_ENVS: the env counts, default "4096 16384")
-#   tiled:  the tiled stance QP (TiledStanceQP, one block of threads per env) beside the fused one: the CUDA checks of
-#           the QP kernels, the QP alone (4096 and 16384 random cold instances, 32 and 64 threads per env), then the
-#           profile of one policy step with random actions with it and without (PROFILE_ENVS, default "16384")
+#   tiled:  the tiled stance QP (TiledStanceQP, one block of threads per env) beside the fused one: the QP alone (4096
+#           and 16384 random cold instances, TILED_BLOCK_DIMS threads per env, default 32,64), the profile of one
+#           policy step with random actions with it (PROFILE_ENVS, default "16384"), the CUDA checks of the QP
+#           kernels, then the same profile with the fused QP
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
@@ -144,13 +145,14 @@ case $stage in
     done
     ;;
   tiled)
-    cuda_tests 150 tests/test_stance_qp_kernel.py
-    run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 --tiled-block-dims 32,64
-    for variant in tiled plain; do
-      flags=; [ $variant = tiled ] && flags=--tiled-qp
-      run "profile_random_$variant" "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
-        --num_envs ${PROFILE_ENVS:-16384} --random-actions $flags
-    done
+    # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, then the checks
+    run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 \
+      --tiled-block-dims ${TILED_BLOCK_DIMS:-32,64}
+    run profile_random_tiled "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp
+    cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
+    run profile_random_plain "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions
     ;;
   tiled_loop)
     run env_throughput_tiled "$(capped 400)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
