@@ -146,10 +146,30 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type 
             "forces": qp.forces.detach().cpu().clone()}
 
 
-def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30) -> list[dict]:
+def bench_cpu_solver(B: int, repeats: int, solver: type = FusedStanceQP) -> dict:
+    """bench_cpu's row for either kernel, with the forces (for bench_tiled's comparison)."""
+    data = instances(B)
+    qp = solver(B, "cpu", **CONSTANTS)
+    times = cpu_solve_times(qp, [data[k] for k in ARGS], repeats)
+    return {"B": B, "solver": solver.__name__, "device": "cpu", "seconds": min(times),
+            "seconds_median": float(np.median(times)), **quality(data, qp), "forces": qp.forces.clone()}
+
+
+def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, device: str = "cuda") -> list[dict]:
     """The one-block-per-env kernel (TiledStanceQP) beside the one-thread-per-env kernel on the same random
-    cold instances: CUDA-graph replay times, quality, and the largest relative difference of the forces."""
+    cold instances: CUDA-graph replay times (on the CPU: solve times, one lane a block), quality, and the
+    largest relative difference of the forces."""
     rows = []
+    if device == "cpu":
+        for B in sizes:
+            base = bench_cpu_solver(B, repeats)
+            ref = base.pop("forces")
+            row = bench_cpu_solver(B, repeats, TiledStanceQP)
+            f = row.pop("forces")
+            err = (f - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
+            row["max_relative_difference_to_fused"] = float(err.max())
+            rows += [base, row]
+        return rows
     for B in sizes:
         base = bench_cuda(B, repeats)
         ref = base.pop("forces")
@@ -442,14 +462,16 @@ def main() -> None:
                     help="only the divergence rows: batches of B random instances as drawn and grouped alike "
                          "(see bench_grouped)")
     ap.add_argument("--tiled", type=str, default="", metavar="B,B,...",
-                    help="only the one-block-per-env kernel (TiledStanceQP) beside the fused one, CUDA")
+                    help="only the one-block-per-env kernel (TiledStanceQP) beside the fused one (--device)")
     ap.add_argument("--tiled-block-dims", type=str, default="32,64", help="threads per env for --tiled")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
-                    help="for --per-instance and --grouped")
+                    help="for --per-instance, --grouped and --tiled")
     args = ap.parse_args()
     if args.tiled:
         emit({"tiled": bench_tiled([int(b) for b in args.tiled.split(",") if b],
-                                   [int(d) for d in args.tiled_block_dims.split(",") if d])})
+                                   [int(d) for d in args.tiled_block_dims.split(",") if d],
+                                   device="cpu" if args.device == "cpu" else "cuda"),
+              "device": device_name(args.device), "torch": torch.__version__})
         return
     if args.grouped:
         emit({"grouped": [bench_grouped(int(b), 20, args.device) for b in args.grouped.split(",") if b]})
