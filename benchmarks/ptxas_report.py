@@ -31,10 +31,12 @@ from warp._src import build  # noqa: E402
 from warp._src.context import ModuleBuilder  # noqa: E402
 
 from locojump.controllers import stance_qp_kernel as sqk  # noqa: E402
+from locojump.controllers import stance_qp_tiled as sqt  # noqa: E402
 from locojump.controllers import warp_controller as wc  # noqa: E402
 
-KERNELS = {"stance_qp_kernel": sqk.stance_qp_kernel, "controller_step_kernel": wc.controller_step_kernel}
-BLOCK_DIM = 32  # FusedStanceQP's CUDA block size (the kernels use no tiles, so it does not change the code)
+KERNELS = {"stance_qp_kernel": sqk.stance_qp_kernel, "controller_step_kernel": wc.controller_step_kernel,
+           "tiled_stance_qp_kernel": sqt.tiled_stance_qp_kernel}
+BLOCK_DIM = 32  # FusedStanceQP's CUDA block size, and TiledStanceQP's threads per env (TILED_BLOCK_DIM)
 
 
 def _ptxas_version() -> str:
@@ -56,7 +58,9 @@ def report(kernel, arch: int, work: Path) -> dict:
     text = ptx.read_bytes().replace(b"\0", b"").decode()
     text = re.sub(r"^\.version \S+", f".version {_ptxas_version()}", text, count=1, flags=re.M)
     ptx.write_text(text)
-    res = subprocess.run(["ptxas", f"-arch=sm_{arch}", "-v", str(ptx), "-o", str(work / f"{name}.cubin")],
+    # -c: relocatable code, since the tiled kernel's Cholesky is cuSolverDx code that Warp links at load time
+    # (the counts are the kernel's own either way)
+    res = subprocess.run(["ptxas", "-c", f"-arch=sm_{arch}", "-v", str(ptx), "-o", str(work / f"{name}.cubin")],
                          capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(res.stderr)
