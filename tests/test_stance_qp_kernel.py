@@ -294,14 +294,15 @@ def test_infeasible_legs_are_reported(solver):
     assert (qp.forces[:3] == 0.0).all()
 
 
-def test_constants_and_shapes_are_validated():
+def test_constants_and_shapes_are_validated(solver):
+    cls = SOLVERS[solver]
     with pytest.raises(ValueError):
-        FusedStanceQP(4, mass=-1.0)
+        cls(4, mass=-1.0)
     with pytest.raises(ValueError):
-        FusedStanceQP(4, mass=MASS, weights=(1.0, 1.0, 1.0))
+        cls(4, mass=MASS, weights=(1.0, 1.0, 1.0))
     with pytest.raises(ValueError):
-        FusedStanceQP(4, mass=MASS, f_max=(100.0, 100.0))
-    qp = FusedStanceQP(4, mass=MASS)
+        cls(4, mass=MASS, f_max=(100.0, 100.0))
+    qp = cls(4, mass=MASS)
     args = solver_args(float32_rounded(stance_instances(3, seed=0)))
     with pytest.raises(ValueError):
         qp.solve(*args)  # 3 instances for 4 environments
@@ -369,12 +370,12 @@ def test_wp_func_and_kernel_give_the_class_answer_in_place():
     assert torch.equal(forces2, kernel_solve(inst2).forces)
 
 
-def test_solve_dispatches_no_torch_op():
+def test_solve_dispatches_no_torch_op(solver):
     """With float32 contiguous inputs on its device, solve() is one warp launch: no torch op at all, so
     nothing that could sync with the host or copy host data under CUDA graph capture."""
     inst = float32_rounded(stance_instances(8, seed=7))
     args = solver_args(inst)
-    qp = FusedStanceQP(8, "cpu", mass=MASS)
+    qp = SOLVERS[solver](8, "cpu", mass=MASS)
     for a in (args, args[:4]):
         rec = OpRecorder()
         with rec:

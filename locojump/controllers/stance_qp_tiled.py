@@ -903,6 +903,9 @@ class TiledStanceQP:
         self.block_dim = default_tiled_block_dim(self.device) if block_dim is None else int(block_dim)
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
+        if self.device.type == "cuda" and not 32 <= self.block_dim <= 1024:
+            raise ValueError(f"block_dim on CUDA must be 32 .. 1024 (the block's Cholesky is cuSolverDx's), "
+                             f"got {self.block_dim}")
         B, dev = num_envs, self.device
         self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
         self.status = torch.zeros(B, dtype=torch.int64, device=dev)
