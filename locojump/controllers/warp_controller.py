@@ -1061,6 +1061,12 @@ class WarpLocoJumpController:
     iterations of the stance QP (0 where the warm start was accepted), and ``qp_warm`` [B] int32, how it
     used the warm start (:class:`~locojump.controllers.stance_qp_kernel.WarmStart`).
 
+    With ``cfg.qp_solver == "tiled"`` the stance QP is solved by one block of threads per env
+    (:mod:`~locojump.controllers.stance_qp_tiled`, no warm start: ``qp_active_set`` stays 0): a step writes
+    each env's QP data into ``qp_feet``, ``qp_legs``, ``qp_inertia``, ``qp_blocks``, ``qp_lower``,
+    ``qp_upper`` (and ``desired_acc``), solves them into ``forces``, ``qp_status``, ``qp_iterations`` (and
+    the multipliers ``qp_duals``), then runs the step with those forces.
+
     `library` is a :class:`~locojump.reference.library.ReferenceLibrary` (or anything with its ``states``,
     ``contact``, ``lengths``, ``terrain`` and ``terrain_mask`` tensors); they are moved to `device` once (no
     copy when they are there already). `horizon_steps`, `horizon_spacing` and `contact_threshold` are
@@ -1115,14 +1121,16 @@ class WarpLocoJumpController:
         self._group_sorted_keys = torch.zeros(B, dtype=torch.int64, device=dev)
         self._leg_bits = torch.tensor([1, 2, 4, 8], dtype=torch.int64, device=dev)
         # the tiled QP (qp_solver "tiled"): each env's QP data between the build pass and tiled_stance_qp_kernel
+        # (one-row stand-ins otherwise: only the build pass writes them)
         self.tiled_qp = cfg.qp_solver == "tiled"
-        self.qp_feet = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
-        self.qp_legs = torch.zeros(B, 4, dtype=torch.bool, device=dev)
-        self.qp_inertia = torch.zeros(B, 3, 3, dtype=torch.float32, device=dev)
-        self.qp_blocks = torch.zeros(B, 4, 3, 3, dtype=torch.float32, device=dev)
-        self.qp_lower = torch.zeros(B, 12, dtype=torch.float32, device=dev)
-        self.qp_upper = torch.zeros(B, 12, dtype=torch.float32, device=dev)
-        self.qp_duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
+        nq = B if self.tiled_qp else 1
+        self.qp_feet = torch.zeros(nq, 4, 3, **f32)
+        self.qp_legs = torch.zeros(nq, 4, dtype=torch.bool, device=dev)
+        self.qp_inertia = torch.zeros(nq, 3, 3, **f32)
+        self.qp_blocks = torch.zeros(nq, 4, 3, 3, **f32)
+        self.qp_lower = torch.zeros(nq, 12, **f32)
+        self.qp_upper = torch.zeros(nq, 12, **f32)
+        self.qp_duals = torch.zeros(nq, NUM_DUALS, **f32)
         # outputs
         self.torque = torch.zeros(B, 12, **f32)
         self.forces = torch.zeros(B, 4, 3, **f32)
@@ -1278,7 +1286,8 @@ class WarpLocoJumpController:
              delta_feet: torch.Tensor | None = None, ctrl: torch.Tensor | None = None,
              liftoff_shift: torch.Tensor | None = None) -> ControllerOutput:
         """One controller step (LocoJumpController.compute as TrackedGo2.physics_step calls it, reference lookup
-        included) for all envs, one kernel launch; returns ``self.output``.
+        included) for all envs, one kernel launch (three with ``qp_solver="tiled"``: the QP's data,
+        tiled_stance_qp_kernel, the step with its forces); returns ``self.output``.
 
         Robot state as ``RobotState`` holds it (float32; strided views are fine): base_pos [B,3], base_quat
         [B,4] wxyz, base_lin_vel [B,3] world, base_ang_vel [B,3] base frame, joint_pos, joint_vel,
