@@ -111,15 +111,13 @@ needs at least 32 threads. (benchmarks/stance_qp.py --tiled --tiled-block-dims 3
 @wp.func
 def _normal_and_bound(kind: int, c1: wp.float64, c2: wp.float64, fmin: float, fmax: float, invF: wp.float64,
                       trow: wp.vec3d, lo: float, up: float, use_torque: int):
-    """Unit normal, bound and presence (1/0) of row `kind` of a stance leg (as solve_stance_qp's rows), and
-    the length of its torque-map row (1 for the other kinds). trow: the leg's torque-map row of this kind's
-    joint, lo / up: that joint's torque bounds (widened to contain 0)."""
+    """Unit normal, bound and presence (1/0) of row `kind` of a stance leg (as solve_stance_qp's rows). trow:
+    the leg's torque-map row of this kind's joint, lo / up: that joint's torque bounds (widened to contain 0)."""
     zero = wp.float64(0.0)
     one = wp.float64(1.0)
     n = wp.vec3d()
     b = zero
     present = wp.int32(0)
-    nrm = one
     if kind == 0:
         n = wp.vec3d(c1, zero, -c2)
         present = 1
@@ -157,9 +155,7 @@ def _normal_and_bound(kind: int, c1: wp.float64, c2: wp.float64, fmin: float, fm
                     n = -trow / nrm
                     b = -wp.float64(bound) * invF / nrm
                     present = 1
-        else:
-            nrm = one
-    return n, b, present, nrm
+    return n, b, present
 
 
 @wp.func
@@ -442,7 +438,7 @@ def tiled_stance_qp_kernel(
                     trow = wp.vec3d(torque_blocks[b, leg][c])
                     lo = torque_lower[b, 3 * leg + c]
                     up = torque_upper[b, 3 * leg + c]
-                n, bound, present, nrm = _normal_and_bound(kind, c1, c2, fmin[leg], fmax[leg], invF, trow, lo,
+                n, bound, present = _normal_and_bound(kind, c1, c2, fmin[leg], fmax[leg], invF, trow, lo,
                                                            up, use_torque_rows)
                 row_normal[b, slot] = n
                 row_bound[b, slot] = bound
