@@ -266,7 +266,9 @@ def _is_in(bits: wp.int64, slot: int) -> bool:
     return (bits & (wp.int64(1) << wp.int64(slot))) != wp.int64(0)
 
 
-@wp.kernel(enable_backward=False)
+# grid_stride=False: launch_tiled starts one block per env, so the grid-stride loop is never taken, and without it
+# ptxas (sm_90) keeps a 696 B stack per lane instead of 1 944 B (spills 332 / 812 B instead of 1 820 / 3 524 B)
+@wp.kernel(enable_backward=False, grid_stride=False)
 def tiled_stance_qp_kernel(
     params: StanceQPParams,
     foot_pos_rel: wp.array2d(dtype=wp.vec3),
