@@ -93,6 +93,7 @@ __all__ = [
     "NO_WARM_SET",
     "NUM_DUALS",
     "FusedStanceQP",
+    "StanceQPBatch",
     "StanceQPParams",
     "StanceQPSolution",
     "WarmStart",
@@ -1292,7 +1293,83 @@ def default_block_dim(device: torch.device, num_envs: int) -> int:
     return _CUDA_BLOCK_DIM if device.type == "cuda" else 1
 
 
-class FusedStanceQP:
+class StanceQPBatch:
+    """What a batched stance-QP solver of ``num_envs`` environments shares, whichever kernel solves it
+    (:class:`FusedStanceQP`, :class:`~locojump.controllers.stance_qp_tiled.TiledStanceQP`): the constants
+    (:func:`make_stance_qp_params`), the device, the preallocated outputs (``forces`` [B,4,3] float32,
+    ``status`` [B] int64, ``iterations`` [B] int32, ``duals`` [B,32] float32, ``warm`` [B] int32
+    :class:`WarmStart`, ``active_set`` [B] int64) and the checked kernel inputs of :meth:`solve`'s arguments."""
+
+    def __init__(self, num_envs: int, device: str | torch.device,
+                 constants: dict[str, float | Sequence[float] | torch.Tensor]) -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = num_envs
+        self.device = torch.device(device)
+        if self.device.type == "cuda" and self.device.index is None:
+            self.device = torch.device("cuda", torch.cuda.current_device())
+        self.params = make_stance_qp_params(**constants)
+        wp.init()
+        self.wp_device = wp.device_from_torch(self.device)
+        B, dev = num_envs, self.device
+        self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
+        self.status = torch.zeros(B, dtype=torch.int64, device=dev)
+        self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
+        self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
+        self.warm = torch.zeros(B, dtype=torch.int32, device=dev)  # WarmStart.NONE
+        self.active_set = torch.zeros(B, dtype=torch.int64, device=dev)
+        # stand-ins for the torque rows when they are not used (never read by the kernels)
+        self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
+        self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
+
+    def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
+        if tuple(t.shape) != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
+        if t.dtype != dtype or t.device != self.device or not t.is_contiguous():
+            t = t.to(device=self.device, dtype=dtype).contiguous()  # a copy: pass float32 to avoid it
+        return t
+
+    def _problem_inputs(
+        self,
+        foot_pos_rel: torch.Tensor,
+        contact: torch.Tensor,
+        desired_acc: torch.Tensor,
+        inertia_world: torch.Tensor,
+        torque_map_blocks: torch.Tensor | None,
+        torque_lower: torch.Tensor | None,
+        torque_upper: torch.Tensor | None,
+    ) -> list:
+        """The kernels' first arguments, in their order: params, feet, contact, desired_acc, inertia,
+        use_torque_rows, torque blocks, lower and upper bounds (see :meth:`FusedStanceQP.solve`)."""
+        B = self.num_envs
+        feet = self._input(foot_pos_rel, (B, 4, 3), "foot_pos_rel")
+        cont = self._input(contact, (B, 4), "contact", torch.bool)
+        acc = self._input(desired_acc, (B, 6), "desired_acc")
+        inertia = self._input(inertia_world, (B, 3, 3), "inertia_world")
+        if torque_map_blocks is not None:
+            if torque_lower is None or torque_upper is None:
+                raise ValueError("torque_map_blocks needs torque_lower and torque_upper")
+            blocks = wp.from_torch(self._input(torque_map_blocks, (B, 4, 3, 3), "torque_map_blocks"),
+                                   dtype=wp.mat33)
+            lower = wp.from_torch(self._input(torque_lower, (B, 12), "torque_lower"))
+            upper = wp.from_torch(self._input(torque_upper, (B, 12), "torque_upper"))
+            use_torque = 1
+        else:
+            blocks, lower, upper, use_torque = self._no_blocks, self._no_bounds, self._no_bounds, 0
+        return [
+            self.params,
+            wp.from_torch(feet, dtype=wp.vec3),
+            wp.from_torch(cont),
+            wp.from_torch(acc),
+            wp.from_torch(inertia, dtype=wp.mat33),
+            use_torque,
+            blocks,
+            lower,
+            upper,
+        ]
+
+
+class FusedStanceQP(StanceQPBatch):
     """Solves the stance QP of ``num_envs`` environments with one launch of :data:`stance_qp_kernel`.
 
     The results are written in place into preallocated tensors (``forces`` [B,4,3] float32, ``status`` [B]
@@ -1316,24 +1393,9 @@ class FusedStanceQP:
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
                  warm_start: bool = False, **constants: float | Sequence[float] | torch.Tensor) -> None:
         """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.num_envs = num_envs
+        super().__init__(num_envs, device, constants)
         self.warm_start = bool(warm_start)
-        self.device = torch.device(device)
-        if self.device.type == "cuda" and self.device.index is None:
-            self.device = torch.device("cuda", torch.cuda.current_device())
-        self.params = make_stance_qp_params(**constants)
-        wp.init()
-        self.wp_device = wp.device_from_torch(self.device)
         self.block_dim = default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
-        B, dev = num_envs, self.device
-        self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
-        self.status = torch.zeros(B, dtype=torch.int64, device=dev)
-        self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
-        self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
-        self.warm = torch.zeros(B, dtype=torch.int32, device=dev)
-        self.active_set = torch.zeros(B, dtype=torch.int64, device=dev)
         self._wp_active_set = wp.from_torch(self.active_set)
         self._wp_out = [
             wp.from_torch(self.forces, dtype=wp.vec3),
@@ -1342,9 +1404,6 @@ class FusedStanceQP:
             wp.from_torch(self.duals),
             wp.from_torch(self.warm),
         ]
-        # stand-ins for the torque rows when they are not used (never read by the kernel)
-        self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
-        self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
         self.warm_up()
 
     def warm_up(self) -> None:
@@ -1364,13 +1423,6 @@ class FusedStanceQP:
             self.active_set.masked_fill_(ids, 0)
         else:
             self.active_set.index_fill_(0, ids.long().reshape(-1), 0)
-
-    def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
-        if tuple(t.shape) != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
-        if t.dtype != dtype or t.device != self.device or not t.is_contiguous():
-            t = t.to(device=self.device, dtype=dtype).contiguous()  # a copy: pass float32 to avoid it
-        return t
 
     def solve(
         self,
@@ -1393,35 +1445,13 @@ class FusedStanceQP:
             torque_map_blocks: optional [B,4,3,3], block i maps leg i's force to its joint torques
                 (-J_i^T R^T); with it torque_lower and torque_upper [B,12] are required.
         """
-        B = self.num_envs
-        feet = self._input(foot_pos_rel, (B, 4, 3), "foot_pos_rel")
-        cont = self._input(contact, (B, 4), "contact", torch.bool)
-        acc = self._input(desired_acc, (B, 6), "desired_acc")
-        inertia = self._input(inertia_world, (B, 3, 3), "inertia_world")
-        if torque_map_blocks is not None:
-            if torque_lower is None or torque_upper is None:
-                raise ValueError("torque_map_blocks needs torque_lower and torque_upper")
-            blocks = wp.from_torch(self._input(torque_map_blocks, (B, 4, 3, 3), "torque_map_blocks"),
-                                   dtype=wp.mat33)
-            lower = wp.from_torch(self._input(torque_lower, (B, 12), "torque_lower"))
-            upper = wp.from_torch(self._input(torque_upper, (B, 12), "torque_upper"))
-            use_torque = 1
-        else:
-            blocks, lower, upper, use_torque = self._no_blocks, self._no_bounds, self._no_bounds, 0
         inputs = [
-            self.params,
-            wp.from_torch(feet, dtype=wp.vec3),
-            wp.from_torch(cont),
-            wp.from_torch(acc),
-            wp.from_torch(inertia, dtype=wp.mat33),
-            use_torque,
-            blocks,
-            lower,
-            upper,
+            *self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
+                                  torque_lower, torque_upper),
             int(self.warm_start),
             self._wp_active_set,
             *self._wp_out,
         ]
-        wp.launch(stance_qp_kernel, dim=B, inputs=inputs, device=self.wp_device,
+        wp.launch(stance_qp_kernel, dim=self.num_envs, inputs=inputs, device=self.wp_device,
                   stream=current_warp_stream(self.device), block_dim=self.block_dim)
         return self.forces, self.status

@@ -46,13 +46,7 @@ from typing import Any
 import torch
 import warp as wp
 
-from locojump.controllers.stance_qp_kernel import (
-    NUM_DUALS,
-    StanceQPParams,
-    WarmStart,
-    make_stance_qp_params,
-    mat43f,
-)
+from locojump.controllers.stance_qp_kernel import NUM_DUALS, StanceQPBatch, StanceQPParams, mat43f
 from locojump.warp_streams import current_warp_stream
 
 __all__ = ["TILED_BLOCK_DIM", "TiledStanceQP", "tiled_stance_qp_kernel"]
@@ -262,6 +256,29 @@ def _packed(ca: int, cb: int) -> int:
 
 
 @wp.func
+def _lane_entry(k: int, lane: int, lanes: int, n: int):
+    """Entry k lanes + lane of n shared out over the lanes (the k-th of each lane's), clamped to 0 where it
+    is past the end, and whether it is one: every lane runs the same count of k, so all reach each
+    cooperative tile call inside the loop."""
+    e = k * lanes + lane
+    ok = e < n
+    return wp.where(ok, e, 0), ok
+
+
+@wp.func
+def _scatter_newton_blocks(dblk: Any, sums: Any, stride: int, lane: int, lanes: int):
+    """Write the 4 legs' packed symmetric 3 x 3 blocks, at sums[stride leg ..], onto the block diagonal of the
+    12 x 12 tile dblk (flat), the lanes sharing the 36 entries."""
+    for k in range((36 + lanes - 1) // lanes):
+        ec, ok = _lane_entry(k, lane, lanes, 36)
+        p = ec // 9
+        ca = (ec - 9 * p) // 3
+        cb = ec - 9 * p - 3 * ca
+        wp.tile_scatter_masked(dblk, _newton_block_index(ec), wp.tile_extract(sums, stride * p + _packed(ca, cb)),
+                               ok)
+
+
+@wp.func
 def _is_in(bits: wp.int64, slot: int) -> bool:
     return (bits & (wp.int64(1) << wp.int64(slot))) != wp.int64(0)
 
@@ -333,25 +350,20 @@ def tiled_stance_qp_kernel(
                 valid = valid and not wp.isnan(torque_upper[b, 3 * leg + c])
     fmin = params.f_min
     fmax = params.f_max
+    failed = wp.int32(0)  # a status to return at once, with zero forces (none: 0)
     if not valid:
+        failed = _INVALID_INPUT
+    else:
+        for leg in range(4):
+            if stance[leg] != 0 and fmin[leg] > fmax[leg]:
+                failed = _PRIMAL_INFEASIBLE
+    if failed != 0:
         if lane == 0:
             for leg in range(4):
                 forces[b, leg] = wp.vec3()
             for i in range(NUM_DUALS):
                 duals[b, i] = 0.0
-            status[b] = wp.int64(_INVALID_INPUT)
-            iterations[b] = 0
-        return
-    for leg in range(4):
-        if stance[leg] != 0 and fmin[leg] > fmax[leg]:
-            valid = False
-    if not valid:
-        if lane == 0:
-            for leg in range(4):
-                forces[b, leg] = wp.vec3()
-            for i in range(NUM_DUALS):
-                duals[b, i] = 0.0
-            status[b] = wp.int64(_PRIMAL_INFEASIBLE)
+            status[b] = wp.int64(failed)
             iterations[b] = 0
         return
 
@@ -407,9 +419,7 @@ def tiled_stance_qp_kernel(
 
     # ---- initial point: the stance legs share the weight ----
     for k in range(n_vec):
-        e = k * lanes + lane
-        ok = e < 12
-        ec = wp.where(ok, e, 2)
+        ec, ok = _lane_entry(k, lane, lanes, 12)
         leg = ec // 3
         z0 = zero
         if stance[leg] != 0 and ec - 3 * leg == 2:
@@ -455,9 +465,7 @@ def tiled_stance_qp_kernel(
     # ---- the Hessian (fixed for this solve) and the block-diagonal part of the Newton matrix, 12 x 12 ----
     hess = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
     for k in range((144 + lanes - 1) // lanes):
-        e = k * lanes + lane
-        ok = e < 144
-        ec = wp.where(ok, e, 0)
+        ec, ok = _lane_entry(k, lane, lanes, 144)
         wp.tile_scatter_masked(hess, ec, _hessian_entry(ec // 12, ec - 12 * (ec // 12), stance, foot_pos_rel, b,
                                                          wl_q, wa_q, kreg), ok)
     dblk = wp.tile_zeros(shape=144, dtype=wp.float64, storage="shared")
@@ -522,9 +530,7 @@ def tiled_stance_qp_kernel(
         el, ea = _wrench_error(x_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
         norms = wp.vec4d()
         for k in range(n_vec):
-            e = k * lanes + lane
-            ok = e < 12
-            ec = wp.where(ok, e, 0)
+            ec, ok = _lane_entry(k, lane, lanes, 12)
             leg = ec // 3
             c = ec - 3 * leg
             val = zero
@@ -601,15 +607,7 @@ def tiled_stance_qp_kernel(
                                 row_y[b, slot] = y
                         leg_blk = vec6d(blk[0], off[0], blk[1], off[1], off[2], blk[2])
                         wp.tile_assign(psums, wp.tile_sum(wp.tile(leg_blk), axis=1), offset=(6 * leg,))
-                    for k in range((36 + lanes - 1) // lanes):
-                        e = k * lanes + lane
-                        ok = e < 36
-                        ec = wp.where(ok, e, 0)
-                        p = ec // 9
-                        ca = (ec - 9 * p) // 3
-                        cb = ec - 9 * p - 3 * ca
-                        wp.tile_scatter_masked(dblk, _newton_block_index(ec),
-                                               wp.tile_extract(psums, 6 * p + _packed(ca, cb)), ok)
+                    _scatter_newton_blocks(dblk, psums, 6, lane, lanes)
                     pchol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
                     for _t in range(wp.int32(_POLISH_ITERS)):
                         # one exact Newton step on the augmented Lagrangian, then the multiplier update
@@ -624,9 +622,7 @@ def tiled_stance_qp_kernel(
                             wp.tile_assign(psums, wp.tile_sum(wp.tile(vl), axis=1), offset=(24 + 3 * leg,))
                         pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
                         for k in range(n_vec):
-                            e = k * lanes + lane
-                            ok = e < 12
-                            ec = wp.where(ok, e, 0)
+                            ec, ok = _lane_entry(k, lane, lanes, 12)
                             val = zero
                             if ok and stance[ec // 3] != 0:
                                 val = -_gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg)
@@ -634,9 +630,7 @@ def tiled_stance_qp_kernel(
                             wp.tile_scatter_masked(prhs_t, ec, val, ok)
                         pdx = wp.tile_cholesky_solve(pchol, prhs_t)
                         for k in range(n_vec):
-                            e = k * lanes + lane
-                            ok = e < 12
-                            ec = wp.where(ok, e, 0)
+                            ec, ok = _lane_entry(k, lane, lanes, 12)
                             wp.tile_scatter_masked(xp_t, ec, wp.tile_extract(xp_t, ec) + wp.tile_extract(pdx, ec), ok)
                         for leg in range(n_legs):
                             xl = _t3(xp_t, 3 * leg)
@@ -666,9 +660,7 @@ def tiled_stance_qp_kernel(
                     pel, pea = _wrench_error(xp_t, stance, foot_pos_rel, b, wl_q, wa_q, bl, ba)
                     pnorm = wp.vec2d()  # max |r_d|, max |x|
                     for k in range(n_vec):
-                        e = k * lanes + lane
-                        ok = e < 12
-                        ec = wp.where(ok, e, 0)
+                        ec, ok = _lane_entry(k, lane, lanes, 12)
                         if ok and stance[ec // 3] != 0:
                             rd = _gradient_entry(ec, xp_t, pel, pea, foot_pos_rel, b, kreg)
                             rd = rd + wp.tile_extract(psums, 24 + ec)
@@ -713,15 +705,7 @@ def tiled_stance_qp_kernel(
                     break
 
         # ---- Newton matrix H + blockdiag(sum_j w_j a_j a_j^T), factored by the block; predictor step ----
-        for k in range((36 + lanes - 1) // lanes):
-            e = k * lanes + lane
-            ok = e < 36
-            ec = wp.where(ok, e, 0)
-            p = ec // 9
-            ca = (ec - 9 * p) // 3
-            cb = ec - 9 * p - 3 * ca
-            wp.tile_scatter_masked(dblk, _newton_block_index(ec),
-                                   wp.tile_extract(sums, _PER_LEG * p + _packed(ca, cb)), ok)
+        _scatter_newton_blocks(dblk, sums, _PER_LEG, lane, lanes)
         chol = wp.tile_cholesky(wp.tile_reshape(wp.tile_map(wp.add, hess, dblk), shape=(12, 12)))
         dx_aff = wp.tile_cholesky_solve(chol, rhs_t)
 
@@ -763,9 +747,7 @@ def tiled_stance_qp_kernel(
 
         # ---- corrector: the same factor (rhs_t updated entry by entry), its step length, the update ----
         for k in range(n_vec):
-            e = k * lanes + lane
-            ok = e < 12
-            ec = wp.where(ok, e, 0)
+            ec, ok = _lane_entry(k, lane, lanes, 12)
             leg = ec // 3
             c = ec - 3 * leg
             val = wp.tile_extract(rhs_t, ec) + wp.tile_extract(sums2, 6 * leg + c)
@@ -807,9 +789,7 @@ def tiled_stance_qp_kernel(
                     row_lam[b, slot] = lk + alpha * dl
         _sync()  # every lane has read x_t for its rows before any entry changes
         for k in range(n_vec):
-            e = k * lanes + lane
-            ok = e < 12
-            ec = wp.where(ok, e, 0)
+            ec, ok = _lane_entry(k, lane, lanes, 12)
             wp.tile_scatter_masked(x_t, ec, wp.tile_extract(x_t, ec) + alpha * wp.tile_extract(dx, ec), ok)
 
     # ---- unscale: the multipliers of build_centroidal_qp's rows (each lane adds its own rows) ----
@@ -876,7 +856,7 @@ def default_tiled_block_dim(device: torch.device) -> int:
     return TILED_BLOCK_DIM if device.type == "cuda" else 1
 
 
-class TiledStanceQP:
+class TiledStanceQP(StanceQPBatch):
     """Solves the stance QP of ``num_envs`` environments with one launch of :data:`tiled_stance_qp_kernel`,
     one block of ``block_dim`` threads per environment.
 
@@ -889,49 +869,25 @@ class TiledStanceQP:
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
                  **constants: float | Sequence[float] | torch.Tensor) -> None:
         """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.num_envs = num_envs
-        self.device = torch.device(device)
-        if self.device.type == "cuda" and self.device.index is None:
-            self.device = torch.device("cuda", torch.cuda.current_device())
-        self.params = make_stance_qp_params(**constants)
-        wp.init()
-        self.wp_device = wp.device_from_torch(self.device)
+        super().__init__(num_envs, device, constants)
         self.block_dim = default_tiled_block_dim(self.device) if block_dim is None else int(block_dim)
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
         if self.device.type == "cuda" and not 32 <= self.block_dim <= 1024:
             raise ValueError(f"block_dim on CUDA must be 32 .. 1024 (the block's Cholesky is cuSolverDx's), "
                              f"got {self.block_dim}")
-        B, dev = num_envs, self.device
-        self.forces = torch.zeros(B, 4, 3, dtype=torch.float32, device=dev)
-        self.status = torch.zeros(B, dtype=torch.int64, device=dev)
-        self.iterations = torch.zeros(B, dtype=torch.int32, device=dev)
-        self.duals = torch.zeros(B, NUM_DUALS, dtype=torch.float32, device=dev)
-        self.warm = torch.full((B,), int(WarmStart.NONE), dtype=torch.int32, device=dev)
-        self.active_set = torch.zeros(B, dtype=torch.int64, device=dev)
-        self.scratch = TiledQPScratch(B, self.wp_device)
+        self.scratch = TiledQPScratch(num_envs, self.wp_device)
         self._wp_out = [
             wp.from_torch(self.forces, dtype=wp.vec3),
             wp.from_torch(self.status),
             wp.from_torch(self.iterations),
             wp.from_torch(self.duals),
         ]
-        self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
-        self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
         self.warm_up()
 
     def warm_up(self) -> None:
         """Compile (or load from the kernel cache) and load the module for this device and block size."""
         wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
-
-    def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
-        if tuple(t.shape) != shape:
-            raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
-        if t.dtype != dtype or t.device != self.device or not t.is_contiguous():
-            t = t.to(device=self.device, dtype=dtype).contiguous()
-        return t
 
     def solve(
         self,
@@ -944,35 +900,13 @@ class TiledStanceQP:
         torque_upper: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Solve all environments; the arguments and results of FusedStanceQP.solve."""
-        B = self.num_envs
-        feet = self._input(foot_pos_rel, (B, 4, 3), "foot_pos_rel")
-        cont = self._input(contact, (B, 4), "contact", torch.bool)
-        acc = self._input(desired_acc, (B, 6), "desired_acc")
-        inertia = self._input(inertia_world, (B, 3, 3), "inertia_world")
-        if torque_map_blocks is not None:
-            if torque_lower is None or torque_upper is None:
-                raise ValueError("torque_map_blocks needs torque_lower and torque_upper")
-            blocks = wp.from_torch(self._input(torque_map_blocks, (B, 4, 3, 3), "torque_map_blocks"),
-                                   dtype=wp.mat33)
-            lower = wp.from_torch(self._input(torque_lower, (B, 12), "torque_lower"))
-            upper = wp.from_torch(self._input(torque_upper, (B, 12), "torque_upper"))
-            use_torque = 1
-        else:
-            blocks, lower, upper, use_torque = self._no_blocks, self._no_bounds, self._no_bounds, 0
         inputs = [
-            self.params,
-            wp.from_torch(feet, dtype=wp.vec3),
-            wp.from_torch(cont),
-            wp.from_torch(acc),
-            wp.from_torch(inertia, dtype=wp.mat33),
-            use_torque,
-            blocks,
-            lower,
-            upper,
+            *self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
+                                  torque_lower, torque_upper),
             *self.scratch.arrays(),
             *self._wp_out,
         ]
-        wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=inputs, device=self.wp_device,
+        wp.launch_tiled(tiled_stance_qp_kernel, dim=[self.num_envs], inputs=inputs, device=self.wp_device,
                         stream=current_warp_stream(self.device), block_dim=self.block_dim)
         return self.forces, self.status
 
