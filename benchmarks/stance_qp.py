@@ -122,10 +122,11 @@ def bench_cpu(B: int, repeats: int) -> dict:
     return {"B": B, "seconds": min(times), "seconds_median": float(np.median(times)), **quality(data, qp)}
 
 
-def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type = FusedStanceQP) -> dict:
+def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type = FusedStanceQP,
+               **solver_options: int) -> dict:
     data = instances(B)
     dev = [v.cuda() for v in (data[k] for k in ARGS)]
-    qp = solver(B, "cuda", block_dim=block_dim, **CONSTANTS)
+    qp = solver(B, "cuda", block_dim=block_dim, **solver_options, **CONSTANTS)
     graph = captured_solve(qp, dev)   # one solve, replays timed with CUDA events below
     # plain launches (host overhead included): a loop of solves, then one that waits for each
     t0 = time.perf_counter()
@@ -140,7 +141,8 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type 
         torch.cuda.synchronize()
         synced.append(time.perf_counter() - t0)
     times = time_cuda_graph(graph, repeats)
-    return {"B": B, "solver": solver.__name__, "block_dim": qp.block_dim, "graph_seconds": min(times),
+    return {"B": B, "solver": solver.__name__, "block_dim": qp.block_dim, **solver_options,
+            "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
             "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp),
             "forces": qp.forces.detach().cpu().clone()}
@@ -155,10 +157,12 @@ def bench_cpu_solver(B: int, repeats: int, solver: type = FusedStanceQP) -> dict
             "seconds_median": float(np.median(times)), **quality(data, qp), "forces": qp.forces.clone()}
 
 
-def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, device: str = "cuda") -> list[dict]:
+def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, device: str = "cuda",
+                max_registers: tuple[int, ...] = ()) -> list[dict]:
     """The one-block-per-env kernel (TiledStanceQP) beside the one-thread-per-env kernel on the same random
     cold instances: CUDA-graph replay times (on the CPU: solve times, one lane a block), quality, and the
-    largest relative difference of the forces."""
+    largest relative difference of the forces. `max_registers`: register caps per lane to time as well, at the
+    first of `block_dims`."""
     rows = []
     if device == "cpu":
         for B in sizes:
@@ -175,8 +179,9 @@ def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, devi
         ref = base.pop("forces")
         rows.append(base)
         print(json.dumps(base), file=sys.stderr, flush=True)
-        for bd in block_dims:
-            row = bench_cuda(B, repeats, bd, TiledStanceQP)
+        variants = [(bd, {}) for bd in block_dims] + [(block_dims[0], {"max_registers": r}) for r in max_registers]
+        for bd, options in variants:
+            row = bench_cuda(B, repeats, bd, TiledStanceQP, **options)
             f = row.pop("forces")
             err = (f - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
             row["max_relative_difference_to_fused"] = float(err.max())
@@ -464,13 +469,16 @@ def main() -> None:
     ap.add_argument("--tiled", type=str, default="", metavar="B,B,...",
                     help="only the one-block-per-env kernel (TiledStanceQP) beside the fused one (--device)")
     ap.add_argument("--tiled-block-dims", type=str, default="32,64", help="threads per env for --tiled")
+    ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
+                    help="for --tiled: register caps per lane to time as well (CUDA, first block dim)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped and --tiled")
     args = ap.parse_args()
     if args.tiled:
         emit({"tiled": bench_tiled([int(b) for b in args.tiled.split(",") if b],
                                    [int(d) for d in args.tiled_block_dims.split(",") if d],
-                                   device="cpu" if args.device == "cpu" else "cuda"),
+                                   device="cpu" if args.device == "cpu" else "cuda",
+                                   max_registers=tuple(int(r) for r in args.tiled_max_registers.split(",") if r)),
               "device": device_name(args.device), "torch": torch.__version__})
         return
     if args.grouped:

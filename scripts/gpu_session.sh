@@ -18,7 +18,8 @@
 #           qp_warm_across_leg_switches, both): the controller kernel's time per launch in the loop is the stance
 #           QP's as training runs it (PROFILE_ENVS: the env counts, default "4096 16384")
 #   tiled:  the tiled stance QP (TiledStanceQP, one block of threads per env) beside the fused one: the QP alone (4096
-#           and 16384 random cold instances, TILED_BLOCK_DIMS threads per env, default 32,64), the profile of one
+#           and 16384 random cold instances, TILED_BLOCK_DIMS threads per env, default 32,64, and the first of them
+#           with each register cap per lane of TILED_MAX_REGISTERS, default 128), the profile of one
 #           policy step with random actions with it (PROFILE_ENVS, default "16384"), the CUDA checks of the QP
 #           kernels, then the same profile with the fused QP
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
@@ -147,7 +148,7 @@ case $stage in
   tiled)
     # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, then the checks
     run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 \
-      --tiled-block-dims ${TILED_BLOCK_DIMS:-32,64}
+      --tiled-block-dims ${TILED_BLOCK_DIMS:-32,64} --tiled-max-registers "${TILED_MAX_REGISTERS-128}"
     run profile_random_tiled "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp
     cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py

@@ -851,6 +851,20 @@ def tiled_stance_qp_kernel(
         iterations[b] = iters
 
 
+_REGISTER_CAPPED_KERNELS: dict[int, Any] = {}
+
+
+def register_capped_kernel(max_registers: int):
+    """:data:`tiled_stance_qp_kernel` compiled with CUDA's ``__maxnreg__(max_registers)``, in a module of its
+    own (the same code; the CPU build ignores the cap). Why: at 255 registers per lane an H100 SM holds 8
+    single-warp blocks; at 128 it holds 16, for more spills (ptxas, sm_90: a 1 160 B stack instead of 696 B)."""
+    if max_registers not in _REGISTER_CAPPED_KERNELS:
+        _REGISTER_CAPPED_KERNELS[max_registers] = wp.kernel(
+            tiled_stance_qp_kernel.func, name=f"tiled_stance_qp_kernel_maxreg{max_registers}",
+            enable_backward=False, grid_stride=False, cuda_max_registers=max_registers, module="unique")
+    return _REGISTER_CAPPED_KERNELS[max_registers]
+
+
 def default_tiled_block_dim(device: torch.device) -> int:
     """Threads per environment: TILED_BLOCK_DIM on CUDA; on the CPU Warp runs a tiled block as one lane."""
     return TILED_BLOCK_DIM if device.type == "cuda" else 1
@@ -867,9 +881,16 @@ class TiledStanceQP(StanceQPBatch):
     """
 
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
-                 **constants: float | Sequence[float] | torch.Tensor) -> None:
-        """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required)."""
+                 max_registers: int | None = None, **constants: float | Sequence[float] | torch.Tensor) -> None:
+        """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required).
+        `max_registers`: a CUDA register cap per lane (see :func:`register_capped_kernel`); None: ptxas's own
+        choice (255 on sm_90)."""
         super().__init__(num_envs, device, constants)
+        if max_registers is not None and not 32 <= int(max_registers) <= 255:
+            raise ValueError(f"max_registers must be 32 .. 255 (CUDA's registers per thread) or None, "
+                             f"got {max_registers}")
+        self.max_registers = None if max_registers is None else int(max_registers)
+        self.kernel = tiled_stance_qp_kernel if max_registers is None else register_capped_kernel(self.max_registers)
         self.block_dim = default_tiled_block_dim(self.device) if block_dim is None else int(block_dim)
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
@@ -887,7 +908,7 @@ class TiledStanceQP(StanceQPBatch):
 
     def warm_up(self) -> None:
         """Compile (or load from the kernel cache) and load the module for this device and block size."""
-        wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+        wp.load_module(self.kernel.module, device=self.wp_device, block_dim=self.block_dim)
 
     def solve(
         self,
@@ -906,7 +927,7 @@ class TiledStanceQP(StanceQPBatch):
             *self.scratch.arrays(),
             *self._wp_out,
         ]
-        wp.launch_tiled(tiled_stance_qp_kernel, dim=[self.num_envs], inputs=inputs, device=self.wp_device,
+        wp.launch_tiled(self.kernel, dim=[self.num_envs], inputs=inputs, device=self.wp_device,
                         stream=current_warp_stream(self.device), block_dim=self.block_dim)
         return self.forces, self.status
 
