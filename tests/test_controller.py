@@ -14,6 +14,8 @@ from locojump.controllers.locojump_controller import (
     ReferenceCommand,
     RobotState,
 )
+from locojump.controllers.stance_qp_kernel import FusedStanceQP
+from locojump.controllers.stance_qp_tiled import TiledStanceQP
 
 DESC = go2_description()
 
@@ -30,8 +32,12 @@ def standing_inputs(n: int, contact_horizon: torch.Tensor | None = None, dz: flo
     return robot, ref
 
 
-def test_standing_forces_carry_the_weight_and_torques_are_minus_jt_f():
-    controller = LocoJumpController(2)
+QP_SOLVERS = ("fused", "tiled", "torch")   # every stance QP the torch composition can run
+
+
+@pytest.mark.parametrize("qp_solver", QP_SOLVERS)
+def test_standing_forces_carry_the_weight_and_torques_are_minus_jt_f(qp_solver):
+    controller = LocoJumpController(2, ControllerConfig(qp_solver=qp_solver))
     robot, ref = standing_inputs(2)
     out = controller.compute(robot, ref)
     assert (out.qp_status == 1).all()
@@ -131,19 +137,24 @@ def test_torque_speed_envelope():
     assert float(clipped) == pytest.approx(10.0)
 
 
-def test_qp_torque_rows_keep_stance_torques_inside_the_envelope():
+@pytest.mark.parametrize("qp_solver", QP_SOLVERS)
+def test_qp_torque_rows_keep_stance_torques_inside_the_envelope(qp_solver):
     # A fast-extending knee leaves little torque: without the rows the QP would ask for more.
     robot, ref = standing_inputs(1)
     ref = ref._replace(acc=torch.tensor([[0.0, 0.0, 15.0]]))  # a push-off: 2.5 body weights
     fast = robot.joint_vel.clone()
     fast[:, 2::3] = 0.9 * torch.tensor(DESC.velocity_limits[2::3], dtype=torch.float32)
     robot = robot._replace(joint_vel=fast)
-    with_rows = LocoJumpController(1, ControllerConfig(torque_speed_limit=False)).compute(robot, ref)
+    controller = LocoJumpController(1, ControllerConfig(torque_speed_limit=False, qp_solver=qp_solver))
+    with_rows = controller.compute(robot, ref)
+    if qp_solver != "torch":   # the kernel named is the one that ran
+        assert isinstance(controller.stance_qp, TiledStanceQP if qp_solver == "tiled" else FusedStanceQP)
     lower, upper = available_torque(fast, torch.tensor(DESC.torque_limits, dtype=torch.float32),
                                     torch.tensor(DESC.velocity_limits, dtype=torch.float32))
     assert (with_rows.qp_status == 1).all()
     assert (with_rows.torque <= upper + 1e-3).all() and (with_rows.torque >= lower - 1e-3).all()
-    without = LocoJumpController(1, ControllerConfig(torque_speed_limit=False, qp_torque_limits=False))
+    without = LocoJumpController(1, ControllerConfig(torque_speed_limit=False, qp_torque_limits=False,
+                                                     qp_solver=qp_solver))
     raw = without.compute(robot, ref).torque
     assert ((raw > upper + 1e-3) | (raw < lower - 1e-3)).any()  # the rows are what made the difference
 

@@ -27,6 +27,7 @@ from locojump.controllers.centroidal_qp import (
     build_centroidal_qp,
     solve_centroidal_qp,
 )
+from locojump.controllers.locojump_controller import ControllerConfig, check_controller_config
 from locojump.controllers.qp_solver import QPStatus, kkt_residual_parts, solve_qp
 from locojump.controllers.stance_qp_kernel import (
     NUM_DUALS,
@@ -410,3 +411,24 @@ def test_cuda_matches_cpu_and_replays_in_a_cuda_graph(solver):
     eager.solve(*solver_args(inst2, device="cuda"))
     assert torch.equal(replayed, eager.forces)
     assert (eager.status == QPStatus.SOLVED).all()
+
+
+def test_the_tiled_register_cap_is_checked():
+    for bad in (16, 256, 128.0, True):
+        with pytest.raises(ValueError, match="max_registers must be an integer 32 .. 255"):
+            TiledStanceQP(4, max_registers=bad, mass=MASS)
+    with pytest.raises(ValueError, match="max_registers must be an integer 32 .. 255"):
+        check_controller_config(ControllerConfig(qp_solver="tiled", qp_tiled_max_registers=300))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_register_capped_tiled_kernel_gives_the_cpu_answers():
+    """The tiled kernel under a register cap (more spills, the same code) gives the CPU's answers too."""
+    B = 2048
+    inst = float32_rounded(stance_instances(B, seed=8))
+    cpu = kernel_solve(inst, solver="tiled")
+    qp = TiledStanceQP(B, "cuda", max_registers=128, **STANCE_CONSTANTS)
+    qp.solve(*solver_args(inst, device="cuda"))
+    torch.cuda.synchronize()
+    assert torch.equal(qp.status.cpu(), cpu.status)
+    torch.testing.assert_close(qp.forces.cpu(), cpu.forces, atol=1e-4, rtol=1e-5)

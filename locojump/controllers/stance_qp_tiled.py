@@ -49,7 +49,7 @@ import warp as wp
 from locojump.controllers.stance_qp_kernel import NUM_DUALS, StanceQPBatch, StanceQPParams, mat43f
 from locojump.warp_streams import current_warp_stream
 
-__all__ = ["TILED_BLOCK_DIM", "TiledStanceQP", "tiled_stance_qp_kernel"]
+__all__ = ["TILED_BLOCK_DIM", "TiledStanceQP", "tiled_qp_kernel", "tiled_stance_qp_kernel"]
 
 _KINDS = wp.constant(12)
 """Row kinds of one stance leg, as in stance_qp_kernel: 0-3 friction (x up, x low, y up, y low), 4 f_z <= f_max,
@@ -854,10 +854,16 @@ def tiled_stance_qp_kernel(
 _REGISTER_CAPPED_KERNELS: dict[int, Any] = {}
 
 
-def register_capped_kernel(max_registers: int):
-    """:data:`tiled_stance_qp_kernel` compiled with CUDA's ``__maxnreg__(max_registers)``, in a module of its
-    own (the same code; the CPU build ignores the cap). Why: at 255 registers per lane an H100 SM holds 8
-    single-warp blocks; at 128 it holds 16, for more spills (ptxas, sm_90: a 1 160 B stack instead of 696 B)."""
+def tiled_qp_kernel(max_registers: int | None = None):
+    """:data:`tiled_stance_qp_kernel`, or with ``max_registers`` the same code compiled with CUDA's
+    ``__maxnreg__(max_registers)`` in a module of its own (the CPU build ignores the cap). Why a cap: at 255
+    registers per lane an H100 SM holds 8 single-warp blocks; at 128 it holds 16, for more spills (ptxas,
+    sm_90: a 1 160 B stack per lane instead of 696 B)."""
+    if max_registers is None:
+        return tiled_stance_qp_kernel
+    if isinstance(max_registers, bool) or not isinstance(max_registers, int) or not 32 <= max_registers <= 255:
+        raise ValueError(f"the tiled QP's max_registers must be an integer 32 .. 255 (CUDA's registers per "
+                         f"thread) or None, got {max_registers!r}")
     if max_registers not in _REGISTER_CAPPED_KERNELS:
         _REGISTER_CAPPED_KERNELS[max_registers] = wp.kernel(
             tiled_stance_qp_kernel.func, name=f"tiled_stance_qp_kernel_maxreg{max_registers}",
@@ -883,14 +889,11 @@ class TiledStanceQP(StanceQPBatch):
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
                  max_registers: int | None = None, **constants: float | Sequence[float] | torch.Tensor) -> None:
         """`constants`: the keyword arguments of :func:`make_stance_qp_params` (mass is required).
-        `max_registers`: a CUDA register cap per lane (see :func:`register_capped_kernel`); None: ptxas's own
-        choice (255 on sm_90)."""
+        `max_registers`: a CUDA register cap per lane (see :func:`tiled_qp_kernel`); None: ptxas's own choice
+        (255 on sm_90)."""
         super().__init__(num_envs, device, constants)
-        if max_registers is not None and not 32 <= int(max_registers) <= 255:
-            raise ValueError(f"max_registers must be 32 .. 255 (CUDA's registers per thread) or None, "
-                             f"got {max_registers}")
-        self.max_registers = None if max_registers is None else int(max_registers)
-        self.kernel = tiled_stance_qp_kernel if max_registers is None else register_capped_kernel(self.max_registers)
+        self.kernel = tiled_qp_kernel(max_registers)
+        self.max_registers = max_registers
         self.block_dim = default_tiled_block_dim(self.device) if block_dim is None else int(block_dim)
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
