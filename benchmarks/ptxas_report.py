@@ -4,6 +4,7 @@ PTX, and a local ``ptxas -v`` assembles it. JSON.
 
     python benchmarks/ptxas_report.py                 # sm_90 (H100), both kernels
     python benchmarks/ptxas_report.py --arch 80 --keep /tmp/ptx   # keep the .cu / .ptx files
+    python benchmarks/ptxas_report.py --tiled-max-registers 128,64  # and the tiled kernel under register caps
 
 Why: the fused QP is latency-bound per thread and local-memory-bound across threads (see
 stance_qp_kernel's docstring), so the register count and the bytes of stack and spills per thread are the
@@ -87,14 +88,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", type=str, default="", help="directory for the .cu/.ptx/.cubin files")
+    ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
+                    help="the tiled kernel under each of these register caps per lane as well")
     args = ap.parse_args()
+    kernels = dict(KERNELS)
+    for r in (int(r) for r in args.tiled_max_registers.split(",") if r):
+        capped = sqt.tiled_qp_kernel(r)
+        kernels[capped.key] = capped
     if shutil.which("ptxas") is None:
         sys.exit("ptxas not found (CUDA toolkit)")
     wp.init()
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp())
     work.mkdir(parents=True, exist_ok=True)
     result = {"arch": f"sm_{args.arch}", "warp": wp.__version__,
-              "kernels": {k: report(v, args.arch, work) for k, v in KERNELS.items()}}
+              "kernels": {k: report(v, args.arch, work) for k, v in kernels.items()}}
     if not args.keep:
         shutil.rmtree(work)
     print(json.dumps(result, indent=2))
