@@ -1,0 +1,178 @@
+"""Compile the GPU benchmarks' CUDA kernels here, without a GPU, into a Warp kernel cache to carry to the GPU
+machine: a fresh machine then loads them instead of compiling them. Why: a fresh H100 spent ~150 s of a
+session's 30 device minutes compiling the loop's modules (H200: more than 230 s, session 23).
+
+    python scripts/prebuild_cuda_kernels.py [--out .cache/cuda-kernels/kernels.tar.gz] [--arch 90]
+
+How: the benchmark env (fused and tiled QP) steps a few times on the CPU and the stance-QP solvers solve once,
+while every module preload and launch is recorded with the block size its caller asks for (on the CPU Warp
+runs every block as one lane, so that is recorded before Warp's CPU override; this project's own kernels ask
+for 1 on the CPU and get their CUDA size here). Each (module, block size) is then compiled ahead of time for
+``sm_<arch>`` (``wp.compile_aot_module``, Warp's own NVRTC). A CUDA load finds a module's binary by its content
+hash and block size (the cache's ``wp_<name>_<hash>/…sm<arch>.cubin``), neither of which depends on the
+machine. Warp on the GPU machine (driver CUDA 13.0, older than Warp's toolkit 13.4) loads CUBIN, not PTX, so
+that is what is built. A module missed here, or launched there with another block size, is compiled there as
+before: the cache only saves time, it cannot change a result (the same source, the same compiler).
+
+Only the ``.cubin`` and ``.meta`` files are kept (the ``.cu`` sources and cuSolverDx's LTO objects are for
+compiling), packed as one gzipped tar (~4 MB) to carry beside a device wheels' piece (a device call carries
+64 MiB). On the GPU machine: ``mkdir -p $WARP_CACHE_PATH && tar -xzf <file> -C $WARP_CACHE_PATH``. After a run
+there, a module folder with a ``.cu`` file is one that was compiled there after all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tarfile
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+OWN_CUDA_BLOCK_DIM = 32
+"""What this project's QP and controller kernels launch with on CUDA (stance_qp_kernel._CUDA_BLOCK_DIM,
+stance_qp_tiled.TILED_BLOCK_DIM), where they ask for 1 on the CPU."""
+
+
+def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, ...]) -> dict:
+    """{(module name, block size on CUDA): module} of the benchmark loop and the stance-QP solvers."""
+    import torch
+    import warp as wp
+    from warp._src import context
+
+    requests: dict[tuple[str, int], object] = {}
+
+    def note(module, block_dim) -> None:
+        bd = module.options["block_dim"] if block_dim is None else int(block_dim)
+        if bd == 1 and module.name.startswith(("locojump.", "tiled_stance_qp_kernel")):
+            bd = OWN_CUDA_BLOCK_DIM
+        requests.setdefault((module.name, bd), module)
+
+    originals = {"load_module": wp.load_module, "launch": context.launch, "launch_tiled": wp.launch_tiled}
+
+    def load_module(module=None, device=None, recursive=False, block_dim=None):
+        if isinstance(module, context.Module):
+            note(module, block_dim)
+        return originals["load_module"](module, device, recursive, block_dim)
+
+    def launch(kernel, *args, block_dim=None, **kwargs):
+        note(kernel.module, block_dim)
+        return originals["launch"](kernel, *args, block_dim=block_dim, **kwargs)
+
+    def launch_tiled(*args, **kwargs):
+        kernel = kwargs.get("kernel", args[0] if args else None)
+        note(kernel.module, kwargs.get("block_dim"))
+        return originals["launch_tiled"](*args, **kwargs)
+
+    wp.load_module, wp.launch, wp.launch_tiled = load_module, launch, launch_tiled
+    try:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        import stance_qp as qp_bench
+        from env_throughput import NUM_ACTIONS, make_env
+
+        from locojump.controllers.stance_qp_kernel import FusedStanceQP
+        from locojump.controllers.stance_qp_tiled import TiledStanceQP
+        from locojump.envs.locojump_env import Go2LocoJumpCfg, build_library
+
+        library = build_library(Go2LocoJumpCfg(), 8, "cpu")
+        variants = [{"qp_solver": "fused"}, {"qp_solver": "tiled"}]
+        for options in variants:
+            env = make_env(num_envs, "cpu", library, qp_solver=options["qp_solver"])
+            actions = torch.zeros(num_envs, NUM_ACTIONS)
+            for _ in range(steps):
+                actions.normal_()
+                env.step(actions)
+            env.reset()
+        data = qp_bench.instances(8)
+        solvers = [FusedStanceQP(8, "cpu", **qp_bench.CONSTANTS), TiledStanceQP(8, "cpu", **qp_bench.CONSTANTS)]
+        solvers += [TiledStanceQP(8, "cpu", max_registers=r, **qp_bench.CONSTANTS) for r in tiled_max_registers]
+        for qp in solvers:
+            qp.solve(*[data[k] for k in qp_bench.ARGS])
+        wp.synchronize()
+    finally:
+        wp.load_module, wp.launch, wp.launch_tiled = (originals["load_module"], originals["launch"],
+                                                      originals["launch_tiled"])
+    return requests
+
+
+def compile_all(requests: dict, arch: int) -> list[dict]:
+    """Compile each (module, block size) for sm_<arch> into WARP_CACHE_PATH; one row per module."""
+    import warp as wp
+
+    rows = []
+    for (name, bd), module in sorted(requests.items(), key=lambda kv: kv[0]):
+        saved = module.options["block_dim"]
+        module.options["block_dim"] = bd   # the block size whose hash and build the CUDA load will ask for
+        start = time.perf_counter()
+        try:
+            wp.compile_aot_module(module, arch=arch)
+            ok = True
+        except Exception as error:  # noqa: BLE001 (a module that fails here is compiled on the GPU machine)
+            ok = False
+            print(f"{name} (block {bd}) not built: {error}", file=sys.stderr)
+        finally:
+            module.options["block_dim"] = saved
+        rows.append({"module": name, "block_dim": bd, "built": ok, "seconds": round(time.perf_counter() - start, 1)})
+        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return rows
+
+
+def pack(cache: Path, target: Path, arch: int, max_mb: float, version: str) -> dict:
+    """The cache's .cubin and .meta files as one gzipped tar (cubins shrink ~10x: 37 MB to 3.7 MB), at most
+    `max_mb` MB, under the folder `version` (Warp's cache is $WARP_CACHE_PATH/<warp version>/); written under a
+    temporary name, then renamed."""
+    files = sorted(p for p in cache.rglob("*") if p.is_file() and (p.suffix == ".meta" or
+                                                                  p.name.endswith(f".sm{arch}.cubin")))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(target.name + ".tmp")
+    with tarfile.open(tmp, "w:gz") as tar:
+        for f in files:
+            tar.add(f, arcname=str(Path(version) / f.relative_to(cache)))
+    mb = tmp.stat().st_size / 1e6
+    if mb > max_mb:
+        tmp.unlink()
+        raise SystemExit(f"error: the kernels take {mb:.1f} MB packed, more than --max-mb {max_mb}; allowed: a "
+                         f"larger --max-mb (a device call carries 64 MiB, the device wheels' pieces ~55 MB each)")
+    tmp.replace(target)
+    return {"file": str(target), "files": len(files), "mb": round(mb, 2)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=str(ROOT / ".cache" / "cuda-kernels" / "kernels.tar.gz"),
+                    help="the packed kernels (a path under .cache/, which git ignores, for the device call's carry)")
+    ap.add_argument("--arch", type=int, default=90, help="CUDA architecture (90: H100 and H200)")
+    ap.add_argument("--max-mb", type=float, default=12.0, help="largest packed size allowed")
+    ap.add_argument("--num-envs", type=int, default=4)
+    ap.add_argument("--steps", type=int, default=3, help="policy steps of each recorded env")
+    ap.add_argument("--tiled-max-registers", default="128,96,64",
+                    help="register caps of the tiled QP kernel to build as well (stance_qp.py --tiled-max-registers)")
+    args = ap.parse_args()
+    if args.max_mb <= 0:
+        raise SystemExit(f"error: --max-mb must be > 0; got {args.max_mb}")
+    # the CPU modules go to the project's usual cache; the CUDA ones to a fresh cache of their own, so that
+    # only what this run builds is packed
+    os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".cache" / "warp"))
+    import warp as wp
+
+    wp.config.log_level = wp.LOG_WARNING
+    caps = tuple(int(r) for r in args.tiled_max_registers.split(",") if r)
+    requests = record_requests(args.num_envs, args.steps, caps)
+    cuda_cache = Path(tempfile.mkdtemp(prefix="cuda-kernels-"))
+    wp.config.kernel_cache_dir = str(cuda_cache)
+    try:
+        rows = compile_all(requests, args.arch)
+        packed = pack(cuda_cache, Path(args.out), args.arch, args.max_mb, wp.config.version)
+    finally:
+        shutil.rmtree(cuda_cache)
+    json.dump({"arch": f"sm_{args.arch}", "warp": wp.__version__, "modules": rows, "packed": packed}, sys.stdout,
+              indent=2)
+    sys.stdout.write("\n")
+
+
+if __name__ == "__main__":
+    main()
