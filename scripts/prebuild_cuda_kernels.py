@@ -2,7 +2,7 @@
 machine: a fresh machine then loads them instead of compiling them. Why: a fresh H100 spent ~150 s of a
 session's 30 device minutes compiling the loop's modules (H200: more than 230 s, session 23).
 
-    python scripts/prebuild_cuda_kernels.py [--out .cache/cuda-kernels/kernels.tar.gz] [--arch 90]
+    python scripts/prebuild_cuda_kernels.py [--out .cache/cuda-kernels] [--arch 90] [--parts 3]
 
 How: the benchmark env (fused and tiled QP) steps a few times on the CPU and the stance-QP solvers solve once,
 while every module preload and launch is recorded with the block size its caller asks for (on the CPU Warp
@@ -15,9 +15,11 @@ that is what is built. A module missed here, or launched there with another bloc
 before: the cache only saves time, it cannot change a result (the same source, the same compiler).
 
 Only the ``.cubin`` and ``.meta`` files are kept (the ``.cu`` sources and cuSolverDx's LTO objects are for
-compiling), packed as one gzipped tar (~4 MB) to carry beside a device wheels' piece (a device call carries
-64 MiB). On the GPU machine: ``mkdir -p $WARP_CACHE_PATH && tar -xzf <file> -C $WARP_CACHE_PATH``. After a run
-there, a module folder with a ``.cu`` file is one that was compiled there after all.
+compiling), packed as one gzipped tar (~3.6 MB), ``<out>/kernels.tar.gz``, and that split into ``--parts``
+parts ``<out>/k<i>/kernels.part<i>``, one to carry beside each device wheels' piece: a device call carries
+64 MiB in all, the tracked tree is ~9 MB and a piece ~55 MB, which leaves ~3 MB. On the GPU machine, once all
+parts are there: ``cat kernels.part1 kernels.part2 ... | tar -xz -C $WARP_CACHE_PATH``. After a run there, a
+module folder with a ``.cu`` file is one that was compiled there after all.
 """
 
 from __future__ import annotations
@@ -38,6 +40,16 @@ OWN_CUDA_BLOCK_DIM = 32
 stance_qp_tiled.TILED_BLOCK_DIM), where they ask for 1 on the CPU."""
 
 
+def cuda_block_dim(module, requested: int | None) -> int:
+    """The block size a CUDA launch of `module` runs with, from what its caller asked for on the CPU: the
+    module's default when nothing is asked; this project's kernels ask for 1 on the CPU and run with
+    OWN_CUDA_BLOCK_DIM on CUDA."""
+    bd = module.options["block_dim"] if requested is None else int(requested)
+    if bd == 1 and module.name.startswith(("locojump.", "tiled_stance_qp_kernel")):
+        bd = OWN_CUDA_BLOCK_DIM
+    return bd
+
+
 def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, ...]) -> dict:
     """{(module name, block size on CUDA): module} of the benchmark loop and the stance-QP solvers."""
     import torch
@@ -47,10 +59,7 @@ def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, .
     requests: dict[tuple[str, int], object] = {}
 
     def note(module, block_dim) -> None:
-        bd = module.options["block_dim"] if block_dim is None else int(block_dim)
-        if bd == 1 and module.name.startswith(("locojump.", "tiled_stance_qp_kernel")):
-            bd = OWN_CUDA_BLOCK_DIM
-        requests.setdefault((module.name, bd), module)
+        requests.setdefault((module.name, cuda_block_dim(module, block_dim)), module)
 
     originals = {"load_module": wp.load_module, "launch": context.launch, "launch_tiled": wp.launch_tiled}
 
@@ -99,8 +108,9 @@ def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, .
     return requests
 
 
-def compile_all(requests: dict, arch: int) -> list[dict]:
-    """Compile each (module, block size) for sm_<arch> into WARP_CACHE_PATH; one row per module."""
+def compile_all(requests: dict, arch: int, cache: Path) -> list[dict]:
+    """Compile each (module, block size) for sm_<arch> into the kernel cache folder `cache`, where a CUDA load
+    looks (``<cache>/<module identifier>/``); one row per module."""
     import warp as wp
 
     rows = []
@@ -109,7 +119,7 @@ def compile_all(requests: dict, arch: int) -> list[dict]:
         module.options["block_dim"] = bd   # the block size whose hash and build the CUDA load will ask for
         start = time.perf_counter()
         try:
-            wp.compile_aot_module(module, arch=arch)
+            wp.compile_aot_module(module, arch=arch, module_dir=cache / module.get_module_identifier(bd))
             ok = True
         except Exception as error:  # noqa: BLE001 (a module that fails here is compiled on the GPU machine)
             ok = False
@@ -141,19 +151,41 @@ def pack(cache: Path, target: Path, arch: int, max_mb: float, version: str) -> d
     return {"file": str(target), "files": len(files), "mb": round(mb, 2)}
 
 
+def split_for_carry(archive: Path, out: Path, parts: int, max_part_mb: float) -> list[dict]:
+    """`archive` cut into `parts` consecutive parts out/k<i>/kernels.part<i> (temporary names, then renamed)."""
+    data = archive.read_bytes()
+    size = -(-len(data) // parts)
+    if size > max_part_mb * 1e6:
+        raise SystemExit(f"error: {parts} parts of {archive.name} would be {size / 1e6:.2f} MB each, more than "
+                         f"--max-part-mb {max_part_mb}; allowed: more --parts")
+    rows = []
+    for i in range(1, parts + 1):
+        target = out / f"k{i}" / f"kernels.part{i}"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_bytes(data[(i - 1) * size:i * size])
+        tmp.replace(target)
+        rows.append({"part": str(target), "mb": round(target.stat().st_size / 1e6, 2)})
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(ROOT / ".cache" / "cuda-kernels" / "kernels.tar.gz"),
-                    help="the packed kernels (a path under .cache/, which git ignores, for the device call's carry)")
+    ap.add_argument("--out", default=str(ROOT / ".cache" / "cuda-kernels"),
+                    help="folder of the packed kernels and their parts (under .cache/, which git ignores, so a "
+                         "device call takes a part only when its carry names it)")
     ap.add_argument("--arch", type=int, default=90, help="CUDA architecture (90: H100 and H200)")
     ap.add_argument("--max-mb", type=float, default=12.0, help="largest packed size allowed")
+    ap.add_argument("--parts", type=int, default=3, help="parts to carry, one per device call")
+    ap.add_argument("--max-part-mb", type=float, default=2.5, help="largest part allowed")
     ap.add_argument("--num-envs", type=int, default=4)
     ap.add_argument("--steps", type=int, default=3, help="policy steps of each recorded env")
     ap.add_argument("--tiled-max-registers", default="128,96,64",
                     help="register caps of the tiled QP kernel to build as well (stance_qp.py --tiled-max-registers)")
     args = ap.parse_args()
-    if args.max_mb <= 0:
-        raise SystemExit(f"error: --max-mb must be > 0; got {args.max_mb}")
+    if args.max_mb <= 0 or args.parts < 1 or args.max_part_mb <= 0:
+        raise SystemExit(f"error: --max-mb and --max-part-mb must be > 0 and --parts >= 1; got {args.max_mb}, "
+                         f"{args.max_part_mb}, {args.parts}")
     # the CPU modules go to the project's usual cache; the CUDA ones to a fresh cache of their own, so that
     # only what this run builds is packed
     os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".cache" / "warp"))
@@ -163,14 +195,14 @@ def main() -> None:
     caps = tuple(int(r) for r in args.tiled_max_registers.split(",") if r)
     requests = record_requests(args.num_envs, args.steps, caps)
     cuda_cache = Path(tempfile.mkdtemp(prefix="cuda-kernels-"))
-    wp.config.kernel_cache_dir = str(cuda_cache)
     try:
-        rows = compile_all(requests, args.arch)
-        packed = pack(cuda_cache, Path(args.out), args.arch, args.max_mb, wp.config.version)
+        rows = compile_all(requests, args.arch, cuda_cache)
+        packed = pack(cuda_cache, Path(args.out) / "kernels.tar.gz", args.arch, args.max_mb, wp.config.version)
     finally:
         shutil.rmtree(cuda_cache)
-    json.dump({"arch": f"sm_{args.arch}", "warp": wp.__version__, "modules": rows, "packed": packed}, sys.stdout,
-              indent=2)
+    parts = split_for_carry(Path(packed["file"]), Path(args.out), args.parts, args.max_part_mb)
+    json.dump({"arch": f"sm_{args.arch}", "warp": wp.__version__, "modules": rows, "packed": packed,
+               "parts": parts}, sys.stdout, indent=2)
     sys.stdout.write("\n")
 
 
