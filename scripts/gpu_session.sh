@@ -38,6 +38,9 @@
 #           "--sampler task" (the task's default sampler for every run, whatever sampler it was trained on).
 #           To pick a checkpoint, use a validation seed (1000004) and keep the held-out set for the one picked:
 #           on 50 sequences the validation ranking was off by 12 points of position MSE (session 16)
+# A fresh machine compiles every CUDA module first (~150 s on an H100): build them here instead with
+# scripts/prebuild_cuda_kernels.py and carry .cache/cuda-kernels/k<i> beside .devwheels/p<i> in the three install
+# calls, each of which also sources scripts/park_kernels.sh (which unpacks them into $WARP_CACHE_PATH).
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u

@@ -17,9 +17,10 @@ before: the cache only saves time, it cannot change a result (the same source, t
 Only the ``.cubin`` and ``.meta`` files are kept (the ``.cu`` sources and cuSolverDx's LTO objects are for
 compiling), packed as one gzipped tar (~3.6 MB), ``<out>/kernels.tar.gz``, and that split into ``--parts``
 parts ``<out>/k<i>/kernels.part<i>``, one to carry beside each device wheels' piece: a device call carries
-64 MiB in all, the tracked tree is ~9 MB and a piece ~55 MB, which leaves ~3 MB. On the GPU machine, once all
-parts are there: ``cat kernels.part1 kernels.part2 ... | tar -xz -C $WARP_CACHE_PATH``. After a run there, a
-module folder with a ``.cu`` file is one that was compiled there after all.
+64 MiB in all, the tracked tree is ~9 MB and a piece ~55 MB, which leaves ~3 MB. On the GPU machine,
+``source scripts/park_kernels.sh`` in each call parks the part carried and, once all are there, unpacks them
+into $WARP_CACHE_PATH. After a run there, a module folder with a ``.cu`` file is one that was compiled there
+after all.
 """
 
 from __future__ import annotations
@@ -165,6 +166,7 @@ def split_for_carry(archive: Path, out: Path, parts: int, max_part_mb: float) ->
         tmp = target.with_name(target.name + ".tmp")
         tmp.write_bytes(data[(i - 1) * size:i * size])
         tmp.replace(target)
+        (target.parent / "count").write_text(f"{parts}\n")   # for scripts/park_kernels.sh
         rows.append({"part": str(target), "mb": round(target.stat().st_size / 1e6, 2)})
     return rows
 
