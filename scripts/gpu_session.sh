@@ -20,8 +20,8 @@
 #   tiled:  the tiled stance QP (TiledStanceQP, one block of threads per env) beside the fused one: the QP alone (4096
 #           and 16384 random cold instances, TILED_BLOCK_DIMS threads per env, default 32,64, and the first of them
 #           with each register cap per lane of TILED_MAX_REGISTERS, default 128), the profile of one
-#           policy step with random actions with it (PROFILE_ENVS, default "16384"), the CUDA checks of the QP
-#           kernels, then the same profile with the fused QP
+#           policy step with random actions with it (PROFILE_ENVS, default "16384"), the same profile with the
+#           fused QP, then the CUDA checks of the QP kernels
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
 #           (both tiled stages: TILED_LOOP_MAX_REGISTERS, the loop's tiled QP under that register cap per lane)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
@@ -150,15 +150,18 @@ case $stage in
     done
     ;;
   tiled)
-    # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, then the checks
+    # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it and without, then
+    # the CUDA checks
     run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 \
       --tiled-block-dims ${TILED_BLOCK_DIMS:-32,64} --tiled-max-registers "${TILED_MAX_REGISTERS-128}"
     run profile_random_tiled "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp \
       ${TILED_LOOP_MAX_REGISTERS:+--tiled-max-registers $TILED_LOOP_MAX_REGISTERS}
-    cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
     run profile_random_plain "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions
+    # last: they compile the CPU kernels they compare with (the timings above check the GPU kernels' answers
+    # too: quality, and the tiled forces against the fused ones)
+    cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
     ;;
   tiled_loop)
     run env_throughput_tiled "$(capped 400)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
