@@ -46,19 +46,12 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=field, action="store_true", help=f"{what} (cfg.controller.{field})")
     parser.add_argument(TILED_QP_FLAG, dest="tiled_qp", action="store_true",
                         help="the stance QP by one block of threads per env (cfg.controller.qp_solver 'tiled')")
-    parser.add_argument("--tiled-max-registers", dest="tiled_max_registers", type=int, default=None, metavar="N",
-                        help=f"with {TILED_QP_FLAG}: a CUDA register cap per lane of the tiled QP kernel "
-                             "(cfg.controller.qp_tiled_max_registers)")
 
 
-def controller_options(args: argparse.Namespace) -> dict[str, bool | str | int | None]:
+def controller_options(args: argparse.Namespace) -> dict[str, bool | str]:
     """cfg.controller field -> value, as the flags of add_controller_options set them."""
-    options: dict[str, bool | str | int | None] = {field: getattr(args, field)
-                                                   for field, _ in CONTROLLER_OPTIONS.values()}
-    if args.tiled_max_registers is not None and not args.tiled_qp:
-        raise SystemExit(f"error: --tiled-max-registers is an option of the tiled QP; add {TILED_QP_FLAG}")
+    options: dict[str, bool | str] = {field: getattr(args, field) for field, _ in CONTROLLER_OPTIONS.values()}
     options["qp_solver"] = "tiled" if args.tiled_qp else "fused"
-    options["qp_tiled_max_registers"] = args.tiled_max_registers
     return options
 
 

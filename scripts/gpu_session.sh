@@ -23,7 +23,6 @@
 #           policy step with random actions with it (PROFILE_ENVS, default "16384"), the same profile with the
 #           fused QP, then the CUDA checks of the QP kernels
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
-#           (both tiled stages: TILED_LOOP_MAX_REGISTERS, the loop's tiled QP under that register cap per lane)
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -155,8 +154,7 @@ case $stage in
     run stance_qp_tiled "$(capped 200)" python benchmarks/stance_qp.py --tiled 4096,16384 \
       --tiled-block-dims ${TILED_BLOCK_DIMS:-32,64} --tiled-max-registers "${TILED_MAX_REGISTERS-128}"
     run profile_random_tiled "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
-      --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp \
-      ${TILED_LOOP_MAX_REGISTERS:+--tiled-max-registers $TILED_LOOP_MAX_REGISTERS}
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp
     run profile_random_plain "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions
     # last: they compile the CPU kernels they compare with (the timings above check the GPU kernels' answers
@@ -165,8 +163,7 @@ case $stage in
     ;;
   tiled_loop)
     run env_throughput_tiled "$(capped 400)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
-      --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --tiled-qp \
-      ${TILED_LOOP_MAX_REGISTERS:+--tiled-max-registers $TILED_LOOP_MAX_REGISTERS}
+      --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --tiled-qp
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py

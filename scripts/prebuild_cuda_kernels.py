@@ -182,7 +182,7 @@ def main() -> None:
     ap.add_argument("--max-part-mb", type=float, default=2.5, help="largest part allowed")
     ap.add_argument("--num-envs", type=int, default=4)
     ap.add_argument("--steps", type=int, default=3, help="policy steps of each recorded env")
-    ap.add_argument("--tiled-max-registers", default="128,96,64",
+    ap.add_argument("--tiled-max-registers", default="128",
                     help="register caps of the tiled QP kernel to build as well (stance_qp.py --tiled-max-registers)")
     args = ap.parse_args()
     if args.max_mb <= 0 or args.parts < 1 or args.max_part_mb <= 0:

@@ -27,7 +27,6 @@ from locojump.controllers.centroidal_qp import (
     build_centroidal_qp,
     solve_centroidal_qp,
 )
-from locojump.controllers.locojump_controller import ControllerConfig, check_controller_config
 from locojump.controllers.qp_solver import QPStatus, kkt_residual_parts, solve_qp
 from locojump.controllers.stance_qp_kernel import (
     NUM_DUALS,
@@ -417,8 +416,6 @@ def test_the_tiled_register_cap_is_checked():
     for bad in (16, 256, 128.0, True):
         with pytest.raises(ValueError, match="max_registers must be an integer 32 .. 255"):
             TiledStanceQP(4, max_registers=bad, mass=MASS)
-    with pytest.raises(ValueError, match="max_registers must be an integer 32 .. 255"):
-        check_controller_config(ControllerConfig(qp_solver="tiled", qp_tiled_max_registers=300))
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")

@@ -31,7 +31,7 @@ from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
-from locojump.controllers.stance_qp_tiled import TiledStanceQP, tiled_qp_kernel
+from locojump.controllers.stance_qp_tiled import TiledStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
 from locojump.env_masks import mask_of_ids
 from locojump.reference.srb import PlanningModel, planning_model_from_go2
@@ -145,14 +145,13 @@ class ControllerConfig:
     qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
     # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
-    # CUDA alike. "tiled": one Warp kernel with one block of threads per env (stance_qp_tiled.py: the rows
-    # over the lanes, the Newton system factored by the block; no warm start), for GPUs, where one thread per
-    # env is latency-bound. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the
-    # fused one is tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
+    # CUDA alike. "tiled": one Warp kernel with one block of 32 threads per env (stance_qp_tiled.py: the rows
+    # over the lanes, the Newton system factored by the block; no warm start). It is slower where it counts:
+    # on an H200 (f7d094f) 9.3 ms against 4.9 ms for 16 384 random cold QPs (2.4 against 2.6 ms at 4 096), and
+    # in the loop with random actions 10.0 ms against 4.2 ms per controller step at 16 384 envs; on the CPU
+    # 3x slower. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one is
+    # tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
     qp_solver: str = "fused"
-    # "tiled" only: a CUDA register cap per lane of the tiled QP kernel (None: ptxas's own, 255 on sm_90, which
-    # lets an H100 SM hold 8 single-warp blocks; 128 lets it hold 16, for more spills). The CPU ignores it.
-    qp_tiled_max_registers: int | None = None
     # "warp": the whole step (reference lookup, schedule, PD law, fused QP, swing legs, limits) is one Warp
     # kernel, one thread per env (warp_controller.py), on the CPU and CUDA alike. "torch": this module's
     # composition of the torch kernels, the readable reference the Warp kernel is tested against step by
@@ -174,8 +173,6 @@ def check_controller_config(cfg: ControllerConfig) -> None:
         raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
     if cfg.qp_solver not in ("fused", "tiled", "torch"):
         raise ValueError(f"ControllerConfig.qp_solver must be 'fused', 'tiled' or 'torch', got {cfg.qp_solver!r}")
-    if cfg.qp_tiled_max_registers is not None:
-        tiled_qp_kernel(cfg.qp_tiled_max_registers)   # the check (and the kernel, built once)
 
 
 def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:
@@ -284,13 +281,9 @@ class LocoJumpController:
         """The fused (or tiled, by ``qp_solver``) stance QP of this controller's constants (built on first use)."""
         if self._stance_qp is None:
             p = self.qp.params
-            constants = dict(mass=p.mass, mu=p.mu, f_min=p.f_min, f_max=p.f_max, weights=p.weights, reg=p.reg,
-                             gravity=p.gravity)
-            if self.cfg.qp_solver == "tiled":
-                self._stance_qp = TiledStanceQP(self.num_envs, device=self.device,
-                                                max_registers=self.cfg.qp_tiled_max_registers, **constants)
-            else:
-                self._stance_qp = FusedStanceQP(self.num_envs, device=self.device, **constants)
+            solver = TiledStanceQP if self.cfg.qp_solver == "tiled" else FusedStanceQP
+            self._stance_qp = solver(self.num_envs, device=self.device, mass=p.mass, mu=p.mu, f_min=p.f_min,
+                                     f_max=p.f_max, weights=p.weights, reg=p.reg, gravity=p.gravity)
         return self._stance_qp
 
     def last_qp_call(self) -> Callable[[], object] | None:

@@ -99,7 +99,8 @@ vec32f = wp.types.vector(length=NUM_DUALS, dtype=wp.float32)
 
 TILED_BLOCK_DIM = 32
 """CUDA threads per environment: one warp. Why: the block's Cholesky (cuSolverDx, through wp.tile_cholesky)
-needs at least 32 threads. (benchmarks/stance_qp.py --tiled --tiled-block-dims 32,64 measures both.)"""
+needs at least 32 threads, and more are slower (H200, f7d094f, 16 384 random cold QPs: 9.3 / 15.4 / 24.8 ms
+with 32 / 64 / 128 threads per env; benchmarks/stance_qp.py --tiled --tiled-block-dims)."""
 
 
 @wp.func
@@ -856,9 +857,10 @@ _REGISTER_CAPPED_KERNELS: dict[int, Any] = {}
 
 def tiled_qp_kernel(max_registers: int | None = None):
     """:data:`tiled_stance_qp_kernel`, or with ``max_registers`` the same code compiled with CUDA's
-    ``__maxnreg__(max_registers)`` in a module of its own (the CPU build ignores the cap). Why a cap: at 255
-    registers per lane an H100 SM holds 8 single-warp blocks; at 128 it holds 16, for more spills (ptxas,
-    sm_90: a 1 160 B stack per lane instead of 696 B)."""
+    ``__maxnreg__(max_registers)`` in a module of its own (the CPU build ignores the cap), for benchmarks. At
+    255 registers per lane an SM holds 8 single-warp blocks, at 128 16, for more spills (ptxas, sm_90: a
+    1 160 B stack per lane instead of 696 B). Measured (H200, f7d094f, 16 384 random cold QPs): the spills
+    cost more than the occupancy gains, 12.3 / 14.9 / 17.0 ms at 128 / 96 / 64 registers against 9.3 ms."""
     if max_registers is None:
         return tiled_stance_qp_kernel
     if isinstance(max_registers, bool) or not isinstance(max_registers, int) or not 32 <= max_registers <= 255:

@@ -68,7 +68,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     warm_set_on_legs,
 )
-from locojump.controllers.stance_qp_tiled import TiledQPScratch, default_tiled_block_dim, tiled_qp_kernel
+from locojump.controllers.stance_qp_tiled import TiledQPScratch, default_tiled_block_dim, tiled_stance_qp_kernel
 from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
 from locojump.warp_streams import current_warp_stream
@@ -1175,7 +1175,6 @@ class WarpLocoJumpController:
                               mat33_view(self.qp_blocks), wrap(self.qp_lower), wrap(self.qp_upper)]
         if self.tiled_qp:
             self.tiled_block_dim = default_tiled_block_dim(dev)
-            self.tiled_qp_kernel = tiled_qp_kernel(cfg.qp_tiled_max_registers)
             self._tiled_scratch = TiledQPScratch(B, self.wp_device)
             self._tiled_args = [
                 self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
@@ -1186,7 +1185,7 @@ class WarpLocoJumpController:
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
         if self.tiled_qp:
-            wp.load_module(self.tiled_qp_kernel.module, device=self.wp_device, block_dim=self.tiled_block_dim)
+            wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.tiled_block_dim)
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -1326,7 +1325,7 @@ class WarpLocoJumpController:
             # the QP's data, the QP by one block of threads per env, then the step with its forces
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_BUILD_PASS, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
-            wp.launch_tiled(self.tiled_qp_kernel, dim=[B], inputs=self._tiled_args, device=self.wp_device,
+            wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=self._tiled_args, device=self.wp_device,
                             stream=stream, block_dim=self.tiled_block_dim)
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_APPLY_PASS, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
