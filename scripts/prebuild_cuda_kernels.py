@@ -5,14 +5,15 @@ session's 30 device minutes compiling the loop's modules (H200: more than 230 s,
     python scripts/prebuild_cuda_kernels.py [--out .cache/cuda-kernels] [--arch 90] [--parts 3]
 
 How: the benchmark env (fused and tiled QP) steps a few times on the CPU and the stance-QP solvers solve once,
-while every module preload and launch is recorded with the block size its caller asks for (on the CPU Warp
-runs every block as one lane, so that is recorded before Warp's CPU override; this project's own kernels ask
-for 1 on the CPU and get their CUDA size here). Each (module, block size) is then compiled ahead of time for
-``sm_<arch>`` (``wp.compile_aot_module``, Warp's own NVRTC). A CUDA load finds a module's binary by its content
-hash and block size (the cache's ``wp_<name>_<hash>/…sm<arch>.cubin``), neither of which depends on the
-machine. Warp on the GPU machine (driver CUDA 13.0, older than Warp's toolkit 13.4) loads CUBIN, not PTX, so
-that is what is built. A module missed here, or launched there with another block size, is compiled there as
-before: the cache only saves time, it cannot change a result (the same source, the same compiler).
+while every module preload and launch is intercepted with the block size its caller asks for (on the CPU Warp
+runs every block as one lane, so that is read before Warp's CPU override; this project's own kernels ask for
+1 on the CPU and get their CUDA size here). The first time a module is asked for (at its current hash) it is
+compiled for ``sm_<arch>`` with Warp's own NVRTC, under the names a CUDA load computes. A CUDA load finds a
+module's binary by its content hash and block size (the cache's ``wp_<name>_<hash>/…sm<arch>.cubin``),
+neither of which depends on the machine. Warp on the GPU machine (driver CUDA 13.0, older than Warp's
+toolkit 13.4) loads CUBIN, not PTX, so that is what is built. A module missed here, or launched there with
+another block size or hash, is compiled there as before: the cache only saves time, it cannot change a
+result (the same source, the same compiler).
 
 Only the ``.cubin`` and ``.meta`` files are kept (the ``.cu`` sources and cuSolverDx's LTO objects are for
 compiling), packed as one gzipped tar (~3.6 MB), ``<out>/kernels.tar.gz``, and that split into ``--parts``
@@ -51,16 +52,46 @@ def cuda_block_dim(module, requested: int | None) -> int:
     return bd
 
 
-def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, ...]) -> dict:
-    """{(module name, block size on CUDA): module} of the benchmark loop and the stance-QP solvers."""
+def build_module(module, block_dim: int, arch: int, cache: Path) -> dict:
+    """Compile `module` for sm_<arch> at `block_dim` into `cache`, under the folder and file name a CUDA load of
+    it would look for now (``Module.load``: the module's current hash and resolved options for that block size,
+    CUBIN). Why now and not after the run: a module's hash can change once other modules are loaded (the
+    controller's did, 4a3686c at its load, f1178c4 after the CPU run), and the GPU machine loads each module
+    at the same point of the same program."""
+    start = time.perf_counter()
+    identifier = module.get_module_identifier(block_dim)
+    row = {"module": module.name, "block_dim": block_dim, "identifier": identifier}
+    try:
+        module.get_module_hash(block_dim)   # fills resolved_options[block_dim]
+        name = module._get_compile_output_name(None, output_arch=arch, use_ptx=False, block_dim=block_dim)
+        module._compile(None, str(cache / identifier), output_name=name, output_arch=arch, use_ptx=False,
+                        options=module.resolved_options[block_dim])
+        row["built"] = True
+    except Exception as error:  # noqa: BLE001 (a module that fails here is compiled on the GPU machine)
+        row["built"] = False
+        print(f"{module.name} (block {block_dim}) not built: {error}", file=sys.stderr)
+    row["seconds"] = round(time.perf_counter() - start, 1)
+    print(json.dumps(row), file=sys.stderr, flush=True)
+    return row
+
+
+def build_while_recording(arch: int, cache: Path, num_envs: int, steps: int,
+                          tiled_max_registers: tuple[int, ...]) -> list[dict]:
+    """Run the benchmark loop and the stance-QP solvers on the CPU; build each module a preload or launch asks
+    for, at its CUDA block size, the first time it is asked for with its current hash. One row per build."""
     import torch
     import warp as wp
     from warp._src import context
 
-    requests: dict[tuple[str, int], object] = {}
+    rows: list[dict] = []
+    built: set[tuple[str, int, str]] = set()
 
     def note(module, block_dim) -> None:
-        requests.setdefault((module.name, cuda_block_dim(module, block_dim)), module)
+        bd = cuda_block_dim(module, block_dim)
+        key = (module.name, bd, module.get_module_identifier(bd))
+        if key not in built:
+            built.add(key)
+            rows.append(build_module(module, bd, arch, cache))
 
     originals = {"load_module": wp.load_module, "launch": context.launch, "launch_tiled": wp.launch_tiled}
 
@@ -81,22 +112,23 @@ def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, .
     wp.load_module, wp.launch, wp.launch_tiled = load_module, launch, launch_tiled
     try:
         sys.path.insert(0, str(ROOT / "benchmarks"))
-        import stance_qp as qp_bench
         from env_throughput import NUM_ACTIONS, make_env
 
-        from locojump.controllers.stance_qp_kernel import FusedStanceQP
-        from locojump.controllers.stance_qp_tiled import TiledStanceQP
         from locojump.envs.locojump_env import Go2LocoJumpCfg, build_library
 
         library = build_library(Go2LocoJumpCfg(), 8, "cpu")
-        variants = [{"qp_solver": "fused"}, {"qp_solver": "tiled"}]
-        for options in variants:
-            env = make_env(num_envs, "cpu", library, qp_solver=options["qp_solver"])
+        for qp_solver in ("fused", "tiled"):
+            env = make_env(num_envs, "cpu", library, qp_solver=qp_solver)
             actions = torch.zeros(num_envs, NUM_ACTIONS)
             for _ in range(steps):
                 actions.normal_()
                 env.step(actions)
             env.reset()
+        import stance_qp as qp_bench
+
+        from locojump.controllers.stance_qp_kernel import FusedStanceQP
+        from locojump.controllers.stance_qp_tiled import TiledStanceQP
+
         data = qp_bench.instances(8)
         solvers = [FusedStanceQP(8, "cpu", **qp_bench.CONSTANTS), TiledStanceQP(8, "cpu", **qp_bench.CONSTANTS)]
         solvers += [TiledStanceQP(8, "cpu", max_registers=r, **qp_bench.CONSTANTS) for r in tiled_max_registers]
@@ -106,29 +138,6 @@ def record_requests(num_envs: int, steps: int, tiled_max_registers: tuple[int, .
     finally:
         wp.load_module, wp.launch, wp.launch_tiled = (originals["load_module"], originals["launch"],
                                                       originals["launch_tiled"])
-    return requests
-
-
-def compile_all(requests: dict, arch: int, cache: Path) -> list[dict]:
-    """Compile each (module, block size) for sm_<arch> into the kernel cache folder `cache`, where a CUDA load
-    looks (``<cache>/<module identifier>/``); one row per module."""
-    import warp as wp
-
-    rows = []
-    for (name, bd), module in sorted(requests.items(), key=lambda kv: kv[0]):
-        saved = module.options["block_dim"]
-        module.options["block_dim"] = bd   # the block size whose hash and build the CUDA load will ask for
-        start = time.perf_counter()
-        try:
-            wp.compile_aot_module(module, arch=arch, module_dir=cache / module.get_module_identifier(bd))
-            ok = True
-        except Exception as error:  # noqa: BLE001 (a module that fails here is compiled on the GPU machine)
-            ok = False
-            print(f"{name} (block {bd}) not built: {error}", file=sys.stderr)
-        finally:
-            module.options["block_dim"] = saved
-        rows.append({"module": name, "block_dim": bd, "built": ok, "seconds": round(time.perf_counter() - start, 1)})
-        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     return rows
 
 
@@ -195,10 +204,9 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     caps = tuple(int(r) for r in args.tiled_max_registers.split(",") if r)
-    requests = record_requests(args.num_envs, args.steps, caps)
     cuda_cache = Path(tempfile.mkdtemp(prefix="cuda-kernels-"))
     try:
-        rows = compile_all(requests, args.arch, cuda_cache)
+        rows = build_while_recording(args.arch, cuda_cache, args.num_envs, args.steps, caps)
         packed = pack(cuda_cache, Path(args.out) / "kernels.tar.gz", args.arch, args.max_mb, wp.config.version)
     finally:
         shutil.rmtree(cuda_cache)

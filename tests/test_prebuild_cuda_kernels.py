@@ -26,8 +26,8 @@ def test_own_kernels_get_their_cuda_block_size():
 def test_a_built_module_is_packed_under_the_name_a_cuda_load_asks_for(tmp_path):
     module = tracker_advance_kernel.module
     cache = tmp_path / "cache"
-    rows = prebuild.compile_all({(module.name, 256): module}, 90, cache)
-    assert rows[0]["built"], rows
+    row = prebuild.build_module(module, 256, 90, cache)
+    assert row["built"], row
     packed = prebuild.pack(cache, tmp_path / "out" / "kernels.tar.gz", 90, 12.0, wp.config.version)
     # the file Warp's CUDA load of this module (block size 256) opens on an sm_90 card with CUBIN output
     identifier = module.get_module_identifier(256)
