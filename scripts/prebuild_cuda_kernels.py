@@ -16,7 +16,7 @@ another block size or hash, is compiled there as before: the cache only saves ti
 result (the same source, the same compiler).
 
 Only the ``.cubin`` and ``.meta`` files are kept (the ``.cu`` sources and cuSolverDx's LTO objects are for
-compiling), packed as one gzipped tar (~3.6 MB), ``<out>/kernels.tar.gz``, and that split into ``--parts``
+compiling), packed as one gzipped tar (~3 MB), ``<out>/kernels.tar.gz``, and that split into ``--parts``
 parts ``<out>/k<i>/kernels.part<i>``, one to carry beside each device wheels' piece: a device call carries
 64 MiB in all, the tracked tree is ~9 MB and a piece ~55 MB, which leaves ~3 MB. On the GPU machine,
 ``source scripts/park_kernels.sh`` in each call parks the part carried and, once all are there, unpacks them
