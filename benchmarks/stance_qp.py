@@ -116,10 +116,10 @@ def captured_solve(qp: FusedStanceQP, args: list[torch.Tensor], warmups: int = 3
 
 
 def bench_cpu(B: int, repeats: int) -> dict:
-    data = instances(B)
-    qp = FusedStanceQP(B, "cpu", **CONSTANTS)
-    times = cpu_solve_times(qp, [data[k] for k in ARGS], repeats)
-    return {"B": B, "seconds": min(times), "seconds_median": float(np.median(times)), **quality(data, qp)}
+    row = bench_cpu_solver(B, repeats)
+    for key in ("solver", "device", "forces"):
+        del row[key]
+    return row
 
 
 def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type = FusedStanceQP,
@@ -157,6 +157,13 @@ def bench_cpu_solver(B: int, repeats: int, solver: type = FusedStanceQP) -> dict
             "seconds_median": float(np.median(times)), **quality(data, qp), "forces": qp.forces.clone()}
 
 
+def max_relative_difference(forces: torch.Tensor, ref: torch.Tensor) -> float:
+    """max over instances of ||forces - ref||_inf / max(1, ||ref||_inf) ([B,4,3] each)."""
+    B = ref.shape[0]
+    err = (forces - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
+    return float(err.max())
+
+
 def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, device: str = "cuda",
                 max_registers: tuple[int, ...] = ()) -> list[dict]:
     """The one-block-per-env kernel (TiledStanceQP) beside the one-thread-per-env kernel on the same random
@@ -170,8 +177,7 @@ def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, devi
             ref = base.pop("forces")
             row = bench_cpu_solver(B, repeats, TiledStanceQP)
             f = row.pop("forces")
-            err = (f - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
-            row["max_relative_difference_to_fused"] = float(err.max())
+            row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows += [base, row]
         return rows
     for B in sizes:
@@ -183,8 +189,7 @@ def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, devi
         for bd, options in variants:
             row = bench_cuda(B, repeats, bd, TiledStanceQP, **options)
             f = row.pop("forces")
-            err = (f - ref).abs().reshape(B, -1).amax(-1) / ref.abs().reshape(B, -1).amax(-1).clamp(min=1.0)
-            row["max_relative_difference_to_fused"] = float(err.max())
+            row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
     return rows
