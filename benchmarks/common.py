@@ -36,22 +36,25 @@ CONTROLLER_OPTIONS = {
     "--warm-across-switches": ("qp_warm_across_leg_switches",
                                "warm-start the stance QP across touchdowns and lift-offs too"),
 }
-TILED_QP_FLAG = "--tiled-qp"
-"""The stance QP by one block of threads per env (cfg.controller.qp_solver "tiled", else "fused")."""
+QP_SOLVER_FLAGS = {"--tiled-qp": "tiled", "--lanes-qp": "lanes"}
+"""The stance QP by one block of threads per env ("tiled") or four lanes per env ("lanes"), as
+cfg.controller.qp_solver (else "fused", one thread per env)."""
 
 
 def add_controller_options(parser: argparse.ArgumentParser) -> None:
-    """The flags of CONTROLLER_OPTIONS, and TILED_QP_FLAG."""
+    """The flags of CONTROLLER_OPTIONS, and one of QP_SOLVER_FLAGS."""
     for flag, (field, what) in CONTROLLER_OPTIONS.items():
         parser.add_argument(flag, dest=field, action="store_true", help=f"{what} (cfg.controller.{field})")
-    parser.add_argument(TILED_QP_FLAG, dest="tiled_qp", action="store_true",
-                        help="the stance QP by one block of threads per env (cfg.controller.qp_solver 'tiled')")
+    solvers = parser.add_mutually_exclusive_group()
+    for flag, solver in QP_SOLVER_FLAGS.items():
+        solvers.add_argument(flag, dest="qp_solver", action="store_const", const=solver, default="fused",
+                             help=f"the stance QP of cfg.controller.qp_solver '{solver}' (default 'fused')")
 
 
 def controller_options(args: argparse.Namespace) -> dict[str, bool | str]:
     """cfg.controller field -> value, as the flags of add_controller_options set them."""
     options: dict[str, bool | str] = {field: getattr(args, field) for field, _ in CONTROLLER_OPTIONS.values()}
-    options["qp_solver"] = "tiled" if args.tiled_qp else "fused"
+    options["qp_solver"] = args.qp_solver
     return options
 
 

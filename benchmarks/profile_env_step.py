@@ -215,9 +215,10 @@ def profile_step(num_envs: int, device: str, steps: int, warmup: int, library_si
             "gpu_busy_fraction": busy_us / steps / 1e3 / policy_step_ms,
             "top_kernels_by_device_time": _top(kernels, steps, top, "device_ms_per_step"),
             "controller_kernel_per_launch": _launch_times(prof, "controller_step_kernel"),
-            # with --tiled-qp the stance QP is a launch of its own (and the controller kernel two: its build
-            # and apply passes); None otherwise
+            # with --tiled-qp or --lanes-qp the stance QP is a launch of its own (and the controller kernel two:
+            # its build and apply passes); None otherwise
             "tiled_qp_kernel_per_launch": _launch_times(prof, "tiled_stance_qp_kernel"),
+            "lanes_qp_kernel_per_launch": _launch_times(prof, "lanes_stance_qp_kernel"),
             "stream_syncs_per_step": sum(host_ops[name][0] for name in STREAM_SYNC_CALLS) / steps,
             "torch_sync_sites": sync_sites,
             "stream_sync_callers": sync_callers,

@@ -5,6 +5,7 @@ PTX, and a local ``ptxas -v`` assembles it. JSON.
     python benchmarks/ptxas_report.py                 # sm_90 (H100), both kernels
     python benchmarks/ptxas_report.py --arch 80 --keep /tmp/ptx   # keep the .cu / .ptx files
     python benchmarks/ptxas_report.py --tiled-max-registers 128,64  # and the tiled kernel under register caps
+    python benchmarks/ptxas_report.py --lanes-max-registers 128     # and the lanes kernel (CUDA build) so
 
 Why: the fused QP is latency-bound per thread and local-memory-bound across threads (see
 stance_qp_kernel's docstring), so the register count and the bytes of stack and spills per thread are the
@@ -32,12 +33,14 @@ from warp._src import build  # noqa: E402
 from warp._src.context import ModuleBuilder  # noqa: E402
 
 from locojump.controllers import stance_qp_kernel as sqk  # noqa: E402
+from locojump.controllers import stance_qp_lanes as sql  # noqa: E402
 from locojump.controllers import stance_qp_tiled as sqt  # noqa: E402
 from locojump.controllers import warp_controller as wc  # noqa: E402
 
 KERNELS = {"stance_qp_kernel": sqk.stance_qp_kernel, "controller_step_kernel": wc.controller_step_kernel,
-           "tiled_stance_qp_kernel": sqt.tiled_stance_qp_kernel}
-BLOCK_DIM = 32  # FusedStanceQP's CUDA block size, and TiledStanceQP's threads per env (TILED_BLOCK_DIM)
+           "tiled_stance_qp_kernel": sqt.tiled_stance_qp_kernel,
+           "lanes_stance_qp_kernel": sql.lanes_qp_kernel(sql.CUDA_LANES)}
+BLOCK_DIM = 32  # the CUDA block size of FusedStanceQP and LanesStanceQP, TiledStanceQP's threads per env
 
 
 def _ptxas_version() -> str:
@@ -90,11 +93,15 @@ def main() -> None:
     ap.add_argument("--keep", type=str, default="", help="directory for the .cu/.ptx/.cubin files")
     ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
                     help="the tiled kernel under each of these register caps per lane as well")
+    ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
+                    help="the lanes kernel (its CUDA build, 4 lanes an env) under each of these caps as well")
     args = ap.parse_args()
     kernels = dict(KERNELS)
     for r in (int(r) for r in args.tiled_max_registers.split(",") if r):
         capped = sqt.tiled_qp_kernel(r)
         kernels[capped.key] = capped
+    for r in (int(r) for r in args.lanes_max_registers.split(",") if r):
+        kernels[f"lanes_stance_qp_kernel_maxreg{r}"] = sql.lanes_qp_kernel(sql.CUDA_LANES, r)
     if shutil.which("ptxas") is None:
         sys.exit("ptxas not found (CUDA toolkit)")
     wp.init()

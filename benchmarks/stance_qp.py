@@ -9,6 +9,7 @@
     python benchmarks/stance_qp.py --warm-only                 # the warm-start rows alone (--no-warm: without)
     python benchmarks/stance_qp.py --per-instance 1000 [--device cpu]   # each instance's work alone, its spread
     python benchmarks/stance_qp.py --tiled 4096,16384 --tiled-block-dims 32,64   # TiledStanceQP beside it
+    python benchmarks/stance_qp.py --lanes 4096,16384 --lanes-max-registers 168,128   # LanesStanceQP beside it
 
 Instances are the QP tests' random Go2 stance problems (tests/qp_instances.stance_instances) with the
 controller's weights and joint-torque rows (joint angles around the standing pose, base orientations, Go2
@@ -63,6 +64,7 @@ from locojump.controllers.centroidal_qp import (  # noqa: E402
 )
 from locojump.controllers.qp_solver import QPStatus, kkt_residual  # noqa: E402
 from locojump.controllers.stance_qp_kernel import FusedStanceQP, WarmStart  # noqa: E402
+from locojump.controllers.stance_qp_lanes import LanesStanceQP  # noqa: E402
 from locojump.controllers.stance_qp_tiled import TiledStanceQP  # noqa: E402
 
 
@@ -149,7 +151,7 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type 
 
 
 def bench_cpu_solver(B: int, repeats: int, solver: type = FusedStanceQP) -> dict:
-    """bench_cpu's row for either kernel, with the forces (for bench_tiled's comparison)."""
+    """bench_cpu's row for any of the kernels, with the forces (for bench_beside_fused's comparison)."""
     data = instances(B)
     qp = solver(B, "cpu", **CONSTANTS)
     times = cpu_solve_times(qp, [data[k] for k in ARGS], repeats)
@@ -164,18 +166,19 @@ def max_relative_difference(forces: torch.Tensor, ref: torch.Tensor) -> float:
     return float(err.max())
 
 
-def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, device: str = "cuda",
-                max_registers: tuple[int, ...] = ()) -> list[dict]:
-    """The one-block-per-env kernel (TiledStanceQP) beside the one-thread-per-env kernel on the same random
-    cold instances: CUDA-graph replay times (on the CPU: solve times, one lane a block), quality, and the
-    largest relative difference of the forces. `max_registers`: register caps per lane to time as well, at the
+def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], repeats: int = 30,
+                       device: str = "cuda", max_registers: tuple[int, ...] = ()) -> list[dict]:
+    """Another stance-QP kernel (TiledStanceQP, LanesStanceQP) beside the one-thread-per-env kernel on the same
+    random cold instances: CUDA-graph replay times (on the CPU: solve times of its CPU build), quality, and
+    the largest relative difference of the forces. `block_dims`: CUDA block sizes to time it at (for the
+    tiled kernel the threads per env); `max_registers`: register caps per thread to time as well, at the
     first of `block_dims`."""
     rows = []
     if device == "cpu":
         for B in sizes:
             base = bench_cpu_solver(B, repeats)
             ref = base.pop("forces")
-            row = bench_cpu_solver(B, repeats, TiledStanceQP)
+            row = bench_cpu_solver(B, repeats, solver)
             f = row.pop("forces")
             row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows += [base, row]
@@ -187,7 +190,7 @@ def bench_tiled(sizes: list[int], block_dims: list[int], repeats: int = 30, devi
         print(json.dumps(base), file=sys.stderr, flush=True)
         variants = [(bd, {}) for bd in block_dims] + [(block_dims[0], {"max_registers": r}) for r in max_registers]
         for bd, options in variants:
-            row = bench_cuda(B, repeats, bd, TiledStanceQP, **options)
+            row = bench_cuda(B, repeats, bd, solver, **options)
             f = row.pop("forces")
             row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows.append(row)
@@ -476,16 +479,24 @@ def main() -> None:
     ap.add_argument("--tiled-block-dims", type=str, default="32,64", help="threads per env for --tiled")
     ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
                     help="for --tiled: register caps per lane to time as well (CUDA, first block dim)")
+    ap.add_argument("--lanes", type=str, default="", metavar="B,B,...",
+                    help="only the four-lanes-per-env kernel (LanesStanceQP) beside the fused one (--device)")
+    ap.add_argument("--lanes-block-dims", type=str, default="32", help="CUDA threads per block for --lanes")
+    ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
+                    help="for --lanes: register caps per thread to time as well (CUDA, first block dim)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
-                    help="for --per-instance, --grouped and --tiled")
+                    help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()
-    if args.tiled:
-        emit({"tiled": bench_tiled([int(b) for b in args.tiled.split(",") if b],
-                                   [int(d) for d in args.tiled_block_dims.split(",") if d],
-                                   device="cpu" if args.device == "cpu" else "cuda",
-                                   max_registers=tuple(int(r) for r in args.tiled_max_registers.split(",") if r)),
-              "device": device_name(args.device), "torch": torch.__version__})
-        return
+    ints = lambda text: [int(v) for v in text.split(",") if v]  # noqa: E731
+    device = "cpu" if args.device == "cpu" else "cuda"
+    for name, solver in (("tiled", TiledStanceQP), ("lanes", LanesStanceQP)):
+        sizes = getattr(args, name)
+        if sizes:
+            emit({name: bench_beside_fused(solver, ints(sizes), ints(getattr(args, f"{name}_block_dims")),
+                                           device=device,
+                                           max_registers=tuple(ints(getattr(args, f"{name}_max_registers")))),
+                  "device": device_name(args.device), "torch": torch.__version__})
+            return
     if args.grouped:
         emit({"grouped": [bench_grouped(int(b), 20, args.device) for b in args.grouped.split(",") if b]})
         return

@@ -23,6 +23,11 @@
 #           policy step with random actions with it (PROFILE_ENVS, default "16384"), the same profile with the
 #           fused QP, then the CUDA checks of the QP kernels
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
+#   lanes:  the lanes stance QP (LanesStanceQP, four lanes of a warp per env) beside the fused one: the QP alone
+#           (4096 and 16384 random cold instances, at LANES_BLOCK_DIMS threads per block, default 32, and
+#           the first of them under each register cap of LANES_MAX_REGISTERS, default 168,128), 4096 and 16384
+#           envs with it (policy steps/s, PPO at 4096), the profile of one policy step with random actions with it
+#           and with the fused QP (PROFILE_ENVS, default "16384"), then the CUDA checks of the QP kernels
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -43,9 +48,9 @@
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | verify | profile | tiled | tiled_loop | bench | quick | train | sweep | eval}
-case $stage in first|measure|verify|profile|tiled|tiled_loop|bench|quick|train|sweep|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, tiled, tiled_loop, bench, quick, train, sweep, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | verify | profile | tiled | tiled_loop | lanes | bench | quick | train | sweep | eval}
+case $stage in first|measure|verify|profile|tiled|tiled_loop|lanes|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, tiled, tiled_loop, lanes, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
@@ -164,6 +169,19 @@ case $stage in
   tiled_loop)
     run env_throughput_tiled "$(capped 400)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
       --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --tiled-qp
+    ;;
+  lanes)
+    # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, the profiles, and
+    # last the CUDA checks (they compile the CPU kernels they compare with)
+    run stance_qp_lanes "$(capped 180)" python benchmarks/stance_qp.py --lanes 4096,16384 \
+      --lanes-block-dims ${LANES_BLOCK_DIMS:-32} --lanes-max-registers "${LANES_MAX_REGISTERS-168,128}"
+    run env_throughput_lanes "$(capped 200)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
+      --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp
+    run profile_random_lanes "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions --lanes-qp
+    run profile_random_plain "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions
+    cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py

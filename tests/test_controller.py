@@ -15,6 +15,7 @@ from locojump.controllers.locojump_controller import (
     RobotState,
 )
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
+from locojump.controllers.stance_qp_lanes import LanesStanceQP
 from locojump.controllers.stance_qp_tiled import TiledStanceQP
 
 DESC = go2_description()
@@ -32,7 +33,7 @@ def standing_inputs(n: int, contact_horizon: torch.Tensor | None = None, dz: flo
     return robot, ref
 
 
-QP_SOLVERS = ("fused", "tiled", "torch")   # every stance QP the torch composition can run
+QP_SOLVERS = ("fused", "tiled", "lanes", "torch")   # every stance QP the torch composition can run
 
 
 @pytest.mark.parametrize("qp_solver", QP_SOLVERS)
@@ -148,7 +149,8 @@ def test_qp_torque_rows_keep_stance_torques_inside_the_envelope(qp_solver):
     controller = LocoJumpController(1, ControllerConfig(torque_speed_limit=False, qp_solver=qp_solver))
     with_rows = controller.compute(robot, ref)
     if qp_solver != "torch":   # the kernel named is the one that ran
-        assert isinstance(controller.stance_qp, TiledStanceQP if qp_solver == "tiled" else FusedStanceQP)
+        kernel = {"tiled": TiledStanceQP, "lanes": LanesStanceQP}.get(qp_solver, FusedStanceQP)
+        assert isinstance(controller.stance_qp, kernel)
     lower, upper = available_torque(fast, torch.tensor(DESC.torque_limits, dtype=torch.float32),
                                     torch.tensor(DESC.velocity_limits, dtype=torch.float32))
     assert (with_rows.qp_status == 1).all()

@@ -39,6 +39,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     vec32f,
 )
+from locojump.controllers.stance_qp_lanes import LanesStanceQP
 from locojump.controllers.stance_qp_tiled import TiledStanceQP
 
 COST_SCALE = 1.0 / (MASS * 9.81) ** 2
@@ -68,12 +69,13 @@ def solver_args(inst: dict, torque: bool = True, device: str = "cpu") -> list:
     return args if torque else args[:4]
 
 
-SOLVERS = {"fused": FusedStanceQP, "tiled": TiledStanceQP}
+SOLVERS = {"fused": FusedStanceQP, "tiled": TiledStanceQP, "lanes": LanesStanceQP}
 
 
 @pytest.fixture(scope="module", params=sorted(SOLVERS))
 def solver(request) -> str:
-    """Which kernel: "fused" (one thread per env) or "tiled" (one block per env)."""
+    """Which kernel: "fused" (one thread per env), "tiled" (one block per env) or "lanes" (four lanes per env
+    on CUDA, its one-lane build on the CPU)."""
     return request.param
 
 

@@ -721,6 +721,33 @@ def test_tiled_qp_step_equals_the_fused_one_to_solver_tolerance(library):
     assert unsolved < 0.01 * 300 * n, unsolved  # (infeasible QPs, both solvers alike: the same status)
 
 
+def test_lanes_qp_step_equals_the_fused_one(library):
+    """ControllerConfig.qp_solver "lanes": the step is three launches (the QP's data and warm set, the lanes
+    kernel, the step with its forces). Along a closed loop it drives, fed the same states, the fused controller
+    computes the same step: every output that does not depend on the QP bit for bit, the forces and torques to
+    the solvers' tolerance, and the same statuses, warm-start outcomes and active sets (the two kernels run
+    the same algorithm; only the Newton systems are solved another way)."""
+    n = 8
+    world, lanes, fused = _world_and_twin(library, n, twin_option={"qp_solver": "fused"}, qp_solver="lanes")
+    assert lanes.lanes_qp and not fused.lanes_qp and lanes.params.qp_warm_start
+    gen = torch.Generator().manual_seed(12)
+    accepted = 0
+    for step in range(150):
+        if step % 5 == 0:
+            _random_residual(world, gen)
+        _step_twin_beside(world, lanes, fused)
+        for name in ("desired_acc", "foot_target", "com_pos", "com_vel", "contact", "swing_progress",
+                     "stance_duration", "swing_duration", "time_in_state", "last_contact", "landed"):
+            assert torch.equal(getattr(lanes, name), getattr(fused, name)), f"{name} differs at step {step}"
+        assert torch.equal(lanes.qp_status, fused.qp_status), f"step {step}"
+        assert torch.equal(lanes.qp_warm, fused.qp_warm), f"step {step}"
+        assert torch.equal(lanes.qp_active_set, fused.qp_active_set), f"step {step}"
+        torch.testing.assert_close(lanes.forces, fused.forces, atol=1e-3, rtol=1e-4, msg=f"step {step}")
+        torch.testing.assert_close(lanes.torque, fused.torque, atol=1e-3, rtol=1e-4, msg=f"step {step}")
+        accepted += int((lanes.qp_warm == int(WarmStart.ACCEPTED)).sum())
+    assert accepted > 0.5 * 150 * n, accepted  # the warm start is taken on most steps
+
+
 # ---------------------------------------------------------------------------------------------------
 # graph safety
 # ---------------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from locojump.controllers.kinematics import Go2LegKinematics, joint_torques_from
 from locojump.controllers.limits import available_torque, torque_speed_limits
 from locojump.controllers.rotations import quat_to_matrix
 from locojump.controllers.stance_qp_kernel import FusedStanceQP
+from locojump.controllers.stance_qp_lanes import LanesStanceQP
 from locojump.controllers.stance_qp_tiled import TiledStanceQP
 from locojump.controllers.swing import SwingLegConfig, SwingLegController, raibert_foothold
 from locojump.env_masks import mask_of_ids
@@ -171,8 +172,9 @@ def check_controller_config(cfg: ControllerConfig) -> None:
     """ValueError for a backend or QP solver name that no controller has (both controllers check it)."""
     if cfg.backend not in ("warp", "torch"):
         raise ValueError(f"ControllerConfig.backend must be 'warp' or 'torch', got {cfg.backend!r}")
-    if cfg.qp_solver not in ("fused", "tiled", "torch"):
-        raise ValueError(f"ControllerConfig.qp_solver must be 'fused', 'tiled' or 'torch', got {cfg.qp_solver!r}")
+    if cfg.qp_solver not in ("fused", "tiled", "lanes", "torch"):
+        raise ValueError(f"ControllerConfig.qp_solver must be 'fused', 'tiled', 'lanes' or 'torch', "
+                         f"got {cfg.qp_solver!r}")
 
 
 def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:
@@ -214,7 +216,7 @@ class LocoJumpController:
             solver_options={"max_iter": cfg.qp_max_iter})
         # Built at the first compute(): with the Warp backend (the default) this composition is only the
         # oracle, and loading the QP module here would add a kernel compile to every start-up.
-        self._stance_qp: FusedStanceQP | TiledStanceQP | None = None
+        self._stance_qp: FusedStanceQP | TiledStanceQP | LanesStanceQP | None = None
         self._last_qp_call: Callable[[], object] | None = None
         self.swing = SwingLegController(num_envs, cfg.swing, desc, device=device, dtype=dtype)
         self.schedule = ReferenceContactSchedule(num_envs, device=device, dtype=dtype)
@@ -277,11 +279,12 @@ class LocoJumpController:
         return forces, status, acc
 
     @property
-    def stance_qp(self) -> FusedStanceQP | TiledStanceQP:
-        """The fused (or tiled, by ``qp_solver``) stance QP of this controller's constants (built on first use)."""
+    def stance_qp(self) -> FusedStanceQP | TiledStanceQP | LanesStanceQP:
+        """The fused (or tiled, or lanes, by ``qp_solver``) stance QP of this controller's constants (built on
+        first use)."""
         if self._stance_qp is None:
             p = self.qp.params
-            solver = TiledStanceQP if self.cfg.qp_solver == "tiled" else FusedStanceQP
+            solver = {"tiled": TiledStanceQP, "lanes": LanesStanceQP}.get(self.cfg.qp_solver, FusedStanceQP)
             self._stance_qp = solver(self.num_envs, device=self.device, mass=p.mass, mu=p.mu, f_min=p.f_min,
                                      f_max=p.f_max, weights=p.weights, reg=p.reg, gravity=p.gravity)
         return self._stance_qp

@@ -282,12 +282,12 @@ def _tri(i: int, j: int) -> int:
     return i * (i + 1) // 2 + j
 
 
-def _cholesky_of_size(size: int):
-    """(factor, solve) of the leading `size` x `size` block of a packed 12 x 12 matrix (Warp functions, fully
-    unrolled for this size): see _cholesky_packed and _cholesky_solve, which pick a size."""
+def _cholesky_of_size(size: int, packed: type = vec78d, vector: type = vec12d):
+    """(factor, solve) of the leading `size` x `size` block of a packed matrix (Warp functions, fully unrolled
+    for this size): see _cholesky_packed and _cholesky_solve, which pick a size of a 12 x 12 (`packed` vec78d,
+    `vector` vec12d); stance_qp_lanes factors a 6 x 6 (vec21d, vec6d)."""
 
-    @wp.func
-    def factor(M: vec78d):
+    def factor(M):
         ok = wp.int32(1)
         for j in range(wp.static(size)):
             d = M[wp.static(_tri(j, j))]
@@ -305,8 +305,7 @@ def _cholesky_of_size(size: int):
                 M[wp.static(_tri(i, j))] = v * inv
         return M, ok
 
-    @wp.func
-    def solve(L: vec78d, b: vec12d) -> vec12d:
+    def solve(L, b):
         y = b
         for i in range(wp.static(size)):
             v = y[i]
@@ -320,7 +319,10 @@ def _cholesky_of_size(size: int):
             y[wp.static(size - 1 - ii)] = v * L[wp.static(_tri(size - 1 - ii, size - 1 - ii))]
         return y
 
-    return factor, solve
+    # the storage types as annotations (this module's string annotations cannot name closure variables)
+    factor.__annotations__ = {"M": packed}
+    solve.__annotations__ = {"L": packed, "b": vector, "return": vector}
+    return wp.func(factor), wp.func(solve)
 
 
 _cholesky_6, _cholesky_solve_6 = _cholesky_of_size(6)
@@ -1322,6 +1324,20 @@ class StanceQPBatch:
         self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
         self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
 
+    def reset_warm_start(self, env_ids: torch.Tensor | None = None) -> None:
+        """Forget the active sets of these environments (None: all; int indices or a [B] bool mask), so
+        that their next solve is cold. In place and graph-safe (no host sync) for indices and masks."""
+        if env_ids is None:
+            self.active_set.zero_()
+            return
+        ids = env_ids.to(self.device)
+        if ids.dtype == torch.bool:
+            if ids.shape != (self.num_envs,):
+                raise ValueError(f"a reset mask must be [{self.num_envs}], got {tuple(ids.shape)}")
+            self.active_set.masked_fill_(ids, 0)
+        else:
+            self.active_set.index_fill_(0, ids.long().reshape(-1), 0)
+
     def _input(self, t: torch.Tensor, shape: tuple[int, ...], name: str, dtype: torch.dtype = torch.float32):
         if tuple(t.shape) != shape:
             raise ValueError(f"{name} must have shape {shape}, got {tuple(t.shape)}")
@@ -1409,20 +1425,6 @@ class FusedStanceQP(StanceQPBatch):
     def warm_up(self) -> None:
         """Compile (or load from the kernel cache) and load the module for this device and block size."""
         wp.load_module(stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
-
-    def reset_warm_start(self, env_ids: torch.Tensor | None = None) -> None:
-        """Forget the active sets of these environments (None: all; int indices or a [B] bool mask), so
-        that their next solve is cold. In place and graph-safe (no host sync) for indices and masks."""
-        if env_ids is None:
-            self.active_set.zero_()
-            return
-        ids = env_ids.to(self.device)
-        if ids.dtype == torch.bool:
-            if ids.shape != (self.num_envs,):
-                raise ValueError(f"a reset mask must be [{self.num_envs}], got {tuple(ids.shape)}")
-            self.active_set.masked_fill_(ids, 0)
-        else:
-            self.active_set.index_fill_(0, ids.long().reshape(-1), 0)
 
     def solve(
         self,

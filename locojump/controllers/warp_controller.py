@@ -56,7 +56,6 @@ from locojump.controllers.stance_qp_kernel import (
     NO_WARM_SET,
     NUM_DUALS,
     WP_DEFERRED,
-    WP_WARM_NONE,
     WP_WARM_REJECTED,
     StanceQPParams,
     StanceQPSolution,
@@ -68,6 +67,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     warm_set_on_legs,
 )
+from locojump.controllers.stance_qp_lanes import default_lanes, lanes_qp_kernel
 from locojump.controllers.stance_qp_tiled import TiledQPScratch, default_tiled_block_dim, tiled_stance_qp_kernel
 from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
@@ -604,9 +604,11 @@ QP_WARM_PASS = 1
 QP_COLD_PASS = 2
 """Second of two launches, over the deferred envs only."""
 QP_BUILD_PASS = 3
-"""With the tiled QP (qp_solver "tiled"): the first launch writes each env's QP data and stops there."""
+"""With the tiled or lanes QP (qp_solver "tiled", "lanes"): the first launch writes each env's QP data (and
+its warm set into qp_active_set) and stops there."""
 QP_APPLY_PASS = 4
-"""With the tiled QP: the launch after tiled_stance_qp_kernel, which takes the forces it wrote."""
+"""With the tiled or lanes QP: the launch after the QP kernel, which takes the forces (status, iterations, active
+set, warm-start outcome) it wrote."""
 _QP_WARM_PASS = wp.constant(QP_WARM_PASS)
 _QP_COLD_PASS = wp.constant(QP_COLD_PASS)
 _QP_BUILD_PASS = wp.constant(QP_BUILD_PASS)
@@ -836,6 +838,7 @@ def controller_step_kernel(
         defer_cold = 1
     inertia = inertia_world(rot, p.inertia_body)
     if qp_pass == _QP_BUILD_PASS:
+        qp_active_set[b] = warm_set  # what the lanes kernel starts from (the tiled one reads none)
         for leg in range(4):
             qp_feet[b, leg] = foot_rel[leg]
             qp_legs[b, leg] = qp_contact[leg] != 0
@@ -852,8 +855,8 @@ def controller_step_kernel(
             sol.forces[leg] = wp.vec3(forces[b, leg, 0], forces[b, leg, 1], forces[b, leg, 2])
         sol.status = wp.int32(qp_status[b])
         sol.iterations = qp_iterations[b]
-        sol.active_set = wp.int64(NO_WARM_SET)
-        sol.warm = WP_WARM_NONE
+        sol.active_set = qp_active_set[b]  # the lanes kernel's (the tiled one leaves NO_WARM_SET there)
+        sol.warm = qp_warm[b]
     else:
         sol = solve_stance_qp(qp, foot_rel, qp_contact, acc_lin, acc_ang, inertia, p.qp_torque_limits, blocks,
                               lower, upper, warm_set, defer_cold)
@@ -1062,10 +1065,12 @@ class WarpLocoJumpController:
     used the warm start (:class:`~locojump.controllers.stance_qp_kernel.WarmStart`).
 
     With ``cfg.qp_solver == "tiled"`` the stance QP is solved by one block of threads per env
-    (:mod:`~locojump.controllers.stance_qp_tiled`, no warm start: ``qp_active_set`` stays 0): a step writes
-    each env's QP data into ``qp_feet``, ``qp_legs``, ``qp_inertia``, ``qp_blocks``, ``qp_lower``,
-    ``qp_upper`` (and ``desired_acc``), solves them into ``forces``, ``qp_status``, ``qp_iterations`` (and
-    the multipliers ``qp_duals``), then runs the step with those forces.
+    (:mod:`~locojump.controllers.stance_qp_tiled`, no warm start: ``qp_active_set`` stays 0), with
+    ``"lanes"`` by four lanes per env (:mod:`~locojump.controllers.stance_qp_lanes`, with the warm start): a
+    step writes each env's QP data into ``qp_feet``, ``qp_legs``, ``qp_inertia``, ``qp_blocks``,
+    ``qp_lower``, ``qp_upper`` (and ``desired_acc``, and the warm set into ``qp_active_set``), solves them
+    into ``forces``, ``qp_status``, ``qp_iterations`` (the multipliers ``qp_duals``; for lanes ``qp_warm``
+    and ``qp_active_set``), then runs the step with those forces.
 
     `library` is a :class:`~locojump.reference.library.ReferenceLibrary` (or anything with its ``states``,
     ``contact``, ``lengths``, ``terrain`` and ``terrain_mask`` tensors); they are moved to `device` once (no
@@ -1120,10 +1125,11 @@ class WarpLocoJumpController:
         self._group_keys = torch.zeros(B, dtype=torch.int64, device=dev)
         self._group_sorted_keys = torch.zeros(B, dtype=torch.int64, device=dev)
         self._leg_bits = torch.tensor([1, 2, 4, 8], dtype=torch.int64, device=dev)
-        # the tiled QP (qp_solver "tiled"): each env's QP data between the build pass and tiled_stance_qp_kernel
-        # (one-row stand-ins otherwise: only the build pass writes them)
+        # the tiled or lanes QP (qp_solver "tiled", "lanes"): each env's QP data between the build pass and the
+        # QP kernel (one-row stand-ins otherwise: only the build pass writes them)
         self.tiled_qp = cfg.qp_solver == "tiled"
-        nq = B if self.tiled_qp else 1
+        self.lanes_qp = cfg.qp_solver == "lanes"
+        nq = B if self.tiled_qp or self.lanes_qp else 1
         self.qp_feet = torch.zeros(nq, 4, 3, **f32)
         self.qp_legs = torch.zeros(nq, 4, dtype=torch.bool, device=dev)
         self.qp_inertia = torch.zeros(nq, 3, 3, **f32)
@@ -1181,11 +1187,22 @@ class WarpLocoJumpController:
                 self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
                 self._qp_data_args[4], self._qp_data_args[5], *self._tiled_scratch.arrays(),
                 vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals)]
+        if self.lanes_qp:
+            self.lanes = default_lanes(dev)
+            self.lanes_kernel = lanes_qp_kernel(self.lanes)
+            self._lanes_args = [
+                self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
+                self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
+                self._qp_data_args[4], self._qp_data_args[5], int(cfg.qp_warm_start), self._state_args[7],
+                vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals),
+                wrap(self.qp_warm)]
         self._input_cache: dict[tuple, object] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
         if self.tiled_qp:
             wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.tiled_block_dim)
+        if self.lanes_qp:
+            wp.load_module(self.lanes_kernel.module, device=self.wp_device, block_dim=self.block_dim)
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -1286,8 +1303,8 @@ class WarpLocoJumpController:
              delta_feet: torch.Tensor | None = None, ctrl: torch.Tensor | None = None,
              liftoff_shift: torch.Tensor | None = None) -> ControllerOutput:
         """One controller step (LocoJumpController.compute as TrackedGo2.physics_step calls it, reference lookup
-        included) for all envs, one kernel launch (three with ``qp_solver="tiled"``: the QP's data,
-        tiled_stance_qp_kernel, the step with its forces); returns ``self.output``.
+        included) for all envs, one kernel launch (three with ``qp_solver="tiled"`` or ``"lanes"``: the QP's
+        data, the QP kernel, the step with its forces); returns ``self.output``.
 
         Robot state as ``RobotState`` holds it (float32; strided views are fine): base_pos [B,3], base_quat
         [B,4] wxyz, base_lin_vel [B,3] world, base_ang_vel [B,3] base frame, joint_pos, joint_vel,
@@ -1321,12 +1338,17 @@ class WarpLocoJumpController:
             *self._output_args[1:],
         ]
         stream = current_warp_stream(self.device)
-        if self.tiled_qp:
-            # the QP's data, the QP by one block of threads per env, then the step with its forces
+        if self.tiled_qp or self.lanes_qp:
+            # the QP's data, the QP by one block of threads (tiled) or four lanes (lanes) per env, then the
+            # step with its forces
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_BUILD_PASS, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
-            wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=self._tiled_args, device=self.wp_device,
-                            stream=stream, block_dim=self.tiled_block_dim)
+            if self.tiled_qp:
+                wp.launch_tiled(tiled_stance_qp_kernel, dim=[B], inputs=self._tiled_args, device=self.wp_device,
+                                stream=stream, block_dim=self.tiled_block_dim)
+            else:
+                wp.launch(self.lanes_kernel, dim=B * self.lanes, inputs=self._lanes_args, device=self.wp_device,
+                          stream=stream, block_dim=self.block_dim)
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_APPLY_PASS, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
             return self.output
