@@ -64,7 +64,9 @@ def report(kernel, arch: int, work: Path) -> dict:
     ptx.write_text(text)
     # -c: relocatable code, since the tiled kernel's Cholesky is cuSolverDx code that Warp links at load time
     # (the counts are the kernel's own either way)
-    res = subprocess.run(["ptxas", "-c", f"-arch=sm_{arch}", "-v", str(ptx), "-o", str(work / f"{name}.cubin")],
+    # (whole-program for the others: CUDA 13's shared-memory spilling, a lanes kernel variant, refuses -c)
+    relocatable = ["-c"] if "tiled" in name else []
+    res = subprocess.run(["ptxas", *relocatable, f"-arch=sm_{arch}", "-v", str(ptx), "-o", str(work / f"{name}.cubin")],
                          capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(res.stderr)
@@ -77,6 +79,9 @@ def report(kernel, arch: int, work: Path) -> dict:
         "spill_load_bytes": r"(\d+) bytes spill loads",
     }
     out = {k: int(re.search(p, block).group(1)) for k, p in nums.items()}
+    smem = re.search(r"(\d+) bytes smem", block.split("Function properties for", 2)[1] if block.count(
+        "Function properties for") > 1 else block)
+    out["smem_bytes"] = int(smem.group(1)) if smem else 0  # shared memory, spills there included
     # the kernel's own depot (the module's helper functions that NVRTC did not inline have theirs before it)
     entry = re.search(rf"\.entry\s+{name}_\w+_cuda_kernel_forward", text)
     start = entry.end() if entry else 0
@@ -95,6 +100,8 @@ def main() -> None:
                     help="the tiled kernel under each of these register caps per lane as well")
     ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
                     help="the lanes kernel (its CUDA build, 4 lanes an env) under each of these caps as well")
+    ap.add_argument("--lanes-smem-spill-blocks", type=str, default="", metavar="N,N,...",
+                    help="the lanes kernel with its spills in shared memory for N single-warp blocks per SM")
     args = ap.parse_args()
     kernels = dict(KERNELS)
     for r in (int(r) for r in args.tiled_max_registers.split(",") if r):
@@ -102,6 +109,8 @@ def main() -> None:
         kernels[capped.key] = capped
     for r in (int(r) for r in args.lanes_max_registers.split(",") if r):
         kernels[f"lanes_stance_qp_kernel_maxreg{r}"] = sql.lanes_qp_kernel(sql.CUDA_LANES, r)
+    for n in (int(n) for n in args.lanes_smem_spill_blocks.split(",") if n):
+        kernels[f"lanes_stance_qp_kernel_smem{n}"] = sql.lanes_qp_kernel(sql.CUDA_LANES, smem_spill_blocks=n)
     if shutil.which("ptxas") is None:
         sys.exit("ptxas not found (CUDA toolkit)")
     wp.init()

@@ -167,12 +167,14 @@ def max_relative_difference(forces: torch.Tensor, ref: torch.Tensor) -> float:
 
 
 def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], repeats: int = 30,
-                       device: str = "cuda", max_registers: tuple[int, ...] = ()) -> list[dict]:
+                       device: str = "cuda", max_registers: tuple[int, ...] = (),
+                       options: tuple[dict, ...] = ()) -> list[dict]:
     """Another stance-QP kernel (TiledStanceQP, LanesStanceQP) beside the one-thread-per-env kernel on the same
     random cold instances: CUDA-graph replay times (on the CPU: solve times of its CPU build), quality, and
     the largest relative difference of the forces. `block_dims`: CUDA block sizes to time it at (for the
     tiled kernel the threads per env); `max_registers`: register caps per thread to time as well, at the
-    first of `block_dims`."""
+    first of `block_dims`; `options`: more variants, each the solver's keyword arguments (e.g. LanesStanceQP's
+    ``lanes`` or ``smem_spill_blocks``), at the first of `block_dims`."""
     rows = []
     if device == "cpu":
         for B in sizes:
@@ -189,6 +191,7 @@ def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], re
         rows.append(base)
         print(json.dumps(base), file=sys.stderr, flush=True)
         variants = [(bd, {}) for bd in block_dims] + [(block_dims[0], {"max_registers": r}) for r in max_registers]
+        variants += [(block_dims[0], dict(o)) for o in options]
         for bd, options in variants:
             row = bench_cuda(B, repeats, bd, solver, **options)
             f = row.pop("forces")
@@ -484,17 +487,24 @@ def main() -> None:
     ap.add_argument("--lanes-block-dims", type=str, default="32", help="CUDA threads per block for --lanes")
     ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
                     help="for --lanes: register caps per thread to time as well (CUDA, first block dim)")
+    ap.add_argument("--lanes-smem-spill-blocks", type=str, default="", metavar="N,N,...",
+                    help="for --lanes: spills in shared memory for N single-warp blocks per SM, as well")
+    ap.add_argument("--lanes-per-env", type=str, default="", metavar="L,L,...",
+                    help="for --lanes: other lanes per env to time as well (2: two legs a lane)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()
     ints = lambda text: [int(v) for v in text.split(",") if v]  # noqa: E731
     device = "cpu" if args.device == "cpu" else "cuda"
-    for name, solver in (("tiled", TiledStanceQP), ("lanes", LanesStanceQP)):
+    lanes_options = tuple([{"smem_spill_blocks": n} for n in ints(args.lanes_smem_spill_blocks)]
+                          + [{"lanes": n} for n in ints(args.lanes_per_env)])
+    for name, solver, options in (("tiled", TiledStanceQP, ()), ("lanes", LanesStanceQP, lanes_options)):
         sizes = getattr(args, name)
         if sizes:
             emit({name: bench_beside_fused(solver, ints(sizes), ints(getattr(args, f"{name}_block_dims")),
                                            device=device,
-                                           max_registers=tuple(ints(getattr(args, f"{name}_max_registers")))),
+                                           max_registers=tuple(ints(getattr(args, f"{name}_max_registers"))),
+                                           options=options),
                   "device": device_name(args.device), "torch": torch.__version__})
             return
     if args.grouped:

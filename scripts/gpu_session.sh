@@ -174,7 +174,8 @@ case $stage in
     # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, the profiles, and
     # last the CUDA checks (they compile the CPU kernels they compare with)
     run stance_qp_lanes "$(capped 180)" python benchmarks/stance_qp.py --lanes 4096,16384 \
-      --lanes-block-dims ${LANES_BLOCK_DIMS:-32} --lanes-max-registers "${LANES_MAX_REGISTERS-168,128}"
+      --lanes-block-dims ${LANES_BLOCK_DIMS:-32} --lanes-max-registers "${LANES_MAX_REGISTERS-}" \
+      --lanes-smem-spill-blocks "${LANES_SMEM_SPILL_BLOCKS-8}" --lanes-per-env "${LANES_PER_ENV-2}"
     run env_throughput_lanes "$(capped 200)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
       --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp
     run profile_random_lanes "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \

@@ -39,7 +39,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 OWN_CUDA_BLOCK_DIM = 32
 """What this project's QP and controller kernels launch with on CUDA (stance_qp_kernel._CUDA_BLOCK_DIM,
-stance_qp_tiled.TILED_BLOCK_DIM, LanesStanceQP's default block), where they ask for 1 on the CPU."""
+stance_qp_tiled.TILED_BLOCK_DIM), where they ask for 1 on the CPU."""
 
 
 def cuda_block_dim(module, requested: int | None) -> int:
@@ -76,11 +76,9 @@ def build_module(module, block_dim: int, arch: int, cache: Path) -> dict:
 
 
 def build_while_recording(arch: int, cache: Path, num_envs: int, steps: int,
-                          tiled_max_registers: tuple[int, ...], lanes_max_registers: tuple[int, ...]) -> list[dict]:
+                          tiled_max_registers: tuple[int, ...]) -> list[dict]:
     """Run the benchmark loop and the stance-QP solvers on the CPU; build each module a preload or launch asks
-    for, at its CUDA block size, the first time it is asked for with its current hash. One row per build.
-    The lanes QP's CUDA build (four lanes per env, a module of its own; the CPU runs its one-lane build) is
-    built outright, before the run and after it (a hash that changed in between gets both)."""
+    for, at its CUDA block size, the first time it is asked for with its current hash. One row per build."""
     import torch
     import warp as wp
     from warp._src import context
@@ -111,13 +109,6 @@ def build_while_recording(arch: int, cache: Path, num_envs: int, steps: int,
         note(kernel.module, kwargs.get("block_dim"))
         return originals["launch_tiled"](*args, **kwargs)
 
-    from locojump.controllers.stance_qp_lanes import CUDA_LANES, lanes_qp_kernel
-
-    def note_lanes() -> None:
-        for r in (None, *lanes_max_registers):
-            note(lanes_qp_kernel(CUDA_LANES, r).module, OWN_CUDA_BLOCK_DIM)
-
-    note_lanes()
     wp.load_module, wp.launch, wp.launch_tiled = load_module, launch, launch_tiled
     try:
         sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -147,7 +138,6 @@ def build_while_recording(arch: int, cache: Path, num_envs: int, steps: int,
     finally:
         wp.load_module, wp.launch, wp.launch_tiled = (originals["load_module"], originals["launch"],
                                                       originals["launch_tiled"])
-    note_lanes()
     return rows
 
 
@@ -203,8 +193,6 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3, help="policy steps of each recorded env")
     ap.add_argument("--tiled-max-registers", default="128",
                     help="register caps of the tiled QP kernel to build as well (stance_qp.py --tiled-max-registers)")
-    ap.add_argument("--lanes-max-registers", default="168,128",
-                    help="register caps of the lanes QP kernel to build as well (stance_qp.py --lanes-max-registers)")
     args = ap.parse_args()
     if args.max_mb <= 0 or args.parts < 1 or args.max_part_mb <= 0:
         raise SystemExit(f"error: --max-mb and --max-part-mb must be > 0 and --parts >= 1; got {args.max_mb}, "
@@ -216,10 +204,9 @@ def main() -> None:
 
     wp.config.log_level = wp.LOG_WARNING
     caps = tuple(int(r) for r in args.tiled_max_registers.split(",") if r)
-    lanes_caps = tuple(int(r) for r in args.lanes_max_registers.split(",") if r)
     cuda_cache = Path(tempfile.mkdtemp(prefix="cuda-kernels-"))
     try:
-        rows = build_while_recording(args.arch, cuda_cache, args.num_envs, args.steps, caps, lanes_caps)
+        rows = build_while_recording(args.arch, cuda_cache, args.num_envs, args.steps, caps)
         packed = pack(cuda_cache, Path(args.out) / "kernels.tar.gz", args.arch, args.max_mb, wp.config.version)
     finally:
         shutil.rmtree(cuda_cache)

@@ -201,9 +201,10 @@ def _has_row(bits: wp.int32, kind: int) -> bool:
     return ((bits >> kind) & 1) != 0
 
 
-def _make_kernel(lanes: int, max_registers: int | None):
+def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int | None):
     """The kernel for `lanes` lanes per environment (1: the CPU build, each thread all four legs; 4: CUDA, one
-    leg a lane), optionally compiled under CUDA's ``__maxnreg__(max_registers)``."""
+    leg a lane), optionally compiled under CUDA's ``__maxnreg__(max_registers)``, or with register spills to
+    shared memory for `smem_spill_blocks` single-warp blocks per SM (``__launch_bounds__(32, blocks)``)."""
     lpl = 4 // lanes  # legs per lane
     rows_t = wp.types.vector(length=12 * lpl, dtype=wp.float64)  # row 12 q + kind of the lane's leg q
     legs3_t = wp.types.matrix(shape=(lpl, 3), dtype=wp.float64)  # one 3-vector per leg of the lane
@@ -532,387 +533,408 @@ def _make_kernel(lanes: int, max_registers: int | None):
                 warm_try = 1
         warm_outcome = _WARM_NONE
         it = wp.int32(0)
+        # The row pass's scalar results (kept across a polish that failed, whose iteration then goes on from the
+        # convergence test: `resume`).
+        n_rd = zero
+        prim = zero
+        comp = zero
+        mu_sum = zero
+        d_scale = one
+        p_scale = one
+        resume = wp.int32(0)
+        # Why the polish is outside the interior point's loop (the same steps in the same order as solve_stance_qp,
+        # which tries it inside): on a GPU the envs of a warp that reach their polish at different iterations would
+        # each run it while the others wait; here an env that wants its polish leaves the loop and waits at its
+        # end, so a warp's envs polish together.
         while True:
-            iters = it
-            n_rd = zero
-            prim = zero
-            comp = zero
-            mu_sum = zero
-            d_scale = one
-            p_scale = one
-            if warm_try == 0:
-                if it == 0:
-                    for q in range(wp.static(lpl)):
-                        if st[q] != 0:
-                            for j in range(top[q]):
-                                if _has_row(pres[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
-                                    lam[12 * q + j] = one
-                # ---- the row pass: r_d, r_p, complementarity, Newton blocks, predictor right-hand side ----
-                el, ea = wrench_error(x, st, r, wl_q, wa_q, bl, ba, base, gm)
-                n_grad = zero
-                n_ctl = zero
-                n_x = zero
-                mu_own = zero
-                for q in range(wp.static(lpl)):
-                    if st[q] != 0:
-                        xl = x[q]
-                        ctl = wp.vec3d()
-                        vp = wp.vec3d()
-                        blk = wp.mat33d()
-                        mu_leg = zero
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                sk = s[k]
-                                lk = lam[k]
-                                ctl = ctl + lk * a
-                                rpk = wp.dot(a, xl) + sk - brow[k]
-                                rp[k] = rpk
-                                prim = wp.max(prim, wp.abs(rpk))
-                                comp = wp.max(comp, wp.min(sk, lk))
-                                mu_leg = mu_leg + sk * lk
-                                isk = one / sk
-                                wk = lk * isk
-                                inv_s[k] = isk
-                                blk = blk + wk * wp.outer(a, a)
-                                vp = vp + (wk * (rpk - sk)) * a
-                        gl = el + wp.cross(ea, r[q]) + kreg * xl
-                        rdl = gl + ctl
-                        rd[q] = rdl
-                        rhs[q] = -rdl - vp
-                        for c in range(wp.static(3)):
-                            dblk[3 * q + c] = blk[c]
-                        n_rd = wp.max(n_rd, _inf_norm3(rdl))
-                        n_grad = wp.max(n_grad, _inf_norm3(gl))
-                        n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
-                        n_x = wp.max(n_x, _inf_norm3(xl))
-                        mu_own = mu_own + mu_leg
-                n_rd = lane_max(n_rd, base, gm)
-                prim = lane_max(prim, base, gm)
-                comp = lane_max(comp, base, gm)
-                mu_sum = lane_sum(mu_own, base, gm)
-                d_scale = one + lane_max(wp.max(n_grad, n_ctl), base, gm)
-                p_scale = one + lane_max(n_x, base, gm)
-
-            # ---- active-set polish (solve_stance_qp's, one row at a time) ----
             guess = wp.int32(0)
-            if warm_try != 0:
-                guess = _GUESS_WARM
-            elif n_rows > 0 and attempts < _POLISH_ATTEMPTS:
-                loose = n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale
-                if loose and (comp <= polish_tol or it >= _POLISH_LATE):
-                    guess_own = wp.int64(0)
-                    for q in range(wp.static(lpl)):
-                        leg = lane * wp.static(lpl) + q
-                        if st[q] != 0:
-                            for j in range(top[q]):
-                                if _has_row(pres[q], j):
-                                    if lam[12 * q + j] > s[12 * q + j]:
-                                        guess_own = guess_own | (wp.int64(1) << wp.int64(12 * leg + j))
-                    guess_rows = lane_or(guess_own, base, gm)
-                    if attempts == 0 or guess_rows != last_guess:
-                        guess = _GUESS_IP
-                        last_guess = guess_rows
-            if guess != 0:
-                n_passes = wp.int32(_POLISH_PASSES)
-                if guess == _GUESS_WARM:
-                    n_passes = wp.int32(_WARM_PASSES)
-                else:
-                    attempts += 1
-                for q in range(wp.static(lpl)):
-                    leg = lane * wp.static(lpl) + q
-                    bits = wp.int32(0)
-                    if st[q] != 0:
-                        for j in range(top[q]):
-                            k = 12 * q + j
-                            corr[k] = zero
-                            rp[k] = zero
-                            if _has_row(pres[q], j):
-                                if guess == _GUESS_WARM:
-                                    if ((warm_set >> wp.int64(12 * leg + j)) & wp.int64(1)) != wp.int64(0):
-                                        bits = bits | (1 << j)
-                                elif lam[k] > s[k]:
-                                    bits = bits | (1 << j)
-                                    corr[k] = lam[k]
-                                    rp[k] = lam[k]
-                    act[q] = bits
-                xp = x
-                accepted = wp.int32(0)
-                for _pass in range(n_passes):
-                    for q in range(wp.static(lpl)):
-                        if st[q] != 0:
-                            blk = wp.mat33d()
-                            for j in range(top[q]):
-                                if _has_row(act[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    blk = blk + _RHO * wp.outer(a, a)
-                            for c in range(wp.static(3)):
-                                dblk[3 * q + c] = blk[c]
-                    fac, S, okp = newton_factor(st, r, dblk, kreg, sl, sa, base, gm)
-                    if okp == 0:
-                        break
-                    for _t in range(wp.int32(_POLISH_ITERS)):
-                        el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
-                        rhs_p = legs3_t()
+            while True:
+                iters = it
+                if resume == 0:
+                    n_rd = zero
+                    prim = zero
+                    comp = zero
+                    mu_sum = zero
+                    d_scale = one
+                    p_scale = one
+                    if warm_try == 0:
+                        if it == 0:
+                            for q in range(wp.static(lpl)):
+                                if st[q] != 0:
+                                    for j in range(top[q]):
+                                        if _has_row(pres[q], j):
+                                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                            s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
+                                            lam[12 * q + j] = one
+                        # ---- the row pass: r_d, r_p, complementarity, Newton blocks, predictor right-hand side ----
+                        el, ea = wrench_error(x, st, r, wl_q, wa_q, bl, ba, base, gm)
+                        n_grad = zero
+                        n_ctl = zero
+                        n_x = zero
+                        mu_own = zero
                         for q in range(wp.static(lpl)):
                             if st[q] != 0:
-                                xl = xp[q]
-                                v = wp.vec3d()
+                                xl = x[q]
+                                ctl = wp.vec3d()
+                                vp = wp.vec3d()
+                                blk = wp.mat33d()
+                                mu_leg = zero
                                 for j in range(top[q]):
-                                    if _has_row(act[q], j):
-                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                        v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
-                                rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
-                        xp = xp + newton_solve(st, r, fac, S, rhs_p, sl, sa, base, gm)
-                        for q in range(wp.static(lpl)):
-                            if st[q] != 0:
-                                xl = xp[q]
-                                for j in range(top[q]):
-                                    if _has_row(act[q], j):
-                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    if _has_row(pres[q], j):
                                         k = 12 * q + j
-                                        corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
-                    # acceptance: stationary, primal feasible, active rows met, multipliers >= 0
-                    el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
-                    p_rd = zero
-                    p_grad = zero
-                    p_ctl = zero
-                    p_x = zero
-                    finite = wp.int32(1)
-                    for q in range(wp.static(lpl)):
-                        if st[q] != 0:
-                            ctl = wp.vec3d()
-                            for j in range(top[q]):
-                                if _has_row(act[q], j):
-                                    ctl = ctl + corr[12 * q + j] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                if not wp.isfinite(corr[12 * q + j]):
-                                    finite = 0
-                            gl = el + wp.cross(ea, r[q]) + kreg * xp[q]
-                            p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
-                            p_grad = wp.max(p_grad, _inf_norm3(gl))
-                            p_ctl = wp.max(p_ctl, _inf_norm3(ctl))
-                            p_x = wp.max(p_x, _inf_norm3(xp[q]))
-                            if not wp.isfinite(xp[q]):
-                                finite = 0
-                    p_rd = lane_max(p_rd, base, gm)
-                    p_scale_d = one + lane_max(wp.max(p_grad, p_ctl), base, gm)
-                    p_x = lane_max(p_x, base, gm)
-                    finite = lane_min_i(finite, base, gm)
-                    if finite == 0 or p_rd > tol * p_scale_d:
+                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                        sk = s[k]
+                                        lk = lam[k]
+                                        ctl = ctl + lk * a
+                                        rpk = wp.dot(a, xl) + sk - brow[k]
+                                        rp[k] = rpk
+                                        prim = wp.max(prim, wp.abs(rpk))
+                                        comp = wp.max(comp, wp.min(sk, lk))
+                                        mu_leg = mu_leg + sk * lk
+                                        isk = one / sk
+                                        wk = lk * isk
+                                        inv_s[k] = isk
+                                        blk = blk + wk * wp.outer(a, a)
+                                        vp = vp + (wk * (rpk - sk)) * a
+                                gl = el + wp.cross(ea, r[q]) + kreg * xl
+                                rdl = gl + ctl
+                                rd[q] = rdl
+                                rhs[q] = -rdl - vp
+                                for c in range(wp.static(3)):
+                                    dblk[3 * q + c] = blk[c]
+                                n_rd = wp.max(n_rd, _inf_norm3(rdl))
+                                n_grad = wp.max(n_grad, _inf_norm3(gl))
+                                n_ctl = wp.max(n_ctl, _inf_norm3(ctl))
+                                n_x = wp.max(n_x, _inf_norm3(xl))
+                                mu_own = mu_own + mu_leg
+                        n_rd = lane_max(n_rd, base, gm)
+                        prim = lane_max(prim, base, gm)
+                        comp = lane_max(comp, base, gm)
+                        mu_sum = lane_sum(mu_own, base, gm)
+                        d_scale = one + lane_max(wp.max(n_grad, n_ctl), base, gm)
+                        p_scale = one + lane_max(n_x, base, gm)
+
+                    # ---- the polish's guess: the warm set, or the rows with lam > s once loosely converged ----
+                    if warm_try != 0:
+                        guess = _GUESS_WARM
+                    elif n_rows > 0 and attempts < _POLISH_ATTEMPTS:
+                        loose = n_rd <= polish_tol * d_scale and prim <= polish_tol * p_scale
+                        if loose and (comp <= polish_tol or it >= _POLISH_LATE):
+                            guess_own = wp.int64(0)
+                            for q in range(wp.static(lpl)):
+                                leg = lane * wp.static(lpl) + q
+                                if st[q] != 0:
+                                    for j in range(top[q]):
+                                        if _has_row(pres[q], j):
+                                            if lam[12 * q + j] > s[12 * q + j]:
+                                                guess_own = guess_own | (wp.int64(1) << wp.int64(12 * leg + j))
+                            guess_rows = lane_or(guess_own, base, gm)
+                            if attempts == 0 or guess_rows != last_guess:
+                                guess = _GUESS_IP
+                                last_guess = guess_rows
+                    if guess != 0:
                         break
-                    tol_p = tol * (one + p_x)
-                    tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
-                    # this lane's candidates, scanned in row order as solve_stance_qp does
-                    unmet = wp.int32(0)
-                    k_drop = wp.int32(-1)
-                    t_drop = one
-                    l_drop = zero
-                    k_add = wp.int32(-1)
-                    v_add = tol_p
+                resume = 0
+                if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
+                    converged = 1
+                    break
+                # ---- Farkas certificate of one leg's rows ----
+                if it >= _FARKAS_FROM and prim > polish_tol * p_scale:
+                    cert = wp.int32(0)
                     for q in range(wp.static(lpl)):
-                        leg = lane * wp.static(lpl) + q
                         if st[q] != 0:
-                            xl = xp[q]
+                            v = wp.vec3d()
+                            lmax = zero
+                            lb = zero
                             for j in range(top[q]):
                                 if _has_row(pres[q], j):
                                     k = 12 * q + j
-                                    viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
-                                    if _has_row(act[q], j):
-                                        if corr[k] < -tol_neg:
-                                            t = rp[k] / (rp[k] - corr[k])
-                                            if k_drop < 0 or t < t_drop or (t == t_drop and corr[k] < l_drop):
-                                                k_drop = 12 * leg + j
-                                                t_drop = t
-                                                l_drop = corr[k]
-                                        elif wp.abs(viol) > tol_p:
-                                            unmet = 1
-                                    elif viol > v_add:
-                                        k_add = 12 * leg + j
-                                        v_add = viol
-                    # the env's choice: the lanes' candidates in lane order, by the same comparisons
-                    kd = _shfl_i32(k_drop, base, gm)
-                    td = _shfl_f64(t_drop, base, gm)
-                    ld = _shfl_f64(l_drop, base, gm)
-                    ka = _shfl_i32(k_add, base, gm)
-                    va = _shfl_f64(v_add, base, gm)
-                    for jl in range(1, wp.static(lanes)):
-                        kj = _shfl_i32(k_drop, base + jl, gm)
-                        tj = _shfl_f64(t_drop, base + jl, gm)
-                        lj = _shfl_f64(l_drop, base + jl, gm)
-                        if kj >= 0 and (kd < 0 or tj < td or (tj == td and lj < ld)):
-                            kd = kj
-                            td = tj
-                            ld = lj
-                        kaj = _shfl_i32(k_add, base + jl, gm)
-                        vaj = _shfl_f64(v_add, base + jl, gm)
-                        if kaj >= 0 and (ka < 0 or vaj > va):
-                            ka = kaj
-                            va = vaj
-                    unmet = lane_sum_i(unmet, base, gm)
-                    changed = wp.int32(0)
-                    if kd >= 0:
-                        # drop one row: the multipliers go from rp towards the polish's until the first is 0
-                        for q in range(wp.static(lpl)):
-                            leg = lane * wp.static(lpl) + q
-                            if st[q] != 0:
-                                for j in range(top[q]):
-                                    if _has_row(act[q], j):
-                                        k = 12 * q + j
-                                        rp[k] = wp.max(rp[k] + td * (corr[k] - rp[k]), zero)
-                                        corr[k] = rp[k]
-                                        if 12 * leg + j == kd:
-                                            act[q] = act[q] & ~(1 << j)
-                                            corr[k] = zero
-                                            rp[k] = zero
-                        changed = 1
-                    elif unmet != 0:
-                        changed = 1
-                    elif ka >= 0:
-                        for q in range(wp.static(lpl)):
-                            leg = lane * wp.static(lpl) + q
-                            if st[q] != 0:
-                                for j in range(top[q]):
-                                    if _has_row(pres[q], j):
-                                        rp[12 * q + j] = wp.max(corr[12 * q + j], zero)
-                                        if 12 * leg + j == ka:
-                                            act[q] = act[q] | (1 << j)
-                        changed = 1
-                    if changed == 0:
-                        accepted = 1
+                                    v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    lmax = wp.max(lmax, lam[k])
+                                    lb = lb + lam[k] * brow[k]
+                            if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
+                                cert = 1
+                    infeasible = lane_sum_i(cert, base, gm)
+                    if infeasible != 0:
                         break
-                if accepted != 0:
-                    x = xp
-                    set_own = wp.int64(0)
+                if it == params.max_iter:
+                    break
+                mu = mu_sum * inv_rows
+
+                # ---- Newton step, predictor first ----
+                fac, S, ok = newton_factor(st, r, dblk, kreg, sl, sa, base, gm)
+                if ok == 0:
+                    break
+                dx = newton_solve(st, r, fac, S, rhs, sl, sa, base, gm)
+                alpha = one
+                s2_own = zero
+                for q in range(wp.static(lpl)):
+                    if st[q] != 0:
+                        dxl = dx[q]
+                        v1l = wp.vec3d()
+                        v2l = wp.vec3d()
+                        s2_leg = zero
+                        for j in range(top[q]):
+                            if _has_row(pres[q], j):
+                                k = 12 * q + j
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                ds = -rp[k] - wp.dot(a, dxl)
+                                sk = s[k]
+                                lk = lam[k]
+                                isk = inv_s[k]
+                                dl = -lk - lk * isk * ds
+                                alpha = _step_limit(sk, ds, alpha)
+                                alpha = _step_limit(lk, dl, alpha)
+                                dsdl = ds * dl
+                                corr[k] = dsdl
+                                s2_leg = s2_leg + dsdl
+                                v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
+                                v2l = v2l + isk * a
+                        rhs[q] = -rd[q] - v1l
+                        v2[q] = v2l
+                        s2_own = s2_own + s2_leg
+                alpha = lane_min(alpha, base, gm)
+                s2 = lane_sum(s2_own, base, gm)
+                mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
+                sigma = zero
+                if mu > zero:
+                    sigma = wp.min(wp.max(mu_aff / mu, zero), one)
+                    sigma = sigma * sigma * sigma
+                smu = sigma * mu
+
+                # ---- corrector, its step length, the update ----
+                dx = newton_solve(st, r, fac, S, rhs - smu * v2, sl, sa, base, gm)
+                alpha = one
+                for q in range(wp.static(lpl)):
+                    if st[q] != 0:
+                        dxl = dx[q]
+                        for j in range(top[q]):
+                            if _has_row(pres[q], j):
+                                k = 12 * q + j
+                                ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
+                                dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
+                                rp[k] = ds
+                                corr[k] = dl
+                                alpha = _step_limit(s[k], ds, alpha)
+                                alpha = _step_limit(lam[k], dl, alpha)
+                alpha = wp.min(one, _TAU_STEP * lane_min(alpha, base, gm))
+                finite = wp.int32(1)
+                if not wp.isfinite(dx):
+                    finite = 0
+                if lane_min_i(finite, base, gm) == 0 or not wp.isfinite(alpha):
+                    break
+                for q in range(wp.static(lpl)):
+                    if st[q] != 0:
+                        for j in range(top[q]):
+                            if _has_row(pres[q], j):
+                                k = 12 * q + j
+                                s[k] = s[k] + alpha * rp[k]
+                                lam[k] = lam[k] + alpha * corr[k]
+                        x[q] = x[q] + alpha * dx[q]
+                it += 1
+            if guess == 0:
+                break  # the interior point ended: converged, infeasible, at its budget, or a step failed
+            # ---- active-set polish (solve_stance_qp's, one row at a time) ----
+            n_passes = wp.int32(_POLISH_PASSES)
+            if guess == _GUESS_WARM:
+                n_passes = wp.int32(_WARM_PASSES)
+            else:
+                attempts += 1
+            for q in range(wp.static(lpl)):
+                leg = lane * wp.static(lpl) + q
+                bits = wp.int32(0)
+                if st[q] != 0:
+                    for j in range(top[q]):
+                        k = 12 * q + j
+                        corr[k] = zero
+                        rp[k] = zero
+                        if _has_row(pres[q], j):
+                            if guess == _GUESS_WARM:
+                                if ((warm_set >> wp.int64(12 * leg + j)) & wp.int64(1)) != wp.int64(0):
+                                    bits = bits | (1 << j)
+                            elif lam[k] > s[k]:
+                                bits = bits | (1 << j)
+                                corr[k] = lam[k]
+                                rp[k] = lam[k]
+                act[q] = bits
+            xp = x
+            accepted = wp.int32(0)
+            for _pass in range(n_passes):
+                for q in range(wp.static(lpl)):
+                    if st[q] != 0:
+                        blk = wp.mat33d()
+                        for j in range(top[q]):
+                            if _has_row(act[q], j):
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                blk = blk + _RHO * wp.outer(a, a)
+                        for c in range(wp.static(3)):
+                            dblk[3 * q + c] = blk[c]
+                fac, S, okp = newton_factor(st, r, dblk, kreg, sl, sa, base, gm)
+                if okp == 0:
+                    break
+                for _t in range(wp.int32(_POLISH_ITERS)):
+                    el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
+                    rhs_p = legs3_t()
+                    for q in range(wp.static(lpl)):
+                        if st[q] != 0:
+                            xl = xp[q]
+                            v = wp.vec3d()
+                            for j in range(top[q]):
+                                if _has_row(act[q], j):
+                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
+                            rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
+                    xp = xp + newton_solve(st, r, fac, S, rhs_p, sl, sa, base, gm)
+                    for q in range(wp.static(lpl)):
+                        if st[q] != 0:
+                            xl = xp[q]
+                            for j in range(top[q]):
+                                if _has_row(act[q], j):
+                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    k = 12 * q + j
+                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
+                # acceptance: stationary, primal feasible, active rows met, multipliers >= 0
+                el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
+                p_rd = zero
+                p_grad = zero
+                p_ctl = zero
+                p_x = zero
+                finite = wp.int32(1)
+                for q in range(wp.static(lpl)):
+                    if st[q] != 0:
+                        ctl = wp.vec3d()
+                        for j in range(top[q]):
+                            if _has_row(act[q], j):
+                                ctl = ctl + corr[12 * q + j] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                            if not wp.isfinite(corr[12 * q + j]):
+                                finite = 0
+                        gl = el + wp.cross(ea, r[q]) + kreg * xp[q]
+                        p_rd = wp.max(p_rd, _inf_norm3(gl + ctl))
+                        p_grad = wp.max(p_grad, _inf_norm3(gl))
+                        p_ctl = wp.max(p_ctl, _inf_norm3(ctl))
+                        p_x = wp.max(p_x, _inf_norm3(xp[q]))
+                        if not wp.isfinite(xp[q]):
+                            finite = 0
+                p_rd = lane_max(p_rd, base, gm)
+                p_scale_d = one + lane_max(wp.max(p_grad, p_ctl), base, gm)
+                p_x = lane_max(p_x, base, gm)
+                finite = lane_min_i(finite, base, gm)
+                if finite == 0 or p_rd > tol * p_scale_d:
+                    break
+                tol_p = tol * (one + p_x)
+                tol_neg = wp.max(tol * kreg, _NEG_FLOOR)
+                # this lane's candidates, scanned in row order as solve_stance_qp does
+                unmet = wp.int32(0)
+                k_drop = wp.int32(-1)
+                t_drop = one
+                l_drop = zero
+                k_add = wp.int32(-1)
+                v_add = tol_p
+                for q in range(wp.static(lpl)):
+                    leg = lane * wp.static(lpl) + q
+                    if st[q] != 0:
+                        xl = xp[q]
+                        for j in range(top[q]):
+                            if _has_row(pres[q], j):
+                                k = 12 * q + j
+                                viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
+                                if _has_row(act[q], j):
+                                    if corr[k] < -tol_neg:
+                                        t = rp[k] / (rp[k] - corr[k])
+                                        if k_drop < 0 or t < t_drop or (t == t_drop and corr[k] < l_drop):
+                                            k_drop = 12 * leg + j
+                                            t_drop = t
+                                            l_drop = corr[k]
+                                    elif wp.abs(viol) > tol_p:
+                                        unmet = 1
+                                elif viol > v_add:
+                                    k_add = 12 * leg + j
+                                    v_add = viol
+                # the env's choice: the lanes' candidates in lane order, by the same comparisons
+                kd = _shfl_i32(k_drop, base, gm)
+                td = _shfl_f64(t_drop, base, gm)
+                ld = _shfl_f64(l_drop, base, gm)
+                ka = _shfl_i32(k_add, base, gm)
+                va = _shfl_f64(v_add, base, gm)
+                for jl in range(1, wp.static(lanes)):
+                    kj = _shfl_i32(k_drop, base + jl, gm)
+                    tj = _shfl_f64(t_drop, base + jl, gm)
+                    lj = _shfl_f64(l_drop, base + jl, gm)
+                    if kj >= 0 and (kd < 0 or tj < td or (tj == td and lj < ld)):
+                        kd = kj
+                        td = tj
+                        ld = lj
+                    kaj = _shfl_i32(k_add, base + jl, gm)
+                    vaj = _shfl_f64(v_add, base + jl, gm)
+                    if kaj >= 0 and (ka < 0 or vaj > va):
+                        ka = kaj
+                        va = vaj
+                unmet = lane_sum_i(unmet, base, gm)
+                changed = wp.int32(0)
+                if kd >= 0:
+                    # drop one row: the multipliers go from rp towards the polish's until the first is 0
+                    for q in range(wp.static(lpl)):
+                        leg = lane * wp.static(lpl) + q
+                        if st[q] != 0:
+                            for j in range(top[q]):
+                                if _has_row(act[q], j):
+                                    k = 12 * q + j
+                                    rp[k] = wp.max(rp[k] + td * (corr[k] - rp[k]), zero)
+                                    corr[k] = rp[k]
+                                    if 12 * leg + j == kd:
+                                        act[q] = act[q] & ~(1 << j)
+                                        corr[k] = zero
+                                        rp[k] = zero
+                    changed = 1
+                elif unmet != 0:
+                    changed = 1
+                elif ka >= 0:
                     for q in range(wp.static(lpl)):
                         leg = lane * wp.static(lpl) + q
                         if st[q] != 0:
                             for j in range(top[q]):
                                 if _has_row(pres[q], j):
-                                    lam[12 * q + j] = wp.max(corr[12 * q + j], zero)
-                            set_own = set_own | (wp.int64(act[q]) << wp.int64(12 * leg))
-                    new_set = stance_bits | lane_or(set_own, base, gm)
-                    if guess == _GUESS_WARM:
-                        warm_outcome = _WARM_ACCEPTED
-                    converged = 1
+                                    rp[12 * q + j] = wp.max(corr[12 * q + j], zero)
+                                    if 12 * leg + j == ka:
+                                        act[q] = act[q] | (1 << j)
+                    changed = 1
+                if changed == 0:
+                    accepted = 1
                     break
-                if guess == _GUESS_WARM:
-                    # rejected: iteration 0 again, cold (the try changed only corr, rp and dblk)
-                    warm_try = 0
-                    warm_outcome = _WARM_REJECTED
-                    continue
-                # rejected: rebuild the interior point's r_p and Newton blocks (the row pass's bits)
+            if accepted != 0:
+                x = xp
+                set_own = wp.int64(0)
                 for q in range(wp.static(lpl)):
+                    leg = lane * wp.static(lpl) + q
                     if st[q] != 0:
-                        xl = x[q]
-                        blk = wp.mat33d()
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                rp[k] = wp.dot(a, xl) + s[k] - brow[k]
-                                blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
-                        for c in range(wp.static(3)):
-                            dblk[3 * q + c] = blk[c]
-            if n_rd <= tol * d_scale and prim <= tol * p_scale and comp <= tol:
+                                lam[12 * q + j] = wp.max(corr[12 * q + j], zero)
+                        set_own = set_own | (wp.int64(act[q]) << wp.int64(12 * leg))
+                new_set = stance_bits | lane_or(set_own, base, gm)
+                if guess == _GUESS_WARM:
+                    warm_outcome = _WARM_ACCEPTED
                 converged = 1
                 break
-            # ---- Farkas certificate of one leg's rows ----
-            if it >= _FARKAS_FROM and prim > polish_tol * p_scale:
-                cert = wp.int32(0)
-                for q in range(wp.static(lpl)):
-                    if st[q] != 0:
-                        v = wp.vec3d()
-                        lmax = zero
-                        lb = zero
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                lmax = wp.max(lmax, lam[k])
-                                lb = lb + lam[k] * brow[k]
-                        if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
-                            cert = 1
-                infeasible = lane_sum_i(cert, base, gm)
-                if infeasible != 0:
-                    break
-            if it == params.max_iter:
-                break
-            mu = mu_sum * inv_rows
-
-            # ---- Newton step, predictor first ----
-            fac, S, ok = newton_factor(st, r, dblk, kreg, sl, sa, base, gm)
-            if ok == 0:
-                break
-            dx = newton_solve(st, r, fac, S, rhs, sl, sa, base, gm)
-            alpha = one
-            s2_own = zero
+            if guess == _GUESS_WARM:
+                # rejected: iteration 0 again, cold (the try changed only corr, rp and dblk)
+                warm_try = 0
+                warm_outcome = _WARM_REJECTED
+                continue
+            # rejected: rebuild the interior point's r_p and Newton blocks (the row pass's bits)
             for q in range(wp.static(lpl)):
                 if st[q] != 0:
-                    dxl = dx[q]
-                    v1l = wp.vec3d()
-                    v2l = wp.vec3d()
-                    s2_leg = zero
+                    xl = x[q]
+                    blk = wp.mat33d()
                     for j in range(top[q]):
                         if _has_row(pres[q], j):
                             k = 12 * q + j
                             a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                            ds = -rp[k] - wp.dot(a, dxl)
-                            sk = s[k]
-                            lk = lam[k]
-                            isk = inv_s[k]
-                            dl = -lk - lk * isk * ds
-                            alpha = _step_limit(sk, ds, alpha)
-                            alpha = _step_limit(lk, dl, alpha)
-                            dsdl = ds * dl
-                            corr[k] = dsdl
-                            s2_leg = s2_leg + dsdl
-                            v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
-                            v2l = v2l + isk * a
-                    rhs[q] = -rd[q] - v1l
-                    v2[q] = v2l
-                    s2_own = s2_own + s2_leg
-            alpha = lane_min(alpha, base, gm)
-            s2 = lane_sum(s2_own, base, gm)
-            mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
-            sigma = zero
-            if mu > zero:
-                sigma = wp.min(wp.max(mu_aff / mu, zero), one)
-                sigma = sigma * sigma * sigma
-            smu = sigma * mu
-
-            # ---- corrector, its step length, the update ----
-            dx = newton_solve(st, r, fac, S, rhs - smu * v2, sl, sa, base, gm)
-            alpha = one
-            for q in range(wp.static(lpl)):
-                if st[q] != 0:
-                    dxl = dx[q]
-                    for j in range(top[q]):
-                        if _has_row(pres[q], j):
-                            k = 12 * q + j
-                            ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
-                            dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
-                            rp[k] = ds
-                            corr[k] = dl
-                            alpha = _step_limit(s[k], ds, alpha)
-                            alpha = _step_limit(lam[k], dl, alpha)
-            alpha = wp.min(one, _TAU_STEP * lane_min(alpha, base, gm))
-            finite = wp.int32(1)
-            if not wp.isfinite(dx):
-                finite = 0
-            if lane_min_i(finite, base, gm) == 0 or not wp.isfinite(alpha):
-                break
-            for q in range(wp.static(lpl)):
-                if st[q] != 0:
-                    for j in range(top[q]):
-                        if _has_row(pres[q], j):
-                            k = 12 * q + j
-                            s[k] = s[k] + alpha * rp[k]
-                            lam[k] = lam[k] + alpha * corr[k]
-                    x[q] = x[q] + alpha * dx[q]
-            it += 1
+                            rp[k] = wp.dot(a, xl) + s[k] - brow[k]
+                            blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                    for c in range(wp.static(3)):
+                        dblk[3 * q + c] = blk[c]
+            resume = 1  # the polish failed: its iteration goes on from the convergence test
 
         # ---- status ----
         code = wp.int32(_MAX_ITER)
@@ -975,28 +997,40 @@ def _make_kernel(lanes: int, max_registers: int | None):
             warm[b] = warm_outcome
 
     kernel = lanes_stance_qp_kernel
-    if max_registers is None:
-        return kernel
-    return wp.kernel(kernel.func, name=f"{kernel.key}_maxreg{max_registers}", enable_backward=False,
-                     grid_stride=False, cuda_max_registers=max_registers, module="unique")
+    if max_registers is not None:
+        return wp.kernel(kernel.func, name=f"{kernel.key}_maxreg{max_registers}", enable_backward=False,
+                         grid_stride=False, cuda_max_registers=max_registers, module="unique")
+    if smem_spill_blocks is not None:
+        return wp.kernel(kernel.func, name=f"{kernel.key}_smem{smem_spill_blocks}", enable_backward=False,
+                         grid_stride=False, launch_bounds=(_WARP, smem_spill_blocks), enable_cuda_smem_spilling=True,
+                         module="unique")
+    return kernel
 
 
-_KERNELS: dict[tuple[int, int | None], Any] = {}
+_KERNELS: dict[tuple[int, int | None, int | None], Any] = {}
 
 
-def lanes_qp_kernel(lanes: int, max_registers: int | None = None):
+def _checked_int(value: Any, name: str, lo: int, hi: int, what: str) -> None:
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi):
+        raise ValueError(f"{name} must be an integer {lo} .. {hi} ({what}) or None, got {value!r}")
+
+
+def lanes_qp_kernel(lanes: int, max_registers: int | None = None, smem_spill_blocks: int | None = None):
     """The stance-QP kernel with `lanes` lanes per environment (1: the CPU build; :data:`CUDA_LANES` on
-    CUDA), built once per (lanes, max_registers); launch it over ``num_envs * lanes`` threads. With
-    ``max_registers`` the CUDA build runs under ``__maxnreg__`` (for benchmarks)."""
-    if lanes not in (1, CUDA_LANES):
-        raise ValueError(f"lanes must be 1 (the CPU build) or {CUDA_LANES} (one per leg), got {lanes!r}")
-    if max_registers is not None and (isinstance(max_registers, bool) or not isinstance(max_registers, int)
-                                      or not 32 <= max_registers <= 255):
-        raise ValueError(f"max_registers must be an integer 32 .. 255 (CUDA's registers per thread) or None, "
-                         f"got {max_registers!r}")
-    key = (lanes, max_registers)
+    CUDA), built once per variant; launch it over ``num_envs * lanes`` threads, in blocks of 32 for the
+    variants. For benchmarks, the CUDA build under ``__maxnreg__(max_registers)``, or (``smem_spill_blocks``)
+    with its register spills in shared memory for that many single-warp blocks per SM (CUDA 13's
+    ``enable_smem_spilling`` under ``__launch_bounds__(32, smem_spill_blocks)``); not both."""
+    if lanes not in (1, 2, CUDA_LANES):
+        raise ValueError(f"lanes must be 1 (the CPU build), 2 (two legs a lane) or {CUDA_LANES} (one leg a lane), "
+                         f"got {lanes!r}")
+    _checked_int(max_registers, "max_registers", 32, 255, "CUDA's registers per thread")
+    _checked_int(smem_spill_blocks, "smem_spill_blocks", 1, 32, "single-warp blocks per SM")
+    if max_registers is not None and smem_spill_blocks is not None:
+        raise ValueError("give max_registers or smem_spill_blocks, not both (launch bounds set the registers)")
+    key = (lanes, max_registers, smem_spill_blocks)
     if key not in _KERNELS:
-        _KERNELS[key] = _make_kernel(lanes, max_registers)
+        _KERNELS[key] = _make_kernel(lanes, max_registers, smem_spill_blocks)
     return _KERNELS[key]
 
 
@@ -1013,19 +1047,24 @@ class LanesStanceQP(StanceQPBatch):
     :meth:`solve`, its output tensors written in place (no allocation, no host sync, capturable), and its warm
     start (``warm_start``, ``active_set``, ``warm``, :meth:`reset_warm_start`). ``reg`` must be > 0 (each
     leg's Newton block is inverted on its own). ``block_dim`` (CUDA threads per block, a multiple of 32: a
-    group of lanes never straddles a warp) defaults to 32; ``max_registers``: see :func:`lanes_qp_kernel`.
+    group of lanes never straddles a warp) defaults to 32 (32 with a variant); ``lanes`` (per env, CUDA: 2 or
+    the default 4; the sums are then taken in another order than on the CPU), ``max_registers``,
+    ``smem_spill_blocks``: see :func:`lanes_qp_kernel`.
     """
 
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
-                 warm_start: bool = False, max_registers: int | None = None,
-                 **constants: float | Sequence[float] | torch.Tensor) -> None:
+                 warm_start: bool = False, lanes: int | None = None, max_registers: int | None = None,
+                 smem_spill_blocks: int | None = None, **constants: float | Sequence[float] | torch.Tensor) -> None:
         super().__init__(num_envs, device, constants)
         if not self.params.reg > 0.0:
             raise ValueError(f"the lanes stance QP needs reg > 0 (each leg's Newton block is inverted on its "
                              f"own), got {self.params.reg}")
-        self.lanes = default_lanes(self.device)
-        self.kernel = lanes_qp_kernel(self.lanes, max_registers)
+        self.lanes = default_lanes(self.device) if lanes is None else lanes
+        if self.device.type != "cuda" and self.lanes != 1:
+            raise ValueError(f"lanes must be 1 on the CPU (its threads run one after another), got {self.lanes}")
+        self.kernel = lanes_qp_kernel(self.lanes, max_registers, smem_spill_blocks)
         self.max_registers = max_registers
+        self.smem_spill_blocks = smem_spill_blocks
         self.warm_start = bool(warm_start)
         if block_dim is None:
             block_dim = _WARP if self.device.type == "cuda" else 1
