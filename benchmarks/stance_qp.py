@@ -192,8 +192,8 @@ def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], re
         print(json.dumps(base), file=sys.stderr, flush=True)
         variants = [(bd, {}) for bd in block_dims] + [(block_dims[0], {"max_registers": r}) for r in max_registers]
         variants += [(block_dims[0], dict(o)) for o in options]
-        for bd, options in variants:
-            row = bench_cuda(B, repeats, bd, solver, **options)
+        for bd, variant in variants:
+            row = bench_cuda(B, repeats, bd, solver, **variant)
             f = row.pop("forces")
             row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows.append(row)
@@ -491,13 +491,16 @@ def main() -> None:
                     help="for --lanes: spills in shared memory for N single-warp blocks per SM, as well")
     ap.add_argument("--lanes-per-env", type=str, default="", metavar="L,L,...",
                     help="for --lanes: other lanes per env to time as well (2: two legs a lane)")
+    ap.add_argument("--lanes-polish-tol", type=str, default="", metavar="T,T,...",
+                    help="for --lanes: other polish_tol values (StanceQPParams) to time as well")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()
     ints = lambda text: [int(v) for v in text.split(",") if v]  # noqa: E731
     device = "cpu" if args.device == "cpu" else "cuda"
     lanes_options = tuple([{"smem_spill_blocks": n} for n in ints(args.lanes_smem_spill_blocks)]
-                          + [{"lanes": n} for n in ints(args.lanes_per_env)])
+                          + [{"lanes": n} for n in ints(args.lanes_per_env)]
+                          + [{"polish_tol": float(t)} for t in args.lanes_polish_tol.split(",") if t])
     for name, solver, options in (("tiled", TiledStanceQP, ()), ("lanes", LanesStanceQP, lanes_options)):
         sizes = getattr(args, name)
         if sizes:

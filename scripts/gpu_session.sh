@@ -25,9 +25,11 @@
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
 #   lanes:  the lanes stance QP (LanesStanceQP, four lanes of a warp per env) beside the fused one: the QP alone
 #           (4096 and 16384 random cold instances, at LANES_BLOCK_DIMS threads per block, default 32, and
-#           the first of them under each register cap of LANES_MAX_REGISTERS, default 168,128), 4096 and 16384
-#           envs with it (policy steps/s, PPO at 4096), the profile of one policy step with random actions with it
-#           and with the fused QP (PROFILE_ENVS, default "16384"), then the CUDA checks of the QP kernels
+#           the first of them under each register cap of LANES_MAX_REGISTERS, with shared-memory spills for each
+#           block count of LANES_SMEM_SPILL_BLOCKS, each lanes-per-env count of LANES_PER_ENV, each polish_tol of
+#           LANES_POLISH_TOL, default 1e-3,3e-3), 4096 and 16384 envs with it (policy steps/s, PPO at 4096; eager,
+#           then inductor), the profile of one policy step with random actions with it (PROFILE_ENVS, default
+#           "16384"), then the CUDA checks of the QP kernels
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -175,13 +177,14 @@ case $stage in
     # last the CUDA checks (they compile the CPU kernels they compare with)
     run stance_qp_lanes "$(capped 180)" python benchmarks/stance_qp.py --lanes 4096,16384 \
       --lanes-block-dims ${LANES_BLOCK_DIMS:-32} --lanes-max-registers "${LANES_MAX_REGISTERS-}" \
-      --lanes-smem-spill-blocks "${LANES_SMEM_SPILL_BLOCKS-8}" --lanes-per-env "${LANES_PER_ENV-2}"
+      --lanes-smem-spill-blocks "${LANES_SMEM_SPILL_BLOCKS-}" --lanes-per-env "${LANES_PER_ENV-}" \
+      --lanes-polish-tol "${LANES_POLISH_TOL-1e-3,3e-3}"
     run env_throughput_lanes "$(capped 200)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
       --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp
+    run env_throughput_lanes_inductor "$(capped 200)" python benchmarks/env_throughput.py --no-cpu \
+      --sizes 16384 4096 --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp --compile-backend inductor
     run profile_random_lanes "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --lanes-qp
-    run profile_random_plain "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
-      --num_envs ${PROFILE_ENVS:-16384} --random-actions
     cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
     ;;
   bench)

@@ -517,7 +517,6 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
         s = rows_t()
         lam = rows_t()
         rp = rows_t()  # r_p, then the corrector's slack step; in the polish the multipliers drops start from
-        inv_s = rows_t()
         corr = rows_t()  # ds_aff dlam_aff, then the corrector's multiplier step; in the polish its multipliers
         dblk = blocks_t()  # sum_j w_j a_j a_j^T per leg (in the polish: _RHO a a^T of its active rows)
         rd = legs3_t()
@@ -593,7 +592,6 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                         mu_leg = mu_leg + sk * lk
                                         isk = one / sk
                                         wk = lk * isk
-                                        inv_s[k] = isk
                                         blk = blk + wk * wp.outer(a, a)
                                         vp = vp + (wk * (rpk - sk)) * a
                                 gl = el + wp.cross(ea, r[q]) + kreg * xl
@@ -681,7 +679,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 ds = -rp[k] - wp.dot(a, dxl)
                                 sk = s[k]
                                 lk = lam[k]
-                                isk = inv_s[k]
+                                isk = one / sk  # (the row pass's 1 / s: s is unchanged since)
                                 dl = -lk - lk * isk * ds
                                 alpha = _step_limit(sk, ds, alpha)
                                 alpha = _step_limit(lk, dl, alpha)
@@ -712,7 +710,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
                                 ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
-                                dl = (smu - corr[k] - lam[k] * ds) * inv_s[k] - lam[k]
+                                dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
                                 rp[k] = ds
                                 corr[k] = dl
                                 alpha = _step_limit(s[k], ds, alpha)
@@ -931,7 +929,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             k = 12 * q + j
                             a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                             rp[k] = wp.dot(a, xl) + s[k] - brow[k]
-                            blk = blk + (lam[k] * inv_s[k]) * wp.outer(a, a)
+                            blk = blk + (lam[k] * (one / s[k])) * wp.outer(a, a)
                     for c in range(wp.static(3)):
                         dblk[3 * q + c] = blk[c]
             resume = 1  # the polish failed: its iteration goes on from the convergence test
