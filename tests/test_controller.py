@@ -188,3 +188,10 @@ def test_a_control_step_is_graph_capturable():
     with rec:
         controller.compute(*inputs, ground_height=ground)
     assert not graph_unsafe(rec.ops)
+
+
+def test_controller_config_names_are_checked():
+    with pytest.raises(ValueError, match="qp_solver must be 'fused', 'tiled', 'lanes' or 'torch', got 'qpoases'"):
+        LocoJumpController(1, ControllerConfig(qp_solver="qpoases"))
+    with pytest.raises(ValueError, match="qp_deferred_cold_solves needs qp_solver 'fused'.*got qp_solver 'lanes'"):
+        LocoJumpController(1, ControllerConfig(qp_solver="lanes", qp_deferred_cold_solves=True))

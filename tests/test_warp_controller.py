@@ -617,7 +617,8 @@ def test_two_pass_step_equals_one_pass_bit_for_bit(library):
     a closed loop with stance changes, jumps and flights; the deferred list holds exactly the envs solved
     cold."""
     n = 12
-    world, two, one = _world_and_twin(library, n, qp_deferred_cold_solves=True)
+    world, two, one = _world_and_twin(library, n, twin_option={"qp_deferred_cold_solves": False}, qp_solver="fused",
+                                      qp_deferred_cold_solves=True)
     assert two.two_pass and not one.two_pass
     gen = torch.Generator().manual_seed(5)
     deferred_steps = 0

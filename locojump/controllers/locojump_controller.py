@@ -145,14 +145,19 @@ class ControllerConfig:
     # as long at 16384 envs and 15 % longer at 4096 (`profile_env_step.py --group-threads`, RESULTS.md).
     qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
-    # "fused": the stance QP as one Warp kernel, one thread per env (stance_qp_kernel.py), on the CPU and
-    # CUDA alike. "tiled": one Warp kernel with one block of 32 threads per env (stance_qp_tiled.py: the rows
-    # over the lanes, the Newton system factored by the block; no warm start). It is slower where it counts:
-    # on an H200 (f7d094f) 9.3 ms against 4.9 ms for 16 384 random cold QPs (2.4 against 2.6 ms at 4 096), and
-    # in the loop with random actions 10.0 ms against 4.2 ms per controller step at 16 384 envs; on the CPU
-    # 3x slower. "torch": the batched torch solver (qp_solver.solve_qp), the general solver the fused one is
-    # tested against; it launches ~17,000 small ops per solve and made the loop launch-bound.
-    qp_solver: str = "fused"
+    # "lanes": the stance QP as one Warp kernel, four lanes of a GPU warp per env, one per leg, coupled by
+    # warp shuffles through the 6-D wrench (stance_qp_lanes.py; its CPU build is the same kernel with one lane
+    # that owns the four legs). On an H100 (0639e14-era runs, benchmarks/RESULTS.md) 16 384 random cold QPs
+    # take ~1.2 ms against 5.5 ms for "fused", and the loop runs 923k against 632k policy steps/s at 16 384
+    # envs; on the CPU it is ~25 % slower than "fused". The same optimum (the same algorithm; only the Newton
+    # systems are solved through the wrench), warm-started like it; needs qp_reg > 0.
+    # "fused": one thread per env (stance_qp_kernel.py), the QP inside the controller kernel.
+    # "tiled": one block of 32 threads per env (stance_qp_tiled.py: the rows over the lanes, the Newton system
+    # factored by the block; no warm start); slower than both on a GPU (H200, f7d094f: 9.3 ms against 4.9 ms
+    # for "fused" at 16 384 random cold QPs) and 3x slower on the CPU.
+    # "torch": the batched torch solver (qp_solver.solve_qp), the general solver the kernels are tested
+    # against; it launches ~17,000 small ops per solve and made the loop launch-bound.
+    qp_solver: str = "lanes"
     # "warp": the whole step (reference lookup, schedule, PD law, fused QP, swing legs, limits) is one Warp
     # kernel, one thread per env (warp_controller.py), on the CPU and CUDA alike. "torch": this module's
     # composition of the torch kernels, the readable reference the Warp kernel is tested against step by
@@ -175,6 +180,9 @@ def check_controller_config(cfg: ControllerConfig) -> None:
     if cfg.qp_solver not in ("fused", "tiled", "lanes", "torch"):
         raise ValueError(f"ControllerConfig.qp_solver must be 'fused', 'tiled', 'lanes' or 'torch', "
                          f"got {cfg.qp_solver!r}")
+    if cfg.qp_deferred_cold_solves and cfg.qp_solver != "fused":
+        raise ValueError(f"ControllerConfig.qp_deferred_cold_solves needs qp_solver 'fused' (the controller kernel's "
+                         f"own QP), got qp_solver {cfg.qp_solver!r}")
 
 
 def stance_force_max(cfg: ControllerConfig, planning: PlanningModel) -> float | tuple[float, ...]:

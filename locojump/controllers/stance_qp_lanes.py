@@ -77,7 +77,6 @@ from locojump.controllers.stance_qp_kernel import (
     StanceQPParams,
     _cholesky_of_size,
     _inf_norm3,
-    _normal,
     _stance_bits,
     _step_limit,
     _tau_c,
@@ -194,6 +193,36 @@ def _leg_schur(L: vec6d, r: wp.vec3d, sl: wp.vec3d, sa: wp.vec3d) -> vec21d:
         for j in range(wp.static(i + 1)):
             out[wp.static(_tri(i, j))] = zero + wp.dot(cols[i], cols[j])
     return out
+
+
+@wp.func
+def _fixed_normal(j: int, c1: wp.float64, c2: wp.float64) -> wp.vec3d:
+    """stance_qp_kernel._normal of a friction or normal-force row (kinds 0-5); 0 for a torque row, whose normal
+    is _torque_normal's. Why split: a row's normal then reads its leg's torque rows (local memory on a GPU)
+    only where it is a torque row."""
+    zero = wp.float64(0.0)
+    one = wp.float64(1.0)
+    if j == _FX_UP:
+        return wp.vec3d(c1, zero, -c2)
+    if j == _FX_LO:
+        return wp.vec3d(-c1, zero, -c2)
+    if j == _FY_UP:
+        return wp.vec3d(zero, c1, -c2)
+    if j == _FY_LO:
+        return wp.vec3d(zero, -c1, -c2)
+    if j == _FZ_UP:
+        return wp.vec3d(zero, zero, one)
+    if j == _FZ_LO:
+        return wp.vec3d(zero, zero, -one)
+    return wp.vec3d()
+
+
+@wp.func
+def _torque_normal(j: int, t: wp.vec3d) -> wp.vec3d:
+    """stance_qp_kernel._normal of a torque row (kinds 6-11): +-t, t the unit torque-map row of its joint."""
+    if j < _TAU_LO:
+        return t
+    return -t
 
 
 @wp.func
@@ -562,8 +591,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 if st[q] != 0:
                                     for j in range(top[q]):
                                         if _has_row(pres[q], j):
-                                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                            s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
+                                            a = _fixed_normal(j, c1, c2)
+                                            bk = zero
+                                            if j >= _FZ_UP:
+                                                bk = brow[12 * q + j]
+                                                if j >= _TAU_UP:
+                                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                            s[12 * q + j] = wp.max(bk - wp.dot(a, x[q]), _S0)
                                             lam[12 * q + j] = one
                         # ---- the row pass: r_d, r_p, complementarity, Newton blocks, predictor right-hand side ----
                         el, ea = wrench_error(x, st, r, wl_q, wa_q, bl, ba, base, gm)
@@ -581,11 +615,16 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 for j in range(top[q]):
                                     if _has_row(pres[q], j):
                                         k = 12 * q + j
-                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                        a = _fixed_normal(j, c1, c2)
+                                        bk = zero
+                                        if j >= _FZ_UP:
+                                            bk = brow[k]
+                                            if j >= _TAU_UP:
+                                                a = _torque_normal(j, tn[3 * q + _tau_c(j)])
                                         sk = s[k]
                                         lk = lam[k]
                                         ctl = ctl + lk * a
-                                        rpk = wp.dot(a, xl) + sk - brow[k]
+                                        rpk = wp.dot(a, xl) + sk - bk
                                         rp[k] = rpk
                                         prim = wp.max(prim, wp.abs(rpk))
                                         comp = wp.max(comp, wp.min(sk, lk))
@@ -647,9 +686,15 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             for j in range(top[q]):
                                 if _has_row(pres[q], j):
                                     k = 12 * q + j
-                                    v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    a = _fixed_normal(j, c1, c2)
+                                    bk = zero
+                                    if j >= _FZ_UP:
+                                        bk = brow[k]
+                                        if j >= _TAU_UP:
+                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                    v = v + lam[k] * a
                                     lmax = wp.max(lmax, lam[k])
-                                    lb = lb + lam[k] * brow[k]
+                                    lb = lb + lam[k] * bk
                             if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
                                 cert = 1
                     infeasible = lane_sum_i(cert, base, gm)
@@ -675,7 +720,9 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                a = _fixed_normal(j, c1, c2)
+                                if j >= _TAU_UP:
+                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
                                 ds = -rp[k] - wp.dot(a, dxl)
                                 sk = s[k]
                                 lk = lam[k]
@@ -709,7 +756,10 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
+                                a = _fixed_normal(j, c1, c2)
+                                if j >= _TAU_UP:
+                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                ds = -rp[k] - wp.dot(a, dxl)
                                 dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
                                 rp[k] = ds
                                 corr[k] = dl
@@ -763,7 +813,9 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         blk = wp.mat33d()
                         for j in range(top[q]):
                             if _has_row(act[q], j):
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                a = _fixed_normal(j, c1, c2)
+                                if j >= _TAU_UP:
+                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
                                 blk = blk + _RHO * wp.outer(a, a)
                         for c in range(wp.static(3)):
                             dblk[3 * q + c] = blk[c]
@@ -779,8 +831,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             v = wp.vec3d()
                             for j in range(top[q]):
                                 if _has_row(act[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
+                                    a = _fixed_normal(j, c1, c2)
+                                    bk = zero
+                                    if j >= _FZ_UP:
+                                        bk = brow[12 * q + j]
+                                        if j >= _TAU_UP:
+                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - bk)) * a
                             rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
                     xp = xp + newton_solve(st, r, fac, S, rhs_p, sl, sa, base, gm)
                     for q in range(wp.static(lpl)):
@@ -788,9 +845,14 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             xl = xp[q]
                             for j in range(top[q]):
                                 if _has_row(act[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    a = _fixed_normal(j, c1, c2)
+                                    bk = zero
+                                    if j >= _FZ_UP:
+                                        bk = brow[12 * q + j]
+                                        if j >= _TAU_UP:
+                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
                                     k = 12 * q + j
-                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
+                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - bk)
                 # acceptance: stationary, primal feasible, active rows met, multipliers >= 0
                 el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
                 p_rd = zero
@@ -803,7 +865,10 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         ctl = wp.vec3d()
                         for j in range(top[q]):
                             if _has_row(act[q], j):
-                                ctl = ctl + corr[12 * q + j] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                a = _fixed_normal(j, c1, c2)
+                                if j >= _TAU_UP:
+                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                ctl = ctl + corr[12 * q + j] * a
                             if not wp.isfinite(corr[12 * q + j]):
                                 finite = 0
                         gl = el + wp.cross(ea, r[q]) + kreg * xp[q]
@@ -835,7 +900,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
+                                a = _fixed_normal(j, c1, c2)
+                                bk = zero
+                                if j >= _FZ_UP:
+                                    bk = brow[k]
+                                    if j >= _TAU_UP:
+                                        a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                viol = wp.dot(a, xl) - bk
                                 if _has_row(act[q], j):
                                     if corr[k] < -tol_neg:
                                         t = rp[k] / (rp[k] - corr[k])
@@ -927,8 +998,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     for j in range(top[q]):
                         if _has_row(pres[q], j):
                             k = 12 * q + j
-                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                            rp[k] = wp.dot(a, xl) + s[k] - brow[k]
+                            a = _fixed_normal(j, c1, c2)
+                            bk = zero
+                            if j >= _FZ_UP:
+                                bk = brow[k]
+                                if j >= _TAU_UP:
+                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                            rp[k] = wp.dot(a, xl) + s[k] - bk
                             blk = blk + (lam[k] * (one / s[k])) * wp.outer(a, a)
                     for c in range(wp.static(3)):
                         dblk[3 * q + c] = blk[c]
