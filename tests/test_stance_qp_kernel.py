@@ -1,6 +1,7 @@
-"""The fused Warp stance-QP kernels (one thread per env, FusedStanceQP; one block per env, TiledStanceQP)
-against proxsuite and the torch solver, on random Go2 instances with active friction, force-bound and
-joint-torque rows; status reporting; the torch wrappers. The tests taking `solver` run for both."""
+"""The fused Warp stance-QP kernels (one thread per env, FusedStanceQP; one block per env, TiledStanceQP; four
+lanes per env, LanesStanceQP, whose CPU build has one lane) against proxsuite and the torch solver, on random
+Go2 instances with active friction, force-bound and joint-torque rows; status reporting; the torch wrappers.
+The tests taking `solver` run for all three."""
 
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     vec32f,
 )
-from locojump.controllers.stance_qp_lanes import LanesStanceQP
+from locojump.controllers.stance_qp_lanes import LanesStanceQP, lanes_qp_kernel
 from locojump.controllers.stance_qp_tiled import TiledStanceQP
 
 COST_SCALE = 1.0 / (MASS * 9.81) ** 2
@@ -431,3 +432,33 @@ def test_cuda_register_capped_tiled_kernel_gives_the_cpu_answers():
     torch.cuda.synchronize()
     assert torch.equal(qp.status.cpu(), cpu.status)
     torch.testing.assert_close(qp.forces.cpu(), cpu.forces, atol=1e-4, rtol=1e-5)
+
+
+def test_lanes_cpu_build_reproduces_the_fused_solver():
+    """The lanes kernel runs solve_stance_qp's algorithm step for step; only its Newton systems are solved
+    through the wrench (Woodbury) instead of one 12 x 12 Cholesky. So on random instances it takes the same
+    iterations to the same active sets, with the forces equal to rounding."""
+    inst = float32_rounded(stance_instances(1000, seed=3))
+    fused = kernel_solve(inst, solver="fused")
+    lanes = kernel_solve(inst, solver="lanes")
+    assert torch.equal(lanes.status, fused.status)
+    assert torch.equal(lanes.iterations, fused.iterations)
+    assert torch.equal(lanes.active_set, fused.active_set)
+    assert (fused.active_set != 0).float().mean() > 0.9   # the polish verified most sets (they are compared)
+    assert rel_err(lanes.forces.reshape(-1, 12).double(), fused.forces.reshape(-1, 12).double()).max() < 1e-6
+
+
+def test_lanes_options_are_checked():
+    with pytest.raises(ValueError, match="needs reg > 0"):
+        LanesStanceQP(4, **{**STANCE_CONSTANTS, "reg": 0.0})
+    with pytest.raises(ValueError, match="lanes must be 1 on the CPU"):
+        LanesStanceQP(4, lanes=4, **STANCE_CONSTANTS)
+    with pytest.raises(ValueError, match=r"lanes must be 1 \(the CPU build\), 2 .* or 4"):
+        lanes_qp_kernel(3)
+    for bad in (16, 256, 128.0, True):
+        with pytest.raises(ValueError, match="max_registers must be an integer 32 .. 255"):
+            lanes_qp_kernel(4, bad)
+    with pytest.raises(ValueError, match="smem_spill_blocks must be an integer 1 .. 32"):
+        lanes_qp_kernel(4, smem_spill_blocks=0)
+    with pytest.raises(ValueError, match="not both"):
+        lanes_qp_kernel(4, 128, 8)

@@ -145,12 +145,13 @@ class ControllerConfig:
     # as long at 16384 envs and 15 % longer at 4096 (`profile_env_step.py --group-threads`, RESULTS.md).
     qp_group_threads: bool = False
     qp_max_iter: int = 20           # torch interior point: 11-13 iterations on these problems
-    # "lanes": the stance QP as one Warp kernel, four lanes of a GPU warp per env, one per leg, coupled by
-    # warp shuffles through the 6-D wrench (stance_qp_lanes.py; its CPU build is the same kernel with one lane
-    # that owns the four legs). On an H100 (0639e14-era runs, benchmarks/RESULTS.md) 16 384 random cold QPs
-    # take ~1.2 ms against 5.5 ms for "fused", and the loop runs 923k against 632k policy steps/s at 16 384
-    # envs; on the CPU it is ~25 % slower than "fused". The same optimum (the same algorithm; only the Newton
-    # systems are solved through the wrench), warm-started like it; needs qp_reg > 0.
+    # "lanes": the stance QP as a Warp kernel of its own, four lanes of a GPU warp per env, one per leg,
+    # coupled by warp shuffles through the 6-D wrench (stance_qp_lanes.py; its CPU build is the same kernel
+    # with one lane that owns the four legs), between two passes of the controller kernel. On an H100
+    # (0639e14, benchmarks/RESULTS.md) 16 384 random cold QPs take 1.13 ms against 5.5 ms for "fused", and
+    # the loop runs 921k against 634k policy steps/s at 16 384 envs; on the CPU a 16-env controller step
+    # takes 0.30 against 0.17 ms. The same optimum (the same algorithm; only the Newton systems are solved
+    # through the wrench), warm-started like it; needs qp_reg > 0.
     # "fused": one thread per env (stance_qp_kernel.py), the QP inside the controller kernel.
     # "tiled": one block of 32 threads per env (stance_qp_tiled.py: the rows over the lanes, the Newton system
     # factored by the block; no warm start); slower than both on a GPU (H200, f7d094f: 9.3 ms against 4.9 ms

@@ -26,6 +26,11 @@ polish one row at a time, Farkas test, warm start from an active-set word, statu
 convention); only the Newton systems are solved as above, so the answers agree to rounding. ``reg`` must
 be > 0: a leg's block D_l must be invertible on its own (solve_stance_qp only needs K to be).
 
+Measured (H100, 0639e14, benchmarks/RESULTS.md): 1.13 ms for 16 384 random cold QPs and 0.47 ms for 4 096,
+against 5.5 and 2.6 ms for the fused kernel, with the same iteration counts; in the loop 1.05 ms per
+controller step at 16 384 envs with random actions (4.5 ms fused). On the CPU it is ~25 % slower than the
+fused kernel.
+
 CPU: Warp runs a kernel's threads one after another, so lanes cannot exchange values there; the CPU build
 is the same kernel with one lane that owns all four legs (``lanes=1``). The sums are taken in the same order
 either way (each lane's partial from 0, then the lanes' partials in lane order), so the CPU build computes
@@ -77,6 +82,7 @@ from locojump.controllers.stance_qp_kernel import (
     StanceQPParams,
     _cholesky_of_size,
     _inf_norm3,
+    _normal,
     _stance_bits,
     _step_limit,
     _tau_c,
@@ -193,36 +199,6 @@ def _leg_schur(L: vec6d, r: wp.vec3d, sl: wp.vec3d, sa: wp.vec3d) -> vec21d:
         for j in range(wp.static(i + 1)):
             out[wp.static(_tri(i, j))] = zero + wp.dot(cols[i], cols[j])
     return out
-
-
-@wp.func
-def _fixed_normal(j: int, c1: wp.float64, c2: wp.float64) -> wp.vec3d:
-    """stance_qp_kernel._normal of a friction or normal-force row (kinds 0-5); 0 for a torque row, whose normal
-    is _torque_normal's. Why split: a row's normal then reads its leg's torque rows (local memory on a GPU)
-    only where it is a torque row."""
-    zero = wp.float64(0.0)
-    one = wp.float64(1.0)
-    if j == _FX_UP:
-        return wp.vec3d(c1, zero, -c2)
-    if j == _FX_LO:
-        return wp.vec3d(-c1, zero, -c2)
-    if j == _FY_UP:
-        return wp.vec3d(zero, c1, -c2)
-    if j == _FY_LO:
-        return wp.vec3d(zero, -c1, -c2)
-    if j == _FZ_UP:
-        return wp.vec3d(zero, zero, one)
-    if j == _FZ_LO:
-        return wp.vec3d(zero, zero, -one)
-    return wp.vec3d()
-
-
-@wp.func
-def _torque_normal(j: int, t: wp.vec3d) -> wp.vec3d:
-    """stance_qp_kernel._normal of a torque row (kinds 6-11): +-t, t the unit torque-map row of its joint."""
-    if j < _TAU_LO:
-        return t
-    return -t
 
 
 @wp.func
@@ -591,13 +567,8 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 if st[q] != 0:
                                     for j in range(top[q]):
                                         if _has_row(pres[q], j):
-                                            a = _fixed_normal(j, c1, c2)
-                                            bk = zero
-                                            if j >= _FZ_UP:
-                                                bk = brow[12 * q + j]
-                                                if j >= _TAU_UP:
-                                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                            s[12 * q + j] = wp.max(bk - wp.dot(a, x[q]), _S0)
+                                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                            s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
                                             lam[12 * q + j] = one
                         # ---- the row pass: r_d, r_p, complementarity, Newton blocks, predictor right-hand side ----
                         el, ea = wrench_error(x, st, r, wl_q, wa_q, bl, ba, base, gm)
@@ -615,16 +586,11 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 for j in range(top[q]):
                                     if _has_row(pres[q], j):
                                         k = 12 * q + j
-                                        a = _fixed_normal(j, c1, c2)
-                                        bk = zero
-                                        if j >= _FZ_UP:
-                                            bk = brow[k]
-                                            if j >= _TAU_UP:
-                                                a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                         sk = s[k]
                                         lk = lam[k]
                                         ctl = ctl + lk * a
-                                        rpk = wp.dot(a, xl) + sk - bk
+                                        rpk = wp.dot(a, xl) + sk - brow[k]
                                         rp[k] = rpk
                                         prim = wp.max(prim, wp.abs(rpk))
                                         comp = wp.max(comp, wp.min(sk, lk))
@@ -686,15 +652,9 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             for j in range(top[q]):
                                 if _has_row(pres[q], j):
                                     k = 12 * q + j
-                                    a = _fixed_normal(j, c1, c2)
-                                    bk = zero
-                                    if j >= _FZ_UP:
-                                        bk = brow[k]
-                                        if j >= _TAU_UP:
-                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                    v = v + lam[k] * a
+                                    v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                     lmax = wp.max(lmax, lam[k])
-                                    lb = lb + lam[k] * bk
+                                    lb = lb + lam[k] * brow[k]
                             if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
                                 cert = 1
                     infeasible = lane_sum_i(cert, base, gm)
@@ -720,9 +680,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                a = _fixed_normal(j, c1, c2)
-                                if j >= _TAU_UP:
-                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                 ds = -rp[k] - wp.dot(a, dxl)
                                 sk = s[k]
                                 lk = lam[k]
@@ -756,10 +714,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                a = _fixed_normal(j, c1, c2)
-                                if j >= _TAU_UP:
-                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                ds = -rp[k] - wp.dot(a, dxl)
+                                ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
                                 dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
                                 rp[k] = ds
                                 corr[k] = dl
@@ -813,9 +768,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         blk = wp.mat33d()
                         for j in range(top[q]):
                             if _has_row(act[q], j):
-                                a = _fixed_normal(j, c1, c2)
-                                if j >= _TAU_UP:
-                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                 blk = blk + _RHO * wp.outer(a, a)
                         for c in range(wp.static(3)):
                             dblk[3 * q + c] = blk[c]
@@ -831,13 +784,8 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             v = wp.vec3d()
                             for j in range(top[q]):
                                 if _has_row(act[q], j):
-                                    a = _fixed_normal(j, c1, c2)
-                                    bk = zero
-                                    if j >= _FZ_UP:
-                                        bk = brow[12 * q + j]
-                                        if j >= _TAU_UP:
-                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - bk)) * a
+                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
                             rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
                     xp = xp + newton_solve(st, r, fac, S, rhs_p, sl, sa, base, gm)
                     for q in range(wp.static(lpl)):
@@ -845,14 +793,9 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             xl = xp[q]
                             for j in range(top[q]):
                                 if _has_row(act[q], j):
-                                    a = _fixed_normal(j, c1, c2)
-                                    bk = zero
-                                    if j >= _FZ_UP:
-                                        bk = brow[12 * q + j]
-                                        if j >= _TAU_UP:
-                                            a = _torque_normal(j, tn[3 * q + _tau_c(j)])
+                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                     k = 12 * q + j
-                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - bk)
+                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
                 # acceptance: stationary, primal feasible, active rows met, multipliers >= 0
                 el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
                 p_rd = zero
@@ -865,10 +808,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         ctl = wp.vec3d()
                         for j in range(top[q]):
                             if _has_row(act[q], j):
-                                a = _fixed_normal(j, c1, c2)
-                                if j >= _TAU_UP:
-                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                ctl = ctl + corr[12 * q + j] * a
+                                ctl = ctl + corr[12 * q + j] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                             if not wp.isfinite(corr[12 * q + j]):
                                 finite = 0
                         gl = el + wp.cross(ea, r[q]) + kreg * xp[q]
@@ -900,13 +840,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         for j in range(top[q]):
                             if _has_row(pres[q], j):
                                 k = 12 * q + j
-                                a = _fixed_normal(j, c1, c2)
-                                bk = zero
-                                if j >= _FZ_UP:
-                                    bk = brow[k]
-                                    if j >= _TAU_UP:
-                                        a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                                viol = wp.dot(a, xl) - bk
+                                viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
                                 if _has_row(act[q], j):
                                     if corr[k] < -tol_neg:
                                         t = rp[k] / (rp[k] - corr[k])
@@ -998,13 +932,8 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     for j in range(top[q]):
                         if _has_row(pres[q], j):
                             k = 12 * q + j
-                            a = _fixed_normal(j, c1, c2)
-                            bk = zero
-                            if j >= _FZ_UP:
-                                bk = brow[k]
-                                if j >= _TAU_UP:
-                                    a = _torque_normal(j, tn[3 * q + _tau_c(j)])
-                            rp[k] = wp.dot(a, xl) + s[k] - bk
+                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                            rp[k] = wp.dot(a, xl) + s[k] - brow[k]
                             blk = blk + (lam[k] * (one / s[k])) * wp.outer(a, a)
                     for c in range(wp.static(3)):
                         dblk[3 * q + c] = blk[c]

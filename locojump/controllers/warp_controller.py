@@ -10,8 +10,11 @@ this kernel -> MuJoCo Warp's step -> the tracker. The torch controller stays the
 the test oracle (tests/test_warp_controller.py runs both on the same states and compares them).
 
 Numerics follow the torch code op for op, in float32, with the same clamps, branch conditions and epsilons,
-so the two agree to float rounding; the stance QP is the fused solver's :func:`solve_stance_qp` (float64
-inside), called with exactly the arguments :class:`FusedStanceQP.solve` builds. Each ``@wp.func`` below
+so the two agree to float rounding; with ``qp_solver="fused"`` the stance QP is the fused solver's
+:func:`solve_stance_qp` (float64 inside), called with exactly the arguments :class:`FusedStanceQP.solve`
+builds. With the default ``"lanes"`` (and ``"tiled"``) a step is three launches: this kernel writes the QP's
+data and stops (QP_BUILD_PASS), the QP kernel solves it (stance_qp_lanes, four lanes per env), and this
+kernel runs again with its forces (QP_APPLY_PASS). Each ``@wp.func`` below
 names its torch twin; they are usable from other kernels (the tests call them from tiny kernels).
 
 Per env b the kernel does what ``TrackedGo2.physics_step`` does before the physics step:
