@@ -16,9 +16,9 @@ Y_l = L_l^-1 A_l^T Q^(1/2) (L_l L_l^T = D_l) and S = I + sum_l Y_l^T Y_l (6 x 6,
 
 So a lane factors its own 3 x 3 block, the four lanes sum 21 numbers (S) and 6 numbers per solve, and
 every lane factors the same 6 x 6 S: no 12 x 12 Cholesky, a quarter of the per-row state per thread (a
-leg's 12 rows, in registers), four times the warps at a given env count, and 8 envs in a warp instead of
-32 to wait for. Every other sum and decision of the solver is a reduction over the four lanes, after which
-the lanes hold the same bits and take the same branches, so that all reach each shuffle.
+leg's 12 rows), four times the warps at a given env count, and 8 envs in a warp instead of 32 to wait for.
+Every other sum and decision of the solver is a reduction over the four lanes, after which the lanes hold
+the same bits and take the same branches, so that all reach each shuffle.
 
 The problem and the algorithm are exactly those of :func:`~locojump.controllers.stance_qp_kernel.
 solve_stance_qp` (the same scaling, rows, unit normals, Mehrotra interior point, augmented-Lagrangian
@@ -455,7 +455,11 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
         # ---- the lane's legs: presence bits of their 12 row kinds, bounds, unit torque rows ----
         st = ileg_t()
         pres = ileg_t()
-        top = ileg_t()  # 1 + the last row kind present (6 without torque rows, 0 for a swing leg)
+        # 1 + the last row kind present (6 without torque rows, 0 for a swing leg): the row loops run to it.
+        # Why run-time row loops rather than unrolled ones (wp.static): unrolled, a leg's row state was kept
+        # in registers and ptxas (sm_90) spilled it, a 6.5 KB stack per lane; as arrays indexed at run time
+        # it is 0.75 KB of local memory and the stack 1.7 KB (benchmarks/ptxas_report.py).
+        top = ileg_t()
         r = legs3_t()
         brow = rows_t()
         tn = blocks_t()

@@ -1196,7 +1196,7 @@ class WarpLocoJumpController:
             self._lanes_args = [
                 self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
                 self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
-                self._qp_data_args[4], self._qp_data_args[5], int(cfg.qp_warm_start), self._state_args[7],
+                self._qp_data_args[4], self._qp_data_args[5], int(cfg.qp_warm_start), wrap(self.qp_active_set),
                 vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals),
                 wrap(self.qp_warm)]
         self._input_cache: dict[tuple, object] = {}
