@@ -97,9 +97,12 @@ __all__ = [
     "StanceQPParams",
     "StanceQPSolution",
     "WarmStart",
+    "leg_curvature",
     "make_stance_qp_params",
     "mat43f",
+    "mehrotra_sigma",
     "mat123f",
+    "params_valid",
     "solve_stance_qp",
     "stance_qp_kernel",
     "vec6f",
@@ -458,6 +461,38 @@ def warm_set_on_legs(warm_set: wp.int64, contact: wp.vec4i) -> wp.int64:
 
 
 @wp.func
+def params_valid(params: StanceQPParams) -> bool:
+    """The constants are usable (INVALID_INPUT otherwise): mass > 0, finite gravity, mu >= 0, reg >= 0,
+    finite weights >= 0, no NaN force bound. (Every stance-QP kernel checks them per env.)"""
+    w = params.weights
+    valid = wp.isfinite(params.mass) and params.mass > 0.0
+    valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
+    valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
+    valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
+    return valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+
+
+@wp.func
+def leg_curvature(pr: wp.vec3d, ql: wp.vec3d, qa: wp.vec3d, reg: wp.float64) -> wp.float64:
+    """The largest diagonal entry of stance leg p's Hessian block 2 (Q_lin + S^T Q_ang S + reg I), S = skew(r_p)
+    (the objective is divided by the largest over the stance legs)."""
+    hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
+    hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
+    hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
+    return wp.float64(2.0) * (wp.max(hx, wp.max(hy, hz)) + reg)
+
+
+@wp.func
+def mehrotra_sigma(mu_aff: wp.float64, mu: wp.float64) -> wp.float64:
+    """Mehrotra's centring parameter (mu_aff / mu)^3, clipped to [0, 1]; 0 when mu is 0."""
+    sigma = wp.float64(0.0)
+    if mu > wp.float64(0.0):
+        sigma = wp.min(wp.max(mu_aff / mu, wp.float64(0.0)), wp.float64(1.0))
+        sigma = sigma * sigma * sigma
+    return sigma
+
+
+@wp.func
 def _weighted_wrench_error(x: vec12d, n_st: int, r: mat43d, wl_q: wp.vec3d, wa_q: wp.vec3d, bl: wp.vec3d,
                            ba: wp.vec3d):
     """Q (A x - b) split into its force and moment parts: the wrench the stance legs' forces x make about
@@ -582,11 +617,7 @@ def solve_stance_qp(
 
     # ---- validation: INVALID_INPUT leaves zero forces ----
     w = params.weights
-    valid = wp.isfinite(params.mass) and params.mass > 0.0
-    valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
-    valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
-    valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
-    valid = valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+    valid = params_valid(params)
     valid = valid and wp.isfinite(foot_pos_rel) and wp.isfinite(acc_lin) and wp.isfinite(acc_ang)
     valid = valid and wp.isfinite(inertia_world)
     if use_torque_rows != 0:
@@ -627,11 +658,7 @@ def solve_stance_qp(
             pr = r_all[leg]
             r[n_st] = pr
             n_st += 1
-            # diagonal of 2 (Q_lin + S^T Q_ang S + reg I), S = skew(r)
-            hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
-            hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
-            hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
-            hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+            hdiag = wp.max(hdiag, leg_curvature(pr, ql, qa, reg))
     stance_bits = _stance_bits(contact)
     n_var = 3 * n_st  # the stance variables: the Newton systems are solved on these alone
     kappa = one
@@ -1072,11 +1099,7 @@ def solve_stance_qp(
                 v2[3 * p + c] = v2l[c]
         # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
         mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
-        sigma = zero
-        if mu > zero:
-            sigma = wp.min(wp.max(mu_aff / mu, zero), one)
-            sigma = sigma * sigma * sigma
-        smu = sigma * mu
+        smu = mehrotra_sigma(mu_aff, mu) * mu
 
         # ---- corrector, its step length, the update ----
         dx = _cholesky_solve(L, rhs - smu * v2, n_var)

@@ -87,7 +87,10 @@ from locojump.controllers.stance_qp_kernel import (
     _step_limit,
     _tau_c,
     _tri,
+    leg_curvature,
     mat43d,
+    mehrotra_sigma,
+    params_valid,
 )
 from locojump.warp_streams import current_warp_stream
 
@@ -386,11 +389,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
 
         # ---- the env's data; every lane checks all of it, so that they leave together ----
         w = params.weights
-        valid = wp.isfinite(params.mass) and params.mass > 0.0
-        valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
-        valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
-        valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
-        valid = valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+        valid = params_valid(params)
         feet = mat43d()
         cont = wp.vec4i()
         for leg in range(4):
@@ -434,10 +433,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
             if cont[leg] != 0:
                 n_st += 1
                 pr = feet[leg]
-                hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
-                hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
-                hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
-                hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+                hdiag = wp.max(hdiag, leg_curvature(pr, ql, qa, reg))
         stance_bits = _stance_bits(cont)
         kappa = one
         if hdiag > zero:
@@ -703,11 +699,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 alpha = lane_min(alpha, base, gm)
                 s2 = lane_sum(s2_own, base, gm)
                 mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
-                sigma = zero
-                if mu > zero:
-                    sigma = wp.min(wp.max(mu_aff / mu, zero), one)
-                    sigma = sigma * sigma * sigma
-                smu = sigma * mu
+                smu = mehrotra_sigma(mu_aff, mu) * mu
 
                 # ---- corrector, its step length, the update ----
                 dx = newton_solve(st, r, fac, S, rhs - smu * v2, sl, sa, base, gm)

@@ -46,7 +46,15 @@ from typing import Any
 import torch
 import warp as wp
 
-from locojump.controllers.stance_qp_kernel import NUM_DUALS, StanceQPBatch, StanceQPParams, mat43f
+from locojump.controllers.stance_qp_kernel import (
+    NUM_DUALS,
+    StanceQPBatch,
+    StanceQPParams,
+    leg_curvature,
+    mat43f,
+    mehrotra_sigma,
+    params_valid,
+)
 from locojump.warp_streams import current_warp_stream
 
 __all__ = ["TILED_BLOCK_DIM", "TiledStanceQP", "tiled_qp_kernel", "tiled_stance_qp_kernel"]
@@ -328,11 +336,7 @@ def tiled_stance_qp_kernel(
 
     # ---- validation (every lane reads the same data, so all take the same branch) ----
     w = params.weights
-    valid = wp.isfinite(params.mass) and params.mass > 0.0
-    valid = valid and wp.isfinite(params.gravity) and wp.isfinite(params.mu) and params.mu >= 0.0
-    valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
-    valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
-    valid = valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+    valid = params_valid(params)
     acc = wp.vec3(desired_acc[b, 0], desired_acc[b, 1], desired_acc[b, 2])
     acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
     inertia = inertia_world[b]
@@ -382,10 +386,7 @@ def tiled_stance_qp_kernel(
     for leg in range(4):
         if stance[leg] != 0:
             pr = _foot(foot_pos_rel, b, leg)
-            hx = ql[0] + qa[1] * pr[2] * pr[2] + qa[2] * pr[1] * pr[1]
-            hy = ql[1] + qa[0] * pr[2] * pr[2] + qa[2] * pr[0] * pr[0]
-            hz = ql[2] + qa[0] * pr[1] * pr[1] + qa[1] * pr[0] * pr[0]
-            hdiag = wp.max(hdiag, two * (wp.max(hx, wp.max(hy, hz)) + reg))
+            hdiag = wp.max(hdiag, leg_curvature(pr, ql, qa, reg))
     kappa = one
     if hdiag > zero:
         kappa = one / hdiag
@@ -740,11 +741,7 @@ def tiled_stance_qp_kernel(
         s2 = wp.tile_extract(wp.tile_sum(wp.tile(s2_part)), 0)
         # sum (s + a ds)(lam + a dlam) = (1 - a) sum s lam + a^2 sum ds dlam, since s dlam + lam ds = -s lam
         mu_aff = ((one - alpha) * mu_sum + alpha * alpha * s2) * inv_rows
-        sigma = zero
-        if mu > zero:
-            sigma = wp.min(wp.max(mu_aff / mu, zero), one)
-            sigma = sigma * sigma * sigma
-        smu = sigma * mu
+        smu = mehrotra_sigma(mu_aff, mu) * mu
 
         # ---- corrector: the same factor (rhs_t updated entry by entry), its step length, the update ----
         for k in range(n_vec):
