@@ -1320,10 +1320,18 @@ def default_block_dim(device: torch.device, num_envs: int) -> int:
 
 class StanceQPBatch:
     """What a batched stance-QP solver of ``num_envs`` environments shares, whichever kernel solves it
-    (:class:`FusedStanceQP`, :class:`~locojump.controllers.stance_qp_tiled.TiledStanceQP`): the constants
-    (:func:`make_stance_qp_params`), the device, the preallocated outputs (``forces`` [B,4,3] float32,
-    ``status`` [B] int64, ``iterations`` [B] int32, ``duals`` [B,32] float32, ``warm`` [B] int32
-    :class:`WarmStart`, ``active_set`` [B] int64) and the checked kernel inputs of :meth:`solve`'s arguments."""
+    (:class:`FusedStanceQP`, :class:`~locojump.controllers.stance_qp_tiled.TiledStanceQP`,
+    :class:`~locojump.controllers.stance_qp_lanes.LanesStanceQP`): the constants (:func:`make_stance_qp_params`),
+    the device, the preallocated outputs (``forces`` [B,4,3] float32, ``status`` [B] int64, ``iterations`` [B]
+    int32, ``duals`` [B,32] float32, ``warm`` [B] int32 :class:`WarmStart`, ``active_set`` [B] int64), the checked
+    kernel inputs of :meth:`solve`'s arguments, and :meth:`solve` itself.
+
+    A subclass sets ``kernel`` (and ``block_dim``) and calls :meth:`warm_up`; :meth:`solve` launches it with
+    the interface of :data:`stance_qp_kernel` over ``num_envs * threads_per_env`` threads, unless the subclass
+    overrides :meth:`_launch` (the tiled kernel, which has another interface)."""
+
+    threads_per_env = 1
+    """Threads the kernel launches per environment."""
 
     def __init__(self, num_envs: int, device: str | torch.device,
                  constants: dict[str, float | Sequence[float] | torch.Tensor]) -> None:
@@ -1346,6 +1354,53 @@ class StanceQPBatch:
         # stand-ins for the torque rows when they are not used (never read by the kernels)
         self._no_blocks = wp.zeros((1, 4), dtype=wp.mat33, device=self.wp_device)
         self._no_bounds = wp.zeros((1, 12), dtype=wp.float32, device=self.wp_device)
+        self.warm_start = False
+        self._wp_active_set = wp.from_torch(self.active_set)
+        self._wp_out = [
+            wp.from_torch(self.forces, dtype=wp.vec3),
+            wp.from_torch(self.status),
+            wp.from_torch(self.iterations),
+            wp.from_torch(self.duals),
+            wp.from_torch(self.warm),
+        ]
+        self.kernel = None
+        self.block_dim = 1
+
+    def warm_up(self) -> None:
+        """Compile (or load from the kernel cache) and load the kernel's module for this device and block size
+        (a CUDA graph capture would refuse a module load)."""
+        wp.load_module(self.kernel.module, device=self.wp_device, block_dim=self.block_dim)
+
+    def solve(
+        self,
+        foot_pos_rel: torch.Tensor,
+        contact: torch.Tensor,
+        desired_acc: torch.Tensor,
+        inertia_world: torch.Tensor,
+        torque_map_blocks: torch.Tensor | None = None,
+        torque_lower: torch.Tensor | None = None,
+        torque_upper: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Solve all environments; returns ``(forces [B,4,3] float32, status [B] int64)``, the preallocated
+        tensors ``self.forces`` and ``self.status`` (overwritten by the next call; clone to keep).
+
+        Args:
+            foot_pos_rel: [B,4,3] foot minus COM, world frame.
+            contact: [B,4] bool, True for stance legs.
+            desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
+            inertia_world: [B,3,3] inertia about the COM, world frame.
+            torque_map_blocks: optional [B,4,3,3], block i maps leg i's force to its joint torques
+                (-J_i^T R^T); with it torque_lower and torque_upper [B,12] are required.
+        """
+        self._launch(self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
+                                          torque_lower, torque_upper))
+        return self.forces, self.status
+
+    def _launch(self, problem: list) -> None:
+        """One launch of ``kernel`` (stance_qp_kernel's interface) on the problem's inputs, on torch's stream."""
+        wp.launch(self.kernel, dim=self.num_envs * self.threads_per_env,
+                  inputs=[*problem, int(self.warm_start), self._wp_active_set, *self._wp_out],
+                  device=self.wp_device, stream=current_warp_stream(self.device), block_dim=self.block_dim)
 
     def reset_warm_start(self, env_ids: torch.Tensor | None = None) -> None:
         """Forget the active sets of these environments (None: all; int indices or a [B] bool mask), so
@@ -1435,48 +1490,5 @@ class FusedStanceQP(StanceQPBatch):
         super().__init__(num_envs, device, constants)
         self.warm_start = bool(warm_start)
         self.block_dim = default_block_dim(self.device, num_envs) if block_dim is None else int(block_dim)
-        self._wp_active_set = wp.from_torch(self.active_set)
-        self._wp_out = [
-            wp.from_torch(self.forces, dtype=wp.vec3),
-            wp.from_torch(self.status),
-            wp.from_torch(self.iterations),
-            wp.from_torch(self.duals),
-            wp.from_torch(self.warm),
-        ]
+        self.kernel = stance_qp_kernel
         self.warm_up()
-
-    def warm_up(self) -> None:
-        """Compile (or load from the kernel cache) and load the module for this device and block size."""
-        wp.load_module(stance_qp_kernel.module, device=self.wp_device, block_dim=self.block_dim)
-
-    def solve(
-        self,
-        foot_pos_rel: torch.Tensor,
-        contact: torch.Tensor,
-        desired_acc: torch.Tensor,
-        inertia_world: torch.Tensor,
-        torque_map_blocks: torch.Tensor | None = None,
-        torque_lower: torch.Tensor | None = None,
-        torque_upper: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Solve all environments; returns ``(forces [B,4,3] float32, status [B] int64)``, the preallocated
-        tensors ``self.forces`` and ``self.status`` (overwritten by the next call; clone to keep).
-
-        Args:
-            foot_pos_rel: [B,4,3] foot minus COM, world frame.
-            contact: [B,4] bool, True for stance legs.
-            desired_acc: [B,6] COM linear acceleration (no gravity) and angular acceleration, world frame.
-            inertia_world: [B,3,3] inertia about the COM, world frame.
-            torque_map_blocks: optional [B,4,3,3], block i maps leg i's force to its joint torques
-                (-J_i^T R^T); with it torque_lower and torque_upper [B,12] are required.
-        """
-        inputs = [
-            *self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
-                                  torque_lower, torque_upper),
-            int(self.warm_start),
-            self._wp_active_set,
-            *self._wp_out,
-        ]
-        wp.launch(stance_qp_kernel, dim=self.num_envs, inputs=inputs, device=self.wp_device,
-                  stream=current_warp_stream(self.device), block_dim=self.block_dim)
-        return self.forces, self.status

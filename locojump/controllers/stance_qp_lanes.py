@@ -92,7 +92,6 @@ from locojump.controllers.stance_qp_kernel import (
     mehrotra_sigma,
     params_valid,
 )
-from locojump.warp_streams import current_warp_stream
 
 __all__ = ["CUDA_LANES", "LanesStanceQP", "default_lanes", "lanes_qp_kernel"]
 
@@ -1074,38 +1073,9 @@ class LanesStanceQP(StanceQPBatch):
                              f"got {self.block_dim}")
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
-        self._wp_active_set = wp.from_torch(self.active_set)
-        self._wp_out = [
-            wp.from_torch(self.forces, dtype=wp.vec3),
-            wp.from_torch(self.status),
-            wp.from_torch(self.iterations),
-            wp.from_torch(self.duals),
-            wp.from_torch(self.warm),
-        ]
         self.warm_up()
 
-    def warm_up(self) -> None:
-        """Compile (or load from the kernel cache) and load the module for this device and block size."""
-        wp.load_module(self.kernel.module, device=self.wp_device, block_dim=self.block_dim)
-
-    def solve(
-        self,
-        foot_pos_rel: torch.Tensor,
-        contact: torch.Tensor,
-        desired_acc: torch.Tensor,
-        inertia_world: torch.Tensor,
-        torque_map_blocks: torch.Tensor | None = None,
-        torque_lower: torch.Tensor | None = None,
-        torque_upper: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Solve all environments; the arguments and results of FusedStanceQP.solve."""
-        inputs = [
-            *self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
-                                  torque_lower, torque_upper),
-            int(self.warm_start),
-            self._wp_active_set,
-            *self._wp_out,
-        ]
-        wp.launch(self.kernel, dim=self.num_envs * self.lanes, inputs=inputs, device=self.wp_device,
-                  stream=current_warp_stream(self.device), block_dim=self.block_dim)
-        return self.forces, self.status
+    @property
+    def threads_per_env(self) -> int:
+        """The lanes of an env, each a thread of the launch."""
+        return self.lanes

@@ -900,38 +900,13 @@ class TiledStanceQP(StanceQPBatch):
             raise ValueError(f"block_dim on CUDA must be 32 .. 1024 (the block's Cholesky is cuSolverDx's), "
                              f"got {self.block_dim}")
         self.scratch = TiledQPScratch(num_envs, self.wp_device)
-        self._wp_out = [
-            wp.from_torch(self.forces, dtype=wp.vec3),
-            wp.from_torch(self.status),
-            wp.from_torch(self.iterations),
-            wp.from_torch(self.duals),
-        ]
         self.warm_up()
 
-    def warm_up(self) -> None:
-        """Compile (or load from the kernel cache) and load the module for this device and block size."""
-        wp.load_module(self.kernel.module, device=self.wp_device, block_dim=self.block_dim)
-
-    def solve(
-        self,
-        foot_pos_rel: torch.Tensor,
-        contact: torch.Tensor,
-        desired_acc: torch.Tensor,
-        inertia_world: torch.Tensor,
-        torque_map_blocks: torch.Tensor | None = None,
-        torque_lower: torch.Tensor | None = None,
-        torque_upper: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Solve all environments; the arguments and results of FusedStanceQP.solve."""
-        inputs = [
-            *self._problem_inputs(foot_pos_rel, contact, desired_acc, inertia_world, torque_map_blocks,
-                                  torque_lower, torque_upper),
-            *self.scratch.arrays(),
-            *self._wp_out,
-        ]
+    def _launch(self, problem: list) -> None:
+        """One tiled launch, a block per env (no warm start: the outputs without ``warm``)."""
+        inputs = [*problem, *self.scratch.arrays(), *self._wp_out[:4]]
         wp.launch_tiled(self.kernel, dim=[self.num_envs], inputs=inputs, device=self.wp_device,
                         stream=current_warp_stream(self.device), block_dim=self.block_dim)
-        return self.forces, self.status
 
 
 class TiledQPScratch:
