@@ -1182,23 +1182,20 @@ class WarpLocoJumpController:
         mat33_view = lambda t: wp.from_torch(t, dtype=wp.mat33, return_ctype=self._ctype_args)  # noqa: E731
         self._qp_data_args = [vec3_view(self.qp_feet), wrap(self.qp_legs), mat33_view(self.qp_inertia),
                               mat33_view(self.qp_blocks), wrap(self.qp_lower), wrap(self.qp_upper)]
+        # the QP kernels' problem (StanceQPBatch._problem_inputs' order) and outputs, from the build pass's data
+        feet, legs, inertia, blocks, lower, upper = self._qp_data_args
+        qp_problem = [self.qp_params, feet, legs, wrap(self.desired_acc), inertia, int(self.params.qp_torque_limits),
+                      blocks, lower, upper]
+        qp_out = [vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals)]
         if self.tiled_qp:
             self.tiled_block_dim = default_tiled_block_dim(dev)
             self._tiled_scratch = TiledQPScratch(B, self.wp_device)
-            self._tiled_args = [
-                self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
-                self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
-                self._qp_data_args[4], self._qp_data_args[5], *self._tiled_scratch.arrays(),
-                vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals)]
+            self._tiled_args = [*qp_problem, *self._tiled_scratch.arrays(), *qp_out]
         if self.lanes_qp:
             self.lanes = default_lanes(dev)
             self.lanes_kernel = lanes_qp_kernel(self.lanes)
-            self._lanes_args = [
-                self.qp_params, self._qp_data_args[0], self._qp_data_args[1], wrap(self.desired_acc),
-                self._qp_data_args[2], int(self.params.qp_torque_limits), self._qp_data_args[3],
-                self._qp_data_args[4], self._qp_data_args[5], int(cfg.qp_warm_start), wrap(self.qp_active_set),
-                vec3_view(self.forces), wrap(self.qp_status), wrap(self.qp_iterations), wrap(self.qp_duals),
-                wrap(self.qp_warm)]
+            self._lanes_args = [*qp_problem, int(cfg.qp_warm_start), wrap(self.qp_active_set), *qp_out,
+                                wrap(self.qp_warm)]
         self._input_cache: dict[tuple, object] = {}
         # compile (or load from the kernel cache) now: a CUDA graph capture refuses a module load
         wp.load_module(controller_step_kernel.module, device=self.wp_device, block_dim=self.block_dim)
