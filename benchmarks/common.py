@@ -58,6 +58,11 @@ def controller_options(args: argparse.Namespace) -> dict[str, bool | str]:
     return options
 
 
+def comma_separated(kind: type = int):
+    """An argparse ``type`` for "1,2,3": the list of `kind` values ([] for "")."""
+    return lambda text: [kind(v) for v in text.split(",") if v]
+
+
 def emit(result: dict) -> None:
     json.dump(result, sys.stdout, indent=2)
     sys.stdout.write("\n")

@@ -29,6 +29,7 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING
 
+from common import comma_separated  # noqa: E402  (benchmarks/common.py: this script's folder)
 from warp._src import build  # noqa: E402
 from warp._src.context import ModuleBuilder  # noqa: E402
 
@@ -79,8 +80,7 @@ def report(kernel, arch: int, work: Path) -> dict:
         "spill_load_bytes": r"(\d+) bytes spill loads",
     }
     out = {k: int(re.search(p, block).group(1)) for k, p in nums.items()}
-    smem = re.search(r"(\d+) bytes smem", block.split("Function properties for", 2)[1] if block.count(
-        "Function properties for") > 1 else block)
+    smem = re.search(r"(\d+) bytes smem", block)  # the first after the kernel's header, as above
     out["smem_bytes"] = int(smem.group(1)) if smem else 0  # shared memory, spills there included
     # the kernel's own depot (the module's helper functions that NVRTC did not inline have theirs before it)
     entry = re.search(rf"\.entry\s+{name}_\w+_cuda_kernel_forward", text)
@@ -96,20 +96,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", type=str, default="", help="directory for the .cu/.ptx/.cubin files")
-    ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
+    ap.add_argument("--tiled-max-registers", type=comma_separated(), default="", metavar="R,R,...",
                     help="the tiled kernel under each of these register caps per lane as well")
-    ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
+    ap.add_argument("--lanes-max-registers", type=comma_separated(), default="", metavar="R,R,...",
                     help="the lanes kernel (its CUDA build, 4 lanes an env) under each of these caps as well")
-    ap.add_argument("--lanes-smem-spill-blocks", type=str, default="", metavar="N,N,...",
+    ap.add_argument("--lanes-smem-spill-blocks", type=comma_separated(), default="", metavar="N,N,...",
                     help="the lanes kernel with its spills in shared memory for N single-warp blocks per SM")
     args = ap.parse_args()
     kernels = dict(KERNELS)
-    for r in (int(r) for r in args.tiled_max_registers.split(",") if r):
+    for r in args.tiled_max_registers:
         capped = sqt.tiled_qp_kernel(r)
         kernels[capped.key] = capped
-    for r in (int(r) for r in args.lanes_max_registers.split(",") if r):
+    for r in args.lanes_max_registers:
         kernels[f"lanes_stance_qp_kernel_maxreg{r}"] = sql.lanes_qp_kernel(sql.CUDA_LANES, r)
-    for n in (int(n) for n in args.lanes_smem_spill_blocks.split(",") if n):
+    for n in args.lanes_smem_spill_blocks:
         kernels[f"lanes_stance_qp_kernel_smem{n}"] = sql.lanes_qp_kernel(sql.CUDA_LANES, smem_spill_blocks=n)
     if shutil.which("ptxas") is None:
         sys.exit("ptxas not found (CUDA toolkit)")

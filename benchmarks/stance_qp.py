@@ -52,7 +52,7 @@ import warp as wp
 wp.config.log_level = wp.LOG_WARNING  # warp's start-up banner and module-load lines would go to stdout, into the JSON
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from common import device_name, emit, example_world, time_cuda_graph  # noqa: E402
+from common import comma_separated, device_name, emit, example_world, time_cuda_graph  # noqa: E402
 from qp_instances import KERNEL_ARGS as ARGS  # noqa: E402
 from qp_instances import STANCE_CONSTANTS as CONSTANTS  # noqa: E402
 from qp_instances import stance_instances, stance_problem, stance_sequence  # noqa: E402
@@ -466,7 +466,8 @@ def run(quick: bool = False, block_dims: list[int] | None = None, warm_example: 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CPU only, B = 16")
-    ap.add_argument("--block-dims", type=str, default="", help="comma-separated CUDA block sizes to sweep")
+    ap.add_argument("--block-dims", type=comma_separated(), default="",
+                    help="comma-separated CUDA block sizes to sweep")
     ap.add_argument("--warm-example", type=str, default="trot_jump_transitions",
                     help="example sequence whose closed-loop QPs the warm-start rows replay")
     group = ap.add_mutually_exclusive_group()
@@ -474,50 +475,48 @@ def main() -> None:
     group.add_argument("--no-warm", action="store_true", help="without the warm-start rows")
     ap.add_argument("--per-instance", type=int, default=0, metavar="N",
                     help="only the per-instance work of N instances (see per_instance)")
-    ap.add_argument("--grouped", type=str, default="", metavar="B,B,...",
+    ap.add_argument("--grouped", type=comma_separated(), default="", metavar="B,B,...",
                     help="only the divergence rows: batches of B random instances as drawn and grouped alike "
                          "(see bench_grouped)")
-    ap.add_argument("--tiled", type=str, default="", metavar="B,B,...",
+    ap.add_argument("--tiled", type=comma_separated(), default="", metavar="B,B,...",
                     help="only the one-block-per-env kernel (TiledStanceQP) beside the fused one (--device)")
-    ap.add_argument("--tiled-block-dims", type=str, default="32,64", help="threads per env for --tiled")
-    ap.add_argument("--tiled-max-registers", type=str, default="", metavar="R,R,...",
+    ap.add_argument("--tiled-block-dims", type=comma_separated(), default="32,64", help="threads per env for --tiled")
+    ap.add_argument("--tiled-max-registers", type=comma_separated(), default="", metavar="R,R,...",
                     help="for --tiled: register caps per lane to time as well (CUDA, first block dim)")
-    ap.add_argument("--lanes", type=str, default="", metavar="B,B,...",
+    ap.add_argument("--lanes", type=comma_separated(), default="", metavar="B,B,...",
                     help="only the four-lanes-per-env kernel (LanesStanceQP) beside the fused one (--device)")
-    ap.add_argument("--lanes-block-dims", type=str, default="32", help="CUDA threads per block for --lanes")
-    ap.add_argument("--lanes-max-registers", type=str, default="", metavar="R,R,...",
+    ap.add_argument("--lanes-block-dims", type=comma_separated(), default="32",
+                    help="CUDA threads per block for --lanes")
+    ap.add_argument("--lanes-max-registers", type=comma_separated(), default="", metavar="R,R,...",
                     help="for --lanes: register caps per thread to time as well (CUDA, first block dim)")
-    ap.add_argument("--lanes-smem-spill-blocks", type=str, default="", metavar="N,N,...",
+    ap.add_argument("--lanes-smem-spill-blocks", type=comma_separated(), default="", metavar="N,N,...",
                     help="for --lanes: spills in shared memory for N single-warp blocks per SM, as well")
-    ap.add_argument("--lanes-per-env", type=str, default="", metavar="L,L,...",
+    ap.add_argument("--lanes-per-env", type=comma_separated(), default="", metavar="L,L,...",
                     help="for --lanes: other lanes per env to time as well (2: two legs a lane)")
-    ap.add_argument("--lanes-polish-tol", type=str, default="", metavar="T,T,...",
+    ap.add_argument("--lanes-polish-tol", type=comma_separated(float), default="", metavar="T,T,...",
                     help="for --lanes: other polish_tol values (StanceQPParams) to time as well")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()
-    ints = lambda text: [int(v) for v in text.split(",") if v]  # noqa: E731
     device = "cpu" if args.device == "cpu" else "cuda"
-    lanes_options = tuple([{"smem_spill_blocks": n} for n in ints(args.lanes_smem_spill_blocks)]
-                          + [{"lanes": n} for n in ints(args.lanes_per_env)]
-                          + [{"polish_tol": float(t)} for t in args.lanes_polish_tol.split(",") if t])
+    lanes_options = tuple([{"smem_spill_blocks": n} for n in args.lanes_smem_spill_blocks]
+                          + [{"lanes": n} for n in args.lanes_per_env]
+                          + [{"polish_tol": t} for t in args.lanes_polish_tol])
     for name, solver, options in (("tiled", TiledStanceQP, ()), ("lanes", LanesStanceQP, lanes_options)):
         sizes = getattr(args, name)
         if sizes:
-            emit({name: bench_beside_fused(solver, ints(sizes), ints(getattr(args, f"{name}_block_dims")),
-                                           device=device,
-                                           max_registers=tuple(ints(getattr(args, f"{name}_max_registers"))),
+            emit({name: bench_beside_fused(solver, sizes, getattr(args, f"{name}_block_dims"), device=device,
+                                           max_registers=tuple(getattr(args, f"{name}_max_registers")),
                                            options=options),
                   "device": device_name(args.device), "torch": torch.__version__})
             return
     if args.grouped:
-        emit({"grouped": [bench_grouped(int(b), 20, args.device) for b in args.grouped.split(",") if b]})
+        emit({"grouped": [bench_grouped(b, 20, args.device) for b in args.grouped]})
         return
     if args.per_instance:
         emit({"per_instance": per_instance(args.per_instance, args.device)})
         return
-    dims = [int(v) for v in args.block_dims.split(",") if v]
-    emit(run(args.quick, dims, args.warm_example, warm=not args.no_warm, others=not args.warm_only))
+    emit(run(args.quick, args.block_dims, args.warm_example, warm=not args.no_warm, others=not args.warm_only))
 
 
 if __name__ == "__main__":
