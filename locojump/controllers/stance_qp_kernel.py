@@ -92,6 +92,7 @@ __all__ = [
     "DEFERRED",
     "NO_WARM_SET",
     "NUM_DUALS",
+    "check_int_or_none",
     "FusedStanceQP",
     "StanceQPBatch",
     "StanceQPParams",
@@ -1253,6 +1254,13 @@ def _per_leg_floats(value: float | Sequence[float] | torch.Tensor, name: str) ->
     if len(out) != 4:
         raise ValueError(f"{name} must be a scalar or 4 values (one per leg), got {len(out)}")
     return out
+
+
+def check_int_or_none(value: object, name: str, lo: int, hi: int, what: str) -> None:
+    """ValueError unless `value` is None or an int (not a bool) in lo .. hi; `what` says what it counts (the
+    kernels' CUDA variants: register caps, blocks per SM)."""
+    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi):
+        raise ValueError(f"{name} must be an integer {lo} .. {hi} ({what}) or None, got {value!r}")
 
 
 def make_stance_qp_params(

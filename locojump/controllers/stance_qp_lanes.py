@@ -87,6 +87,7 @@ from locojump.controllers.stance_qp_kernel import (
     _step_limit,
     _tau_c,
     _tri,
+    check_int_or_none,
     leg_curvature,
     mat43d,
     mehrotra_sigma,
@@ -1008,11 +1009,6 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
 _KERNELS: dict[tuple[int, int | None, int | None], Any] = {}
 
 
-def _checked_int(value: Any, name: str, lo: int, hi: int, what: str) -> None:
-    if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi):
-        raise ValueError(f"{name} must be an integer {lo} .. {hi} ({what}) or None, got {value!r}")
-
-
 def lanes_qp_kernel(lanes: int, max_registers: int | None = None, smem_spill_blocks: int | None = None):
     """The stance-QP kernel with `lanes` lanes per environment (1: the CPU build; :data:`CUDA_LANES` on
     CUDA), built once per variant; launch it over ``num_envs * lanes`` threads, in blocks of 32 for the
@@ -1022,8 +1018,8 @@ def lanes_qp_kernel(lanes: int, max_registers: int | None = None, smem_spill_blo
     if lanes not in (1, 2, CUDA_LANES):
         raise ValueError(f"lanes must be 1 (the CPU build), 2 (two legs a lane) or {CUDA_LANES} (one leg a lane), "
                          f"got {lanes!r}")
-    _checked_int(max_registers, "max_registers", 32, 255, "CUDA's registers per thread")
-    _checked_int(smem_spill_blocks, "smem_spill_blocks", 1, 32, "single-warp blocks per SM")
+    check_int_or_none(max_registers, "max_registers", 32, 255, "CUDA's registers per thread")
+    check_int_or_none(smem_spill_blocks, "smem_spill_blocks", 1, 32, "single-warp blocks per SM")
     if max_registers is not None and smem_spill_blocks is not None:
         raise ValueError("give max_registers or smem_spill_blocks, not both (launch bounds set the registers)")
     key = (lanes, max_registers, smem_spill_blocks)

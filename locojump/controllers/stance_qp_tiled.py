@@ -50,6 +50,7 @@ from locojump.controllers.stance_qp_kernel import (
     NUM_DUALS,
     StanceQPBatch,
     StanceQPParams,
+    check_int_or_none,
     leg_curvature,
     mat43f,
     mehrotra_sigma,
@@ -860,9 +861,7 @@ def tiled_qp_kernel(max_registers: int | None = None):
     cost more than the occupancy gains, 12.3 / 14.9 / 17.0 ms at 128 / 96 / 64 registers against 9.3 ms."""
     if max_registers is None:
         return tiled_stance_qp_kernel
-    if isinstance(max_registers, bool) or not isinstance(max_registers, int) or not 32 <= max_registers <= 255:
-        raise ValueError(f"the tiled QP's max_registers must be an integer 32 .. 255 (CUDA's registers per "
-                         f"thread) or None, got {max_registers!r}")
+    check_int_or_none(max_registers, "the tiled QP's max_registers", 32, 255, "CUDA's registers per thread")
     if max_registers not in _REGISTER_CAPPED_KERNELS:
         _REGISTER_CAPPED_KERNELS[max_registers] = wp.kernel(
             tiled_stance_qp_kernel.func, name=f"tiled_stance_qp_kernel_maxreg{max_registers}",
