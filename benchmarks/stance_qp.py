@@ -198,6 +198,8 @@ def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], re
             row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
+            if variant.get("shared_memory_carveout") is not None:  # a kernel's attribute: back to the default
+                solver(1, "cuda", block_dim=bd, shared_memory_carveout=-1, **CONSTANTS)
     return rows
 
 
@@ -495,13 +497,16 @@ def main() -> None:
                     help="for --lanes: other lanes per env to time as well (2: two legs a lane)")
     ap.add_argument("--lanes-polish-tol", type=comma_separated(float), default="", metavar="T,T,...",
                     help="for --lanes: other polish_tol values (StanceQPParams) to time as well")
+    ap.add_argument("--lanes-carveout", type=comma_separated(), default="", metavar="P,P,...",
+                    help="for --lanes: also with each shared-memory carveout (percent of L1/shared memory; 0: most L1)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()
     device = "cpu" if args.device == "cpu" else "cuda"
     lanes_options = tuple([{"smem_spill_blocks": n} for n in args.lanes_smem_spill_blocks]
                           + [{"lanes": n} for n in args.lanes_per_env]
-                          + [{"polish_tol": t} for t in args.lanes_polish_tol])
+                          + [{"polish_tol": t} for t in args.lanes_polish_tol]
+                          + [{"shared_memory_carveout": c} for c in args.lanes_carveout])
     for name, solver, options in (("tiled", TiledStanceQP, ()), ("lanes", LanesStanceQP, lanes_options)):
         sizes = getattr(args, name)
         if sizes:

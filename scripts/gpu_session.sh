@@ -30,6 +30,10 @@
 #           LANES_POLISH_TOL, default 1e-3,3e-3), 4096 and 16384 envs with it (policy steps/s, PPO at 4096; eager,
 #           then inductor), the profile of one policy step with random actions with it (PROFILE_ENVS, default
 #           "16384"), then the CUDA checks of the QP kernels
+#   lanes_ncu: the lanes stance QP alone at 4096 and 16384 random cold instances (LANES_BLOCK_DIMS, default 32,64,128;
+#           LANES_MAX_REGISTERS, default 224,200; LANES_CARVEOUT, default 0,100: shared-memory carveouts), then Nsight
+#           Compute's full report of one launch at 16384 and 4096 envs (and at 16384 with the most L1, carveout 0):
+#           ncu_*.txt, and the per-instruction source page at 16384 envs as ncu_source_16384.csv.gz
 #   train:  one more training chunk (resumes the newest run of $EXPERIMENT, default go2_locojump; TRAIN_ARGS:
 #           more train.py flags, e.g. "--set rewards.tracking_sigma.pos=0.001", which a resume keeps anyway)
 #   sweep:  one training chunk of each variant in $SWEEP (a file: lines "EXPERIMENT train.py flags...", # comments),
@@ -50,9 +54,9 @@
 # NUM_ENVS: envs of a training chunk (default 4096).
 # LIMIT: seconds this command may take in all (default 580).
 set -u
-stage=${1:?stage: first | measure | verify | profile | tiled | tiled_loop | lanes | bench | quick | train | sweep | eval}
-case $stage in first|measure|verify|profile|tiled|tiled_loop|lanes|bench|quick|train|sweep|eval) ;;
-  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, tiled, tiled_loop, lanes, bench, quick, train, sweep, eval" >&2; exit 2 ;;
+stage=${1:?stage: first | measure | verify | profile | tiled | tiled_loop | lanes | lanes_ncu | bench | quick | train | sweep | eval}
+case $stage in first|measure|verify|profile|tiled|tiled_loop|lanes|lanes_ncu|bench|quick|train|sweep|eval) ;;
+  *) echo "error: unknown stage '$stage'; allowed: first, measure, verify, profile, tiled, tiled_loop, lanes, lanes_ncu, bench, quick, train, sweep, eval" >&2; exit 2 ;;
 esac
 if [ "$stage" = sweep ] && [ ! -f "${SWEEP:-}" ]; then
   echo "error: the sweep stage needs SWEEP=<file of 'EXPERIMENT train.py flags...' lines>; got '${SWEEP:-}'" >&2; exit 2
@@ -186,6 +190,26 @@ case $stage in
     run profile_random_lanes "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --lanes-qp
     cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
+    ;;
+  lanes_ncu)
+    run stance_qp_lanes "$(capped 240)" python benchmarks/stance_qp.py --lanes 4096,16384 \
+      --lanes-block-dims ${LANES_BLOCK_DIMS:-32,64,128} --lanes-max-registers "${LANES_MAX_REGISTERS-224,200}" \
+      --lanes-carveout "${LANES_CARVEOUT-0,100}"
+    ncu_bin=$(command -v ncu || ls /opt/nvidia/nsight-compute/*/ncu 2>/dev/null | tail -1)
+    note "ncu: ${ncu_bin:-none}"
+    ncu_launch() {  # name, seconds, stance_qp_launch.py flags: one launch's full report
+      local name=$1 seconds=$2; shift 2
+      timeout "$(capped "$seconds")" "$ncu_bin" --clock-control none --set full -k regex:lanes_stance --launch-skip 3 \
+        --launch-count 1 python benchmarks/stance_qp_launch.py --solves 4 "$@" > "$OUT/ncu_$name.txt" 2> "$LOGS/ncu_$name.log"
+      note "ncu $name rc=$?"
+    }
+    ncu_launch 16384 120 --num_envs 16384
+    ncu_launch 4096 100 --num_envs 4096
+    ncu_launch 16384_l1 100 --num_envs 16384 --shared-memory-carveout 0
+    timeout "$(capped 120)" "$ncu_bin" --clock-control none --set full --import-source no -k regex:lanes_stance \
+      --launch-skip 3 --launch-count 1 --page source --csv --print-source sass python benchmarks/stance_qp_launch.py \
+      --solves 4 --num_envs 16384 2> "$LOGS/ncu_source.log" | gzip > "$OUT/ncu_source_16384.csv.gz"
+    note "ncu source rc=${PIPESTATUS[0]}"
     ;;
   bench)
     cuda_tests 170 "${loop_and_qp_tests[@]}" tests/test_stance_qp_warm_start.py

@@ -93,6 +93,7 @@ from locojump.controllers.stance_qp_kernel import (
     mehrotra_sigma,
     params_valid,
 )
+from locojump.cuda_kernel_attributes import set_shared_memory_carveout
 
 __all__ = ["CUDA_LANES", "LanesStanceQP", "default_lanes", "lanes_qp_kernel"]
 
@@ -1043,12 +1044,16 @@ class LanesStanceQP(StanceQPBatch):
     leg's Newton block is inverted on its own). ``block_dim`` (CUDA threads per block, a multiple of 32: a
     group of lanes never straddles a warp) defaults to 32 (32 with a variant); ``lanes`` (per env, CUDA: 2 or
     the default 4; the sums are then taken in another order than on the CPU), ``max_registers``,
-    ``smem_spill_blocks``: see :func:`lanes_qp_kernel`.
+    ``smem_spill_blocks``: see :func:`lanes_qp_kernel`; ``shared_memory_carveout`` (CUDA, a percent, -1 the
+    driver's choice): the L1 / shared-memory split the kernel asks for
+    (:func:`~locojump.cuda_kernel_attributes.set_shared_memory_carveout`; it holds for every solver of the same
+    kernel variant).
     """
 
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
                  warm_start: bool = False, lanes: int | None = None, max_registers: int | None = None,
-                 smem_spill_blocks: int | None = None, **constants: float | Sequence[float] | torch.Tensor) -> None:
+                 smem_spill_blocks: int | None = None, shared_memory_carveout: int | None = None,
+                 **constants: float | Sequence[float] | torch.Tensor) -> None:
         super().__init__(num_envs, device, constants)
         if not self.params.reg > 0.0:
             raise ValueError(f"the lanes stance QP needs reg > 0 (each leg's Newton block is inverted on its "
@@ -1070,6 +1075,9 @@ class LanesStanceQP(StanceQPBatch):
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
         self.warm_up()
+        self.shared_memory_carveout = shared_memory_carveout
+        if shared_memory_carveout is not None:
+            set_shared_memory_carveout(self.kernel, self.wp_device, self.block_dim, shared_memory_carveout)
 
     @property
     def threads_per_env(self) -> int:
