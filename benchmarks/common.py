@@ -12,6 +12,8 @@ from pathlib import Path
 
 import torch
 
+from locojump.controllers.locojump_controller import ControllerConfig
+
 
 def device_name(device: str) -> str:
     if device.startswith("cuda"):
@@ -36,9 +38,9 @@ CONTROLLER_OPTIONS = {
     "--warm-across-switches": ("qp_warm_across_leg_switches",
                                "warm-start the stance QP across touchdowns and lift-offs too"),
 }
-QP_SOLVER_FLAGS = {"--tiled-qp": "tiled", "--lanes-qp": "lanes"}
-"""The stance QP by one block of threads per env ("tiled") or four lanes per env ("lanes"), as
-cfg.controller.qp_solver (else "fused", one thread per env)."""
+QP_SOLVER_FLAGS = {"--fused-qp": "fused", "--tiled-qp": "tiled", "--lanes-qp": "lanes"}
+"""The stance QP by one thread ("fused"), one block of threads ("tiled") or four lanes ("lanes") per env, as
+cfg.controller.qp_solver; without a flag, the config's default (what a run gets)."""
 
 
 def add_controller_options(parser: argparse.ArgumentParser) -> None:
@@ -46,9 +48,10 @@ def add_controller_options(parser: argparse.ArgumentParser) -> None:
     for flag, (field, what) in CONTROLLER_OPTIONS.items():
         parser.add_argument(flag, dest=field, action="store_true", help=f"{what} (cfg.controller.{field})")
     solvers = parser.add_mutually_exclusive_group()
+    default = ControllerConfig().qp_solver
     for flag, solver in QP_SOLVER_FLAGS.items():
-        solvers.add_argument(flag, dest="qp_solver", action="store_const", const=solver, default="fused",
-                             help=f"the stance QP of cfg.controller.qp_solver '{solver}' (default 'fused')")
+        solvers.add_argument(flag, dest="qp_solver", action="store_const", const=solver, default=default,
+                             help=f"the stance QP of cfg.controller.qp_solver '{solver}' (default '{default}')")
 
 
 def controller_options(args: argparse.Namespace) -> dict[str, bool | str]:

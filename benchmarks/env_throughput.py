@@ -12,11 +12,12 @@ Per env count (one JSON object per line as it is measured, so a cut-off run keep
   * one MuJoCo Warp forward (what a reset runs), replayed from its graph and eager;
   * peak GPU memory (torch's allocator, and the device-wide use including warp's buffers);
   * with --ppo, one PPO iteration (collection + learning) of rsl-rl at that env count x 24 steps.
-The CPU row times one controller step for 16 envs: the Warp kernel, the torch composition with the
-fused QP, and the torch composition with the torch QP (`backend="torch", qp_solver="torch"`, what every
-step ran before the fused kernels). These repeat one frozen state, where the stance QP's warm start is
-always right; its effect on the loop is the last figure: policy steps/s of two envs, with and without the
-warm start (`ControllerConfig.qp_warm_start`), stepped in alternation (this shared machine's speed drifts).
+The CPU row times one controller step for 16 envs: the Warp kernel (with the config's stance QP), the torch
+composition with the fused QP, and the torch composition with the torch QP (`backend="torch",
+qp_solver="torch"`, what every step ran before the fused kernels). These repeat one frozen state, where the
+stance QP's warm start is always right; its effect on the loop is the last figure: policy steps/s of two
+envs, with and without the warm start (`ControllerConfig.qp_warm_start`), stepped in alternation (this shared
+machine's speed drifts).
 """
 
 from __future__ import annotations
@@ -74,14 +75,17 @@ def time_graph(fn: Callable[[], object], device: str, repeats: int) -> float:
     return time_calls(graph.replay, device, repeats)
 
 
-def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str = "fused",
+def make_env(num_envs: int, device: str, library, backend: str = "warp", qp_solver: str | None = None,
              qp_warm_start: bool = True, compile_backend: str | None = None,
              controller: dict[str, bool] | None = None) -> Go2LocoJumpEnv:
-    """`controller`: more cfg.controller fields to set (common.controller_options)."""
+    """`qp_solver`: cfg.controller.qp_solver (None: the config's default); `controller`: more cfg.controller
+    fields to set (common.controller_options)."""
     cfg = Go2LocoJumpCfg()
     cfg.env.num_envs = num_envs
     cfg.env.compile_backend = compile_backend
-    cfg.controller.backend, cfg.controller.qp_solver = backend, qp_solver
+    cfg.controller.backend = backend
+    if qp_solver is not None:
+        cfg.controller.qp_solver = qp_solver
     cfg.controller.qp_warm_start = qp_warm_start
     for field, value in (controller or {}).items():
         setattr(cfg.controller, field, value)

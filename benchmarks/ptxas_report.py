@@ -6,6 +6,7 @@ PTX, and a local ``ptxas -v`` assembles it. JSON.
     python benchmarks/ptxas_report.py --arch 80 --keep /tmp/ptx   # keep the .cu / .ptx files
     python benchmarks/ptxas_report.py --tiled-max-registers 128,64  # and the tiled kernel under register caps
     python benchmarks/ptxas_report.py --lanes-max-registers 128     # and the lanes kernel (CUDA build) so
+    python benchmarks/ptxas_report.py --only lanes_stance_qp_kernel  # one kernel
 
 Why: the fused QP is latency-bound per thread and local-memory-bound across threads (see
 stance_qp_kernel's docstring), so the register count and the bytes of stack and spills per thread are the
@@ -102,8 +103,13 @@ def main() -> None:
                     help="the lanes kernel (its CUDA build, 4 lanes an env) under each of these caps as well")
     ap.add_argument("--lanes-smem-spill-blocks", type=comma_separated(), default="", metavar="N,N,...",
                     help="the lanes kernel with its spills in shared memory for N single-warp blocks per SM")
+    ap.add_argument("--only", type=comma_separated(str), default="", metavar="NAME,NAME,...",
+                    help=f"only these of the base kernels ({', '.join(KERNELS)}); the variants above are added")
     args = ap.parse_args()
-    kernels = dict(KERNELS)
+    unknown = sorted(set(args.only) - set(KERNELS))
+    if unknown:
+        ap.error(f"unknown kernel {', '.join(unknown)}; allowed: {', '.join(KERNELS)}")
+    kernels = {k: v for k, v in KERNELS.items() if not args.only or k in args.only}
     for r in args.tiled_max_registers:
         capped = sqt.tiled_qp_kernel(r)
         kernels[capped.key] = capped

@@ -143,7 +143,9 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type 
         torch.cuda.synchronize()
         synced.append(time.perf_counter() - t0)
     times = time_cuda_graph(graph, repeats)
+    carveout = getattr(qp, "shared_memory_carveout", None)  # LanesStanceQP's, on CUDA
     return {"B": B, "solver": solver.__name__, "block_dim": qp.block_dim, **solver_options,
+            **({} if carveout is None else {"shared_memory_carveout": carveout}),
             "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
             "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp),
@@ -198,8 +200,6 @@ def bench_beside_fused(solver: type, sizes: list[int], block_dims: list[int], re
             row["max_relative_difference_to_fused"] = max_relative_difference(f, ref)
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
-            if variant.get("shared_memory_carveout") is not None:  # a kernel's attribute: back to the default
-                solver(1, "cuda", block_dim=bd, shared_memory_carveout=-1, **CONSTANTS)
     return rows
 
 
@@ -498,7 +498,8 @@ def main() -> None:
     ap.add_argument("--lanes-polish-tol", type=comma_separated(float), default="", metavar="T,T,...",
                     help="for --lanes: other polish_tol values (StanceQPParams) to time as well")
     ap.add_argument("--lanes-carveout", type=comma_separated(), default="", metavar="P,P,...",
-                    help="for --lanes: also with each shared-memory carveout (percent of L1/shared memory; 0: most L1)")
+                    help="for --lanes: also with each shared-memory carveout (percent of L1/shared memory; 0: most L1; "
+                         "-1: the driver's choice, as when none is set)")
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu",
                     help="for --per-instance, --grouped, --tiled and --lanes")
     args = ap.parse_args()

@@ -24,12 +24,12 @@
 #           fused QP, then the CUDA checks of the QP kernels
 #   tiled_loop: 4096 and 16384 envs with the tiled QP (policy steps/s, PPO at 4096), as the verify stage's rows
 #   lanes:  the lanes stance QP (LanesStanceQP, four lanes of a warp per env) beside the fused one: the QP alone
-#           (4096 and 16384 random cold instances, at LANES_BLOCK_DIMS threads per block, default 32, and
+#           (4096 and 16384 random cold instances, at LANES_BLOCK_DIMS threads per block, default 128,32, and
 #           the first of them under each register cap of LANES_MAX_REGISTERS, with shared-memory spills for each
 #           block count of LANES_SMEM_SPILL_BLOCKS, each lanes-per-env count of LANES_PER_ENV, each polish_tol of
-#           LANES_POLISH_TOL, default 1e-3,3e-3), 4096 and 16384 envs with it (policy steps/s, PPO at 4096; eager,
+#           LANES_POLISH_TOL, default none), 4096 and 16384 envs with it (policy steps/s, PPO at 4096; eager,
 #           then inductor), the profile of one policy step with random actions with it (PROFILE_ENVS, default
-#           "16384"), then the CUDA checks of the QP kernels
+#           "16384"), then the CUDA checks of the QP kernels and the captured loop
 #   lanes_ncu: the lanes stance QP alone at 4096 and 16384 random cold instances (LANES_BLOCK_DIMS, default 32,64,128;
 #           LANES_MAX_REGISTERS, default 224,200; LANES_CARVEOUT, default 0,100: shared-memory carveouts), then Nsight
 #           Compute's full report of one launch at 16384 and 4096 envs (and at 16384 with the most L1, carveout 0):
@@ -152,8 +152,9 @@ case $stage in
     # solves a warp waits for: the deferred cold pass, the warm start across leg switches, and both
     for variant in plain two_pass across two_pass_across; do
       case $variant in
-        plain) flags= ;; two_pass) flags=--two-pass-qp ;; across) flags=--warm-across-switches ;;
-        two_pass_across) flags="--two-pass-qp --warm-across-switches" ;;
+        plain) flags=--fused-qp ;; two_pass) flags="--fused-qp --two-pass-qp" ;;
+        across) flags="--fused-qp --warm-across-switches" ;;
+        two_pass_across) flags="--fused-qp --two-pass-qp --warm-across-switches" ;;
       esac
       run "profile_random_$variant" "$(capped 300)" python benchmarks/profile_env_step.py --device cuda \
         --num_envs ${PROFILE_ENVS:-4096 16384} --random-actions $flags
@@ -167,7 +168,7 @@ case $stage in
     run profile_random_tiled "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --tiled-qp
     run profile_random_plain "$(capped 200)" python benchmarks/profile_env_step.py --device cuda \
-      --num_envs ${PROFILE_ENVS:-16384} --random-actions
+      --num_envs ${PROFILE_ENVS:-16384} --random-actions --fused-qp
     # last: they compile the CPU kernels they compare with (the timings above check the GPU kernels' answers
     # too: quality, and the tiled forces against the fused ones)
     cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
@@ -180,16 +181,16 @@ case $stage in
     # the QP alone first (the numbers the <= 1 ms target is about), then the loop with it, the profiles, and
     # last the CUDA checks (they compile the CPU kernels they compare with)
     run stance_qp_lanes "$(capped 180)" python benchmarks/stance_qp.py --lanes 4096,16384 \
-      --lanes-block-dims ${LANES_BLOCK_DIMS:-32} --lanes-max-registers "${LANES_MAX_REGISTERS-}" \
+      --lanes-block-dims ${LANES_BLOCK_DIMS:-128,32} --lanes-max-registers "${LANES_MAX_REGISTERS-}" \
       --lanes-smem-spill-blocks "${LANES_SMEM_SPILL_BLOCKS-}" --lanes-per-env "${LANES_PER_ENV-}" \
-      --lanes-polish-tol "${LANES_POLISH_TOL-1e-3,3e-3}"
+      --lanes-polish-tol "${LANES_POLISH_TOL-}"
     run env_throughput_lanes "$(capped 200)" python benchmarks/env_throughput.py --no-cpu --sizes 4096 16384 \
       --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp
     run env_throughput_lanes_inductor "$(capped 200)" python benchmarks/env_throughput.py --no-cpu \
       --sizes 16384 4096 --ppo 4096 --steps 20 --repeats 10 --ppo-iterations 2 --lanes-qp --compile-backend inductor
     run profile_random_lanes "$(capped 120)" python benchmarks/profile_env_step.py --device cuda \
       --num_envs ${PROFILE_ENVS:-16384} --random-actions --lanes-qp
-    cuda_tests "$(capped 150)" tests/test_stance_qp_kernel.py
+    cuda_tests "$(capped 200)" "${loop_and_qp_tests[@]}"
     ;;
   lanes_ncu)
     run stance_qp_lanes "$(capped 240)" python benchmarks/stance_qp.py --lanes 4096,16384 \

@@ -42,6 +42,7 @@ from locojump.controllers.stance_qp_kernel import (
 )
 from locojump.controllers.stance_qp_lanes import LanesStanceQP, lanes_qp_kernel
 from locojump.controllers.stance_qp_tiled import TiledStanceQP
+from locojump.cuda_kernel_attributes import set_shared_memory_carveout
 
 COST_SCALE = 1.0 / (MASS * 9.81) ** 2
 
@@ -462,3 +463,25 @@ def test_lanes_options_are_checked():
         lanes_qp_kernel(4, smem_spill_blocks=0)
     with pytest.raises(ValueError, match="not both"):
         lanes_qp_kernel(4, 128, 8)
+    with pytest.raises(ValueError, match="carveout is a CUDA attribute"):
+        LanesStanceQP(4, shared_memory_carveout=0, **STANCE_CONSTANTS)
+    for bad in (-2, 101, 50.0, True):
+        with pytest.raises(ValueError, match="carveout must be an int percent from 0 to 100, or -1"):
+            set_shared_memory_carveout(None, "cpu", 1, bad)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_lanes_launch_layout_changes_no_answer():
+    """Threads per block and the L1 / shared-memory split place the same lanes' work differently on the GPU:
+    every status, iteration count and force is the default launch's, bit for bit."""
+    B = 4096
+    inst = float32_rounded(stance_instances(B, seed=9))
+    args = solver_args(inst, device="cuda")
+    ref = LanesStanceQP(B, "cuda", **STANCE_CONSTANTS)
+    ref.solve(*args)
+    ref_out = [t.clone() for t in (ref.forces, ref.status, ref.iterations, ref.duals)]
+    for block_dim, carveout in ((32, -1), (64, 100), (256, 0)):
+        qp = LanesStanceQP(B, "cuda", block_dim=block_dim, shared_memory_carveout=carveout, **STANCE_CONSTANTS)
+        qp.solve(*args)
+        for got, want in zip((qp.forces, qp.status, qp.iterations, qp.duals), ref_out, strict=True):
+            assert torch.equal(got, want), (block_dim, carveout)

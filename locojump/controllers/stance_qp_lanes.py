@@ -26,10 +26,9 @@ polish one row at a time, Farkas test, warm start from an active-set word, statu
 convention); only the Newton systems are solved as above, so the answers agree to rounding. ``reg`` must
 be > 0: a leg's block D_l must be invertible on its own (solve_stance_qp only needs K to be).
 
-Measured (H100, 0639e14, benchmarks/RESULTS.md): 1.13 ms for 16 384 random cold QPs and 0.47 ms for 4 096,
-against 5.5 and 2.6 ms for the fused kernel, with the same iteration counts; in the loop 1.05 ms per
-controller step at 16 384 envs with random actions (4.5 ms fused). On the CPU it is ~25 % slower than the
-fused kernel.
+Measured (H100, benchmarks/RESULTS.md): 0.74 ms for 16 384 random cold QPs and 0.39 ms for 4 096, against
+5.5 and 2.6 ms for the fused kernel, with the same iteration counts (1.12 and 0.47 ms at 0639e14, before the
+row loops over set bits and blocks of 128 threads). On the CPU it is ~25 % slower than the fused kernel.
 
 CPU: Warp runs a kernel's threads one after another, so lanes cannot exchange values there; the CPU build
 is the same kernel with one lane that owns all four legs (``lanes=1``). The sums are taken in the same order
@@ -95,10 +94,16 @@ from locojump.controllers.stance_qp_kernel import (
 )
 from locojump.cuda_kernel_attributes import set_shared_memory_carveout
 
-__all__ = ["CUDA_LANES", "LanesStanceQP", "default_lanes", "lanes_qp_kernel"]
+__all__ = ["CUDA_BLOCK_DIM", "CUDA_LANES", "LanesStanceQP", "default_lanes", "default_lanes_block_dim",
+           "lanes_qp_kernel"]
 
 CUDA_LANES = 4
 """Lanes per environment on CUDA: one per leg."""
+CUDA_BLOCK_DIM = 128
+"""CUDA threads per block (32 envs). Why not 32 (one warp, 8 envs), which the kernel needs no more of: for
+16 384 random cold QPs an H100 took 0.74 ms with 128, 0.84 ms with 32 and 0.75 ms with 256 (1.04 against
+1.12 ms at c158daa; benchmarks/RESULTS.md)."""
+
 _WARP = wp.constant(32)
 """CUDA threads per warp: a group of lanes never straddles one (blocks are whole warps)."""
 
@@ -127,6 +132,22 @@ def _shfl_f64(v: wp.float64, src: wp.int32, group_mask: wp.uint32) -> wp.float64
 @wp.func_native(_SHUFFLE)
 def _shfl_i64(v: wp.int64, src: wp.int32, group_mask: wp.uint32) -> wp.int64:
     """_shfl_f64 for an int64."""
+    ...
+
+
+_LOWEST_ROW = """
+#if defined(__CUDA_ARCH__)
+return __ffs(bits) - 1;
+#else
+return __builtin_ctz((unsigned int)bits);
+#endif
+"""
+
+
+@wp.func_native(_LOWEST_ROW)
+def _lowest_row(bits: wp.int32) -> wp.int32:
+    """The lowest set bit's index of a nonzero row-presence word (CUDA __ffs - 1; the CPU's count of
+    trailing zeros)."""
     ...
 
 
@@ -452,10 +473,15 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
         # ---- the lane's legs: presence bits of their 12 row kinds, bounds, unit torque rows ----
         st = ileg_t()
         pres = ileg_t()
-        # 1 + the last row kind present (6 without torque rows, 0 for a swing leg): the row loops run to it.
+        # The row loops visit the set bits of a presence word (pres, or the polish's act) in increasing kind,
+        # `rows_left` cleared a bit at a time: the rows a loop over all kinds would take, in the same order.
         # Why run-time row loops rather than unrolled ones (wp.static): unrolled, a leg's row state was kept
         # in registers and ptxas (sm_90) spilled it, a 6.5 KB stack per lane; as arrays indexed at run time
-        # it is 0.75 KB of local memory and the stack 1.7 KB (benchmarks/ptxas_report.py).
+        # it is 0.75 KB of local memory. Why over the set bits rather than `for j < top: if present`: Warp
+        # writes such an `if` as a select of every value the body assigns, so each row paid ~30 selects and
+        # kept both copies live; the stack went from 1.7 to 1.2 KB and the spills halved (ptxas_report.py).
+        # top: 1 + the last row kind present (6 without torque rows, 0 for a swing leg), for the two loops
+        # that also touch absent rows.
         top = ileg_t()
         r = legs3_t()
         brow = rows_t()
@@ -566,11 +592,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         if it == 0:
                             for q in range(wp.static(lpl)):
                                 if st[q] != 0:
-                                    for j in range(top[q]):
-                                        if _has_row(pres[q], j):
-                                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                            s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
-                                            lam[12 * q + j] = one
+                                    rows_left = pres[q]
+                                    while rows_left != 0:
+                                        j = _lowest_row(rows_left)
+                                        rows_left = rows_left & (rows_left - 1)
+                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                        s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
+                                        lam[12 * q + j] = one
                         # ---- the row pass: r_d, r_p, complementarity, Newton blocks, predictor right-hand side ----
                         el, ea = wrench_error(x, st, r, wl_q, wa_q, bl, ba, base, gm)
                         n_grad = zero
@@ -584,22 +612,24 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 vp = wp.vec3d()
                                 blk = wp.mat33d()
                                 mu_leg = zero
-                                for j in range(top[q]):
-                                    if _has_row(pres[q], j):
-                                        k = 12 * q + j
-                                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                        sk = s[k]
-                                        lk = lam[k]
-                                        ctl = ctl + lk * a
-                                        rpk = wp.dot(a, xl) + sk - brow[k]
-                                        rp[k] = rpk
-                                        prim = wp.max(prim, wp.abs(rpk))
-                                        comp = wp.max(comp, wp.min(sk, lk))
-                                        mu_leg = mu_leg + sk * lk
-                                        isk = one / sk
-                                        wk = lk * isk
-                                        blk = blk + wk * wp.outer(a, a)
-                                        vp = vp + (wk * (rpk - sk)) * a
+                                rows_left = pres[q]
+                                while rows_left != 0:
+                                    j = _lowest_row(rows_left)
+                                    rows_left = rows_left & (rows_left - 1)
+                                    k = 12 * q + j
+                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                    sk = s[k]
+                                    lk = lam[k]
+                                    ctl = ctl + lk * a
+                                    rpk = wp.dot(a, xl) + sk - brow[k]
+                                    rp[k] = rpk
+                                    prim = wp.max(prim, wp.abs(rpk))
+                                    comp = wp.max(comp, wp.min(sk, lk))
+                                    mu_leg = mu_leg + sk * lk
+                                    isk = one / sk
+                                    wk = lk * isk
+                                    blk = blk + wk * wp.outer(a, a)
+                                    vp = vp + (wk * (rpk - sk)) * a
                                 gl = el + wp.cross(ea, r[q]) + kreg * xl
                                 rdl = gl + ctl
                                 rd[q] = rdl
@@ -628,10 +658,12 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             for q in range(wp.static(lpl)):
                                 leg = lane * wp.static(lpl) + q
                                 if st[q] != 0:
-                                    for j in range(top[q]):
-                                        if _has_row(pres[q], j):
-                                            if lam[12 * q + j] > s[12 * q + j]:
-                                                guess_own = guess_own | (wp.int64(1) << wp.int64(12 * leg + j))
+                                    rows_left = pres[q]
+                                    while rows_left != 0:
+                                        j = _lowest_row(rows_left)
+                                        rows_left = rows_left & (rows_left - 1)
+                                        if lam[12 * q + j] > s[12 * q + j]:
+                                            guess_own = guess_own | (wp.int64(1) << wp.int64(12 * leg + j))
                             guess_rows = lane_or(guess_own, base, gm)
                             if attempts == 0 or guess_rows != last_guess:
                                 guess = _GUESS_IP
@@ -650,12 +682,14 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             v = wp.vec3d()
                             lmax = zero
                             lb = zero
-                            for j in range(top[q]):
-                                if _has_row(pres[q], j):
-                                    k = 12 * q + j
-                                    v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    lmax = wp.max(lmax, lam[k])
-                                    lb = lb + lam[k] * brow[k]
+                            rows_left = pres[q]
+                            while rows_left != 0:
+                                j = _lowest_row(rows_left)
+                                rows_left = rows_left & (rows_left - 1)
+                                k = 12 * q + j
+                                v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                lmax = wp.max(lmax, lam[k])
+                                lb = lb + lam[k] * brow[k]
                             if lmax > zero and _inf_norm3(v) <= _CERT_TOL * lmax and lb < -_CERT_TOL * lmax:
                                 cert = 1
                     infeasible = lane_sum_i(cert, base, gm)
@@ -678,22 +712,24 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         v1l = wp.vec3d()
                         v2l = wp.vec3d()
                         s2_leg = zero
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                ds = -rp[k] - wp.dot(a, dxl)
-                                sk = s[k]
-                                lk = lam[k]
-                                isk = one / sk  # (the row pass's 1 / s: s is unchanged since)
-                                dl = -lk - lk * isk * ds
-                                alpha = _step_limit(sk, ds, alpha)
-                                alpha = _step_limit(lk, dl, alpha)
-                                dsdl = ds * dl
-                                corr[k] = dsdl
-                                s2_leg = s2_leg + dsdl
-                                v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
-                                v2l = v2l + isk * a
+                        rows_left = pres[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            k = 12 * q + j
+                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                            ds = -rp[k] - wp.dot(a, dxl)
+                            sk = s[k]
+                            lk = lam[k]
+                            isk = one / sk  # (the row pass's 1 / s: s is unchanged since)
+                            dl = -lk - lk * isk * ds
+                            alpha = _step_limit(sk, ds, alpha)
+                            alpha = _step_limit(lk, dl, alpha)
+                            dsdl = ds * dl
+                            corr[k] = dsdl
+                            s2_leg = s2_leg + dsdl
+                            v1l = v1l + ((lk * (rp[k] - sk) - dsdl) * isk) * a
+                            v2l = v2l + isk * a
                         rhs[q] = -rd[q] - v1l
                         v2[q] = v2l
                         s2_own = s2_own + s2_leg
@@ -708,15 +744,17 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 for q in range(wp.static(lpl)):
                     if st[q] != 0:
                         dxl = dx[q]
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
-                                dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
-                                rp[k] = ds
-                                corr[k] = dl
-                                alpha = _step_limit(s[k], ds, alpha)
-                                alpha = _step_limit(lam[k], dl, alpha)
+                        rows_left = pres[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            k = 12 * q + j
+                            ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
+                            dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
+                            rp[k] = ds
+                            corr[k] = dl
+                            alpha = _step_limit(s[k], ds, alpha)
+                            alpha = _step_limit(lam[k], dl, alpha)
                 alpha = wp.min(one, _TAU_STEP * lane_min(alpha, base, gm))
                 finite = wp.int32(1)
                 if not wp.isfinite(dx):
@@ -725,11 +763,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     break
                 for q in range(wp.static(lpl)):
                     if st[q] != 0:
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                s[k] = s[k] + alpha * rp[k]
-                                lam[k] = lam[k] + alpha * corr[k]
+                        rows_left = pres[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            k = 12 * q + j
+                            s[k] = s[k] + alpha * rp[k]
+                            lam[k] = lam[k] + alpha * corr[k]
                         x[q] = x[q] + alpha * dx[q]
                 it += 1
             if guess == 0:
@@ -763,10 +803,12 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 for q in range(wp.static(lpl)):
                     if st[q] != 0:
                         blk = wp.mat33d()
-                        for j in range(top[q]):
-                            if _has_row(act[q], j):
-                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                blk = blk + _RHO * wp.outer(a, a)
+                        rows_left = act[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                            blk = blk + _RHO * wp.outer(a, a)
                         for c in range(wp.static(3)):
                             dblk[3 * q + c] = blk[c]
                 fac, S, okp = newton_factor(st, r, dblk, kreg, sl, sa, base, gm)
@@ -779,20 +821,24 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         if st[q] != 0:
                             xl = xp[q]
                             v = wp.vec3d()
-                            for j in range(top[q]):
-                                if _has_row(act[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
+                            rows_left = act[q]
+                            while rows_left != 0:
+                                j = _lowest_row(rows_left)
+                                rows_left = rows_left & (rows_left - 1)
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
                             rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
                     xp = xp + newton_solve(st, r, fac, S, rhs_p, sl, sa, base, gm)
                     for q in range(wp.static(lpl)):
                         if st[q] != 0:
                             xl = xp[q]
-                            for j in range(top[q]):
-                                if _has_row(act[q], j):
-                                    a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                                    k = 12 * q + j
-                                    corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
+                            rows_left = act[q]
+                            while rows_left != 0:
+                                j = _lowest_row(rows_left)
+                                rows_left = rows_left & (rows_left - 1)
+                                a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                                k = 12 * q + j
+                                corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
                 # acceptance: stationary, primal feasible, active rows met, multipliers >= 0
                 el, ea = wrench_error(xp, st, r, wl_q, wa_q, bl, ba, base, gm)
                 p_rd = zero
@@ -834,22 +880,24 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     leg = lane * wp.static(lpl) + q
                     if st[q] != 0:
                         xl = xp[q]
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                k = 12 * q + j
-                                viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
-                                if _has_row(act[q], j):
-                                    if corr[k] < -tol_neg:
-                                        t = rp[k] / (rp[k] - corr[k])
-                                        if k_drop < 0 or t < t_drop or (t == t_drop and corr[k] < l_drop):
-                                            k_drop = 12 * leg + j
-                                            t_drop = t
-                                            l_drop = corr[k]
-                                    elif wp.abs(viol) > tol_p:
-                                        unmet = 1
-                                elif viol > v_add:
-                                    k_add = 12 * leg + j
-                                    v_add = viol
+                        rows_left = pres[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            k = 12 * q + j
+                            viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
+                            if _has_row(act[q], j):
+                                if corr[k] < -tol_neg:
+                                    t = rp[k] / (rp[k] - corr[k])
+                                    if k_drop < 0 or t < t_drop or (t == t_drop and corr[k] < l_drop):
+                                        k_drop = 12 * leg + j
+                                        t_drop = t
+                                        l_drop = corr[k]
+                                elif wp.abs(viol) > tol_p:
+                                    unmet = 1
+                            elif viol > v_add:
+                                k_add = 12 * leg + j
+                                v_add = viol
                 # the env's choice: the lanes' candidates in lane order, by the same comparisons
                 kd = _shfl_i32(k_drop, base, gm)
                 td = _shfl_f64(t_drop, base, gm)
@@ -876,15 +924,17 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     for q in range(wp.static(lpl)):
                         leg = lane * wp.static(lpl) + q
                         if st[q] != 0:
-                            for j in range(top[q]):
-                                if _has_row(act[q], j):
-                                    k = 12 * q + j
-                                    rp[k] = wp.max(rp[k] + td * (corr[k] - rp[k]), zero)
-                                    corr[k] = rp[k]
-                                    if 12 * leg + j == kd:
-                                        act[q] = act[q] & ~(1 << j)
-                                        corr[k] = zero
-                                        rp[k] = zero
+                            rows_left = act[q]
+                            while rows_left != 0:
+                                j = _lowest_row(rows_left)
+                                rows_left = rows_left & (rows_left - 1)
+                                k = 12 * q + j
+                                rp[k] = wp.max(rp[k] + td * (corr[k] - rp[k]), zero)
+                                corr[k] = rp[k]
+                                if 12 * leg + j == kd:
+                                    act[q] = act[q] & ~(1 << j)
+                                    corr[k] = zero
+                                    rp[k] = zero
                     changed = 1
                 elif unmet != 0:
                     changed = 1
@@ -892,11 +942,13 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     for q in range(wp.static(lpl)):
                         leg = lane * wp.static(lpl) + q
                         if st[q] != 0:
-                            for j in range(top[q]):
-                                if _has_row(pres[q], j):
-                                    rp[12 * q + j] = wp.max(corr[12 * q + j], zero)
-                                    if 12 * leg + j == ka:
-                                        act[q] = act[q] | (1 << j)
+                            rows_left = pres[q]
+                            while rows_left != 0:
+                                j = _lowest_row(rows_left)
+                                rows_left = rows_left & (rows_left - 1)
+                                rp[12 * q + j] = wp.max(corr[12 * q + j], zero)
+                                if 12 * leg + j == ka:
+                                    act[q] = act[q] | (1 << j)
                     changed = 1
                 if changed == 0:
                     accepted = 1
@@ -907,9 +959,11 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 for q in range(wp.static(lpl)):
                     leg = lane * wp.static(lpl) + q
                     if st[q] != 0:
-                        for j in range(top[q]):
-                            if _has_row(pres[q], j):
-                                lam[12 * q + j] = wp.max(corr[12 * q + j], zero)
+                        rows_left = pres[q]
+                        while rows_left != 0:
+                            j = _lowest_row(rows_left)
+                            rows_left = rows_left & (rows_left - 1)
+                            lam[12 * q + j] = wp.max(corr[12 * q + j], zero)
                         set_own = set_own | (wp.int64(act[q]) << wp.int64(12 * leg))
                 new_set = stance_bits | lane_or(set_own, base, gm)
                 if guess == _GUESS_WARM:
@@ -926,12 +980,14 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 if st[q] != 0:
                     xl = x[q]
                     blk = wp.mat33d()
-                    for j in range(top[q]):
-                        if _has_row(pres[q], j):
-                            k = 12 * q + j
-                            a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
-                            rp[k] = wp.dot(a, xl) + s[k] - brow[k]
-                            blk = blk + (lam[k] * (one / s[k])) * wp.outer(a, a)
+                    rows_left = pres[q]
+                    while rows_left != 0:
+                        j = _lowest_row(rows_left)
+                        rows_left = rows_left & (rows_left - 1)
+                        k = 12 * q + j
+                        a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
+                        rp[k] = wp.dot(a, xl) + s[k] - brow[k]
+                        blk = blk + (lam[k] * (one / s[k])) * wp.outer(a, a)
                     for c in range(wp.static(3)):
                         dblk[3 * q + c] = blk[c]
             resume = 1  # the polish failed: its iteration goes on from the convergence test
@@ -958,23 +1014,25 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 out_d[q, 4] = wp.float32(-grad[2])
             else:
                 out_f[q] = wp.vec3(F * x[q])
-                for j in range(top[q]):
-                    if _has_row(pres[q], j):
-                        lk = lam[12 * q + j]
-                        if j == _FX_UP or j == _FY_UP:
-                            out_d[q, j] = wp.float32(yf * lk)
-                        elif j == _FX_LO or j == _FY_LO:
-                            out_d[q, j] = wp.float32(-yf * lk)
-                        elif j == _FZ_UP:
-                            out_d[q, 4] = out_d[q, 4] + wp.float32(inv_kF * lk)
-                        elif j == _FZ_LO:
-                            out_d[q, 4] = out_d[q, 4] - wp.float32(inv_kF * lk)
-                        elif j < _TAU_LO:
-                            c = j - _TAU_UP
-                            out_d[q, 5 + c] = out_d[q, 5 + c] + wp.float32(inv_kF * lk / tnorm[3 * q + c])
-                        else:
-                            c = j - _TAU_LO
-                            out_d[q, 5 + c] = out_d[q, 5 + c] - wp.float32(inv_kF * lk / tnorm[3 * q + c])
+                rows_left = pres[q]
+                while rows_left != 0:
+                    j = _lowest_row(rows_left)
+                    rows_left = rows_left & (rows_left - 1)
+                    lk = lam[12 * q + j]
+                    if j == _FX_UP or j == _FY_UP:
+                        out_d[q, j] = wp.float32(yf * lk)
+                    elif j == _FX_LO or j == _FY_LO:
+                        out_d[q, j] = wp.float32(-yf * lk)
+                    elif j == _FZ_UP:
+                        out_d[q, 4] = out_d[q, 4] + wp.float32(inv_kF * lk)
+                    elif j == _FZ_LO:
+                        out_d[q, 4] = out_d[q, 4] - wp.float32(inv_kF * lk)
+                    elif j < _TAU_LO:
+                        c = j - _TAU_UP
+                        out_d[q, 5 + c] = out_d[q, 5 + c] + wp.float32(inv_kF * lk / tnorm[3 * q + c])
+                    else:
+                        c = j - _TAU_LO
+                        out_d[q, 5 + c] = out_d[q, 5 + c] - wp.float32(inv_kF * lk / tnorm[3 * q + c])
         if not wp.isfinite(out_f) or not wp.isfinite(out_d):
             finite = 0
         if lane_min_i(finite, base, gm) == 0:
@@ -1029,6 +1087,11 @@ def lanes_qp_kernel(lanes: int, max_registers: int | None = None, smem_spill_blo
     return _KERNELS[key]
 
 
+def default_lanes_block_dim(device: torch.device) -> int:
+    """Threads per block: :data:`CUDA_BLOCK_DIM` on CUDA, 1 on the CPU (a serial loop)."""
+    return CUDA_BLOCK_DIM if device.type == "cuda" else 1
+
+
 def default_lanes(device: torch.device) -> int:
     """Lanes per environment: :data:`CUDA_LANES` on CUDA, 1 on the CPU (where threads run one after another)."""
     return CUDA_LANES if device.type == "cuda" else 1
@@ -1042,12 +1105,15 @@ class LanesStanceQP(StanceQPBatch):
     :meth:`solve`, its output tensors written in place (no allocation, no host sync, capturable), and its warm
     start (``warm_start``, ``active_set``, ``warm``, :meth:`reset_warm_start`). ``reg`` must be > 0 (each
     leg's Newton block is inverted on its own). ``block_dim`` (CUDA threads per block, a multiple of 32: a
-    group of lanes never straddles a warp) defaults to 32 (32 with a variant); ``lanes`` (per env, CUDA: 2 or
-    the default 4; the sums are then taken in another order than on the CPU), ``max_registers``,
-    ``smem_spill_blocks``: see :func:`lanes_qp_kernel`; ``shared_memory_carveout`` (CUDA, a percent, -1 the
-    driver's choice): the L1 / shared-memory split the kernel asks for
-    (:func:`~locojump.cuda_kernel_attributes.set_shared_memory_carveout`; it holds for every solver of the same
-    kernel variant).
+    group of lanes never straddles a warp) defaults to :data:`CUDA_BLOCK_DIM` (32 with ``smem_spill_blocks``,
+    whose launch bounds are single-warp blocks); ``lanes`` (per env, CUDA: 2 or the default 4; the sums are
+    then taken in another order than on the CPU), ``max_registers``, ``smem_spill_blocks``: see
+    :func:`lanes_qp_kernel`; ``shared_memory_carveout`` (CUDA, for benchmarks; a percent, -1 the driver's
+    choice; default: not set): the L1 / shared-memory split the kernel asks for
+    (:func:`~locojump.cuda_kernel_attributes.set_shared_memory_carveout`; an attribute of the kernel, so the
+    last solver made with it sets it for every solver of the same kernel variant and block size). With the
+    most L1 (0) an H100 took 2 % less time at c158daa and none with the row loops over set bits
+    (benchmarks/RESULTS.md).
     """
 
     def __init__(self, num_envs: int, device: str | torch.device = "cpu", *, block_dim: int | None = None,
@@ -1066,7 +1132,7 @@ class LanesStanceQP(StanceQPBatch):
         self.smem_spill_blocks = smem_spill_blocks
         self.warm_start = bool(warm_start)
         if block_dim is None:
-            block_dim = _WARP if self.device.type == "cuda" else 1
+            block_dim = _WARP if smem_spill_blocks is not None else default_lanes_block_dim(self.device)
         self.block_dim = int(block_dim)
         if self.device.type == "cuda" and (self.block_dim < _WARP or self.block_dim % _WARP != 0
                                            or self.block_dim > 1024):
@@ -1074,6 +1140,8 @@ class LanesStanceQP(StanceQPBatch):
                              f"got {self.block_dim}")
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
+        if shared_memory_carveout is not None and self.device.type != "cuda":
+            raise ValueError(f"the shared-memory carveout is a CUDA attribute; got device {self.device}")
         self.warm_up()
         self.shared_memory_carveout = shared_memory_carveout
         if shared_memory_carveout is not None:

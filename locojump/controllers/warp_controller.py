@@ -70,7 +70,7 @@ from locojump.controllers.stance_qp_kernel import (
     vec12f,
     warm_set_on_legs,
 )
-from locojump.controllers.stance_qp_lanes import default_lanes, lanes_qp_kernel
+from locojump.controllers.stance_qp_lanes import default_lanes, default_lanes_block_dim, lanes_qp_kernel
 from locojump.controllers.stance_qp_tiled import TiledQPScratch, default_tiled_block_dim, tiled_stance_qp_kernel
 from locojump.envs.reset_kernels import controller_reset_masked_kernel
 from locojump.reference.srb import planning_model_from_go2
@@ -1194,6 +1194,7 @@ class WarpLocoJumpController:
         if self.lanes_qp:
             self.lanes = default_lanes(dev)
             self.lanes_kernel = lanes_qp_kernel(self.lanes)
+            self.lanes_block_dim = default_lanes_block_dim(dev)
             self._lanes_args = [*qp_problem, int(cfg.qp_warm_start), wrap(self.qp_active_set), *qp_out,
                                 wrap(self.qp_warm)]
         self._input_cache: dict[tuple, object] = {}
@@ -1202,7 +1203,7 @@ class WarpLocoJumpController:
         if self.tiled_qp:
             wp.load_module(tiled_stance_qp_kernel.module, device=self.wp_device, block_dim=self.tiled_block_dim)
         if self.lanes_qp:
-            wp.load_module(self.lanes_kernel.module, device=self.wp_device, block_dim=self.block_dim)
+            wp.load_module(self.lanes_kernel.module, device=self.wp_device, block_dim=self.lanes_block_dim)
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -1348,7 +1349,7 @@ class WarpLocoJumpController:
                                 stream=stream, block_dim=self.tiled_block_dim)
             else:
                 wp.launch(self.lanes_kernel, dim=B * self.lanes, inputs=self._lanes_args, device=self.wp_device,
-                          stream=stream, block_dim=self.block_dim)
+                          stream=stream, block_dim=self.lanes_block_dim)
             wp.launch(controller_step_kernel, dim=B, inputs=[*inputs[:2], QP_APPLY_PASS, *inputs[3:]],
                       device=self.wp_device, stream=stream, block_dim=self.block_dim)
             return self.output
