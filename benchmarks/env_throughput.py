@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import sys
 import tempfile
 import time
@@ -177,6 +178,10 @@ def ppo_iteration(env: Go2LocoJumpEnv, iterations: int) -> dict:
 
 def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     device = "cuda:0"
+    # the previous row's env (reference cycles: the PPO runner) is freed now, not while this row runs, where
+    # the driver's free memory would grow and make this row's use read low or negative (seen: -0.64 GiB)
+    gc.collect()
+    torch.cuda.empty_cache()
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
     controller = controller_options(args)

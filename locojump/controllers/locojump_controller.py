@@ -150,8 +150,8 @@ class ControllerConfig:
     # with one lane that owns the four legs), between two passes of the controller kernel. On an H100
     # (3c5f9f7, benchmarks/RESULTS.md) 16 384 random cold QPs take 0.74 ms against 5.5 ms for "fused", and
     # the loop runs 947k against 634k policy steps/s at 16 384 envs; on the CPU a 16-env controller step
-    # takes 0.24 ms ("fused": 0.17 ms at 0639e14). The same optimum (the same algorithm; only the Newton systems are solved
-    # through the wrench), warm-started like it; needs qp_reg > 0.
+    # takes 0.24 ms ("fused": 0.17 ms at 0639e14). The same optimum (the same algorithm; only the Newton
+    # systems are solved through the wrench), warm-started like it; needs qp_reg > 0.
     # "fused": one thread per env (stance_qp_kernel.py), the QP inside the controller kernel.
     # "tiled": one block of 32 threads per env (stance_qp_tiled.py: the rows over the lanes, the Newton system
     # factored by the block; no warm start); slower than both on a GPU (H200, f7d094f: 9.3 ms against 4.9 ms
