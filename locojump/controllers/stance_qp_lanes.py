@@ -28,7 +28,8 @@ be > 0: a leg's block D_l must be invertible on its own (solve_stance_qp only ne
 
 Measured (H100, benchmarks/RESULTS.md): 0.74 ms for 16 384 random cold QPs and 0.39 ms for 4 096, against
 5.5 and 2.6 ms for the fused kernel, with the same iteration counts (1.12 and 0.47 ms at 0639e14, before the
-row loops over set bits and blocks of 128 threads). On the CPU it is ~25 % slower than the fused kernel.
+row loops over set bits and blocks of 128 threads). On the CPU (2 cores) it takes 47 ms for 4 000 random QPs,
+the fused kernel 50 ms.
 
 CPU: Warp runs a kernel's threads one after another, so lanes cannot exchange values there; the CPU build
 is the same kernel with one lane that owns all four legs (``lanes=1``). The sums are taken in the same order
