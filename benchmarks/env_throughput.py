@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import gc
 import sys
 import tempfile
 import time
@@ -176,12 +175,13 @@ def ppo_iteration(env: Go2LocoJumpEnv, iterations: int) -> dict:
     return {"ppo_iteration_s": per_iteration, "ppo_steps_per_env": train_cfg["num_steps_per_env"]}
 
 
-def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
+def gpu_row(num_envs: int, library, args: argparse.Namespace, first: bool) -> dict:
+    """One env count's row. `first`: the process's first GPU row, the only one whose device-wide memory use
+    (the driver's free memory before and after) is reported: in a later row the earlier rows' memory goes back
+    to the driver while this one runs (seen on an H100 at 5fd721c, with gc.collect() and empty_cache() before
+    the row: -0.64 GiB at 16 384 envs after a 32 768-env row), so a later row's is None; torch's peak is
+    per row either way."""
     device = "cuda:0"
-    # the previous row's env (reference cycles: the PPO runner) is freed now, not while this row runs, where
-    # the driver's free memory would grow and make this row's use read low or negative (seen: -0.64 GiB)
-    gc.collect()
-    torch.cuda.empty_cache()
     torch.cuda.reset_peak_memory_stats()
     free_before, total = torch.cuda.mem_get_info()
     controller = controller_options(args)
@@ -193,7 +193,7 @@ def gpu_row(num_envs: int, library, args: argparse.Namespace) -> dict:
     free_after, _ = torch.cuda.mem_get_info()
     row.update(controller_and_qp_times(env, args.repeats))
     row["peak_torch_memory_gib"] = torch.cuda.max_memory_allocated() / 2**30
-    row["device_memory_used_gib"] = (free_before - free_after) / 2**30
+    row["device_memory_used_gib"] = (free_before - free_after) / 2**30 if first else None
     if num_envs in args.ppo:
         row.update(ppo_iteration(env, args.ppo_iterations))
     decimation = env.decimation
@@ -248,8 +248,8 @@ def main() -> None:
     cfg = Go2LocoJumpCfg()
     if torch.cuda.is_available() and not args.cpu_only:
         library = build_library(cfg, args.library, "cuda:0")
-        for n in args.sizes:
-            emit({"benchmark": "env_throughput", **gpu_row(n, library, args)})
+        for i, n in enumerate(args.sizes):
+            emit({"benchmark": "env_throughput", **gpu_row(n, library, args, first=i == 0)})
     if not args.no_cpu:
         library = build_library(cfg, min(args.library, 8), "cpu")
         emit({"benchmark": "env_throughput", **cpu_row(args.cpu_envs, library, max(4, args.repeats // 5))})
