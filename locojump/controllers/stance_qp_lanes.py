@@ -152,6 +152,12 @@ def _lowest_row(bits: wp.int32) -> wp.int32:
     ...
 
 
+@wp.func
+def _pop_row(bits: wp.int32):
+    """The lowest row kind of a nonzero presence word, and the word without it."""
+    return _lowest_row(bits), bits & (bits - 1)
+
+
 @wp.func_native(_SHUFFLE)
 def _shfl_i32(v: wp.int32, src: wp.int32, group_mask: wp.uint32) -> wp.int32:
     """_shfl_f64 for an int32."""
@@ -595,8 +601,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 if st[q] != 0:
                                     rows_left = pres[q]
                                     while rows_left != 0:
-                                        j = _lowest_row(rows_left)
-                                        rows_left = rows_left & (rows_left - 1)
+                                        j, rows_left = _pop_row(rows_left)
                                         a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                         s[12 * q + j] = wp.max(brow[12 * q + j] - wp.dot(a, x[q]), _S0)
                                         lam[12 * q + j] = one
@@ -615,8 +620,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 mu_leg = zero
                                 rows_left = pres[q]
                                 while rows_left != 0:
-                                    j = _lowest_row(rows_left)
-                                    rows_left = rows_left & (rows_left - 1)
+                                    j, rows_left = _pop_row(rows_left)
                                     k = 12 * q + j
                                     a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                     sk = s[k]
@@ -661,8 +665,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                                 if st[q] != 0:
                                     rows_left = pres[q]
                                     while rows_left != 0:
-                                        j = _lowest_row(rows_left)
-                                        rows_left = rows_left & (rows_left - 1)
+                                        j, rows_left = _pop_row(rows_left)
                                         if lam[12 * q + j] > s[12 * q + j]:
                                             guess_own = guess_own | (wp.int64(1) << wp.int64(12 * leg + j))
                             guess_rows = lane_or(guess_own, base, gm)
@@ -685,8 +688,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             lb = zero
                             rows_left = pres[q]
                             while rows_left != 0:
-                                j = _lowest_row(rows_left)
-                                rows_left = rows_left & (rows_left - 1)
+                                j, rows_left = _pop_row(rows_left)
                                 k = 12 * q + j
                                 v = v + lam[k] * _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                 lmax = wp.max(lmax, lam[k])
@@ -715,8 +717,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         s2_leg = zero
                         rows_left = pres[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             k = 12 * q + j
                             a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                             ds = -rp[k] - wp.dot(a, dxl)
@@ -747,8 +748,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         dxl = dx[q]
                         rows_left = pres[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             k = 12 * q + j
                             ds = -rp[k] - wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), dxl)
                             dl = (smu - corr[k] - lam[k] * ds) * (one / s[k]) - lam[k]
@@ -766,8 +766,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     if st[q] != 0:
                         rows_left = pres[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             k = 12 * q + j
                             s[k] = s[k] + alpha * rp[k]
                             lam[k] = lam[k] + alpha * corr[k]
@@ -806,8 +805,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         blk = wp.mat33d()
                         rows_left = act[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                             blk = blk + _RHO * wp.outer(a, a)
                         for c in range(wp.static(3)):
@@ -824,8 +822,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             v = wp.vec3d()
                             rows_left = act[q]
                             while rows_left != 0:
-                                j = _lowest_row(rows_left)
-                                rows_left = rows_left & (rows_left - 1)
+                                j, rows_left = _pop_row(rows_left)
                                 a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                 v = v + (corr[12 * q + j] + _RHO * (wp.dot(a, xl) - brow[12 * q + j])) * a
                             rhs_p[q] = -(el + wp.cross(ea, r[q]) + kreg * xl) - v
@@ -835,8 +832,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                             xl = xp[q]
                             rows_left = act[q]
                             while rows_left != 0:
-                                j = _lowest_row(rows_left)
-                                rows_left = rows_left & (rows_left - 1)
+                                j, rows_left = _pop_row(rows_left)
                                 a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                                 k = 12 * q + j
                                 corr[k] = corr[k] + _RHO * (wp.dot(a, xl) - brow[k])
@@ -883,8 +879,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         xl = xp[q]
                         rows_left = pres[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             k = 12 * q + j
                             viol = wp.dot(_normal(j, tn[3 * q + _tau_c(j)], c1, c2), xl) - brow[k]
                             if _has_row(act[q], j):
@@ -927,8 +922,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         if st[q] != 0:
                             rows_left = act[q]
                             while rows_left != 0:
-                                j = _lowest_row(rows_left)
-                                rows_left = rows_left & (rows_left - 1)
+                                j, rows_left = _pop_row(rows_left)
                                 k = 12 * q + j
                                 rp[k] = wp.max(rp[k] + td * (corr[k] - rp[k]), zero)
                                 corr[k] = rp[k]
@@ -945,8 +939,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                         if st[q] != 0:
                             rows_left = pres[q]
                             while rows_left != 0:
-                                j = _lowest_row(rows_left)
-                                rows_left = rows_left & (rows_left - 1)
+                                j, rows_left = _pop_row(rows_left)
                                 rp[12 * q + j] = wp.max(corr[12 * q + j], zero)
                                 if 12 * leg + j == ka:
                                     act[q] = act[q] | (1 << j)
@@ -962,8 +955,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     if st[q] != 0:
                         rows_left = pres[q]
                         while rows_left != 0:
-                            j = _lowest_row(rows_left)
-                            rows_left = rows_left & (rows_left - 1)
+                            j, rows_left = _pop_row(rows_left)
                             lam[12 * q + j] = wp.max(corr[12 * q + j], zero)
                         set_own = set_own | (wp.int64(act[q]) << wp.int64(12 * leg))
                 new_set = stance_bits | lane_or(set_own, base, gm)
@@ -983,8 +975,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                     blk = wp.mat33d()
                     rows_left = pres[q]
                     while rows_left != 0:
-                        j = _lowest_row(rows_left)
-                        rows_left = rows_left & (rows_left - 1)
+                        j, rows_left = _pop_row(rows_left)
                         k = 12 * q + j
                         a = _normal(j, tn[3 * q + _tau_c(j)], c1, c2)
                         rp[k] = wp.dot(a, xl) + s[k] - brow[k]
@@ -1017,8 +1008,7 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
                 out_f[q] = wp.vec3(F * x[q])
                 rows_left = pres[q]
                 while rows_left != 0:
-                    j = _lowest_row(rows_left)
-                    rows_left = rows_left & (rows_left - 1)
+                    j, rows_left = _pop_row(rows_left)
                     lk = lam[12 * q + j]
                     if j == _FX_UP or j == _FY_UP:
                         out_d[q, j] = wp.float32(yf * lk)
