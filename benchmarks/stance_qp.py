@@ -143,9 +143,7 @@ def bench_cuda(B: int, repeats: int, block_dim: int | None = None, solver: type 
         torch.cuda.synchronize()
         synced.append(time.perf_counter() - t0)
     times = time_cuda_graph(graph, repeats)
-    carveout = getattr(qp, "shared_memory_carveout", None)  # LanesStanceQP's, on CUDA
     return {"B": B, "solver": solver.__name__, "block_dim": qp.block_dim, **solver_options,
-            **({} if carveout is None else {"shared_memory_carveout": carveout}),
             "graph_seconds": min(times),
             "graph_seconds_median": float(np.median(times)), "launch_seconds": launches,
             "launch_synced_seconds_median": float(np.median(synced)), **quality(data, qp),

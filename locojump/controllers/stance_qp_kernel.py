@@ -93,6 +93,7 @@ __all__ = [
     "NO_WARM_SET",
     "NUM_DUALS",
     "check_int_or_none",
+    "env_inputs_valid",
     "FusedStanceQP",
     "StanceQPBatch",
     "StanceQPParams",
@@ -471,6 +472,36 @@ def params_valid(params: StanceQPParams) -> bool:
     valid = valid and wp.isfinite(params.reg) and params.reg >= 0.0
     valid = valid and wp.isfinite(w) and wp.min(w) >= 0.0
     return valid and not wp.isnan(params.f_min) and not wp.isnan(params.f_max)
+
+
+@wp.func
+def env_inputs_valid(
+    params: StanceQPParams,
+    b: int,
+    foot_pos_rel: wp.array2d(dtype=wp.vec3),
+    desired_acc: wp.array2d(dtype=wp.float32),
+    inertia_world: wp.array(dtype=wp.mat33),
+    use_torque_rows: wp.int32,
+    torque_blocks: wp.array2d(dtype=wp.mat33),
+    torque_lower: wp.array2d(dtype=wp.float32),
+    torque_upper: wp.array2d(dtype=wp.float32),
+) -> bool:
+    """Env b's problem is usable (INVALID_INPUT otherwise): the constants (:func:`params_valid`), finite feet,
+    accelerations and inertia, and with torque rows finite torque maps and no NaN torque bound (an infinite
+    bound is no row). The kernels that read their problem from the arrays themselves (tiled, lanes) call it;
+    solve_stance_qp checks the same values as it is given them."""
+    valid = params_valid(params)
+    for leg in range(4):
+        valid = valid and wp.isfinite(foot_pos_rel[b, leg])
+    for i in range(6):
+        valid = valid and wp.isfinite(desired_acc[b, i])
+    valid = valid and wp.isfinite(inertia_world[b])
+    if use_torque_rows != 0:
+        for leg in range(4):
+            valid = valid and wp.isfinite(torque_blocks[b, leg])
+        for i in range(12):
+            valid = valid and not wp.isnan(torque_lower[b, i]) and not wp.isnan(torque_upper[b, i])
+    return valid
 
 
 @wp.func

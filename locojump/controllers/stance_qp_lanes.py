@@ -88,10 +88,10 @@ from locojump.controllers.stance_qp_kernel import (
     _tau_c,
     _tri,
     check_int_or_none,
+    env_inputs_valid,
     leg_curvature,
     mat43d,
     mehrotra_sigma,
-    params_valid,
 )
 from locojump.cuda_kernel_attributes import set_shared_memory_carveout
 
@@ -418,25 +418,17 @@ def _make_kernel(lanes: int, max_registers: int | None, smem_spill_blocks: int |
 
         # ---- the env's data; every lane checks all of it, so that they leave together ----
         w = params.weights
-        valid = params_valid(params)
         feet = mat43d()
         cont = wp.vec4i()
         for leg in range(4):
-            pf = foot_pos_rel[b, leg]
-            valid = valid and wp.isfinite(pf)
-            feet[leg] = wp.vec3d(pf)
+            feet[leg] = wp.vec3d(foot_pos_rel[b, leg])
             if contact[b, leg]:
                 cont[leg] = 1
         acc_lin = wp.vec3(desired_acc[b, 0], desired_acc[b, 1], desired_acc[b, 2])
         acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
         inertia = inertia_world[b]
-        valid = valid and wp.isfinite(acc_lin) and wp.isfinite(acc_ang) and wp.isfinite(inertia)
-        if use_torque_rows != 0:
-            for leg in range(4):
-                valid = valid and wp.isfinite(torque_blocks[b, leg])
-            for i in range(12):
-                valid = valid and not wp.isnan(torque_lower[b, i]) and not wp.isnan(torque_upper[b, i])
-        if not valid:
+        if not env_inputs_valid(params, b, foot_pos_rel, desired_acc, inertia_world, use_torque_rows, torque_blocks,
+                                torque_lower, torque_upper):
             write_zero(b, lane, _INVALID_INPUT, forces, status, iterations, duals, active_set, warm)
             return
         fmax = params.f_max
@@ -1131,12 +1123,10 @@ class LanesStanceQP(StanceQPBatch):
                              f"got {self.block_dim}")
         if self.block_dim < 1:
             raise ValueError(f"block_dim must be >= 1, got {self.block_dim}")
-        if shared_memory_carveout is not None and self.device.type != "cuda":
-            raise ValueError(f"the shared-memory carveout is a CUDA attribute; got device {self.device}")
-        self.warm_up()
         self.shared_memory_carveout = shared_memory_carveout
-        if shared_memory_carveout is not None:
+        if shared_memory_carveout is not None:  # checked (a percent, a CUDA device) before the module loads
             set_shared_memory_carveout(self.kernel, self.wp_device, self.block_dim, shared_memory_carveout)
+        self.warm_up()
 
     @property
     def threads_per_env(self) -> int:

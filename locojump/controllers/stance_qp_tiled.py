@@ -51,10 +51,10 @@ from locojump.controllers.stance_qp_kernel import (
     StanceQPBatch,
     StanceQPParams,
     check_int_or_none,
+    env_inputs_valid,
     leg_curvature,
     mat43f,
     mehrotra_sigma,
-    params_valid,
 )
 from locojump.warp_streams import current_warp_stream
 
@@ -337,23 +337,17 @@ def tiled_stance_qp_kernel(
 
     # ---- validation (every lane reads the same data, so all take the same branch) ----
     w = params.weights
-    valid = params_valid(params)
+    valid = env_inputs_valid(params, b, foot_pos_rel, desired_acc, inertia_world, use_torque_rows, torque_blocks,
+                             torque_lower, torque_upper)
     acc = wp.vec3(desired_acc[b, 0], desired_acc[b, 1], desired_acc[b, 2])
     acc_ang = wp.vec3(desired_acc[b, 3], desired_acc[b, 4], desired_acc[b, 5])
     inertia = inertia_world[b]
-    valid = valid and wp.isfinite(acc) and wp.isfinite(acc_ang) and wp.isfinite(inertia)
     stance = wp.vec4i()
     n_st = wp.int32(0)
     for leg in range(4):
-        valid = valid and wp.isfinite(foot_pos_rel[b, leg])
         if contact[b, leg]:
             stance[leg] = 1
             n_st += 1
-        if use_torque_rows != 0:
-            valid = valid and wp.isfinite(torque_blocks[b, leg])
-            for c in range(3):
-                valid = valid and not wp.isnan(torque_lower[b, 3 * leg + c])
-                valid = valid and not wp.isnan(torque_upper[b, 3 * leg + c])
     fmin = params.f_min
     fmax = params.f_max
     failed = wp.int32(0)  # a status to return at once, with zero forces (none: 0)
